@@ -1,0 +1,15 @@
+#!/usr/bin/env python
+"""Benchmarks of pinwalk's hot paths; prints JSON (same as ``pinwalk bench --json``)."""
+
+import argparse
+import sys
+
+from pinwalk.bench import run_bench
+from pinwalk.cli import print_json
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    args = ap.parse_args()
+    print_json(run_bench(quick=args.quick))
+    sys.exit(0)
