@@ -1,0 +1,220 @@
+"""``pinwalk`` command line: a thin layer over the library.
+
+Every command prints a human-readable table by default and only JSON on stdout with ``--json``.
+Bad input (a non-physical number, an unknown name, an infeasible cycle) is one line on stderr
+and exit status 2 — never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from .errors import ModelError, ParameterError
+
+__all__ = ["main", "build_parser"]
+
+
+class CliError(Exception):
+    """A user error detected by the CLI itself (e.g. an existing output directory)."""
+
+
+def _json_default(o):
+    try:
+        import numpy as np
+
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+    except ImportError:  # pragma: no cover
+        pass
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _clean(o):
+    """Replace non-finite floats (not valid JSON) by None, recursively."""
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    return o
+
+
+def print_json(obj) -> None:
+    json.dump(_clean(json.loads(json.dumps(obj, default=_json_default))), sys.stdout, indent=2,
+              allow_nan=False)
+    sys.stdout.write("\n")
+
+
+def _walker_limits(args):
+    from .params import Limits, WalkerParams
+
+    return WalkerParams(g=args.g, h=args.h), Limits(L_max=args.L_max, V_max=args.V_max,
+                                                     T_0=args.T_0)
+
+
+def _add_walker_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("walker (thesis Table 3-1 defaults)")
+    g.add_argument("--h", type=float, default=1.0, help="nominal CoM height h [m] (default 1.0)")
+    g.add_argument("--g", type=float, default=9.8, help="gravity g [m/s^2] (default 9.8)")
+    g.add_argument("--L-max", dest="L_max", type=float, default=0.75,
+                   help="maximum step length L_max [m] (default 0.75)")
+    g.add_argument("--V-max", dest="V_max", type=float, default=3.0,
+                   help="maximum mean swing-foot speed V_max [m/s] (default 3)")
+    g.add_argument("--T0", dest="T_0", type=float, default=0.05,
+                   help="swing lift-off + touch-down time T_0 [s] (default 0.05)")
+
+
+# -- commands ---------------------------------------------------------------------------------
+def cmd_cycles(args) -> int:
+    from .lipm.cycles import describe_cycle
+
+    walker, limits = _walker_limits(args)
+    rep = describe_cycle(args.L, args.T, walker, limits)
+    if args.json:
+        print_json(rep.as_dict())
+        return 0
+    print(f"simple {rep.direction} cycle (thesis (2-23)), omega = {rep.omega:.6f} 1/s")
+    print(f"  p_c = {rep.p_c:+.6f} m    q_c = {rep.q_c:+.6f} m")
+    print(f"  L_c = {rep.L_c:+.6f} m    T_c = {rep.T_c:.6f} s    V_c = {rep.V_c:+.6f} m/s")
+    print(f"  step-map eigenvalues (saddle, (2-32)/(2-33)): {rep.eigenvalues[0]:.6f}, "
+          f"{rep.eigenvalues[1]:.6f}")
+    lm = rep.limits
+    print(f"  |L_c| = {lm['L_max']['value_m']:.4g} m of L_max = {lm['L_max']['limit_m']:.4g} m "
+          f"(margin {100 * lm['L_max']['margin']:.1f} %)")
+    print(f"  T_c = {lm['T_min']['value_s']:.4g} s above T_min = {lm['T_min']['limit_s']:.4g} s "
+          f"(margin {100 * lm['T_min']['margin']:.1f} %)")
+    print(f"  nearest limit: {rep.binding}")
+    return 0
+
+
+def cmd_phase_plane(args) -> int:
+    from . import plots
+
+    walker, limits = _walker_limits(args)
+    cycles = [(L, T) for L, T in zip(args.L, args.T, strict=False)] if args.L else None
+    if args.L and len(args.L) != len(args.T):
+        raise CliError(f"--L given {len(args.L)} times but --T {len(args.T)} times; give one "
+                       "--T per --L")
+    if cycles:
+        from .lipm.cycles import describe_cycle
+
+        for L, T in cycles:
+            describe_cycle(L, T, walker, limits)
+    out = plots.save(plots.phase_plane(cycles, walker, limits), args.out)
+    if args.json:
+        print_json({"figure": str(out)})
+    else:
+        print(f"phase plane written to {out}")
+    return 0
+
+
+def cmd_walk(args) -> int:
+    from .runner import run_walk
+
+    return run_walk(args)
+
+
+def cmd_bench(args) -> int:
+    from .bench import run_bench
+
+    res = run_bench(quick=args.quick)
+    if args.json:
+        print_json(res)
+    else:
+        for k, v in res.items():
+            print(f"{k}: {v}")
+    return 0
+
+
+# -- parser -----------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="pinwalk",
+        description="Momentum-based stability control of walking bipeds "
+                    "(Ghobadi Shahreza 2012) on point-mass models and a multibody robot.")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("cycles", help="a simple motion cycle (2-23) and its limits",
+                       description="Compute the simple cycle (p_c, q_c) of step length L and "
+                                   "duration T, thesis (2-23), and check (2-25)-(2-27).")
+    p.add_argument("--L", type=float, default=0.5, help="step length L_c [m] (default 0.5)")
+    p.add_argument("--T", type=float, default=0.4, help="step duration T_c [s] (default 0.4)")
+    _add_walker_args(p)
+    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
+    p.set_defaults(func=cmd_cycles)
+
+    p = sub.add_parser("phase-plane", help="draw the SWM phase plane (Figs. 2-6, 2-11, 2-12)",
+                       description="Phase plane p-q: in-step hyperbolas, touchdown transfer "
+                                   "lines, the cycles, the admissible-cycle region.")
+    p.add_argument("--out", default="phase_plane.png", help="output PNG file")
+    p.add_argument("--L", type=float, action="append", help="cycle step length [m] (repeat)")
+    p.add_argument("--T", type=float, action="append", help="cycle step duration [s] (repeat)")
+    _add_walker_args(p)
+    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
+    p.set_defaults(func=cmd_phase_plane)
+
+    p = sub.add_parser("walk", help="walk a plant under a stabilizer",
+                       description="Walk a plant (swm, cwm, torso) under a step-level "
+                                   "stabilizer and print the per-step table.")
+    p.add_argument("--plant", default="swm", help="plant: swm | cwm | torso (default swm)")
+    p.add_argument("--stabilizer", default="s4",
+                   help="s1 | s2 | s3 | s4 | optimal | open_loop (default s4)")
+    p.add_argument("--steps", type=int, default=20, help="number of steps (default 20)")
+    p.add_argument("--x0", type=float, default=None,
+                   help="initial CoM position [m] (default -0.1, Table 3-1)")
+    p.add_argument("--xd0", type=float, default=None,
+                   help="initial CoM velocity [m/s] (default: the stabilizer's Table 3-2 value)")
+    p.add_argument("--push", type=float, default=0.0,
+                   help="push as a multiple of the Table 3-2 benchmark impulse (default 0)")
+    p.add_argument("--push-step", type=int, default=7, help="step of the push (default 7)")
+    p.add_argument("--replan", default="touchdown", help="touchdown | continuous")
+    p.add_argument("--dt", type=float, default=1e-3, help="tick [s] (default 0.001)")
+    p.add_argument("--out", default=None, help="run directory for plots and logs")
+    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
+    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
+    _add_walker_args(p)
+    p.set_defaults(func=cmd_walk)
+
+    p = sub.add_parser("bench", help="benchmarks (JSON)",
+                       description="Time the hot paths: the vectorised step-to-step map over "
+                                   "10^6 states, and more as the project grows.")
+    p.add_argument("--quick", action="store_true", help="fewer repetitions")
+    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
+    p.set_defaults(func=cmd_bench)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ParameterError, ModelError, CliError) as e:
+        print(f"pinwalk {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("pinwalk: interrupted", file=sys.stderr)
+        return 130
+
+
+def _ensure_out_dir(path: str | None, force: bool) -> Path | None:
+    if path is None:
+        return None
+    p = Path(path)
+    if p.exists() and any(p.iterdir()) and not force:
+        raise CliError(f"output directory {p} exists and is not empty; use --force to "
+                       "overwrite it")
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
