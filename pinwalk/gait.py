@@ -1,0 +1,308 @@
+"""The walking loop shared by every plant and every stabilizer.
+
+``walk(plant, stabilizer, init, n_steps)`` runs step after step:
+
+1. each tick, the plant is measured and the stabilizer returns a :class:`StepPlan`
+   (L_i, T_i and the CoP offset Δz);
+2. touchdown: for time-triggered plants (point masses, the thesis's setting) when t_i reaches
+   T_i — the last tick of a step is shortened so the step lasts exactly T_i; for the multibody
+   robot when the plant detects the swing foot's contact. Support then switches,
+   z_{i+1} = z_i + L_i (2-17);
+3. otherwise the plant integrates one tick with the CoP reference z_i + Δz and any active push.
+
+Per step it records the thesis's discrete quantities (p_{i,0}, q_{i,0}, L_i, T_i, p*_i (3-2),
+V_avg (3-17), D_{i,1}, D_{i,2} (3-38)/(3-39), V̄_swing (3-40)), all *measured* on the plant, and
+the constraint violations. A run that diverges or falls is a result (``fell``, ``fall_reason``,
+``fall_step``), never an exception.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .errors import ParameterError, check_range
+from .lipm.step import index_p_star
+from .params import Limits, PushSpec
+from .plants.base import ZERO_WRENCH, InitialState, Plant, Wrench
+from .progress import Progress
+from .stabilizers.base import StepStabilizer, StepState
+
+__all__ = ["StepRecord", "WalkResult", "walk", "push_wrench"]
+
+#: a point-mass CoM farther than this from its stance foot, or faster than this, has diverged
+DIVERGED_DISTANCE_M = 3.0
+DIVERGED_SPEED_MPS = 10.0
+
+
+@dataclass
+class StepRecord:
+    """Discrete quantities of step i, measured on the plant (thesis Ch. 3 discrete plots)."""
+
+    i: int
+    z_i: float
+    t_start_s: float
+    p0: float
+    q0: float
+    L: float = math.nan
+    T: float = math.nan
+    x0: float = math.nan
+    xT: float = math.nan
+    V_avg: float = math.nan
+    D1: float = math.nan
+    D2: float = math.nan
+    V_swing: float = math.nan
+    p_star: float = math.nan
+    alpha: float = math.nan
+    gains: dict = field(default_factory=dict)
+    saturated: bool = False
+    feasible: bool = True
+    violations: list = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+    complete: bool = False
+
+
+@dataclass
+class WalkResult:
+    """Outcome of :func:`walk`: per-step records, continuous signals and the verdict."""
+
+    plant: str
+    stabilizer: str
+    omega: float
+    p_c: float
+    q_c: float
+    L_c: float
+    T_c: float
+    steps: list[StepRecord]
+    signals: dict[str, np.ndarray]
+    fell: bool
+    fall_reason: str | None
+    fall_step: int | None
+    push: PushSpec | None
+    tol_m: float
+
+    @property
+    def completed_steps(self) -> list[StepRecord]:
+        return [s for s in self.steps if s.complete]
+
+    def initial_states(self) -> np.ndarray:
+        """(n, 2) array of (p_{i,0}, q_{i,0}) for every step started."""
+        return np.array([[s.p0, s.q0] for s in self.steps])
+
+    def _converged_from(self, first: int, last: int) -> int | None:
+        """Smallest step index k in [first, last] such that every step start j ∈ [k, last] is
+        within ``tol_m`` of (p_c, q_c); None if none."""
+        idx = {s.i: s for s in self.steps}
+        k = None
+        for j in range(last, first - 1, -1):
+            s = idx.get(j)
+            if s is None:
+                return None
+            if abs(s.q0 - self.q_c) < self.tol_m and abs(s.p0 - self.p_c) < self.tol_m:
+                k = j
+            else:
+                break
+        return k
+
+    @property
+    def steps_to_converge(self) -> int | None:
+        """Steps taken from the start until the state stays within tol of the cycle (before any
+        push); None if it never does or the walk fell."""
+        if self.fell or not self.steps:
+            return None
+        last = (self.push.step if self.push and self.push.ratio > 0 else self.steps[-1].i)
+        k = self._converged_from(1, min(last, self.steps[-1].i))
+        return None if k is None else k - 1
+
+    @property
+    def steps_to_recover(self) -> int | None:
+        """Steps after the push step until the state stays within tol of the cycle to the end."""
+        if self.fell or not self.push or self.push.ratio <= 0 or not self.steps:
+            return None
+        last = self.steps[-1].i
+        if last <= self.push.step:
+            return None
+        k = self._converged_from(self.push.step + 1, last)
+        return None if k is None else k - self.push.step
+
+    @property
+    def recovered(self) -> bool:
+        """Did not fall and ends within tol of the cycle (after the push, if any)."""
+        if self.fell or not self.steps:
+            return False
+        if self.push and self.push.ratio > 0:
+            return self.steps_to_recover is not None
+        return self.steps_to_converge is not None
+
+    def violation_counts(self) -> dict[str, int]:
+        out = {"L_max": 0, "T_min": 0, "D1": 0, "D2": 0, "V_swing": 0}
+        for s in self.completed_steps:
+            for v in s.violations:
+                out[v] += 1
+        return out
+
+    def summary(self) -> dict:
+        c = self.completed_steps
+        mx = (lambda key: max((abs(getattr(s, key)) for s in c), default=math.nan))
+        return {
+            "plant": self.plant, "stabilizer": self.stabilizer,
+            "steps": len(c), "fell": self.fell, "fall_reason": self.fall_reason,
+            "fall_step": self.fall_step,
+            "steps_to_converge": self.steps_to_converge,
+            "steps_to_recover": self.steps_to_recover, "recovered": self.recovered,
+            "violations": self.violation_counts(),
+            "max_abs": {"L": mx("L"), "D1": mx("D1"), "D2": mx("D2"), "V_swing": mx("V_swing")},
+            "min_T": min((s.T for s in c), default=math.nan),
+            "cycle": {"p_c": self.p_c, "q_c": self.q_c, "L_c": self.L_c, "T_c": self.T_c},
+            "tol_m": self.tol_m,
+            "push": asdict(self.push) if self.push else None,
+        }
+
+    def step_table(self) -> list[dict]:
+        keys = ("i", "z_i", "p0", "q0", "L", "T", "V_avg", "D1", "D2", "V_swing", "p_star",
+                "alpha", "saturated", "feasible", "violations")
+        return [{k: getattr(s, k) for k in keys} for s in self.steps]
+
+
+def push_wrench(push: PushSpec | None, step: int, t_mid: float) -> Wrench:
+    """The benchmark push as a CoM wrench if it acts at local time ``t_mid`` of ``step``."""
+    if push is None or push.ratio == 0.0 or not push.active(step, t_mid):
+        return ZERO_WRENCH
+    return Wrench(push.force_x_N, push.force_z_N, push.torque_Nm)
+
+
+def _violations(rec: StepRecord, limits: Limits) -> list[str]:
+    v = []
+    if abs(rec.L) > limits.L_max:
+        v.append("L_max")
+    if rec.T < limits.T_min(rec.L) - 1e-12:
+        v.append("T_min")
+    if abs(rec.D1) > limits.L_max / 2:
+        v.append("D1")
+    if abs(rec.D2) > limits.L_max / 2:
+        v.append("D2")
+    if abs(rec.V_swing) > limits.V_max:
+        v.append("V_swing")
+    return v
+
+
+def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: int = 20,
+         push: PushSpec | None = None, *, tol_m: float = 0.02, record_signals: bool = True,
+         progress: bool = False, max_step_s: float = 5.0) -> WalkResult:
+    """Walk ``plant`` under ``stabilizer`` for ``n_steps`` steps from ``init``.
+
+    Args:
+        plant: any :class:`~pinwalk.plants.base.Plant`.
+        stabilizer: any :class:`~pinwalk.stabilizers.base.StepStabilizer`.
+        init: initial state (thesis Table 3-1/3-2).
+        n_steps: number of steps to complete, ≥ 1.
+        push: optional benchmark push (Table 3-2), applied as a CoM wrench.
+        tol_m: convergence tolerance on |p − p_c| and |q − q_c| [m] (the thesis gives none,
+            spec ch3 A13 / ch4 §2.5).
+        record_signals: keep every tick's signals (off for fast sweeps).
+        progress: show a progress bar on stderr for runs longer than a second.
+        max_step_s: a step longer than this is a fall ("stalled").
+    """
+    check_range("n_steps", n_steps, 1, 1e6)
+    if push is not None and push.ratio > 0 and push.step > n_steps:
+        raise ParameterError(f"push step = {push.step} is beyond the run: allowed 1 <= push "
+                             f"step <= n_steps = {n_steps}")
+    limits = stabilizer.limits
+    w = stabilizer.omega
+    plant.reset(init)
+    stabilizer.reset()
+    z_i = init.z_stance
+    L_prev = init.L_prev
+    i, t, t_i = 1, 0.0, 0.0
+    steps: list[StepRecord] = []
+    sig: dict[str, list] = {k: [] for k in ("t", "step", "t_i", "x", "xd", "xdd", "y", "yd",
+                                            "H", "theta", "z_i", "dz", "cop", "p", "q",
+                                            "push")}
+    extra_keys: list[str] | None = None
+    fall_reason = None
+
+    def start_step() -> StepRecord:
+        m = plant.measure()
+        s = m.x - z_i
+        rec = StepRecord(i=i, z_i=z_i, t_start_s=t, p0=s - m.xd / w, q0=s + m.xd / w, x0=m.x)
+        steps.append(rec)
+        return rec
+
+    def log(m, plan_dz: float, wrench: Wrench) -> None:
+        nonlocal extra_keys
+        s = m.x - z_i
+        for k, v in (("t", t), ("step", i), ("t_i", t_i), ("x", m.x), ("xd", m.xd),
+                     ("xdd", m.xdd), ("y", m.y), ("yd", m.yd), ("H", m.H), ("theta", m.theta),
+                     ("z_i", z_i), ("dz", plan_dz), ("cop", m.cop), ("p", s - m.xd / w),
+                     ("q", s + m.xd / w), ("push", not wrench.is_zero)):
+            sig[k].append(v)
+        if extra_keys is None:
+            extra_keys = list(m.extra)
+            for k in extra_keys:
+                sig[k] = []
+        for k in extra_keys:
+            sig[k].append(m.extra.get(k, math.nan))
+
+    rec = start_step()
+    if record_signals:
+        log(plant.measure(), 0.0, ZERO_WRENCH)
+    bar_total = n_steps
+    with Progress(bar_total, f"walk {plant.name}/{stabilizer.name}", enabled=progress) as bar:
+        while True:
+            m = plant.measure()
+            plan = stabilizer.plan(StepState(m.x, m.xd, z_i, t_i, i, L_prev, m.y, m.H))
+            d = plan.decision
+            if plant.time_triggered:
+                landed = t_i >= plan.T - 1e-12
+            else:
+                landed = plant.touchdown_detected()
+            if landed:
+                z_new = plant.touchdown(z_i + plan.L)
+                rec.L, rec.T = z_new - z_i, t_i
+                rec.xT = m.x
+                rec.V_avg = (rec.xT - rec.x0) / rec.T
+                rec.D1 = rec.xT - z_i
+                rec.D2 = z_new - rec.xT
+                rec.V_swing = ((L_prev + rec.L - (rec.xT - rec.x0)) / (rec.T - limits.T_0)
+                               if rec.T > limits.T_0 else math.inf)
+                rec.p_star = float(index_p_star(rec.L, rec.T, w))
+                rec.alpha, rec.gains = d.alpha, dict(d.gains)
+                rec.saturated, rec.feasible, rec.info = d.saturated, d.feasible, dict(d.info)
+                rec.info.update(plant.step_extra())
+                rec.violations = _violations(rec, limits)
+                rec.complete = True
+                bar.update(i)
+                L_prev, z_i = rec.L, z_new
+                if i >= n_steps:
+                    break
+                i += 1
+                t_i = 0.0
+                rec = start_step()
+                continue
+            if t_i > max_step_s:
+                fall_reason = f"stalled: step {i} lasted more than {max_step_s:g} s"
+                break
+            h = min(plant.dt, plan.T - t_i) if plant.variable_dt else plant.dt
+            wrench = push_wrench(push, i, t_i + 0.5 * h)
+            plant.advance(z_i + plan.dz, z_i, t_i, h, wrench, plan)
+            t_i += h
+            t += h
+            m = plant.measure()
+            if record_signals:
+                log(m, plan.dz, wrench)
+            if plant.fallen:
+                fall_reason = plant.fall_reason
+                break
+            if abs(m.x - z_i) > DIVERGED_DISTANCE_M or abs(m.xd) > DIVERGED_SPEED_MPS:
+                fall_reason = (f"diverged: |x - z_i| = {abs(m.x - z_i):.3g} m, "
+                               f"|xd| = {abs(m.xd):.3g} m/s")
+                break
+    signals = {k: np.asarray(v) for k, v in sig.items()} if record_signals else {}
+    fell = fall_reason is not None
+    return WalkResult(plant=plant.name, stabilizer=stabilizer.name, omega=w,
+                      p_c=stabilizer.p_c, q_c=stabilizer.q_c, L_c=stabilizer.L_c,
+                      T_c=stabilizer.T_c, steps=steps, signals=signals, fell=fell,
+                      fall_reason=fall_reason, fall_step=i if fell else None, push=push,
+                      tol_m=tol_m)

@@ -1,0 +1,166 @@
+"""The Complete Walking Model as a plant: (2-34)–(2-38), (2-40), with the (3-33)/(3-34) forces.
+
+The CWM keeps the vertical and rotational degrees of freedom the SWM drops. Its continuous
+inputs are the CoP offset Δz and f₁ = ÿ/y, f₂ = Ḣ/(M y) (2-34). Following spec ch2 A6 and §9.1,
+the flow is integrated in physical coordinates (x, ẋ, y, ẏ, H, H̃) and p, q are derived with the
+constant nominal ω = √(g/h).
+
+The inputs are produced by the momentum controller of thesis (3-34), written with the
+rigid-body mass M and inertia I:
+
+1. ``F_y = M (g + ÿ_des + k_v1 (ẏ_des − ẏ) + k_p1 (y_des − y))``
+2. ``T_z = I (θ̈_des + k_v2 (θ̇_des − θ̇) + k_p2 (θ_des − θ))`` with ``H = I θ̇``, ``H̃ = ∫H``
+3. ``F_x = (T_z + (x − z_des) F_y) / y`` — the inverse of the Principal Equation (2-3), so the
+   CoP of the control force is exactly ``z_des``.
+
+and the equations of motion (3-33) ``M ẍ = F_x + F_x^d``, ``M ÿ = F_y + F_y^d − M g``,
+``Ḣ = T_z + T_z^d``. The thesis reserves f₁, f₂ for regulating (y, ẏ) and (H, H̃) (Ch. 3
+intro), so the default gains are the PD gains below; with all gains zero the controller is pure
+feed-forward and y(t), H(t) follow the candidate functions open loop, as in the Section 2-6
+experiment (:func:`pinwalk.lipm.cwm.integrate`). With A_y = A_H = 0 and y₀ = h the plant reduces
+to the SWM (property P23). The Ch. 3 torso walker (:mod:`pinwalk.plants.torso`) is this plant
+with the Table 3-2 initial posture, the massless legs and their constraints and joint torques.
+
+Integration: classical RK4 on a fixed tick (1 ms default), CoP reference and disturbance held
+constant over the tick, the reference trajectories evaluated at the RK4 stage times.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import check_range
+from ..lipm.cwm import MomentumReferences, physical_rates, rk4_step
+from ..params import WalkerParams
+from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
+
+__all__ = ["MomentumGains", "CwmPlant"]
+
+
+@dataclass(frozen=True)
+class MomentumGains:
+    """PD gains of the momentum controller (3-34) [1/s², 1/s].
+
+    The thesis gives none (spec ch3 A8). Default: critically damped at 20 rad/s
+    (k_p = 400, k_v = 40) for both loops; the spec reports push tolerances insensitive to
+    (100, 20)…(900, 60). All zero = open-loop feed-forward (the Section 2-6 CWM).
+    """
+
+    kp_y: float = 400.0
+    kv_y: float = 40.0
+    kp_theta: float = 400.0
+    kv_theta: float = 40.0
+
+    def __post_init__(self) -> None:
+        for n in ("kp_y", "kv_y", "kp_theta", "kv_theta"):
+            check_range(n, getattr(self, n), 0.0, 1e6)
+
+    @classmethod
+    def open_loop(cls) -> MomentumGains:
+        return cls(0.0, 0.0, 0.0, 0.0)
+
+
+class CwmPlant(Plant):
+    """Complete Walking Model plant (see the module docstring).
+
+    Args:
+        walker: g and nominal h (ω for p, q). mass_kg, inertia_kgm2: M and I.
+        refs: height/angular-momentum references (default Table 3-2).
+        gains: (3-34) PD gains (default :class:`MomentumGains`; ``open_loop()`` for none).
+        dt: tick [s].
+    """
+
+    name = "cwm"
+
+    def __init__(self, walker: WalkerParams | None = None, mass_kg: float = 50.0,
+                 inertia_kgm2: float = 4.0, refs: MomentumReferences | None = None,
+                 gains: MomentumGains | None = None, dt: float = 1e-3) -> None:
+        super().__init__(dt)
+        self.walker = walker or WalkerParams()
+        self.M = check_range("mass_kg", mass_kg, 0.0, 1e5, lo_open=True, unit="kg")
+        self.I = check_range("inertia_kgm2", inertia_kgm2, 0.0, 1e5, lo_open=True,
+                             unit="kg m^2")
+        self.refs = refs or MomentumReferences()
+        self.gains = gains or MomentumGains()
+        self.omega = self.walker.omega
+        self.s = np.zeros(6)  # x, ẋ, y, ẏ, H/M, H̃/M  (lipm.cwm.physical_rates layout)
+        self.theta0 = 0.0
+        self._forces = (0.0, self.M * self.walker.g, 0.0)
+        self._acc = (0.0, 0.0)
+        self._z_ref = 0.0
+
+    def __repr__(self) -> str:
+        return (f"{type(self).__name__}(M={self.M:g} kg, I={self.I:g} kg m^2, "
+                f"refs={self.refs}, gains={self.gains})")
+
+    # -- state ---------------------------------------------------------------------------
+    def reset(self, init: InitialState) -> None:
+        h = self.walker.h
+        y_des, yd_des, _ = self.refs.height(0.0, h)
+        y0 = y_des if init.y0 is None else init.y0
+        yd0 = yd_des if init.y0 is None else init.yd0
+        self.theta0 = init.theta0
+        self.s = np.array([init.x0, init.xd0, y0, yd0, self.I * init.thetad0 / self.M, 0.0])
+        self._z_ref = init.z_stance
+        self.fall_reason = None
+        self._forces = self.control_forces(self.s, init.z_stance, 0.0)
+        self._acc = self._accelerations(self.s, self._forces, ZERO_WRENCH)
+
+    @property
+    def theta(self) -> float:
+        """Torso pitch θ = θ₀ + H̃/I (H = I θ̇) [rad], thesis sense."""
+        return self.theta0 + self.M * self.s[5] / self.I
+
+    def measure(self) -> Measurement:
+        x, xd, y, yd, Hm, _ = self.s
+        H = self.M * Hm
+        fx, fy, tz = self._forces
+        cop = x - (y * fx - tz) / fy if fy > 0 else math.nan
+        return Measurement(x=x, xd=xd, xdd=self._acc[0], y=y, yd=yd, H=H, theta=self.theta,
+                           cop=cop, extra={"F_x": fx, "F_y": fy, "T_z": tz,
+                                           "mu_required": abs(fx / fy) if fy > 0 else math.inf})
+
+    # -- physics -------------------------------------------------------------------------
+    def control_forces(self, s: np.ndarray, z_des: float, t_i: float) -> tuple[float, float, float]:
+        """Momentum controller (3-34): (F_x, F_y, T_z) of the stance leg for CoP z_des."""
+        x, _, y, yd, Hm, Htm = s
+        g = self.walker.g
+        k = self.gains
+        y_des, yd_des, ydd_des = self.refs.height(t_i, self.walker.h)
+        th_des, thd_des, thdd_des = self.refs.pitch(t_i, self.M, self.I, self.walker.h)
+        fy = self.M * (g + ydd_des + k.kv_y * (yd_des - yd) + k.kp_y * (y_des - y))
+        th = self.theta0 + self.M * Htm / self.I
+        tz = self.I * (thdd_des + k.kv_theta * (thd_des - self.M * Hm / self.I)
+                       + k.kp_theta * (th_des - th))
+        fx = (tz + (x - z_des) * fy) / y
+        return fx, fy, tz
+
+    def _accelerations(self, s, forces, wrench: Wrench) -> tuple[float, float]:
+        fx, fy, _ = forces
+        return (fx + wrench.fx) / self.M, (fy + wrench.fy) / self.M - self.walker.g
+
+    def _rates(self, t: float, s: np.ndarray, z_des: float, wrench: Wrench) -> np.ndarray:
+        """(3-33) with the (3-34) forces, written as the CWM flow (2-34)/(2-40):
+        f₁ = (F_y/M − g)/y, f₂ = T_z/(M y); the push enters as a CoM acceleration."""
+        _, fy, tz = self.control_forces(s, z_des, t)
+        y = s[2]
+        return physical_rates(s, z_des, (fy / self.M - self.walker.g) / y, tz / (self.M * y),
+                              self.walker.g,
+                              (wrench.fx / self.M, wrench.fy / self.M, wrench.tau / self.M))
+
+    def advance(self, z_cop_ref: float, z_i: float, t_i: float, h: float,
+                wrench: Wrench = ZERO_WRENCH, plan=None) -> None:
+        self.s = rk4_step(lambda t, s: self._rates(t, s, z_cop_ref, wrench), t_i, self.s, h)
+        self._z_ref = z_cop_ref
+        self._forces = self.control_forces(self.s, z_cop_ref, t_i + h)
+        self._acc = self._accelerations(self.s, self._forces, wrench)
+        if not np.all(np.isfinite(self.s)):
+            self.fall_reason = "numerical blow-up (non-finite state)"
+        elif self._forces[1] <= 0.0:
+            self.fall_reason = (f"contact lost: stance-leg vertical force F_y = "
+                                f"{self._forces[1]:.3g} N <= 0")
+        elif self.s[2] < 0.3 * self.walker.h:
+            self.fall_reason = f"CoM height y = {self.s[2]:.3g} m below 0.3 h"
