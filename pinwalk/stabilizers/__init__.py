@@ -1,0 +1,48 @@
+"""Step-level stabilizers of thesis Chapters 3 and 4, all behind :class:`StepStabilizer`.
+
+* ``"s1"`` :class:`CopModulation` — CoP modulation within the step, Section 3-2-2, (3-8).
+* ``"s2"`` :class:`StepLength` — step-length feedback, Section 3-2-3, (3-18).
+* ``"s3"`` :class:`StepTime` — step-duration feedback, Section 3-2-4, (3-25).
+* ``"s4"`` :class:`StepLengthTime` — both, Section 3-2-5, (3-29).
+* ``"optimal"`` :class:`OptimalStabilityController` — penalty modified-Newton, Chapter 4.
+
+Use :func:`make_stabilizer` to build one by name.
+"""
+
+from __future__ import annotations
+
+from ..errors import ParameterError
+from .base import REPLAN_MODES, StepDecision, StepPlan, StepStabilizer, StepState
+from .cop import CopModulation
+from .optimal import OptimalStabilityController
+from .step_length import StepLength
+from .step_length_time import StepLengthTime
+from .step_time import StepTime
+
+__all__ = [
+    "STABILIZERS", "make_stabilizer", "StepStabilizer", "StepState", "StepDecision", "StepPlan",
+    "REPLAN_MODES", "CopModulation", "StepLength", "StepTime", "StepLengthTime",
+    "OptimalStabilityController",
+]
+
+STABILIZERS: dict[str, type[StepStabilizer]] = {
+    "s1": CopModulation,
+    "s2": StepLength,
+    "s3": StepTime,
+    "s4": StepLengthTime,
+    "optimal": OptimalStabilityController,
+}
+
+
+def make_stabilizer(name: str, **kwargs) -> StepStabilizer:
+    """Build the stabilizer registered as ``name`` (see :data:`STABILIZERS`) with ``kwargs``.
+
+    Raises:
+        ParameterError: for an unknown name, listing the available ones.
+    """
+    try:
+        cls = STABILIZERS[name]
+    except (KeyError, TypeError):
+        raise ParameterError(f"stabilizer = {name!r} is not a stabilizer; available: "
+                             f"{', '.join(STABILIZERS)}") from None
+    return cls(**kwargs)
