@@ -122,6 +122,23 @@ def cmd_walk(args) -> int:
     return run_walk(args)
 
 
+def cmd_reproduce(args) -> int:
+    from .reproduce import ReproduceConfig, reproduce
+
+    out = _ensure_out_dir(args.out, args.force)
+    rep = reproduce(ReproduceConfig(replan=args.replan), out=out, progress=not args.json)
+    if args.json:
+        print_json(rep)
+        return 0
+    from .reproduce import markdown
+
+    print(markdown(rep))
+    if out is not None:
+        print(f"report written to {out / 'report.md'} (JSON: {out / 'report.json'})",
+              file=sys.stderr)
+    return 0
+
+
 def cmd_bench(args) -> int:
     from .bench import run_bench
 
@@ -182,6 +199,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     _add_walker_args(p)
     p.set_defaults(func=cmd_walk)
+
+    p = sub.add_parser("reproduce", help="the thesis push benchmark beside the thesis's numbers",
+                       description="Reproduce Table 3-2 / Ch. 4 scenarios on the torso walker: "
+                                   "max tolerated push (bisection to 0.05), steps to converge "
+                                   "and recover, constraint violations; writes report.md, "
+                                   "report.json and figures.")
+    p.add_argument("--out", default="runs/reproduce", help="output directory "
+                   "(default runs/reproduce; refused if it exists, unless --force)")
+    p.add_argument("--force", action="store_true", help="write into an existing --out")
+    p.add_argument("--replan", default="touchdown", help="touchdown | continuous")
+    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
+    p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("bench", help="benchmarks (JSON)",
                        description="Time the hot paths: the vectorised step-to-step map over "

@@ -82,6 +82,7 @@ class WalkResult:
     fall_step: int | None
     push: PushSpec | None
     tol_m: float
+    tol_cycle_m: float = 0.05
 
     @property
     def completed_steps(self) -> list[StepRecord]:
@@ -92,15 +93,26 @@ class WalkResult:
         return np.array([[s.p0, s.q0] for s in self.steps])
 
     def _converged_from(self, first: int, last: int) -> int | None:
-        """Smallest step index k in [first, last] such that every step start j ∈ [k, last] is
-        within ``tol_m`` of (p_c, q_c); None if none."""
+        """Smallest step index k in [first, last] from which the walk is *steady near the
+        cycle*: every step start j ∈ [k, last] is within ``tol_m`` of the state at ``last``
+        (in p and q), and that steady state is within ``tol_cycle_m`` of (p_c, q_c) in q.
+
+        The thesis never quantifies "full stability" (spec ch3 A13): on the CWM/torso walker
+        the stabilizers settle on a periodic gait *near* the cycle (the Table 3-2 height and
+        angular-momentum oscillation bias q by a few cm per step), so convergence is judged
+        against the settled gait, with the cycle as a looser bound. On the SWM the settled
+        gait is the cycle itself.
+        """
         idx = {s.i: s for s in self.steps}
+        ref = idx.get(last)
+        if ref is None or abs(ref.q0 - self.q_c) >= self.tol_cycle_m:
+            return None
         k = None
         for j in range(last, first - 1, -1):
             s = idx.get(j)
             if s is None:
                 return None
-            if abs(s.q0 - self.q_c) < self.tol_m and abs(s.p0 - self.p_c) < self.tol_m:
+            if abs(s.q0 - ref.q0) < self.tol_m and abs(s.p0 - ref.p0) < self.tol_m:
                 k = j
             else:
                 break
@@ -108,8 +120,8 @@ class WalkResult:
 
     @property
     def steps_to_converge(self) -> int | None:
-        """Steps taken from the start until the state stays within tol of the cycle (before any
-        push); None if it never does or the walk fell."""
+        """Steps taken from the start until the walk is steady near the cycle (judged up to the
+        push step, see :meth:`_converged_from`); None if it never is or the walk fell."""
         if self.fell or not self.steps:
             return None
         last = (self.push.step if self.push and self.push.ratio > 0 else self.steps[-1].i)
@@ -118,7 +130,7 @@ class WalkResult:
 
     @property
     def steps_to_recover(self) -> int | None:
-        """Steps after the push step until the state stays within tol of the cycle to the end."""
+        """Steps after the push step until the walk is steady near the cycle to the end."""
         if self.fell or not self.push or self.push.ratio <= 0 or not self.steps:
             return None
         last = self.steps[-1].i
@@ -129,7 +141,7 @@ class WalkResult:
 
     @property
     def recovered(self) -> bool:
-        """Did not fall and ends within tol of the cycle (after the push, if any)."""
+        """Did not fall and ends steady near the cycle (after the push, if any)."""
         if self.fell or not self.steps:
             return False
         if self.push and self.push.ratio > 0:
@@ -140,7 +152,7 @@ class WalkResult:
         out = {"L_max": 0, "T_min": 0, "D1": 0, "D2": 0, "V_swing": 0}
         for s in self.completed_steps:
             for v in s.violations:
-                out[v] += 1
+                out[v] = out.get(v, 0) + 1
         return out
 
     def summary(self) -> dict:
@@ -156,7 +168,7 @@ class WalkResult:
             "max_abs": {"L": mx("L"), "D1": mx("D1"), "D2": mx("D2"), "V_swing": mx("V_swing")},
             "min_T": min((s.T for s in c), default=math.nan),
             "cycle": {"p_c": self.p_c, "q_c": self.q_c, "L_c": self.L_c, "T_c": self.T_c},
-            "tol_m": self.tol_m,
+            "tol_m": self.tol_m, "tol_cycle_m": self.tol_cycle_m,
             "push": asdict(self.push) if self.push else None,
         }
 
@@ -189,7 +201,8 @@ def _violations(rec: StepRecord, limits: Limits) -> list[str]:
 
 
 def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: int = 20,
-         push: PushSpec | None = None, *, tol_m: float = 0.02, record_signals: bool = True,
+         push: PushSpec | None = None, *, tol_m: float = 0.02, tol_cycle_m: float = 0.05,
+         record_signals: bool = True,
          progress: bool = False, max_step_s: float = 5.0) -> WalkResult:
     """Walk ``plant`` under ``stabilizer`` for ``n_steps`` steps from ``init``.
 
@@ -199,8 +212,9 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         init: initial state (thesis Table 3-1/3-2).
         n_steps: number of steps to complete, ≥ 1.
         push: optional benchmark push (Table 3-2), applied as a CoM wrench.
-        tol_m: convergence tolerance on |p − p_c| and |q − q_c| [m] (the thesis gives none,
-            spec ch3 A13 / ch4 §2.5).
+        tol_m: convergence tolerance on the step-to-step settling of p and q [m] (the thesis
+            gives none, spec ch3 A13 / ch4 §2.5).
+        tol_cycle_m: the settled q_{i,0} must be this close to q_c [m].
         record_signals: keep every tick's signals (off for fast sweeps).
         progress: show a progress bar on stderr for runs longer than a second.
         max_step_s: a step longer than this is a fall ("stalled").
@@ -270,8 +284,9 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 rec.p_star = float(index_p_star(rec.L, rec.T, w))
                 rec.alpha, rec.gains = d.alpha, dict(d.gains)
                 rec.saturated, rec.feasible, rec.info = d.saturated, d.feasible, dict(d.info)
-                rec.info.update(plant.step_extra())
-                rec.violations = _violations(rec, limits)
+                extra = plant.step_extra()
+                rec.violations = _violations(rec, limits) + list(extra.pop("violations", []))
+                rec.info.update(extra)
                 rec.complete = True
                 bar.update(i)
                 L_prev, z_i = rec.L, z_new
@@ -305,4 +320,4 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                       p_c=stabilizer.p_c, q_c=stabilizer.q_c, L_c=stabilizer.L_c,
                       T_c=stabilizer.T_c, steps=steps, signals=signals, fell=fell,
                       fall_reason=fall_reason, fall_step=i if fell else None, push=push,
-                      tol_m=tol_m)
+                      tol_m=tol_m, tol_cycle_m=tol_cycle_m)

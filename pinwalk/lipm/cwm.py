@@ -36,6 +36,12 @@ class MomentumReferences:
     ``T_ref = T_c`` (spec ch3 A9: as the thesis writes it, so the references jump at a touchdown
     when T_i ≠ T_c). ``θ_des`` is the zero-mean integral of ``H_des/I`` (spec ch3 §6.2).
 
+    With ``stretch=True`` the period follows the planned duration T_i of the current step
+    instead (pass ``T_i``), and the amplitudes are scaled so the rates keep their T_c peaks
+    (A_y·(T_i/T_c)², A_H·(T_i/T_c)): the references are then continuous across every touchdown
+    and never ask for more vertical acceleration than on the cycle. This is pinwalk's remedy for
+    spec ch3 A9, not the thesis's text.
+
     Attributes:
         A_y: height oscillation amplitude [m] (Table 3-2: 0.025).
         phi_y: its phase [rad] (−π/2: lowest at touchdown, as in humans).
@@ -51,6 +57,7 @@ class MomentumReferences:
     phi_H: float = 0.0
     T_ref: float = 0.4
     V_c: float = 1.25
+    stretch: bool = False
 
     def __post_init__(self) -> None:
         check_range("A_y", self.A_y, 0.0, 0.5, unit="m")
@@ -64,26 +71,38 @@ class MomentumReferences:
         """Constant height h and zero angular momentum: the SWM assumptions (2-4)–(2-6)."""
         return cls(A_y=0.0, A_H_ratio=0.0, T_ref=T_ref, V_c=V_c)
 
-    def height(self, t_i: float, h: float) -> tuple[float, float, float]:
-        """(y_des, ẏ_des, ÿ_des) [m, m/s, m/s²] at local time t_i."""
-        w = 2.0 * math.pi / self.T_ref
-        a = w * t_i + self.phi_y
-        return (h + self.A_y * math.sin(a), self.A_y * w * math.cos(a),
-                -self.A_y * w * w * math.sin(a))
+    def _period(self, T_i: float | None) -> tuple[float, float]:
+        """(period, T_i/T_ref) used at this instant."""
+        if self.stretch and T_i is not None and T_i > 0.0:
+            return T_i, T_i / self.T_ref
+        return self.T_ref, 1.0
 
-    def angular_momentum(self, t_i: float, M: float, h: float) -> tuple[float, float]:
+    def height(self, t_i: float, h: float,
+               T_i: float | None = None) -> tuple[float, float, float]:
+        """(y_des, ẏ_des, ÿ_des) [m, m/s, m/s²] at local time t_i (T_i: see ``stretch``)."""
+        period, r = self._period(T_i)
+        w = 2.0 * math.pi / period
+        A = self.A_y * r * r
+        a = w * t_i + self.phi_y
+        return h + A * math.sin(a), A * w * math.cos(a), -A * w * w * math.sin(a)
+
+    def angular_momentum(self, t_i: float, M: float, h: float,
+                         T_i: float | None = None) -> tuple[float, float]:
         """(H_des, Ḣ_des) [kg·m²/s, N·m] at local time t_i."""
-        w = 2.0 * math.pi / self.T_ref
-        amp = self.A_H_ratio * M * self.V_c * h
+        period, r = self._period(T_i)
+        w = 2.0 * math.pi / period
+        amp = self.A_H_ratio * M * self.V_c * h * r
         a = w * t_i + self.phi_H
         return amp * math.sin(a), amp * w * math.cos(a)
 
-    def pitch(self, t_i: float, M: float, I: float, h: float) -> tuple[float, float, float]:
+    def pitch(self, t_i: float, M: float, I: float, h: float,
+              T_i: float | None = None) -> tuple[float, float, float]:
         """(θ_des, θ̇_des, θ̈_des) of a rigid torso with I θ̇_des = H_des, zero-mean θ_des."""
-        w = 2.0 * math.pi / self.T_ref
-        amp = self.A_H_ratio * M * self.V_c * h / I
-        a = w * t_i + self.phi_H
-        return -amp / w * math.cos(a), amp * math.sin(a), amp * w * math.cos(a)
+        H, Hd = self.angular_momentum(t_i, M, h, T_i)
+        period, r = self._period(T_i)
+        w = 2.0 * math.pi / period
+        amp = self.A_H_ratio * M * self.V_c * h * r / I
+        return -amp / w * math.cos(w * t_i + self.phi_H), H / I, Hd / I
 
 
 def table_2_4_case(case: int, T_c: float = 0.4, V_c: float = 1.25) -> MomentumReferences:

@@ -70,6 +70,10 @@ class CwmPlant(Plant):
         walker: g and nominal h (ω for p, q). mass_kg, inertia_kgm2: M and I.
         refs: height/angular-momentum references (default Table 3-2).
         gains: (3-34) PD gains (default :class:`MomentumGains`; ``open_loop()`` for none).
+        unilateral: if True (default) a stance-leg force F_y ≤ 0 — the leg would have to pull
+            on the ground — ends the run as a fall. If False the thesis's assumption that
+            contact persists (§3-3-1) is kept: the force is applied, and every step in which it
+            happened is flagged with the violation ``"contact"`` (``F_y_min_N`` per step).
         dt: tick [s].
     """
 
@@ -77,8 +81,12 @@ class CwmPlant(Plant):
 
     def __init__(self, walker: WalkerParams | None = None, mass_kg: float = 50.0,
                  inertia_kgm2: float = 4.0, refs: MomentumReferences | None = None,
-                 gains: MomentumGains | None = None, dt: float = 1e-3) -> None:
+                 gains: MomentumGains | None = None, unilateral: bool = True,
+                 dt: float = 1e-3) -> None:
         super().__init__(dt)
+        self.unilateral = bool(unilateral)
+        self._fy_min = math.inf
+        self._T_i: float | None = None  # planned duration of the current step
         self.walker = walker or WalkerParams()
         self.M = check_range("mass_kg", mass_kg, 0.0, 1e5, lo_open=True, unit="kg")
         self.I = check_range("inertia_kgm2", inertia_kgm2, 0.0, 1e5, lo_open=True,
@@ -105,6 +113,8 @@ class CwmPlant(Plant):
         self.theta0 = init.theta0
         self.s = np.array([init.x0, init.xd0, y0, yd0, self.I * init.thetad0 / self.M, 0.0])
         self._z_ref = init.z_stance
+        self._T_i = None
+        self._fy_min = math.inf
         self.fall_reason = None
         self._forces = self.control_forces(self.s, init.z_stance, 0.0)
         self._acc = self._accelerations(self.s, self._forces, ZERO_WRENCH)
@@ -123,14 +133,23 @@ class CwmPlant(Plant):
                            cop=cop, extra={"F_x": fx, "F_y": fy, "T_z": tz,
                                            "mu_required": abs(fx / fy) if fy > 0 else math.inf})
 
+    def step_extra(self) -> dict:
+        """Minimum stance-leg vertical force over the step just ended (then reset)."""
+        out = {"F_y_min_N": self._fy_min}
+        if self._fy_min <= 0.0:
+            out["violations"] = ["contact"]
+        self._fy_min = math.inf
+        return out
+
     # -- physics -------------------------------------------------------------------------
     def control_forces(self, s: np.ndarray, z_des: float, t_i: float) -> tuple[float, float, float]:
         """Momentum controller (3-34): (F_x, F_y, T_z) of the stance leg for CoP z_des."""
         x, _, y, yd, Hm, Htm = s
         g = self.walker.g
         k = self.gains
-        y_des, yd_des, ydd_des = self.refs.height(t_i, self.walker.h)
-        th_des, thd_des, thdd_des = self.refs.pitch(t_i, self.M, self.I, self.walker.h)
+        T_i = self._T_i
+        y_des, yd_des, ydd_des = self.refs.height(t_i, self.walker.h, T_i)
+        th_des, thd_des, thdd_des = self.refs.pitch(t_i, self.M, self.I, self.walker.h, T_i)
         fy = self.M * (g + ydd_des + k.kv_y * (yd_des - yd) + k.kp_y * (y_des - y))
         th = self.theta0 + self.M * Htm / self.I
         tz = self.I * (thdd_des + k.kv_theta * (thd_des - self.M * Hm / self.I)
@@ -153,13 +172,15 @@ class CwmPlant(Plant):
 
     def advance(self, z_cop_ref: float, z_i: float, t_i: float, h: float,
                 wrench: Wrench = ZERO_WRENCH, plan=None) -> None:
+        self._T_i = plan.T if plan is not None else None
         self.s = rk4_step(lambda t, s: self._rates(t, s, z_cop_ref, wrench), t_i, self.s, h)
         self._z_ref = z_cop_ref
         self._forces = self.control_forces(self.s, z_cop_ref, t_i + h)
         self._acc = self._accelerations(self.s, self._forces, wrench)
+        self._fy_min = min(self._fy_min, self._forces[1])
         if not np.all(np.isfinite(self.s)):
             self.fall_reason = "numerical blow-up (non-finite state)"
-        elif self._forces[1] <= 0.0:
+        elif self._forces[1] <= 0.0 and self.unilateral:
             self.fall_reason = (f"contact lost: stance-leg vertical force F_y = "
                                 f"{self._forces[1]:.3g} N <= 0")
         elif self.s[2] < 0.3 * self.walker.h:

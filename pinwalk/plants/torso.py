@@ -68,6 +68,10 @@ class TorsoWalker(CwmPlant):
         mass_kg, inertia_kgm2: M = 50 kg, I = 4 kg·m².
         shank_m: l₁; the thigh is l₂ = l_leg − l₁ (equal halves by default).
         refs, gains: override the Table 3-2 references / the (3-34) gains.
+        unilateral: default False — the thesis's model assumes the stance foot never leaves
+            the ground (§3-3-1), so a pulling leg is flagged (violation ``"contact"``), not a
+            fall. The Table 3-2 references jump at touchdown when T_i ≠ T_c (spec ch3 A9),
+            which with S3/S4 briefly asks for F_y < 0. True makes that a fall.
     """
 
     name = "torso"
@@ -75,12 +79,14 @@ class TorsoWalker(CwmPlant):
     def __init__(self, walker: WalkerParams | None = None, limits: Limits | None = None,
                  cycle: Cycle | None = None, mass_kg: float = 50.0, inertia_kgm2: float = 4.0,
                  shank_m: float | None = None, refs: MomentumReferences | None = None,
-                 gains: MomentumGains | None = None, dt: float = 1e-3) -> None:
+                 gains: MomentumGains | None = None, unilateral: bool = False,
+                 dt: float = 1e-3) -> None:
         walker = walker or WalkerParams()
         limits = limits or Limits()
         cycle = cycle or Cycle()
         refs = refs or MomentumReferences(T_ref=cycle.T_c, V_c=cycle.V_c)
-        super().__init__(walker, mass_kg, inertia_kgm2, refs, gains or MomentumGains(), dt)
+        super().__init__(walker, mass_kg, inertia_kgm2, refs, gains or MomentumGains(),
+                         unilateral, dt)
         self.leg_m = math.sqrt(walker.h**2 + (limits.L_max / 2) ** 2)
         self.l1 = check_range("shank_m", shank_m if shank_m is not None else self.leg_m / 2,
                               0.0, self.leg_m, lo_open=True, hi_open=True, unit="m")
