@@ -1,0 +1,283 @@
+"""``pinwalk reproduce``: the thesis's push benchmark on the torso walker, beside the thesis.
+
+Reproduces, on the Ch. 3 physical model (:class:`~pinwalk.plants.torso.TorsoWalker`):
+
+* the Table 3-2 runs of S1–S4 from their benchmark initial conditions (§3-3-5): steps to
+  converge, the maximum tolerated push ratio (bisection to 0.05), steps to recover after it,
+  constraint violations;
+* the far-backward start (§3-3-5, spec ch3 §7.3) for S2 (with and without the L_max gain
+  limit, spec A7), S4 and the optimal controller;
+* Chapter 4 Scenario A (optimal, 120 % push) and Scenario B (optimal, backward start);
+
+and writes a Markdown report, a JSON file and thesis-style figures. Every number the thesis
+prints is placed next to pinwalk's, and every difference is attributed to a stated assumption.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from .gait import WalkResult, walk
+from .params import Cycle, Limits, PushSpec, WalkerParams
+from .plants.torso import TorsoWalker
+from .progress import Progress
+from .scenarios import backward_initial_state, benchmark_initial_state
+
+__all__ = ["THESIS", "ReproduceConfig", "reproduce", "max_push_ratio"]
+
+#: what the thesis reports (spec ch3 §7.2, §7.3; ch4 §2.2–2.4)
+THESIS = {
+    "s1": {"max_push_ratio": 0.9, "steps_to_converge": 3, "steps_to_recover": 3,
+           "constraints": "D1, D2, V_swing respected"},
+    "s2": {"max_push_ratio": 0.5, "steps_to_converge": 5, "steps_to_recover": 6,
+           "constraints": "D1, D2 partly violated (start and after the push)"},
+    "s3": {"max_push_ratio": 1.3, "steps_to_converge": 5, "steps_to_recover": 5,
+           "constraints": "D1, D2 respected; V_swing somewhat exceeded"},
+    "s4": {"max_push_ratio": 1.4, "steps_to_converge": 6, "steps_to_recover": 9,
+           "constraints": "D1, D2, V_swing partly violated"},
+    "optimal": {"max_push_ratio": 1.2, "steps_to_converge": 5, "steps_to_recover": 8,
+                "constraints": "all respected (tested at 120 %)"},
+}
+THESIS_BACKWARD = {"s2": {"steps_to_converge": 7, "constraints": "D1, D2 violated to a large "
+                          "extent"},
+                   "s4": {"steps_to_converge": 6, "constraints": "D1, D2 violated to a large "
+                          "extent"},
+                   "optimal": {"steps_to_converge": 9, "constraints": "all respected"}}
+
+KINEMATIC = ("L_max", "D1", "D2", "V_swing")
+
+
+@dataclass(frozen=True)
+class ReproduceConfig:
+    """Settings of the reproduction (thesis values where it gives them).
+
+    Attributes:
+        n_steps: steps per run (thesis: 20). push_step: step of the push (thesis: 7).
+        resolution: bisection resolution on the push ratio (0.05).
+        max_ratio: upper end of the search.
+        replan: stabilizer replanning mode ("touchdown", the thesis's reading, spec A10).
+        tol_m, tol_cycle_m: convergence tolerances of :func:`pinwalk.gait.walk`.
+    """
+
+    n_steps: int = 20
+    push_step: int = 7
+    resolution: float = 0.05
+    max_ratio: float = 4.0
+    replan: str = "touchdown"
+    tol_m: float = 0.02
+    tol_cycle_m: float = 0.05
+
+
+def _stab(name: str, replan: str, **kw):
+    from .stabilizers import make_stabilizer
+
+    return make_stabilizer(name, cycle=Cycle(), walker=WalkerParams(), limits=Limits(),
+                           replan=replan, **kw)
+
+
+def _run(name: str, init, push: PushSpec | None, cfg: ReproduceConfig, record: bool = False,
+         **kw) -> WalkResult:
+    return walk(TorsoWalker(), _stab(name, cfg.replan, **kw), init, cfg.n_steps, push,
+                tol_m=cfg.tol_m, tol_cycle_m=cfg.tol_cycle_m, record_signals=record)
+
+
+def tolerated(name: str, ratio: float, cfg: ReproduceConfig, **kw) -> bool:
+    """A push is tolerated if the walker does not fall and is steady near the cycle again
+    before the end of the run (spec ch3 §7.1 [ASSUMPTION]); violations do not count."""
+    init = benchmark_initial_state(name, physical=True)
+    return _run(name, init, PushSpec(ratio=ratio, step=cfg.push_step), cfg, **kw).recovered
+
+
+def max_push_ratio(name: str, cfg: ReproduceConfig = ReproduceConfig(), **kw) -> float:
+    """Largest tolerated push ratio, by bracketing then bisection to ``cfg.resolution``.
+
+    Assumes tolerance is monotone in the ratio (checked on the bracket ends only).
+    """
+    lo, hi = 0.0, 0.5
+    while tolerated(name, hi, cfg, **kw):
+        lo, hi = hi, hi * 2.0
+        if hi > cfg.max_ratio:
+            return lo
+    while hi - lo > cfg.resolution + 1e-9:
+        mid = round(0.5 * (lo + hi) / cfg.resolution) * cfg.resolution
+        if mid <= lo or mid >= hi:
+            mid = 0.5 * (lo + hi)
+        if tolerated(name, mid, cfg, **kw):
+            lo = mid
+        else:
+            hi = mid
+    return round(lo, 6)
+
+
+def _violations(res: WalkResult) -> dict:
+    v = res.violation_counts()
+    return {k: n for k, n in v.items() if n}
+
+
+def _row(res: WalkResult) -> dict:
+    s = res.summary()
+    return {"fell": s["fell"], "fall_reason": s["fall_reason"],
+            "steps_to_converge": s["steps_to_converge"],
+            "steps_to_recover": s["steps_to_recover"], "violations": _violations(res),
+            "max_abs": s["max_abs"], "min_T_s": s["min_T"]}
+
+
+def reproduce(cfg: ReproduceConfig = ReproduceConfig(), out: Path | None = None,
+              progress: bool = True) -> dict:
+    """Run every scenario; write report.md, report.json and figures into ``out`` if given."""
+    t0 = time.perf_counter()
+    names = ["s1", "s2", "s3", "s4", "optimal"]
+    report: dict = {"config": cfg.__dict__, "stabilizers": {}, "backward": {}, "figures": {}}
+    runs: dict[str, WalkResult] = {}
+    with Progress(len(names) + 2, "reproduce", enabled=progress) as bar:
+        for k, name in enumerate(names):
+            init = benchmark_initial_state(name, physical=True)
+            free = _run(name, init, None, cfg, record=True)
+            r_max = max_push_ratio(name, cfg)
+            pushed = _run(name, init, PushSpec(ratio=r_max, step=cfg.push_step), cfg,
+                          record=True)
+            runs[f"{name}_push"] = pushed
+            entry = {"initial_state": {"x0": init.x0, "xd0": init.xd0,
+                                       "p0": free.steps[0].p0, "q0": free.steps[0].q0},
+                     "max_push_ratio": r_max,
+                     "steps_to_converge": free.steps_to_converge,
+                     "violations_no_push": _violations(free),
+                     "steps_to_recover": pushed.steps_to_recover,
+                     "violations": _violations(pushed), "at_max_push": _row(pushed),
+                     "thesis": THESIS[name]}
+            if name == "optimal":
+                a = _run(name, init, PushSpec(ratio=1.2, step=cfg.push_step), cfg, record=True)
+                runs["scenario_A"] = a
+                entry["scenario_A"] = dict(_row(a), push_ratio=1.2,
+                                           thesis={"steps_to_converge": 5,
+                                                   "steps_to_recover": 8,
+                                                   "violations": "none"})
+            report["stabilizers"][name] = entry
+            bar.update(k + 1)
+        back = backward_initial_state(physical=True)
+        for name, kw, label in (("s2", {}, "s2"), ("s2", {"enforce_L_max": False},
+                                                      "s2_no_L_max"),
+                                ("s4", {}, "s4"), ("optimal", {}, "optimal")):
+            res = _run(name, back, None, cfg, record=True, **kw)
+            runs[f"backward_{label}"] = res
+            report["backward"][label] = dict(
+                _row(res), thesis=THESIS_BACKWARD.get(name),
+                first_steps_L=[round(s.L, 4) for s in res.completed_steps[:4]])
+        bar.update(len(names) + 1)
+        r = report["stabilizers"]
+        report["ranking"] = {
+            "thesis": "S4 > S3 > S1 > S2",
+            "pinwalk": " > ".join(n.upper() for n in sorted(("s1", "s2", "s3", "s4"),
+                                                             key=lambda n: -r[n]
+                                                             ["max_push_ratio"])),
+            "holds": (r["s4"]["max_push_ratio"] >= r["s3"]["max_push_ratio"]
+                      >= r["s1"]["max_push_ratio"] >= r["s2"]["max_push_ratio"]),
+        }
+        opt = r["optimal"]["scenario_A"]
+        report["optimal_checks"] = {
+            "tolerates_1.2": not opt["fell"] and opt["steps_to_recover"] is not None,
+            "scenario_A_kinematic_violations": {k: v for k, v in opt["violations"].items()
+                                                if k in KINEMATIC},
+        }
+        report["runtime_s"] = time.perf_counter() - t0
+        if out is not None:
+            report["figures"] = _figures(runs, out)
+            (out / "report.json").write_text(json.dumps(_jsonable(report), indent=2))
+            (out / "report.md").write_text(markdown(report))
+        bar.update(len(names) + 2)
+    return report
+
+
+def _jsonable(o):
+    from .cli import _clean, _json_default
+
+    return _clean(json.loads(json.dumps(o, default=_json_default)))
+
+
+def _figures(runs: dict[str, WalkResult], out: Path) -> dict:
+    from . import plots
+
+    figs = {}
+    for key, res in runs.items():
+        figs[key] = {
+            "phase_plane": str(plots.save(plots.walk_phase_plane(res, f"torso / {key}"),
+                                          out / f"{key}_phase_plane.png")),
+            "discrete": str(plots.save(plots.walk_discrete(res, title=f"torso / {key}"),
+                                       out / f"{key}_discrete.png")),
+            "continuous": str(plots.save(plots.walk_continuous(res, f"torso / {key}"),
+                                         out / f"{key}_continuous.png")),
+        }
+    return figs
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, float):
+        return f"{v:g}"
+    if isinstance(v, dict):
+        return ", ".join(f"{k} ×{n}" for k, n in v.items()) or "none"
+    return str(v)
+
+
+def markdown(rep: dict) -> str:
+    """The report as Markdown (tables of pinwalk beside the thesis, and the assumptions)."""
+    L = ["# pinwalk reproduction of the thesis push benchmark (torso walker, §3-3-5, §4-5)", ""]
+    L.append("Plant: rigid torso 50 kg / 4 kg·m², massless legs, momentum controller (3-34) with "
+             "k_p = 400 s⁻², k_v = 40 s⁻¹; Table 3-2 references; 20 steps; push at t = 0.15 s of "
+             "step 7 for 0.05 s, (+10 N·s, −10 N·s, −10 N·m·s) × ratio.")
+    L.append("")
+    L.append("| stabilizer | max push (pinwalk) | max push (thesis) | steps to converge "
+             "(pinwalk / thesis) | steps to recover at max push (pinwalk / thesis) | "
+             "violations at max push | thesis on constraints |")
+    L.append("|---|---|---|---|---|---|---|")
+    for n, e in rep["stabilizers"].items():
+        t = e["thesis"]
+        L.append(f"| {n.upper()} | {100 * e['max_push_ratio']:.0f} % | "
+                 f"{100 * t['max_push_ratio']:.0f} % | {_fmt(e['steps_to_converge'])} / "
+                 f"{t['steps_to_converge']} | {_fmt(e['steps_to_recover'])} / "
+                 f"{t['steps_to_recover']} | {_fmt(e['violations'])} | {t['constraints']} |")
+    L.append("")
+    rk = rep["ranking"]
+    L.append(f"Push-tolerance ranking: pinwalk {rk['pinwalk']}; thesis {rk['thesis']} "
+             f"({'holds' if rk['holds'] else 'does NOT hold'}).")
+    a = rep["stabilizers"]["optimal"].get("scenario_A")
+    if a:
+        L += ["", "## Chapter 4 Scenario A: optimal controller, 120 % push", "",
+              f"pinwalk: converged after {_fmt(a['steps_to_converge'])} steps, recovered "
+              f"{_fmt(a['steps_to_recover'])} steps after the push, violations "
+              f"{_fmt(a['violations'])}, fell: {a['fell']}. Thesis: 5, 8, none."]
+    L += ["", "## Far backward start (p, q) ≈ (0.57, −0.37), §3-3-5 and Ch. 4 Scenario B", "",
+          "| run | fell | steps to converge | violations | first L_i | thesis |",
+          "|---|---|---|---|---|---|"]
+    for k, b in rep["backward"].items():
+        th = b.get("thesis") or {}
+        L.append(f"| {k} | {b['fell']} | {_fmt(b['steps_to_converge'])} | "
+                 f"{_fmt(b['violations'])} | {b['first_steps_L']} | "
+                 f"{th.get('steps_to_converge', '—')} steps; {th.get('constraints', '')} |")
+    L += ["", "## Assumptions that explain the differences", "",
+          "* **Convergence** (\"full stability\") is not quantified in the thesis (spec ch3 A13). "
+          f"pinwalk: every later step start within {rep['config']['tol_m']} m (p and q) of the "
+          f"settled gait, which must be within {rep['config']['tol_cycle_m']} m of q_c. The "
+          "Table 3-2 height/angular-momentum oscillation biases q by ≈ −3 cm per step, so the "
+          "stepping stabilizers settle on a gait near, not on, the cycle.",
+          "* **Tolerated push**: re-converged before step 20, no fall; violations do not count "
+          "(the thesis reports S2/S4 as tolerating pushes while violating constraints).",
+          "* **Momentum-controller gains** are not given (spec A8): k_p = 400, k_v = 40 for both "
+          "loops.",
+          "* **References at touchdown** use the phase 2π t_i / T_c as printed (spec A9): when "
+          "T_i ≠ T_c they jump, and S3/S4 then briefly ask the stance leg to pull (F_y < 0). "
+          "The thesis's model assumes contact persists, so this is flagged as the violation "
+          "`contact`, not a fall.",
+          "* **S1** uses a constant k = 5 with CoP saturation at ±0.11 m (spec A4).",
+          "* **S2 backward start**: q_{1,0} = −0.37 lies outside S2's region |q| < 0.300 "
+          "(3-24), so with the L_max gain limit S2 provably diverges; the thesis's 7-step "
+          "convergence needs the limit disabled (`s2_no_L_max`), which violates L_max (spec A7).",
+          "* **Replanning** once per step at touchdown (spec A10); ω = √(g/h) constant in the "
+          "stabilizers (spec A11).",
+          "* **Optimal controller** weights and margins: see `pinwalk/stabilizers/optimal.py`.",
+          "", f"Runtime: {rep['runtime_s']:.1f} s.", ""]
+    return "\n".join(L)
