@@ -126,7 +126,8 @@ def cmd_reproduce(args) -> int:
     from .reproduce import ReproduceConfig, reproduce
 
     out = _ensure_out_dir(args.out, args.force)
-    rep = reproduce(ReproduceConfig(replan=args.replan), out=out, progress=not args.json)
+    rep = reproduce(ReproduceConfig(replan=args.replan, optimal_replan=args.optimal_replan),
+                    out=out, progress=not args.json)
     if args.json:
         print_json(rep)
         return 0
@@ -208,7 +209,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/reproduce", help="output directory "
                    "(default runs/reproduce; refused if it exists, unless --force)")
     p.add_argument("--force", action="store_true", help="write into an existing --out")
-    p.add_argument("--replan", default="touchdown", help="touchdown | continuous")
+    p.add_argument("--replan", default="touchdown",
+                   help="replanning of S1-S4: touchdown (default) | continuous")
+    p.add_argument("--optimal-replan", dest="optimal_replan", default="continuous",
+                   help="replanning of the optimal controller: continuous (default) | touchdown")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_reproduce)
 

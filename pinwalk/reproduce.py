@@ -58,7 +58,11 @@ class ReproduceConfig:
         n_steps: steps per run (thesis: 20). push_step: step of the push (thesis: 7).
         resolution: bisection resolution on the push ratio (0.05).
         max_ratio: upper end of the search.
-        replan: stabilizer replanning mode ("touchdown", the thesis's reading, spec A10).
+        replan: replanning mode of S1–S4 ("touchdown", the thesis's reading, spec ch3 A10).
+        optimal_replan: replanning mode of the optimal controller. Default "continuous": its
+            index U(T, L, t) (4-12) is explicitly time-dependent through the estimated initial
+            conditions (2-21) (spec ch4 §1.3, A9); in "touchdown" mode the same controller is
+            also reported, for comparison.
         tol_m, tol_cycle_m: convergence tolerances of :func:`pinwalk.gait.walk`.
     """
 
@@ -67,6 +71,7 @@ class ReproduceConfig:
     resolution: float = 0.05
     max_ratio: float = 4.0
     replan: str = "touchdown"
+    optimal_replan: str = "continuous"
     tol_m: float = 0.02
     tol_cycle_m: float = 0.05
 
@@ -78,34 +83,43 @@ def _stab(name: str, replan: str, **kw):
                            replan=replan, **kw)
 
 
+def _replan(name: str, cfg: ReproduceConfig) -> str:
+    return cfg.optimal_replan if name == "optimal" else cfg.replan
+
+
 def _run(name: str, init, push: PushSpec | None, cfg: ReproduceConfig, record: bool = False,
-         **kw) -> WalkResult:
-    return walk(TorsoWalker(), _stab(name, cfg.replan, **kw), init, cfg.n_steps, push,
-                tol_m=cfg.tol_m, tol_cycle_m=cfg.tol_cycle_m, record_signals=record)
+         replan: str | None = None, **kw) -> WalkResult:
+    stab = _stab(name, replan or _replan(name, cfg), **kw)
+    return walk(TorsoWalker(), stab, init, cfg.n_steps, push, tol_m=cfg.tol_m,
+                tol_cycle_m=cfg.tol_cycle_m, record_signals=record)
 
 
-def tolerated(name: str, ratio: float, cfg: ReproduceConfig, **kw) -> bool:
+def tolerated(name: str, ratio: float, cfg: ReproduceConfig, replan: str | None = None,
+              **kw) -> bool:
     """A push is tolerated if the walker does not fall and is steady near the cycle again
     before the end of the run (spec ch3 §7.1 [ASSUMPTION]); violations do not count."""
     init = benchmark_initial_state(name, physical=True)
-    return _run(name, init, PushSpec(ratio=ratio, step=cfg.push_step), cfg, **kw).recovered
+    return _run(name, init, PushSpec(ratio=ratio, step=cfg.push_step), cfg, replan=replan,
+                **kw).recovered
 
 
-def max_push_ratio(name: str, cfg: ReproduceConfig = ReproduceConfig(), **kw) -> float:
+def max_push_ratio(name: str, cfg: ReproduceConfig = ReproduceConfig(),
+                   replan: str | None = None, **kw) -> float:
     """Largest tolerated push ratio, by bracketing then bisection to ``cfg.resolution``.
 
-    Assumes tolerance is monotone in the ratio (checked on the bracket ends only).
+    Assumes tolerance is monotone in the ratio (checked on the bracket ends only). Returns
+    ``cfg.max_ratio`` when even that is tolerated (the search is capped).
     """
     lo, hi = 0.0, 0.5
-    while tolerated(name, hi, cfg, **kw):
-        lo, hi = hi, hi * 2.0
-        if hi > cfg.max_ratio:
+    while tolerated(name, hi, cfg, replan, **kw):
+        lo, hi = hi, min(hi * 2.0, cfg.max_ratio)
+        if lo >= cfg.max_ratio:
             return lo
     while hi - lo > cfg.resolution + 1e-9:
         mid = round(0.5 * (lo + hi) / cfg.resolution) * cfg.resolution
         if mid <= lo or mid >= hi:
             mid = 0.5 * (lo + hi)
-        if tolerated(name, mid, cfg, **kw):
+        if tolerated(name, mid, cfg, replan, **kw):
             lo = mid
         else:
             hi = mid
@@ -148,6 +162,8 @@ def reproduce(cfg: ReproduceConfig = ReproduceConfig(), out: Path | None = None,
                      "steps_to_recover": pushed.steps_to_recover,
                      "violations": _violations(pushed), "at_max_push": _row(pushed),
                      "thesis": THESIS[name]}
+            entry["replan"] = _replan(name, cfg)
+            entry["max_push_capped"] = r_max >= cfg.max_ratio
             if name == "optimal":
                 a = _run(name, init, PushSpec(ratio=1.2, step=cfg.push_step), cfg, record=True)
                 runs["scenario_A"] = a
@@ -155,12 +171,18 @@ def reproduce(cfg: ReproduceConfig = ReproduceConfig(), out: Path | None = None,
                                            thesis={"steps_to_converge": 5,
                                                    "steps_to_recover": 8,
                                                    "violations": "none"})
+                other = "touchdown" if cfg.optimal_replan == "continuous" else "continuous"
+                a2 = _run(name, init, PushSpec(ratio=1.2, step=cfg.push_step), cfg,
+                          replan=other)
+                entry["other_replan"] = {"replan": other,
+                                         "max_push_ratio": max_push_ratio(name, cfg, other),
+                                         "scenario_A": dict(_row(a2), push_ratio=1.2)}
             report["stabilizers"][name] = entry
             bar.update(k + 1)
         back = backward_initial_state(physical=True)
         for name, kw, label in (("s2", {}, "s2"), ("s2", {"enforce_L_max": False},
                                                       "s2_no_L_max"),
-                                ("s4", {}, "s4"), ("optimal", {}, "optimal")):
+                                ("s4", {}, "s4"), ("optimal", {}, "optimal (scenario B)")):
             res = _run(name, back, None, cfg, record=True, **kw)
             runs[f"backward_{label}"] = res
             report["backward"][label] = dict(
@@ -236,7 +258,8 @@ def markdown(rep: dict) -> str:
     L.append("|---|---|---|---|---|---|---|")
     for n, e in rep["stabilizers"].items():
         t = e["thesis"]
-        L.append(f"| {n.upper()} | {100 * e['max_push_ratio']:.0f} % | "
+        cap = "≥ " if e.get("max_push_capped") else ""
+        L.append(f"| {n.upper()} ({e['replan']}) | {cap}{100 * e['max_push_ratio']:.0f} % | "
                  f"{100 * t['max_push_ratio']:.0f} % | {_fmt(e['steps_to_converge'])} / "
                  f"{t['steps_to_converge']} | {_fmt(e['steps_to_recover'])} / "
                  f"{t['steps_to_recover']} | {_fmt(e['violations'])} | {t['constraints']} |")
@@ -244,12 +267,21 @@ def markdown(rep: dict) -> str:
     rk = rep["ranking"]
     L.append(f"Push-tolerance ranking: pinwalk {rk['pinwalk']}; thesis {rk['thesis']} "
              f"({'holds' if rk['holds'] else 'does NOT hold'}).")
-    a = rep["stabilizers"]["optimal"].get("scenario_A")
+    o = rep["stabilizers"]["optimal"]
+    a = o.get("scenario_A")
     if a:
         L += ["", "## Chapter 4 Scenario A: optimal controller, 120 % push", "",
-              f"pinwalk: converged after {_fmt(a['steps_to_converge'])} steps, recovered "
-              f"{_fmt(a['steps_to_recover'])} steps after the push, violations "
-              f"{_fmt(a['violations'])}, fell: {a['fell']}. Thesis: 5, 8, none."]
+              f"pinwalk ({o['replan']} replanning): converged after "
+              f"{_fmt(a['steps_to_converge'])} steps, recovered {_fmt(a['steps_to_recover'])} "
+              f"steps after the push, violations {_fmt(a['violations'])}, fell: {a['fell']}. "
+              "Thesis: 5, 8, none."]
+        oo = o.get("other_replan")
+        if oo:
+            b = oo["scenario_A"]
+            L += ["", f"The same controller with {oo['replan']} replanning: max push "
+                  f"{100 * oo['max_push_ratio']:.0f} %; Scenario A: fell {b['fell']}, converged "
+                  f"after {_fmt(b['steps_to_converge'])}, recovered after "
+                  f"{_fmt(b['steps_to_recover'])}, violations {_fmt(b['violations'])}."]
     L += ["", "## Far backward start (p, q) ≈ (0.57, −0.37), §3-3-5 and Ch. 4 Scenario B", "",
           "| run | fell | steps to converge | violations | first L_i | thesis |",
           "|---|---|---|---|---|---|"]
@@ -276,8 +308,16 @@ def markdown(rep: dict) -> str:
           "* **S2 backward start**: q_{1,0} = −0.37 lies outside S2's region |q| < 0.300 "
           "(3-24), so with the L_max gain limit S2 provably diverges; the thesis's 7-step "
           "convergence needs the limit disabled (`s2_no_L_max`), which violates L_max (spec A7).",
-          "* **Replanning** once per step at touchdown (spec A10); ω = √(g/h) constant in the "
-          "stabilizers (spec A11).",
+          "* **Replanning**: S1–S4 once per step at touchdown (spec ch3 A10); the optimal "
+          "controller continuously, re-solving U(T, L, t) every tick from the estimated initial "
+          "conditions (2-21) — its index is time-dependent by definition (4-12); run once per "
+          "step it cannot respect D1/D2/V_swing after the 120 % push (row above). "
+          "ω = √(g/h) constant in the stabilizers (spec A11).",
+          "* **S3** does not settle on the torso walker with the printed reference clock: its "
+          "only input T_i changes the Table 3-2 reference jump at every touchdown (spec A9), so "
+          "the per-step disturbance depends on T_i and the deadbeat loop wanders around q_c "
+          "(±7 cm) instead of settling; this is why its tolerated push is far below the "
+          "thesis's 130 % and the ranking differs.",
           "* **Optimal controller** weights and margins: see `pinwalk/stabilizers/optimal.py`.",
           "", f"Runtime: {rep['runtime_s']:.1f} s.", ""]
     return "\n".join(L)

@@ -23,7 +23,9 @@ import numpy as np
 
 from ..errors import ParameterError, check_range
 
-__all__ = ["MomentumReferences", "table_2_4_case", "physical_rates", "pq_rates", "rk4_step",
+CLOCKS = ("step", "global", "stretch")
+
+__all__ = ["CLOCKS", "MomentumReferences", "table_2_4_case", "physical_rates", "pq_rates", "rk4_step",
            "integrate"]
 
 
@@ -36,11 +38,13 @@ class MomentumReferences:
     ``T_ref = T_c`` (spec ch3 A9: as the thesis writes it, so the references jump at a touchdown
     when T_i ≠ T_c). ``θ_des`` is the zero-mean integral of ``H_des/I`` (spec ch3 §6.2).
 
-    With ``stretch=True`` the period follows the planned duration T_i of the current step
-    instead (pass ``T_i``), and the amplitudes are scaled so the rates keep their T_c peaks
-    (A_y·(T_i/T_c)², A_H·(T_i/T_c)): the references are then continuous across every touchdown
-    and never ask for more vertical acceleration than on the cycle. This is pinwalk's remedy for
-    spec ch3 A9, not the thesis's text.
+    ``clock`` chooses the time the phase runs on (spec ch3 A9):
+
+    * ``"step"`` — t_i, as printed: the references jump at a touchdown when T_i ≠ T_c;
+    * ``"global"`` — the walk's time t since the start (the caller passes t as ``t_i``): smooth
+      for any step durations, in phase with the steps on the cycle;
+    * ``"stretch"`` — t_i with the period T_i of the current step (pass ``T_i``), amplitudes
+      scaled so the rates keep their T_c peaks (A_y·(T_i/T_c)², A_H·(T_i/T_c)).
 
     Attributes:
         A_y: height oscillation amplitude [m] (Table 3-2: 0.025).
@@ -57,9 +61,11 @@ class MomentumReferences:
     phi_H: float = 0.0
     T_ref: float = 0.4
     V_c: float = 1.25
-    stretch: bool = False
+    clock: str = "step"
 
     def __post_init__(self) -> None:
+        if self.clock not in CLOCKS:
+            raise ParameterError(f"clock = {self.clock!r}; allowed: {', '.join(CLOCKS)}")
         check_range("A_y", self.A_y, 0.0, 0.5, unit="m")
         check_range("A_H_ratio", self.A_H_ratio, 0.0, 10.0)
         check_range("T_ref", self.T_ref, 0.0, 100.0, lo_open=True, unit="s")
@@ -73,13 +79,13 @@ class MomentumReferences:
 
     def _period(self, T_i: float | None) -> tuple[float, float]:
         """(period, T_i/T_ref) used at this instant."""
-        if self.stretch and T_i is not None and T_i > 0.0:
+        if self.clock == "stretch" and T_i is not None and T_i > 0.0:
             return T_i, T_i / self.T_ref
         return self.T_ref, 1.0
 
     def height(self, t_i: float, h: float,
                T_i: float | None = None) -> tuple[float, float, float]:
-        """(y_des, ẏ_des, ÿ_des) [m, m/s, m/s²] at local time t_i (T_i: see ``stretch``)."""
+        """(y_des, ẏ_des, ÿ_des) [m, m/s, m/s²] at phase time t_i (T_i: see ``clock``)."""
         period, r = self._period(T_i)
         w = 2.0 * math.pi / period
         A = self.A_y * r * r

@@ -87,6 +87,8 @@ class CwmPlant(Plant):
         self.unilateral = bool(unilateral)
         self._fy_min = math.inf
         self._T_i: float | None = None  # planned duration of the current step
+        self._t = 0.0  # time since the start of the walk [s]
+        self._t_step_start = 0.0  # time of the last touchdown [s]
         self.walker = walker or WalkerParams()
         self.M = check_range("mass_kg", mass_kg, 0.0, 1e5, lo_open=True, unit="kg")
         self.I = check_range("inertia_kgm2", inertia_kgm2, 0.0, 1e5, lo_open=True,
@@ -114,6 +116,7 @@ class CwmPlant(Plant):
         self.s = np.array([init.x0, init.xd0, y0, yd0, self.I * init.thetad0 / self.M, 0.0])
         self._z_ref = init.z_stance
         self._T_i = None
+        self._t = self._t_step_start = 0.0
         self._fy_min = math.inf
         self.fall_reason = None
         self._forces = self.control_forces(self.s, init.z_stance, 0.0)
@@ -133,6 +136,10 @@ class CwmPlant(Plant):
                            cop=cop, extra={"F_x": fx, "F_y": fy, "T_z": tz,
                                            "mu_required": abs(fx / fy) if fy > 0 else math.inf})
 
+    def touchdown(self, z_target: float) -> float:
+        self._t_step_start = self._t
+        return z_target
+
     def step_extra(self) -> dict:
         """Minimum stance-leg vertical force over the step just ended (then reset)."""
         out = {"F_y_min_N": self._fy_min}
@@ -148,6 +155,8 @@ class CwmPlant(Plant):
         g = self.walker.g
         k = self.gains
         T_i = self._T_i
+        if self.refs.clock == "global":
+            t_i = t_i + self._t_step_start
         y_des, yd_des, ydd_des = self.refs.height(t_i, self.walker.h, T_i)
         th_des, thd_des, thdd_des = self.refs.pitch(t_i, self.M, self.I, self.walker.h, T_i)
         fy = self.M * (g + ydd_des + k.kv_y * (yd_des - yd) + k.kp_y * (y_des - y))
@@ -174,6 +183,7 @@ class CwmPlant(Plant):
                 wrench: Wrench = ZERO_WRENCH, plan=None) -> None:
         self._T_i = plan.T if plan is not None else None
         self.s = rk4_step(lambda t, s: self._rates(t, s, z_cop_ref, wrench), t_i, self.s, h)
+        self._t += h
         self._z_ref = z_cop_ref
         self._forces = self.control_forces(self.s, z_cop_ref, t_i + h)
         self._acc = self._accelerations(self.s, self._forces, wrench)

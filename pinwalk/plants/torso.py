@@ -115,4 +115,4 @@ class TorsoWalker(CwmPlant):
 
     def touchdown(self, z_target: float) -> float:
         self._z_stance = z_target
-        return z_target
+        return super().touchdown(z_target)
