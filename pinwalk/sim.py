@@ -1,0 +1,755 @@
+"""Velocity-level time-stepping simulator with unilateral contact and Coulomb friction.
+
+Scheme (one step of length dt, state ``(q, v)`` at time t; MuJoCo/Drake-style time stepping):
+
+1. One Pinocchio pass: ``aba`` (WORLD convention) gives the free acceleration ``a_free = M^-1
+   (S^T tau + tau_ext - h(q, v))`` and the kinematics; ``computeMinverse(model, data)`` reuses
+   it for ``M^-1`` (with the default LOCAL convention it silently returns a wrong matrix in
+   pin 4.1); ``computeJointJacobians(model, data)`` + ``updateFramePlacement`` per frame give the
+   heel/toe points and their Jacobians. No other Pinocchio algorithm runs in a step.
+2. ``v_free = v + dt a_free`` (semi-implicit / symplectic Euler).
+3. Candidate contact points: heel and toe of both feet (4 points, :data:`CONTACT_POINTS`), each
+   with gap ``phi`` = height above the flat ground z = 0. A point is *active* if
+   ``phi < contact_gap_m`` or it would cross the ground during the step.
+4. For the active points, with ``J`` the rows (x, z) of their LOCAL_WORLD_ALIGNED Jacobians,
+   the Delassus matrix ``W = J M^-1 J^T + eps I`` and ``u = W lambda + J v_free`` (post-step
+   point velocities), find impulses ``lambda_i = (lambda_t, lambda_n)`` [N s] solving the
+   **Coulomb-friction NCP** at every point:
+
+   - ``0 <= lambda_n  _|_  u_n + c_i >= 0`` (unilateral, inelastic: no restitution), with
+     ``c_i = phi_i/dt`` for ``phi_i >= 0`` (speculative contact: a point may close the gap but
+     not cross it) and ``c_i = beta phi_i / dt`` for ``phi_i < 0`` (Baumgarte-like push-out of a
+     fraction ``beta`` of the penetration per step, so resting contact does not drift);
+   - ``|lambda_t| <= mu lambda_n``; ``u_t = 0`` inside the cone (stick), ``lambda_t = -mu
+     lambda_n sign(u_t)`` on its boundary (slip). In the plane the cone is exactly this 2-d
+     pyramid; no linearisation of the friction cone is involved.
+
+5. ``v+ = v_free + M^-1 J^T lambda``; ``q+ = q + dt v+`` (exact ``integrate`` for this model,
+   whose nine joints are all scalar: PX, PZ and RY).
+
+Contact solver (why not Pinocchio's ``ADMMConstraintSolver``): at most 4 points x 2 dimensions,
+so the exact planar NCP is tiny. We solve it in 2-d directly:
+
+- *mode solve* (an active-set step): given a contact mode per point (separate / stick / slide
+  forward / slide backward), the NCP reduces to one linear system (<= 8 x 8, LAPACK ``dposv`` /
+  ``dgesv``), whose solution is accepted only if it satisfies every NCP condition. The mode is
+  warm-started from the previous step, so steady standing, rolling and sliding cost one
+  solve per step and give the *exact* NCP solution (to round-off).
+- if the guess fails (impact, lift-off, stick-slip transition): projected block Gauss-Seidel
+  with the exact 2-d local solve per point (enumerating separate / stick / slide+ / slide-),
+  warm-started, then a mode solve "polishes" the result to the exact solution.
+
+A tiny Tikhonov term ``eps = regularization * mean(diag W)`` makes ``W`` positive definite: with
+two points per flat foot the two tangential rows of a foot are identical, so ``W`` is singular
+and the heel/toe split of the friction impulse is otherwise indeterminate (regularisation picks
+the least-norm, equal split; the residual velocity is ``eps |lambda|`` ~ 1e-10 m/s). Compared to
+the 3-d ADMM route of Pinocchio 4 (shared notes §10: degenerate lateral rows, 34 iterations,
+~20 us per solve), this is exact, branch-for-branch deterministic, and cheaper. Everything is
+plain floating-point arithmetic in a fixed order, so the same inputs give bit-identical outputs.
+
+Falls (``sim.fallen`` + ``sim.fall_reason``; :meth:`Simulator.step` then refuses to integrate):
+pelvis below a height, a non-foot body point (knee, pelvis, shoulder, head top) near the
+ground, a contact point penetrating beyond a bound, or a non-finite / blown-up state.
+
+Sign convention: contact impulses/forces are reported in the world frame as ``(f_x, f_z)``
+(x forward, z up) on the robot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, fields, replace
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import lapack
+
+from .errors import ParameterError, check_range
+from .robot import ACTUATED_JOINTS, CONTACT_POINTS, Robot
+
+__all__ = ["Push", "SimLog", "SimParams", "Simulator", "StepResult"]
+
+_LWA = pin.LOCAL_WORLD_ALIGNED
+_WORLD = pin.Convention.WORLD
+#: Body points checked for "a non-foot body touches the ground".
+BODY_CHECK_FRAMES = ("left_knee", "right_knee", "pelvis", "shoulder", "head_top")
+
+# contact modes of one point
+_SEP, _STICK, _SLIDE_POS, _SLIDE_NEG = 0, 1, 2, 3  # slide+: lambda_t = +mu lambda_n (u_t <= 0)
+
+
+@dataclass(frozen=True)
+class SimParams:
+    """Simulator parameters (SI units).
+
+    Attributes:
+        dt_s: time step [s]; 1e-3 default, 5e-4 allowed (any value in (0, 0.01]).
+        mu: Coulomb friction coefficient [-] (> 0).
+        contact_gap_m: a heel/toe point closer than this to the ground is a contact candidate [m].
+        baumgarte: fraction of a penetration depth removed per step, in (0, 1] [-].
+        regularization: Tikhonov term on the Delassus matrix, relative to its mean diagonal [-].
+        max_iterations: maximum Gauss-Seidel sweeps of the fallback contact solver.
+        tolerance: Gauss-Seidel convergence threshold on the impulse change [N s]; also the
+            slack accepted when checking the NCP conditions.
+        clip_torques: clip actuated torques to the URDF effort limits (the applied torques are
+            reported in :class:`StepResult`).
+        fall_pelvis_height_m: fall if the pelvis (hip joint centre) drops below this [m].
+        fall_body_clearance_m: fall if a knee, the pelvis, shoulder or head top comes closer than
+            this to the ground [m].
+        fall_penetration_m: fall if a contact point penetrates deeper than this [m].
+        fall_max_speed: fall ("blow-up") if any |v_i| exceeds this [m/s or rad/s].
+        gravity_mps2: gravity magnitude along -z [m/s^2] (the model's gravity is set to it).
+    """
+
+    dt_s: float = 1e-3
+    mu: float = 0.8
+    contact_gap_m: float = 2e-3
+    baumgarte: float = 0.2
+    regularization: float = 1e-9
+    max_iterations: int = 200
+    tolerance: float = 1e-10
+    clip_torques: bool = True
+    fall_pelvis_height_m: float = 0.45
+    fall_body_clearance_m: float = 0.02
+    fall_penetration_m: float = 0.02
+    fall_max_speed: float = 100.0
+    gravity_mps2: float = 9.8
+
+    def __post_init__(self) -> None:
+        check_range("dt_s", self.dt_s, 0.0, 0.01, lo_open=True, unit="s")
+        check_range("mu", self.mu, 0.0, 10.0, lo_open=True)
+        check_range("contact_gap_m", self.contact_gap_m, 0.0, 0.1, unit="m")
+        check_range("baumgarte", self.baumgarte, 0.0, 1.0, lo_open=True)
+        check_range("regularization", self.regularization, 0.0, 1e-3)
+        check_range("max_iterations", self.max_iterations, 1, 100000)
+        check_range("tolerance", self.tolerance, 0.0, 1.0, lo_open=True, unit="N s")
+        check_range("fall_pelvis_height_m", self.fall_pelvis_height_m, -1.0, 5.0, unit="m")
+        check_range("fall_body_clearance_m", self.fall_body_clearance_m, -1.0, 1.0, unit="m")
+        check_range("fall_penetration_m", self.fall_penetration_m, 0.0, 1.0, lo_open=True,
+                    unit="m")
+        check_range("fall_max_speed", self.fall_max_speed, 0.0, math.inf, lo_open=True)
+        check_range("gravity_mps2", self.gravity_mps2, 0.0, 100.0, unit="m/s^2")
+
+
+@dataclass(frozen=True)
+class Push:
+    """A constant external wrench on a body frame over ``[t_start_s, t_start_s + duration_s)``.
+
+    Attributes:
+        frame: frame name (e.g. ``"torso"``, ``"pelvis"``, ``"shoulder"``); applied at its origin.
+        t_start_s: start time [s].
+        duration_s: duration [s] (> 0).
+        force_N: (f_x, f_z) world-frame force [N].
+        torque_Nm: moment about +y [N m] (positive rotates z toward x).
+    """
+
+    frame: str
+    t_start_s: float
+    duration_s: float
+    force_N: tuple[float, float] = (0.0, 0.0)
+    torque_Nm: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_range("Push.t_start_s", self.t_start_s, 0.0, unit="s")
+        check_range("Push.duration_s", self.duration_s, 0.0, lo_open=True, unit="s")
+        if len(self.force_N) != 2:
+            raise ParameterError(f"Push.force_N must be (f_x, f_z), got {self.force_N!r}")
+        for k, f in zip(("f_x", "f_z"), self.force_N, strict=True):
+            check_range(f"Push.force_N.{k}", f, unit="N")
+        check_range("Push.torque_Nm", self.torque_Nm, unit="N m")
+
+    def active(self, t: float) -> bool:
+        """True if the push acts at time ``t`` [s]."""
+        return self.t_start_s <= t < self.t_start_s + self.duration_s
+
+
+@dataclass(slots=True)
+class StepResult:
+    """Outcome of one :meth:`Simulator.step`.
+
+    Attributes:
+        t_s: simulation time after the step [s].
+        dt_s: the step length [s].
+        fallen: the robot is in a fallen state (the step was refused or ended in a fall).
+        fall_reason: why, or None.
+        impulses: (4, 2) contact impulses (lambda_x, lambda_z) [N s], rows in
+            :data:`CONTACT_POINTS` order.
+        positions: (4, 3) world positions of the contact points at the start of the step [m].
+        active_mask: (4,) candidate points (within the gap) of this step.
+        tau: (6,) applied actuated torques [N m] (after clipping), :data:`ACTUATED_JOINTS` order.
+        solver: "none" (no candidate), "mode" (warm-started exact mode solve), "gs" (Gauss-Seidel
+            + polish) or "gs-inexact" (Gauss-Seidel result not polished to the exact NCP).
+        iterations: mode solves ("mode") or Gauss-Seidel sweeps ("gs").
+
+    Derived (properties): ``forces`` (4, 2) = impulses / dt [N] (mean force over the step),
+    ``points`` (4, 2) world (x, z), ``active`` and ``in_contact`` (4,) bool arrays,
+    ``total_force``, ``cop_x``; ``force(name)`` by point name.
+    """
+
+    t_s: float
+    dt_s: float
+    fallen: bool
+    fall_reason: str | None
+    impulses: np.ndarray
+    positions: np.ndarray
+    active_mask: tuple[bool, ...]
+    tau: np.ndarray
+    solver: str = "none"
+    iterations: int = 0
+
+    @property
+    def forces(self) -> np.ndarray:
+        """(4, 2) contact forces (f_x, f_z) [N] = impulses / dt."""
+        return self.impulses / self.dt_s
+
+    @property
+    def points(self) -> np.ndarray:
+        """(4, 2) world (x, z) of the contact points at the start of the step [m]."""
+        return self.positions[:, 0:3:2]
+
+    @property
+    def active(self) -> np.ndarray:
+        return np.array(self.active_mask, dtype=bool)
+
+    @property
+    def in_contact(self) -> np.ndarray:
+        """(4,) points carrying a positive normal impulse."""
+        return self.impulses[:, 1] > 0.0
+
+    def force(self, point: str) -> np.ndarray:
+        """Contact force (f_x, f_z) [N] at a named point (e.g. ``"left_toe"``)."""
+        return self.forces[CONTACT_POINTS.index(point)]
+
+    @property
+    def total_force(self) -> np.ndarray:
+        """Net ground-reaction force (f_x, f_z) [N]."""
+        return self.forces.sum(axis=0)
+
+    @property
+    def cop_x(self) -> float:
+        """CoP on the ground z = 0 [m]: ``sum(x_i f_zi - z_i f_xi) / sum(f_zi)``; NaN if no load."""
+        f = self.forces
+        fz = f[:, 1].sum()
+        if fz <= 0.0:
+            return math.nan
+        p = self.points
+        return float((p[:, 0] @ f[:, 1] - p[:, 1] @ f[:, 0]) / fz)
+
+
+@dataclass
+class SimLog:
+    """Signals of a :meth:`Simulator.run`, one row per completed step.
+
+    ``q``/``v`` are the states at the *start* of each step (time ``t``); the state after the last
+    step is ``q_final``/``v_final``. The log is kept when the run stops early (fall or an
+    exception in the controller); ``stop_reason`` says why.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    forces: np.ndarray
+    in_contact: np.ndarray
+    q_final: np.ndarray
+    v_final: np.ndarray
+    fallen: bool
+    fall_reason: str | None
+    stop_reason: str
+    contact_points: tuple[str, ...] = CONTACT_POINTS
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        """Arrays for ``np.savez`` (strings as 0-d arrays)."""
+        d = {k: np.asarray(v) for k, v in asdict(self).items() if k != "contact_points"}
+        d["contact_points"] = np.array(self.contact_points)
+        d["fall_reason"] = np.array(self.fall_reason or "")
+        return d
+
+
+Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+
+
+class Simulator:
+    """Fixed-step contact simulator of a :class:`~pinwalk.robot.Robot` on flat ground z = 0.
+
+    Args:
+        robot: the robot (its ``model`` is used read-only; the simulator has its own ``Data``).
+        dt: shorthand for ``params.dt_s`` [s] (overrides it when given).
+        mu: shorthand for ``params.mu`` [-] (overrides it when given).
+        params: :class:`SimParams`; defaults documented there.
+        pushes: scheduled external :class:`Push` wrenches.
+        q0, v0: initial state (default: ``robot.q_standing`` at rest).
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        dt: float | None = None,
+        mu: float | None = None,
+        params: SimParams | None = None,
+        *,
+        pushes: Sequence[Push] = (),
+        q0: np.ndarray | None = None,
+        v0: np.ndarray | None = None,
+    ) -> None:
+        p = params if params is not None else SimParams()
+        over = {}
+        if dt is not None:
+            over["dt_s"] = check_range("dt", dt, 0.0, 0.01, lo_open=True, unit="s")
+        if mu is not None:
+            over["mu"] = check_range("mu", mu, 0.0, 10.0, lo_open=True)
+        self.params = replace(p, **over) if over else p
+        self.robot = robot
+        model = robot.model
+        if model.nq != model.nv:
+            raise ParameterError(f"Simulator needs nq == nv (scalar joints), got {model.nq}, "
+                                 f"{model.nv}")
+        g_lin = np.array([0.0, 0.0, -self.params.gravity_mps2])
+        if not np.array_equal(model.gravity.linear, g_lin):
+            model = pin.Model(model)  # private copy: never mutate the robot's shared model
+            model.gravity.linear = g_lin
+        self.model = model
+        self.data = model.createData()
+        self._nv = model.nv
+        self._contact_fids = [robot.frame_id(n) for n in CONTACT_POINTS]
+        self._body_fids = []
+        for n in BODY_CHECK_FRAMES:
+            fid = robot.frame_ids.get(n)
+            if fid is None:
+                raise ParameterError(f"robot has no frame {n!r} needed by the fall detector")
+            self._body_fids.append(fid)
+        self._pelvis_fid = robot.frame_id("pelvis")
+        av = robot.actuated_v
+        contiguous = bool(np.all(np.diff(av) == 1))
+        self._act = slice(int(av[0]), int(av[-1]) + 1) if contiguous else av
+        self._tau_max = robot.tau_max.copy()
+        self._neg_tau_max = -self._tau_max
+        self._tau_full = np.zeros(self._nv)
+        self._Jc = np.zeros((8, self._nv))
+        self._pushes: list[Push] = []
+        for push in pushes:
+            self.add_push(push)
+        self.reset(q0, v0)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None,
+              t: float = 0.0) -> None:
+        """Set the state (default ``robot.q_standing`` at rest) and clear the fall flag."""
+        r = self.robot
+        self.q = np.array(r.q_standing if q is None else q, dtype=float)
+        self.v = np.zeros(self._nv) if v is None else np.array(v, dtype=float)
+        if self.q.shape != (r.nq,) or self.v.shape != (r.nv,):
+            raise ParameterError(f"q must have shape ({r.nq},) and v ({r.nv},), got "
+                                 f"{self.q.shape} and {self.v.shape}")
+        self.t = float(t)
+        self.step_count = 0
+        self.fallen = False
+        self.fall_reason: str | None = None
+        self._modes = [_SEP] * 4
+        self._lam_prev = [(0.0, 0.0)] * 4
+
+    def add_push(self, push: Push) -> None:
+        """Schedule an external push (its frame must exist)."""
+        self.robot.frame_id(push.frame)
+        self._pushes.append(push)
+
+    @property
+    def pushes(self) -> tuple[Push, ...]:
+        return tuple(self._pushes)
+
+    def energy(self, q: np.ndarray | None = None, v: np.ndarray | None = None) -> float:
+        """Mechanical energy ``1/2 v^T M v + m g z_com`` [J] (default: current state)."""
+        q = self.q if q is None else q
+        v = self.v if v is None else v
+        m, d = self.model, self.data
+        ek = pin.computeKineticEnergy(m, d, q, v)
+        ep = pin.computePotentialEnergy(m, d, q)
+        return float(ek + ep)
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, tau: np.ndarray, f_ext: Mapping[str, Sequence[float]] | None = None
+             ) -> StepResult:
+        """Advance one step of ``dt``.
+
+        Args:
+            tau: (6,) actuated joint torques [N m] in :data:`ACTUATED_JOINTS` order; clipped to
+                the effort limits if ``params.clip_torques``.
+            f_ext: optional extra wrenches for this step only: frame name -> (f_x [N], f_z [N],
+                torque_y [N m]), world-aligned, applied at the frame origin (added to the
+                scheduled :class:`Push` es).
+
+        Returns:
+            :class:`StepResult`. If the robot has already fallen, nothing is integrated and the
+            result has ``fallen=True`` (the simulation never continues in a fallen state).
+        """
+        p = self.params
+        dt = p.dt_s
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (6,):
+            raise ParameterError(f"tau must have shape (6,) for joints {ACTUATED_JOINTS}, got "
+                                 f"{tau.shape}")
+        if p.clip_torques:
+            tau = np.minimum(np.maximum(tau, self._neg_tau_max), self._tau_max)
+        if self.fallen:
+            return self._result_fallen(tau)
+        m, d, q, v = self.model, self.data, self.q, self.v
+        tf = self._tau_full
+        tf[self._act] = tau
+        # --- one Pinocchio pass: kinematics + free acceleration (ABA), M^-1, joint Jacobians
+        a_free = pin.aba(m, d, q, v, tf, _WORLD)  # WORLD convention: needed by computeMinverse
+        Minv = pin.computeMinverse(m, d)
+        pin.computeJointJacobians(m, d)
+        v_free = v + dt * a_free
+        if self._pushes or f_ext:
+            wrenches = self._active_wrenches(f_ext)
+            if wrenches:
+                gen = np.zeros(self._nv)
+                for fid, w in wrenches:
+                    J = pin.getFrameJacobian(m, d, fid, _LWA)
+                    gen += J[0] * w[0] + J[2] * w[1] + J[4] * w[2]
+                v_free += dt * (Minv @ gen)
+        # --- contact candidates (frames updated one by one: cheaper than all frames)
+        ufp, gfj = pin.updateFramePlacement, pin.getFrameJacobian
+        fids = self._contact_fids
+        trans = [ufp(m, d, fid).translation for fid in fids]
+        Jc = self._Jc
+        Jc[0:2] = gfj(m, d, fids[0], _LWA)[0:3:2]
+        Jc[2:4] = gfj(m, d, fids[1], _LWA)[0:3:2]
+        Jc[4:6] = gfj(m, d, fids[2], _LWA)[0:3:2]
+        Jc[6:8] = gfj(m, d, fids[3], _LWA)[0:3:2]
+        u_free = Jc @ v_free
+        P = np.array(trans)
+        phi = P[:, 2].tolist()
+        un = u_free[1::2].tolist()
+        gap = p.contact_gap_m
+        act = (
+            phi[0] < gap or phi[0] + dt * un[0] < 0.0,
+            phi[1] < gap or phi[1] + dt * un[1] < 0.0,
+            phi[2] < gap or phi[2] + dt * un[2] < 0.0,
+            phi[3] < gap or phi[3] + dt * un[3] < 0.0,
+        )
+        solver, iters = "none", 0
+        if True in act:
+            idx = [k for k in range(4) if act[k]]
+            lam_a, MJt, solver, iters = self._solve_contacts(idx, Jc, Minv, u_free, phi)
+            v_new = v_free + MJt @ lam_a
+            if len(idx) == 4:
+                lam = lam_a
+            else:
+                lam = np.zeros(8)
+                lam[[r for k in idx for r in (2 * k, 2 * k + 1)]] = lam_a
+        else:
+            self._modes = [_SEP] * 4
+            self._lam_prev = [(0.0, 0.0)] * 4
+            v_new = v_free
+            lam = np.zeros(8)
+        q_new = q + dt * v_new
+        self.q, self.v = q_new, v_new
+        self.t += dt
+        self.step_count += 1
+        reason = self._check_fall(v_new, phi)
+        if reason is not None:
+            self.fallen, self.fall_reason = True, reason
+        return StepResult(self.t, dt, self.fallen, self.fall_reason, lam.reshape(4, 2), P, act,
+                          tau, solver, iters)
+
+    def _active_wrenches(self, f_ext):
+        out = []
+        t = self.t
+        for push in self._pushes:
+            if push.active(t):
+                fx, fz = push.force_N
+                out.append((self.robot.frame_id(push.frame), (fx, fz, push.torque_Nm)))
+        if f_ext:
+            for name, w in f_ext.items():
+                if len(w) != 3:
+                    raise ParameterError(f"f_ext[{name!r}] must be (f_x, f_z, torque_y), got {w!r}")
+                out.append((self.robot.frame_id(name), tuple(float(x) for x in w)))
+        return out
+
+    def _result_fallen(self, tau: np.ndarray) -> StepResult:
+        return StepResult(self.t, self.params.dt_s, True, self.fall_reason, np.zeros((4, 2)),
+                          np.zeros((4, 3)), (False,) * 4, tau)
+
+    def _check_fall(self, v: np.ndarray, phi: list[float]) -> str | None:
+        """Fall reasons, evaluated on the new velocity and the step-start kinematics."""
+        p = self.params
+        vmax = float(abs(v).max())
+        if not vmax <= p.fall_max_speed:  # also catches NaN (q = q + dt v is then finite too)
+            if not math.isfinite(vmax):
+                return f"non-finite state at t = {self.t:.4f} s"
+            return f"blow-up: |v| = {vmax:.3g} > {p.fall_max_speed:g} at t = {self.t:.4f} s"
+        dmin = min(phi)
+        if dmin < -p.fall_penetration_m:
+            k = phi.index(dmin)
+            return (f"{CONTACT_POINTS[k]} penetrates {-dmin * 1e3:.1f} mm > "
+                    f"{p.fall_penetration_m * 1e3:.1f} mm at t = {self.t:.4f} s")
+        m, d, ufp = self.model, self.data, pin.updateFramePlacement
+        zp = ufp(m, d, self._pelvis_fid).translation[2]
+        if zp < p.fall_pelvis_height_m:
+            return (f"pelvis height {zp:.3f} m < {p.fall_pelvis_height_m:.3f} m at "
+                    f"t = {self.t:.4f} s")
+        clearance = p.fall_body_clearance_m
+        for name, fid in zip(BODY_CHECK_FRAMES, self._body_fids, strict=True):
+            z = ufp(m, d, fid).translation[2]
+            if z < clearance:
+                return f"{name} touched the ground (z = {z:.3f} m) at t = {self.t:.4f} s"
+        return None
+
+    # ------------------------------------------------------------------ contact NCP
+    def _solve_contacts(self, idx: list[int], Jc: np.ndarray, Minv: np.ndarray,
+                        u_free: np.ndarray, phi: list[float]
+                        ) -> tuple[np.ndarray, np.ndarray, str, int]:
+        """Solve the planar Coulomb NCP for the active points ``idx``; see the module docstring.
+
+        Returns ``(lambda (2n,), M^-1 J^T (nv, 2n), solver path, iterations)``.
+        """
+        p = self.params
+        dt, mu, tol = p.dt_s, p.mu, p.tolerance
+        n = len(idx)
+        if n == 4:
+            J = Jc
+            b = u_free.copy()
+        else:
+            rows = [r for k in idx for r in (2 * k, 2 * k + 1)]
+            J = Jc[rows]
+            b = u_free[rows]
+        MJt = Minv @ J.T
+        W = J @ MJt
+        wbar = float(W[1, 1])  # scale of the Delassus matrix [1/kg] (first normal diagonal)
+        W.ravel()[:: 2 * n + 1] += p.regularization * wbar + 1e-300
+        beta = p.baumgarte
+        cn = [phi[k] / dt if phi[k] >= 0.0 else beta * phi[k] / dt for k in idx]
+        b[1::2] += cn
+        utol = 10.0 * tol * wbar + 1e-12  # velocity slack matching the impulse slack
+        # 1) warm-started contact modes, refined by active-set (mode) iterations
+        prev = self._modes
+        bn = b[1::2].tolist()
+        modes = [_STICK if prev[k] == _SEP and bn[j] < 0.0 else prev[k]
+                 for j, k in enumerate(idx)]
+        lam, modes, nsolve = _mode_iterate(W, b, modes, mu, tol, utol)
+        if lam is not None:
+            self._store(idx, modes, lam)
+            return lam, MJt, "mode", nsolve
+        # 2) block Gauss-Seidel with exact local 2-d solves, warm-started
+        lam_gs = [v for k in idx for v in self._lam_prev[k]]
+        Wl = W.tolist()
+        bl = b.tolist()
+        it = 0
+        for it in range(1, p.max_iterations + 1):  # noqa: B007
+            delta = 0.0
+            for j in range(n):
+                jt, jn = 2 * j, 2 * j + 1
+                rt, rn = bl[jt], bl[jn]
+                Wt, Wn = Wl[jt], Wl[jn]
+                for i in range(2 * n):
+                    if i != jt and i != jn:
+                        li = lam_gs[i]
+                        rt += Wt[i] * li
+                        rn += Wn[i] * li
+                lt, ln = _local_solve(Wt[jt], Wt[jn], Wn[jn], rt, rn, mu)
+                delta = max(delta, abs(lt - lam_gs[jt]), abs(ln - lam_gs[jn]))
+                lam_gs[jt], lam_gs[jn] = lt, ln
+            if delta < tol:
+                break
+        lam_arr = np.array(lam_gs)
+        # 3) polish: mode iterations started from the modes of the Gauss-Seidel result
+        modes = _modes_of(lam_arr, W @ lam_arr + b, mu, tol)
+        lam, modes2, _ = _mode_iterate(W, b, modes, mu, tol, utol)
+        if lam is not None:
+            self._store(idx, modes2, lam)
+            return lam, MJt, "gs", it
+        self._store(idx, modes, lam_arr)
+        return lam_arr, MJt, "gs-inexact", it
+
+    def _store(self, idx: list[int], modes: list[int], lam: np.ndarray) -> None:
+        ll = lam.tolist()
+        if len(idx) == 4:
+            self._modes = modes
+            self._lam_prev = list(zip(ll[0::2], ll[1::2], strict=True))
+            return
+        new_modes = [_SEP] * 4
+        new_lam = [(0.0, 0.0)] * 4
+        for j, k in enumerate(idx):
+            new_modes[k] = modes[j]
+            new_lam[k] = (ll[2 * j], ll[2 * j + 1])
+        self._modes, self._lam_prev = new_modes, new_lam
+
+    # ------------------------------------------------------------------ run loop
+    def run(self, controller: Controller, T: float, *, stop_on_fall: bool = True) -> SimLog:
+        """Run ``controller(t, q, v) -> tau (6,)`` for ``T`` seconds, logging every step.
+
+        Stops early when the robot falls (``stop_on_fall``). If the controller raises, the log
+        of the completed steps is stored in ``self.last_log`` before the exception propagates.
+        """
+        check_range("T", T, 0.0, 1e6, unit="s")
+        n = int(round(T / self.params.dt_s))
+        nq, nv = self.model.nq, self._nv
+        ts = np.empty(n)
+        qs, vs = np.empty((n, nq)), np.empty((n, nv))
+        taus = np.empty((n, 6))
+        fs = np.empty((n, 4, 2))
+        cs = np.empty((n, 4), dtype=bool)
+        k = 0
+        stop = "completed"
+        try:
+            while k < n:
+                if self.fallen:
+                    stop = f"fallen: {self.fall_reason}"
+                    if stop_on_fall:
+                        break
+                t, q, v = self.t, self.q, self.v
+                tau = controller(t, q, v)
+                res = self.step(tau)
+                ts[k], qs[k], vs[k] = t, q, v
+                taus[k], fs[k], cs[k] = res.tau, res.forces, res.in_contact
+                k += 1
+                if res.fallen and stop_on_fall:
+                    stop = f"fallen: {res.fall_reason}"
+                    break
+        except BaseException as exc:
+            stop = f"controller raised {type(exc).__name__}: {exc}"
+            raise
+        finally:
+            self.last_log = SimLog(
+                t=ts[:k].copy(), q=qs[:k].copy(), v=vs[:k].copy(), tau=taus[:k].copy(),
+                forces=fs[:k].copy(), in_contact=cs[:k].copy(), q_final=self.q.copy(),
+                v_final=self.v.copy(), fallen=self.fallen, fall_reason=self.fall_reason,
+                stop_reason=stop,
+            )
+        return self.last_log
+
+    def __repr__(self) -> str:
+        ps = ", ".join(f"{f.name}={getattr(self.params, f.name)!r}" for f in fields(SimParams))
+        return (f"Simulator(t={self.t:.4f} s, fallen={self.fallen}, pushes={len(self._pushes)}, "
+                f"params=SimParams({ps}))")
+
+
+# ---------------------------------------------------------------------- NCP helpers
+def _local_solve(a: float, c: float, dd: float, bt: float, bn: float,
+                 mu: float) -> tuple[float, float]:
+    """Exact solution of the 2-d Coulomb NCP of one point.
+
+    ``u = [[a, c], [c, dd]] lambda + (bt, bn)`` with rows (tangential, normal). Enumerates
+    separation, sticking, and sliding on each edge of the friction pyramid.
+    """
+    if bn >= 0.0:
+        return 0.0, 0.0
+    det = a * dd - c * c
+    if det > 0.0:
+        lt = (-dd * bt + c * bn) / det
+        ln = (c * bt - a * bn) / det
+        if ln >= 0.0 and abs(lt) <= mu * ln:
+            return lt, ln
+    best = None
+    for s in (1.0, -1.0):
+        den = dd + s * mu * c
+        if den <= 0.0:
+            continue
+        ln = -bn / den
+        ut = (a * s * mu + c) * ln + bt
+        if s * ut <= 0.0:
+            return s * mu * ln, ln
+        if best is None:
+            best = (s * mu * ln, ln)
+    if best is not None:
+        return best
+    return 0.0, max(0.0, -bn / dd) if dd > 0.0 else 0.0
+
+
+def _mode_solve(W: np.ndarray, b: np.ndarray, modes: list[int], mu: float) -> np.ndarray | None:
+    """Impulses for fixed contact modes: one linear solve; None if singular."""
+    n2 = len(b)
+    if _SEP not in modes and _SLIDE_POS not in modes and _SLIDE_NEG not in modes:
+        _, x, info = lapack.dposv(W, -b)
+        return x if info == 0 else None
+    # generator lambda = G x, equations E (W G x + b) = 0
+    eq_rows: list[int] = []
+    gcols: list[tuple[int, float | None]] = []  # (row of lambda_n or lambda_t, friction slope)
+    for j, mk in enumerate(modes):
+        jt, jn = 2 * j, 2 * j + 1
+        if mk == _STICK:
+            gcols.append((jt, None))
+            gcols.append((jn, None))
+            eq_rows += [jt, jn]
+        elif mk in (_SLIDE_POS, _SLIDE_NEG):
+            gcols.append((jn, mu if mk == _SLIDE_POS else -mu))
+            eq_rows.append(jn)
+    lam = np.zeros(n2)
+    if not gcols:
+        return lam
+    G = np.zeros((n2, len(gcols)))
+    for ci, (row, slope) in enumerate(gcols):
+        G[row, ci] = 1.0
+        if slope is not None:
+            G[row - 1, ci] = slope
+    A = (W @ G)[eq_rows]
+    _, _, x, info = lapack.dgesv(A, -b[eq_rows])
+    if info != 0:
+        return None
+    return G @ x
+
+
+def _mode_iterate(W: np.ndarray, b: np.ndarray, modes: list[int], mu: float, tol: float,
+                  utol: float, max_solves: int = 8) -> tuple[np.ndarray | None, list[int], int]:
+    """Active-set iterations on the contact modes (primal-dual active-set style).
+
+    Solve for the current modes; if an NCP condition fails, switch the offending points
+    (negative normal impulse -> separate; penetrating separated point -> stick; stick outside
+    the cone -> slide on that edge; slide whose velocity does not oppose the friction -> stick)
+    and repeat. Returns ``(lambda, modes, number of solves)`` or ``(None, modes, n)``.
+
+    The mode solve makes the mode's equalities hold exactly (stick: u = 0; slide: u_n = 0,
+    lambda_t = +-mu lambda_n; separate: lambda = 0), so when no point needs a switch, every
+    remaining NCP inequality has been checked and ``lambda`` solves the NCP.
+    """
+    modes = list(modes)
+    for ns in range(1, max_solves + 1):
+        lam = _mode_solve(W, b, modes, mu)
+        if lam is None:
+            return None, modes, ns
+        u = (W @ lam + b).tolist()
+        ll = lam.tolist()
+        changed = False
+        for j, mk in enumerate(modes):
+            lt, ln, ut, un = ll[2 * j], ll[2 * j + 1], u[2 * j], u[2 * j + 1]
+            new = mk
+            if mk == _SEP:
+                if un < -utol:
+                    new = _STICK
+            elif ln < -tol:
+                new = _SEP
+            elif mk == _STICK:
+                if abs(lt) > mu * ln + tol:
+                    new = _SLIDE_POS if lt > 0.0 else _SLIDE_NEG
+            elif mk == _SLIDE_POS:
+                if ut > utol:
+                    new = _STICK
+            elif ut < -utol:
+                new = _STICK
+            if new != mk:
+                modes[j] = new
+                changed = True
+        if not changed:
+            return lam, modes, ns
+    return None, modes, max_solves
+
+
+def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float) -> list[int]:
+    ll, uu = lam.tolist(), u.tolist()
+    modes = []
+    for j in range(len(ll) // 2):
+        lt, ln = ll[2 * j], ll[2 * j + 1]
+        if ln <= tol:
+            modes.append(_SEP)
+        elif abs(lt) < mu * ln * (1.0 - 1e-9) - tol:
+            modes.append(_STICK)
+        else:
+            modes.append(_SLIDE_POS if lt > 0.0 or (lt == 0.0 and uu[2 * j] < 0.0)
+                         else _SLIDE_NEG)
+    return modes
+
