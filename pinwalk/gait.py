@@ -220,6 +220,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         max_step_s: a step longer than this is a fall ("stalled").
     """
     check_range("n_steps", n_steps, 1, 1e6)
+    if isinstance(n_steps, bool) or int(n_steps) != n_steps:
+        raise ParameterError(f"n_steps = {n_steps!r} must be a whole number of steps >= 1")
     if push is not None and push.ratio > 0 and push.step > n_steps:
         raise ParameterError(f"push step = {push.step} is beyond the run: allowed 1 <= push "
                              f"step <= n_steps = {n_steps}")

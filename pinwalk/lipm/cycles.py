@@ -53,7 +53,8 @@ def cycle_from_pq(p: ArrayLike, q: ArrayLike, omega: float) -> tuple[np.ndarray,
     q = np.asarray(q, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = -p / q
-        T = np.where(ratio > 1.0, np.log(np.where(ratio > 0, ratio, 1.0)) / omega, np.nan)
+        ok = np.isfinite(ratio) & (ratio > 1.0)
+        T = np.where(ok, np.log(np.where(ok, ratio, 1.0)) / omega, np.nan)
     return -(p + q), T
 
 
