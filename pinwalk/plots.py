@@ -198,7 +198,9 @@ def walk_continuous(result, title: str | None = None):
     panels = [("xd", "ẋ [m/s]"), ("xdd", "ẍ [m/s²]"), ("dz", "Δz [m]")]
     for k, lab in (("y", "y [m]"), ("theta", "θ [rad]"), ("F_x", "F_x [N]"),
                    ("F_y", "F_y [N]"), ("T_z", "T_z [N·m]"), ("mu_required", "μ_required")):
-        if k in s and len(s[k]) and np.nanstd(np.asarray(s[k], dtype=float)) > 0:
+        vals = np.asarray(s.get(k, []), dtype=float)
+        vals = vals[np.isfinite(vals)]
+        if len(vals) and np.std(vals) > 0:
             panels.append((k, lab))
     n = len(panels)
     rows = math.ceil(n / 2)

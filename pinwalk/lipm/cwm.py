@@ -25,8 +25,8 @@ from ..errors import ParameterError, check_range
 
 CLOCKS = ("step", "global", "stretch")
 
-__all__ = ["CLOCKS", "MomentumReferences", "table_2_4_case", "physical_rates", "pq_rates", "rk4_step",
-           "integrate"]
+__all__ = ["CLOCKS", "MomentumReferences", "table_2_4_case", "physical_rates", "pq_rates",
+           "rk4_step", "integrate"]
 
 
 @dataclass(frozen=True)
