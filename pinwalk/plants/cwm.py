@@ -28,39 +28,16 @@ constant over the tick, the reference trajectories evaluated at the RK4 stage ti
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import check_range
 from ..lipm.cwm import MomentumReferences, physical_rates, rk4_step
+from ..momentum import MomentumGains, momentum_forces
 from ..params import WalkerParams
 from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 
 __all__ = ["MomentumGains", "CwmPlant"]
-
-
-@dataclass(frozen=True)
-class MomentumGains:
-    """PD gains of the momentum controller (3-34) [1/s², 1/s].
-
-    The thesis gives none (spec ch3 A8). Default: critically damped at 20 rad/s
-    (k_p = 400, k_v = 40) for both loops; the spec reports push tolerances insensitive to
-    (100, 20)…(900, 60). All zero = open-loop feed-forward (the Section 2-6 CWM).
-    """
-
-    kp_y: float = 400.0
-    kv_y: float = 40.0
-    kp_theta: float = 400.0
-    kv_theta: float = 40.0
-
-    def __post_init__(self) -> None:
-        for n in ("kp_y", "kv_y", "kp_theta", "kv_theta"):
-            check_range(n, getattr(self, n), 0.0, 1e6)
-
-    @classmethod
-    def open_loop(cls) -> MomentumGains:
-        return cls(0.0, 0.0, 0.0, 0.0)
 
 
 class CwmPlant(Plant):
@@ -152,19 +129,10 @@ class CwmPlant(Plant):
     def control_forces(self, s: np.ndarray, z_des: float, t_i: float) -> tuple[float, float, float]:
         """Momentum controller (3-34): (F_x, F_y, T_z) of the stance leg for CoP z_des."""
         x, _, y, yd, Hm, Htm = s
-        g = self.walker.g
-        k = self.gains
-        T_i = self._T_i
-        if self.refs.clock == "global":
-            t_i = t_i + self._t_step_start
-        y_des, yd_des, ydd_des = self.refs.height(t_i, self.walker.h, T_i)
-        th_des, thd_des, thdd_des = self.refs.pitch(t_i, self.M, self.I, self.walker.h, T_i)
-        fy = self.M * (g + ydd_des + k.kv_y * (yd_des - yd) + k.kp_y * (y_des - y))
-        th = self.theta0 + self.M * Htm / self.I
-        tz = self.I * (thdd_des + k.kv_theta * (thd_des - self.M * Hm / self.I)
-                       + k.kp_theta * (th_des - th))
-        fx = (tz + (x - z_des) * fy) / y
-        return fx, fy, tz
+        t_phase = t_i + self._t_step_start if self.refs.clock == "global" else t_i
+        return momentum_forces(x, y, yd, self.M * Hm, self.M * Htm, z_des, t_phase, self._T_i,
+                               self.refs, self.gains, self.M, self.I, self.walker.h,
+                               self.walker.g, self.theta0)
 
     def _accelerations(self, s, forces, wrench: Wrench) -> tuple[float, float]:
         fx, fy, _ = forces

@@ -26,9 +26,10 @@ import math
 
 from ..errors import check_range
 from ..lipm.cwm import MomentumReferences
+from ..momentum import MomentumGains
 from ..params import Cycle, Limits, WalkerParams
 from .base import ZERO_WRENCH, InitialState, Measurement, Wrench
-from .cwm import CwmPlant, MomentumGains
+from .cwm import CwmPlant
 
 __all__ = ["TorsoWalker", "stance_leg_ik", "joint_torques"]
 
