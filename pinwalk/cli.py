@@ -216,6 +216,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_reproduce)
 
+    from .sweep import add_cli as add_sweep_cli
+
+    add_sweep_cli(sub)
+
     p = sub.add_parser("bench", help="benchmarks (JSON)",
                        description="Time the hot paths: the vectorised step-to-step map over "
                                    "10^6 states, and more as the project grows.")

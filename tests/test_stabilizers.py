@@ -248,10 +248,10 @@ def test_boundedness_theorem(p1, steps):
 
 # -- protocol and bad input ----------------------------------------------------------------------
 def test_registry():
-    assert set(STABILIZERS) == {"s1", "s2", "s3", "s4", "optimal"}
+    assert set(STABILIZERS) == {"s1", "s2", "s3", "s4", "optimal", "capture_point", "dcm_qp"}
     assert isinstance(make_stabilizer("optimal"), OptimalStabilityController)
     assert make_stabilizer("s2", k=3.0).k_target == 3.0
-    with pytest.raises(ParameterError, match="s1, s2, s3, s4, optimal"):
+    with pytest.raises(ParameterError, match="s1, s2, s3, s4, optimal, capture_point, dcm_qp"):
         make_stabilizer("s5")
 
 

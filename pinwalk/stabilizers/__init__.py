@@ -5,6 +5,8 @@
 * ``"s3"`` :class:`StepTime` — step-duration feedback, Section 3-2-4, (3-25).
 * ``"s4"`` :class:`StepLengthTime` — both, Section 3-2-5, (3-29).
 * ``"optimal"`` :class:`OptimalStabilityController` — penalty modified-Newton, Chapter 4.
+* ``"capture_point"`` :class:`CapturePointStepping` — baseline, Pratt et al. 2006.
+* ``"dcm_qp"`` :class:`DcmStepTimingQP` — baseline, Khadiv et al. 2020 (ProxSuite QP).
 
 Use :func:`make_stabilizer` to build one by name.
 """
@@ -13,7 +15,9 @@ from __future__ import annotations
 
 from ..errors import ParameterError
 from .base import REPLAN_MODES, StepDecision, StepPlan, StepStabilizer, StepState
+from .capture_point import CapturePointStepping
 from .cop import CopModulation
+from .dcm_qp import DcmStepTimingQP
 from .optimal import OptimalStabilityController
 from .step_length import StepLength
 from .step_length_time import StepLengthTime
@@ -22,7 +26,7 @@ from .step_time import StepTime
 __all__ = [
     "STABILIZERS", "make_stabilizer", "StepStabilizer", "StepState", "StepDecision", "StepPlan",
     "REPLAN_MODES", "CopModulation", "StepLength", "StepTime", "StepLengthTime",
-    "OptimalStabilityController",
+    "OptimalStabilityController", "CapturePointStepping", "DcmStepTimingQP",
 ]
 
 STABILIZERS: dict[str, type[StepStabilizer]] = {
@@ -31,6 +35,8 @@ STABILIZERS: dict[str, type[StepStabilizer]] = {
     "s3": StepTime,
     "s4": StepLengthTime,
     "optimal": OptimalStabilityController,
+    "capture_point": CapturePointStepping,
+    "dcm_qp": DcmStepTimingQP,
 }
 
 
