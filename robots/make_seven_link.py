@@ -12,9 +12,11 @@ Usage::
     python robots/make_seven_link.py --print    # prints the URDF to stdout instead
 
 The body is scaled by two numbers, the total mass ``MASS_KG`` and the body height ``HEIGHT_M``.
-``HEIGHT_M`` is chosen so that the whole-body CoM height of the nominal walking posture (double
-support, step length 0.5 m, torso upright) is 1.0 m with the knees bent by 12-18 deg (see
-robots/README.md for the resulting numbers).
+``HEIGHT_M`` is chosen so that, with the whole-body CoM at the thesis height h = 1.0 m, the legs
+keep enough reach for the thesis cycle: a first choice of 1.78 m (walking-posture knees bent
+12-18 deg) left the stance knee straight at D_1 ~ 0.27 m, and the whole-body controller fell at
+the end of every stance; at 1.80 m it still fell within 6 steps, at 1.82 m and 1.84 m it walks
+the thesis cycle (L = 0.5 m, T = 0.4 s) for 20 steps (see robots/README.md for the numbers).
 
 Axes: x forward, z up, every joint pitches about +y. The URDF has no floating base; the code
 (`pinwalk.robot.load_robot`) prepends a planar base x -> z -> pitch.
@@ -28,7 +30,7 @@ from dataclasses import dataclass
 
 # --- scale -----------------------------------------------------------------------------------
 MASS_KG = 75.0  #: total body mass [kg]
-HEIGHT_M = 1.78  #: body height H [m] (Winter Fig. 4.1 segment lengths are fractions of H)
+HEIGHT_M = 1.84  #: body height H [m] (Winter Fig. 4.1 segment lengths are fractions of H)
 FOOT_LENGTH_M = 0.22  #: heel-to-toe sole length [m] (thesis CoP range +-0.11 m about z_i)
 FOOT_WIDTH_M = 0.10  #: visual only [m]
 HIP_HALF_WIDTH_M = 0.09  #: lateral hip offset [m]; visual only, the dynamics is planar (x-z)

@@ -114,7 +114,8 @@ def test_walking_posture_found_by_ik(robot):
     np.testing.assert_allclose(robot.sole_pose(q, "right"), [-0.25, 0.0, 0.0], atol=1e-9)
     assert c[2] == pytest.approx(1.0, abs=1e-9)  # thesis h = 1 m
     knees = q[[robot.idx_q["left_knee"], robot.idx_q["right_knee"]]]
-    assert np.all((knees > 0.05) & (knees < 0.5))  # "slightly bent": 3..29 deg
+    # flexed, not straight (reach for D1, D2 = 0.25 m at h = 1 m; robots/README.md): 3..46 deg
+    assert np.all((knees > 0.05) & (knees < 0.8))
 
 
 def test_unreachable_posture_is_a_clear_error(robot):
