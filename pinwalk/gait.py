@@ -257,6 +257,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         if extra_keys is None:
             extra_keys = list(m.extra)
             for k in extra_keys:
+                if k in sig:
+                    raise ValueError(f"plant signal {k!r} clashes with a walking-loop signal")
                 sig[k] = []
         for k in extra_keys:
             sig[k].append(m.extra.get(k, math.nan))
@@ -286,6 +288,7 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 rec.p_star = float(index_p_star(rec.L, rec.T, w))
                 rec.alpha, rec.gains = d.alpha, dict(d.gains)
                 rec.saturated, rec.feasible, rec.info = d.saturated, d.feasible, dict(d.info)
+                rec.info["L_plan"], rec.info["T_plan"] = d.L, d.T
                 extra = plant.step_extra()
                 rec.violations = _violations(rec, limits) + list(extra.pop("violations", []))
                 rec.info.update(extra)

@@ -12,6 +12,7 @@ PLANTS = {
     "swm": "pinwalk.plants.swm:SwmPlant",
     "cwm": "pinwalk.plants.cwm:CwmPlant",
     "torso": "pinwalk.plants.torso:TorsoWalker",
+    "robot": "pinwalk.plants.robot:RobotPlant",
 }
 
 

@@ -1,0 +1,291 @@
+"""The seven-link multibody robot as a plant of the shared walking loop.
+
+Each tick (1 kHz):
+
+1. measure the robot in thesis quantities: CoM x, ẋ, height y, ẏ, angular momentum H about
+   the CoM (``H = −h_G,pitch``: Pinocchio's pitch about +y is clockwise in the thesis plane);
+2. the momentum controller (3-34) (:func:`pinwalk.momentum.momentum_forces`, the *same*
+   function the CWM and the torso walker integrate) turns the stabilizer's CoP reference
+   z_i + Δz into resultant forces, i.e. the momentum-rate reference
+   ``ḣ_ref = (F_x, F_y − M g, −T_z)``;
+3. the whole-body QP (:mod:`pinwalk.wbc`) realises ḣ_ref with the stance foot (or feet) fixed,
+   the swing foot on its trajectory (:mod:`pinwalk.swing`) towards ``z_i + L_i`` at ``T_i``;
+4. the contact simulator (:mod:`pinwalk.sim`) integrates one step with the QP's torques.
+
+Phases of a step (support switching on *detected* touchdown, not on the clock): a short double
+support of ``ds_s`` after touchdown during which the trailing foot is unloaded (its normal-force
+cap ramps to zero — the thesis's "instant" weight transfer (Assumption 4) made physical), then
+single support with the trailing foot swinging. Touchdown is declared when the swing foot carries
+more than ``touchdown_force_N`` after at least ``min_swing_fraction`` of its swing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from ..errors import ParameterError, check_range
+from ..lipm.cwm import MomentumReferences
+from ..momentum import MomentumGains, momentum_forces
+from ..params import WalkerParams
+from ..robot import CONTACT_POINTS, PostureTargets, Robot, load_robot
+from ..sim import SimParams, Simulator
+from ..swing import SwingTrajectory
+from ..wbc import FootTask, WbcParams, WbcTask, WholeBodyController
+from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
+
+__all__ = ["RobotPlantParams", "RobotPlant"]
+
+_OTHER = {"left": "right", "right": "left"}
+_STATUS_CODE = {"solved": 0, "max_iter": 1, "primal_infeasible": 2, "dual_infeasible": 3,
+                "closest_primal_feasible": 4, "not_run": 5, "solved_without_torque_limits": 6}
+
+
+@dataclass(frozen=True)
+class RobotPlantParams:
+    """Gait-execution parameters of the multibody plant.
+
+    Attributes:
+        ds_s: double-support (weight-transfer) time after each touchdown [s] (= thesis T_0).
+        clearance_m: swing apex height [m]. v_touchdown: aimed landing speed [m/s] (< 0).
+        touchdown_force_N: swing-foot normal force that declares touchdown [N].
+        min_swing_fraction: touchdown is not accepted before this fraction of the swing.
+        gains: momentum-controller gains (3-34) (height PD; the angular loop is not used).
+        kd_angular: damping of the angular momentum towards zero, Ḣ_ref = −k H [1/s].
+        push_frame: body frame the external push acts on.
+        start_lift_m: a walking (moving) start begins in single support with the trailing
+            sole this high [m]; a standing start begins in double support.
+    """
+
+    ds_s: float = 0.05
+    clearance_m: float = 0.06
+    v_touchdown: float = -0.25
+    touchdown_force_N: float = 30.0
+    min_swing_fraction: float = 0.5
+    gains: MomentumGains = MomentumGains(kp_y=400.0, kv_y=40.0, kp_theta=0.0, kv_theta=0.0)
+    kd_angular: float = 0.0
+    push_frame: str = "torso"
+    start_lift_m: float = 0.015
+
+    def __post_init__(self) -> None:
+        check_range("ds_s", self.ds_s, 0.0, 1.0, unit="s")
+        check_range("touchdown_force_N", self.touchdown_force_N, 0.0, 1e4, lo_open=True,
+                    unit="N")
+        check_range("min_swing_fraction", self.min_swing_fraction, 0.0, 1.0)
+
+
+class RobotPlant(Plant):
+    """Seven-link robot + whole-body QP + contact simulator (see the module docstring).
+
+    Args:
+        walker: g (must equal the robot model's gravity) and the nominal CoM height h used by
+            the stabilizers and the height reference.
+        robot: a loaded :class:`~pinwalk.robot.Robot` (default: the seven-link robot).
+        wbc: QP parameters. sim: simulator parameters. params: gait-execution parameters.
+        dt: control/simulation tick [s].
+    """
+
+    name = "robot"
+    variable_dt = False
+    time_triggered = False
+
+    def __init__(self, walker: WalkerParams | None = None, robot: Robot | None = None,
+                 wbc: WbcParams | None = None, sim: SimParams | None = None,
+                 params: RobotPlantParams | None = None, dt: float = 1e-3) -> None:
+        super().__init__(dt)
+        self.walker = walker or WalkerParams()
+        self.robot = robot or load_robot(gravity_mps2=self.walker.g)
+        if abs(self.robot.gravity - self.walker.g) > 1e-12:
+            raise ParameterError(f"walker g = {self.walker.g} m/s^2 differs from the robot "
+                                 f"model's gravity {self.robot.gravity} m/s^2")
+        self.params = params or RobotPlantParams()
+        sp = sim or SimParams()
+        self.sim = Simulator(self.robot, params=SimParams(**{**sp.__dict__, "dt_s": dt,
+                                                             "gravity_mps2": self.walker.g}))
+        self.wbc = WholeBodyController(self.robot, wbc)
+        self.M = self.robot.mass
+        self.refs = MomentumReferences.zero()
+        self._data = self.robot.model.createData()
+        self.swing = SwingTrajectory(self.params.clearance_m, self.params.v_touchdown)
+        self.stance = "right"
+        self._t = 0.0
+        self._H_int = 0.0
+        self._last = None
+        self._landed = False
+        self._step_qp_fail = 0
+        self._I = 10.0
+
+    def __repr__(self) -> str:
+        return f"RobotPlant(M={self.M:.2f} kg, dt={self.dt:g} s, params={self.params})"
+
+    # ------------------------------------------------------------------ state
+    def reset(self, init: InitialState) -> None:
+        """Double support with the sole centres at ``init.z_stance`` and ``init.z_swing``, the
+        CoM at ``init.x0`` and height h (IK), moving at ``init.xd0`` with both feet fixed."""
+        r = self.robot
+        zs, zw = init.z_stance, init.z_swing
+        L = abs(zw - zs)
+        mid = 0.5 * (zs + zw)
+        y0 = self.walker.h if init.y0 is None else init.y0
+        q = r.solve_posture(PostureTargets(step_length_m=L, com_height_m=y0,
+                                           com_x_m=init.x0 - mid,
+                                           torso_pitch_rad=-init.theta0))
+        q[r.idx_q["base_x"]] += mid
+        front, rear = ("left", "right")  # solve_posture puts the left foot ahead
+        self.stance = rear if zs <= zw else front
+        moving = init.xd0 != 0.0 or init.yd0 != 0.0
+        if moving:
+            # a walking start begins in single support: the trailing foot just lifted
+            q = self._lift_foot(q, _OTHER[self.stance], self.params.start_lift_m)
+        v = self._initial_velocity(q, init.xd0, init.yd0)
+        self.sim.reset(q, v)
+        self._t = 0.0
+        self._H_int = 0.0
+        self._landed = False
+        self._swinging = False
+        self._skip_ds = moving
+        self._step_qp_fail = 0
+        self._last_res = None
+        self._last_out = None
+        self._hdot_ref = np.zeros(3)
+        self.fall_reason = None
+        d = self._data
+        pin.ccrba(r.model, d, q, v)
+        self._I = float(d.Ig.inertia[1, 1])
+        self._z_stance = float(r.sole_pose(q, self.stance)[0])
+
+    def _lift_foot(self, q: np.ndarray, side: str, dz: float) -> np.ndarray:
+        """Raise one sole by ``dz`` (same x, flat) by Gauss-Newton on that leg's three joints."""
+        r = self.robot
+        q = q.copy()
+        target = r.sole_pose(q, side) + np.array([0.0, dz, 0.0])
+        cols = [r.idx_v[f"{side}_{j}"] for j in ("hip", "knee", "ankle")]
+        for _ in range(50):
+            err = target - r.sole_pose(q, side)
+            if float(err @ err) < 1e-24:
+                break
+            J = r.frame_jacobian_planar(q, f"{side}_sole")[:, cols]
+            q[[r.idx_q[f"{side}_{j}"] for j in ("hip", "knee", "ankle")]] += np.linalg.solve(J, err)
+        return q
+
+    def _initial_velocity(self, q: np.ndarray, xd0: float, yd0: float) -> np.ndarray:
+        """v with the stance sole at rest, torso pitch rate 0, the CoM at (xd0, yd0) and the
+        swing leg's joints still (the swing foot moves with the hip)."""
+        r = self.robot
+        if xd0 == 0.0 and yd0 == 0.0:
+            return np.zeros(r.nv)
+        d = self._data
+        Js = r.frame_jacobian_planar(q, f"{self.stance}_sole")
+        Jcom = pin.jacobianCenterOfMass(r.model, d, q)[[0, 2]]
+        Jp = np.zeros((1, r.nv))
+        Jp[0, r.idx_v["base_pitch"]] = 1.0
+        cols = list(r.base_v) + [r.idx_v[f"{self.stance}_{j}"] for j in ("hip", "knee", "ankle")]
+        J = np.vstack([Js, Jcom, Jp])[:, cols]
+        v = np.zeros(r.nv)
+        v[cols] = np.linalg.solve(J, np.r_[0.0, 0.0, 0.0, xd0, yd0, 0.0])
+        return v
+
+    def _com(self) -> tuple[np.ndarray, np.ndarray, float]:
+        r, d = self.robot, self._data
+        q, v = self.sim.q, self.sim.v
+        h = pin.computeCentroidalMomentum(r.model, d, q, v)
+        c = d.com[0].copy()
+        cd = h.linear / self.M
+        return c, cd, -float(h.angular[1])
+
+    def measure(self) -> Measurement:
+        c, cd, H = self._com()
+        res, out = self._last_res, self._last_out
+        cop = res.cop_x if res is not None else math.nan
+        f = res.forces if res is not None else np.zeros((4, 2))
+        extra = {
+            "robot_q": self.sim.q.copy(), "robot_v": self.sim.v.copy(),
+            "tau": out.tau if out is not None else np.zeros(6),
+            "contact_forces": np.array(f),
+            "hdot_ref": self._hdot_ref.copy(),
+            "hdot_achieved": out.hdot_achieved if out is not None else np.full(3, math.nan),
+            "qp_status": _STATUS_CODE.get(out.status, 9) if out is not None else -1,
+            "qp_iterations": out.iterations if out is not None else 0,
+            "qp_solve_us": out.solve_time_us if out is not None else 0.0,
+            "qp_build_us": out.build_time_us if out is not None else 0.0,
+            "qp_fallback": bool(out.fallback) if out is not None else False,
+            "stance_left": self.stance == "left",
+            "swing_ref": self.swing.state[:, 0].copy() if self._swinging else np.full(3, np.nan),
+        }
+        return Measurement(x=float(c[0]), xd=float(cd[0]), xdd=math.nan, y=float(c[2]),
+                           yd=float(cd[2]), H=H, theta=-float(self.sim.q[2]), cop=cop,
+                           extra=extra)
+
+    # ------------------------------------------------------------------ control + physics
+    def advance(self, z_cop_ref: float, z_i: float, t_i: float, h: float,
+                wrench: Wrench = ZERO_WRENCH, plan=None) -> None:
+        p = self.params
+        c, cd, H = self._com()
+        T_i = plan.T if plan is not None else 0.4
+        L_i = plan.L if plan is not None else 0.0
+        # (3-34) with T_z = 0 in part (3): F_x is the LIPM force that puts the CoP at z_des
+        # under the SWM's Assumption 3 (Ḣ ≈ 0); the robot's real Ḣ (swing leg, torso) then
+        # moves the CoP inside the foot instead of being folded into F_x (spec ch3 §6.2 note).
+        # Angular momentum is regulated towards zero separately, in the QP's angular row.
+        fx, fy, _ = momentum_forces(float(c[0]), float(c[2]), float(cd[2]), 0.0, 0.0,
+                                    z_cop_ref, t_i, None, self.refs, p.gains, self.M,
+                                    self._I, self.walker.h, self.walker.g)
+        tz = -p.kd_angular * H
+        self._hdot_ref = np.array([fx, fy - self.M * self.walker.g, -tz])
+        feet = {self.stance: FootTask("stance")}
+        other = _OTHER[self.stance]
+        if t_i < p.ds_s and not self._swinging and not self._skip_ds:
+            feet[other] = FootTask("unload", f_max_scale=1.0 - t_i / p.ds_s if p.ds_s else 0.0)
+        else:
+            x_land = z_i + L_i
+            if not self._swinging:
+                self.swing.start(self.robot.sole_pose(self.sim.q, other), t_i, T_i, x_land)
+                self._swinging = True
+            s = self.swing.update(t_i, T_i, x_land)
+            feet[other] = FootTask("swing", pos=s[:, 0].copy(), vel=s[:, 1].copy(),
+                                   acc=s[:, 2].copy())
+        out = self.wbc.solve(self.sim.q, self.sim.v, WbcTask(self._hdot_ref, feet))
+        if out.fallback:
+            self._step_qp_fail += 1
+        f_ext = None
+        if not wrench.is_zero:
+            f_ext = {p.push_frame: (wrench.fx, wrench.fy, -wrench.tau)}
+        res = self.sim.step(out.tau, f_ext)
+        self._last_res, self._last_out = res, out
+        self._H_int += H * h
+        self._t += h
+        if res.fallen:
+            self.fall_reason = res.fall_reason
+            return
+        if self._swinging:
+            k0, k1 = (0, 1) if other == "left" else (2, 3)
+            fz = res.forces[k0, 1] + res.forces[k1, 1]
+            progress = (t_i - self.swing.t_lift) / max(T_i - self.swing.t_lift, 1e-6)
+            if fz > p.touchdown_force_N and progress >= p.min_swing_fraction:
+                self._landed = True
+
+    def touchdown_detected(self) -> bool:
+        return self._landed
+
+    def touchdown(self, z_target: float) -> float:
+        """The swing foot has landed: it becomes the stance foot; returns its sole-centre x."""
+        self.stance = _OTHER[self.stance]
+        self._landed = False
+        self._swinging = False
+        self._skip_ds = False
+        self._z_stance = float(self.robot.sole_pose(self.sim.q, self.stance)[0])
+        return self._z_stance
+
+    def step_extra(self) -> dict:
+        out = {"qp_fallback_ticks": self._step_qp_fail}
+        if self._step_qp_fail:
+            out["violations"] = ["qp"]
+        self._step_qp_fail = 0
+        return out
+
+    @property
+    def contact_point_names(self) -> tuple[str, ...]:
+        return CONTACT_POINTS

@@ -1,0 +1,117 @@
+"""Swing-foot trajectory: quintic segments re-planned when the step plan changes.
+
+The swing foot must land at ``z_i + L_i`` (thesis step length, sole centre) at ``T_i``. Both
+may change during a step (continuous replanning, or a multibody touchdown that comes early or
+late), so the reference is a *state* (position, velocity, acceleration of the sole frame in
+x, z, pitch) that is propagated along a quintic polynomial; whenever the target or the landing
+time changes, a new quintic starts from the current reference state. The reference is therefore
+C² in time whatever the plan does.
+
+Horizontal: one quintic to (x_land, 0, 0). Vertical: a quintic up to the apex (clearance, 0, 0)
+at mid-swing, then a quintic down to (0, v_touchdown, 0) at the landing time, v_touchdown < 0 so
+the foot meets the ground instead of hovering. Pitch: to 0 (flat foot).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import check_range
+
+__all__ = ["quintic", "SwingTrajectory"]
+
+
+def quintic(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float,
+            T: float) -> np.ndarray:
+    """Coefficients c (6,) of p(t) = Σ c_k t^k meeting (p, v, a) at t = 0 and t = T."""
+    T2, T3 = T * T, T * T * T
+    c0, c1, c2 = p0, v0, 0.5 * a0
+    dp = p1 - (c0 + c1 * T + c2 * T2)
+    dv = v1 - (c1 + 2 * c2 * T)
+    da = a1 - 2 * c2
+    c3 = (10 * dp - 4 * dv * T + 0.5 * da * T2) / T3
+    c4 = (-15 * dp + 7 * dv * T - da * T2) / (T3 * T)
+    c5 = (6 * dp - 3 * dv * T + 0.5 * da * T2) / (T3 * T2)
+    return np.array([c0, c1, c2, c3, c4, c5])
+
+
+def _eval(c: np.ndarray, t: float) -> tuple[float, float, float]:
+    p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
+    v = c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
+    a = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))
+    return p, v, a
+
+
+class SwingTrajectory:
+    """Re-plannable swing reference of a sole frame in (x, z, pitch).
+
+    Args:
+        clearance_m: apex height of the sole above the ground [m].
+        v_touchdown: vertical sole velocity aimed for at landing [m/s] (< 0).
+        min_segment_s: below this remaining time the reference just coasts (no new quintic).
+    """
+
+    def __init__(self, clearance_m: float = 0.06, v_touchdown: float = -0.25,
+                 min_segment_s: float = 0.01) -> None:
+        self.clearance_m = check_range("clearance_m", clearance_m, 0.0, 0.5, lo_open=True,
+                                       unit="m")
+        self.v_touchdown = check_range("v_touchdown", v_touchdown, -5.0, 0.0, unit="m/s")
+        self.min_segment_s = min_segment_s
+        self.state = np.zeros((3, 3))  # rows x, z, pitch; cols p, v, a
+
+    def start(self, pose: np.ndarray, t_now: float, t_land: float, x_land: float) -> None:
+        """Lift-off at ``t_now`` from ``pose`` (x, z, pitch) at rest; land at ``t_land``."""
+        self.state[:] = 0.0
+        self.state[:, 0] = pose
+        self.t_lift = t_now
+        self._t = t_now
+        self._plan(t_now, t_land, x_land)
+
+    def _plan(self, t_now: float, t_land: float, x_land: float) -> None:
+        self.t_land = t_land
+        self.x_land = x_land
+        T = max(t_land - t_now, self.min_segment_s)
+        s = self.state
+        self._t0 = t_now
+        self._cx = quintic(s[0, 0], s[0, 1], s[0, 2], x_land, 0.0, 0.0, T)
+        self._cp = quintic(s[2, 0], s[2, 1], s[2, 2], 0.0, 0.0, 0.0, T)
+        t_apex = self.t_lift + 0.5 * (t_land - self.t_lift)
+        if t_now < t_apex - self.min_segment_s:
+            self._cz_up = quintic(s[1, 0], s[1, 1], s[1, 2], self.clearance_m, 0.0, 0.0,
+                                  t_apex - t_now)
+            self._t_apex = t_apex
+        else:
+            self._cz_up = None
+            self._t_apex = t_now
+        zs = _eval(self._cz_up, t_apex - t_now) if self._cz_up is not None else s[1]
+        self._cz_down = quintic(zs[0], zs[1], zs[2], 0.0, self.v_touchdown, 0.0,
+                                max(t_land - self._t_apex, self.min_segment_s))
+
+    def update(self, t: float, t_land: float, x_land: float) -> np.ndarray:
+        """Advance the reference to time ``t`` (re-planning if the target moved) and return it
+        as a (3, 3) array: rows x, z, pitch; columns position, velocity, acceleration."""
+        if (abs(t_land - self.t_land) > 1e-9 or abs(x_land - self.x_land) > 1e-9) and \
+                t_land - t > self.min_segment_s:
+            self._advance(t)
+            self._plan(t, t_land, x_land)
+        self._advance(t)
+        return self.state
+
+    def _advance(self, t: float) -> None:
+        s = self.state
+        tl = t - self._t0
+        T = self.t_land - self._t0
+        if t <= self.t_land:
+            s[0] = _eval(self._cx, tl)
+            s[2] = _eval(self._cp, tl)
+        else:  # late: hold x and pitch
+            s[0] = (_eval(self._cx, T)[0], 0.0, 0.0)
+            s[2] = (0.0, 0.0, 0.0)
+        if self._cz_up is not None and t < self._t_apex:
+            s[1] = _eval(self._cz_up, t - self._t0)
+        elif t <= self.t_land:
+            s[1] = _eval(self._cz_down, t - self._t_apex)
+        else:  # past the planned landing: keep descending slowly until contact
+            z_end = _eval(self._cz_down, self.t_land - self._t_apex)[0]
+            s[1] = (z_end + self.v_touchdown * (t - self.t_land), self.v_touchdown, 0.0)
+        self._t = t
