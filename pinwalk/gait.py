@@ -28,13 +28,15 @@ from .lipm.step import index_p_star
 from .params import Limits, PushSpec
 from .plants.base import ZERO_WRENCH, InitialState, Plant, Wrench
 from .progress import Progress
-from .stabilizers.base import StepStabilizer, StepState
+from .stabilizers.base import StepDecision, StepPlan, StepStabilizer, StepState
 
 __all__ = ["StepRecord", "WalkResult", "walk", "push_wrench"]
 
 #: a point-mass CoM farther than this from its stance foot, or faster than this, has diverged
 DIVERGED_DISTANCE_M = 3.0
 DIVERGED_SPEED_MPS = 10.0
+#: after the stop phase, a CoM speed below this counts as stopped
+STOPPED_SPEED_MPS = 0.05
 
 
 @dataclass
@@ -83,6 +85,8 @@ class WalkResult:
     push: PushSpec | None
     tol_m: float
     tol_cycle_m: float = 0.05
+    stop_speed_mps: float = math.nan
+    n_steps: int | None = None  # stabilizer steps (the stop steps, if any, come after)
 
     @property
     def completed_steps(self) -> list[StepRecord]:
@@ -91,6 +95,12 @@ class WalkResult:
     def initial_states(self) -> np.ndarray:
         """(n, 2) array of (p_{i,0}, q_{i,0}) for every step started."""
         return np.array([[s.p0, s.q0] for s in self.steps])
+
+    @property
+    def _last_walk_step(self) -> int:
+        """Index of the last stabilizer step (excluding stop steps)."""
+        last = self.steps[-1].i
+        return last if self.n_steps is None else min(last, self.n_steps)
 
     def _converged_from(self, first: int, last: int) -> int | None:
         """Smallest step index k in [first, last] from which the walk is *steady near the
@@ -124,7 +134,7 @@ class WalkResult:
         push step, see :meth:`_converged_from`); None if it never is or the walk fell."""
         if self.fell or not self.steps:
             return None
-        last = (self.push.step if self.push and self.push.ratio > 0 else self.steps[-1].i)
+        last = (self.push.step if self.push and self.push.ratio > 0 else self._last_walk_step)
         k = self._converged_from(1, min(last, self.steps[-1].i))
         return None if k is None else k - 1
 
@@ -133,7 +143,7 @@ class WalkResult:
         """Steps after the push step until the walk is steady near the cycle to the end."""
         if self.fell or not self.push or self.push.ratio <= 0 or not self.steps:
             return None
-        last = self.steps[-1].i
+        last = min(self.steps[-1].i, self._last_walk_step)
         if last <= self.push.step:
             return None
         k = self._converged_from(self.push.step + 1, last)
@@ -169,6 +179,8 @@ class WalkResult:
             "min_T": min((s.T for s in c), default=math.nan),
             "cycle": {"p_c": self.p_c, "q_c": self.q_c, "L_c": self.L_c, "T_c": self.T_c},
             "tol_m": self.tol_m, "tol_cycle_m": self.tol_cycle_m,
+            "stopped": bool(self.stop_speed_mps < STOPPED_SPEED_MPS),
+            "stop_speed_mps": self.stop_speed_mps,
             "push": asdict(self.push) if self.push else None,
         }
 
@@ -203,7 +215,8 @@ def _violations(rec: StepRecord, limits: Limits) -> list[str]:
 def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: int = 20,
          push: PushSpec | None = None, *, tol_m: float = 0.02, tol_cycle_m: float = 0.05,
          record_signals: bool = True,
-         progress: bool = False, max_step_s: float = 5.0) -> WalkResult:
+         progress: bool = False, max_step_s: float = 5.0, stop_s: float = 0.0,
+         stop_gain: float = 1.0) -> WalkResult:
     """Walk ``plant`` under ``stabilizer`` for ``n_steps`` steps from ``init``.
 
     Args:
@@ -218,8 +231,15 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         record_signals: keep every tick's signals (off for fast sweeps).
         progress: show a progress bar on stderr for runs longer than a second.
         max_step_s: a step longer than this is a fall ("stalled").
+        stop_s: if > 0, come to a stop after the last step (:mod:`pinwalk.stabilizers.stop`):
+            a step onto the instantaneous capture point (q_{n+1,0} = 0), a closing step of
+            length 0, then ``stop_s`` seconds of standing, the CoP driven by divergent-component
+            feedback z = ξ + k(ξ − z_i) clipped to the foot. These two steps are recorded.
+        stop_gain: the feedback gain k (> 0) of the closing step and the standing phase.
     """
     check_range("n_steps", n_steps, 1, 1e6)
+    check_range("stop_s", stop_s, 0.0, 60.0, unit="s")
+    check_range("stop_gain", stop_gain, 0.0, 100.0, lo_open=True)
     if isinstance(n_steps, bool) or int(n_steps) != n_steps:
         raise ParameterError(f"n_steps = {n_steps!r} must be a whole number of steps >= 1")
     if push is not None and push.ratio > 0 and push.step > n_steps:
@@ -227,6 +247,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                              f"step <= n_steps = {n_steps}")
     limits = stabilizer.limits
     w = stabilizer.omega
+    stab0 = stabilizer
+    stopping = False
     plant.reset(init)
     stabilizer.reset()
     z_i = init.z_stance
@@ -295,8 +317,18 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 rec.complete = True
                 bar.update(i)
                 L_prev, z_i = rec.L, z_new
-                if i >= n_steps:
+                if i >= n_steps + (2 if stop_s > 0 else 0):
+                    stopping = stop_s > 0
                     break
+                if i == n_steps:  # stop step 1: onto the capture point
+                    from .stabilizers.capture_point import CapturePointStepping
+
+                    stabilizer = CapturePointStepping(stab0.cycle, stab0.walker, stab0.limits,
+                                                      offset=0.0)
+                elif i == n_steps + 1:  # stop step 2: feet together
+                    from .stabilizers.stop import StandStill
+
+                    stabilizer = StandStill(stab0.cycle, stab0.walker, stab0.limits, stop_gain)
                 i += 1
                 t_i = 0.0
                 rec = start_step()
@@ -319,10 +351,29 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 fall_reason = (f"diverged: |x - z_i| = {abs(m.x - z_i):.3g} m, "
                                f"|xd| = {abs(m.xd):.3g} m/s")
                 break
+    stop_speed = math.nan
+    if stopping and fall_reason is None:
+        stand = StepDecision(L=0.0, T=math.inf, p0=math.nan, q0=math.nan)
+        t_i = 0.0
+        while t_i < stop_s - 1e-12:
+            m = plant.measure()
+            dz = stabilizer.cop_offset(StepState(m.x, m.xd, z_i, t_i, i + 1, L_prev), stand)
+            h = min(plant.dt, stop_s - t_i) if plant.variable_dt else plant.dt
+            plant.advance(z_i + dz, z_i, t_i, h, ZERO_WRENCH, StepPlan(stand, dz))
+            t_i += h
+            t += h
+            m = plant.measure()
+            if record_signals:
+                log(m, dz, ZERO_WRENCH)
+            if plant.fallen:
+                fall_reason = plant.fall_reason
+                break
+        stop_speed = abs(plant.measure().xd)
     signals = {k: np.asarray(v) for k, v in sig.items()} if record_signals else {}
     fell = fall_reason is not None
     return WalkResult(plant=plant.name, stabilizer=stabilizer.name, omega=w,
                       p_c=stabilizer.p_c, q_c=stabilizer.q_c, L_c=stabilizer.L_c,
                       T_c=stabilizer.T_c, steps=steps, signals=signals, fell=fell,
                       fall_reason=fall_reason, fall_step=i if fell else None, push=push,
-                      tol_m=tol_m, tol_cycle_m=tol_cycle_m)
+                      tol_m=tol_m, tol_cycle_m=tol_cycle_m, stop_speed_mps=stop_speed,
+                      n_steps=n_steps)

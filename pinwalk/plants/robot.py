@@ -237,7 +237,9 @@ class RobotPlant(Plant):
         self._hdot_ref = np.array([fx, fy - self.M * self.walker.g, -tz])
         feet = {self.stance: FootTask("stance")}
         other = _OTHER[self.stance]
-        if t_i < p.ds_s and not self._swinging and not self._skip_ds:
+        if plan is not None and math.isinf(plan.T):  # standing (the stop phase): both feet down
+            feet[other] = FootTask("stance")
+        elif t_i < p.ds_s and not self._swinging and not self._skip_ds:
             feet[other] = FootTask("unload", f_max_scale=1.0 - t_i / p.ds_s if p.ds_s else 0.0)
         else:
             x_land = z_i + L_i
