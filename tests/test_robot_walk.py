@@ -1,0 +1,78 @@
+"""The seven-link robot walks under the thesis stabilizers (whole-body QP + contact simulator).
+
+These are scenario tests (a few seconds each): marked ``slow``, still run in CI.
+"""
+
+import numpy as np
+import pytest
+
+from pinwalk.gait import walk
+from pinwalk.lipm.step import step_map
+from pinwalk.params import PushSpec
+from pinwalk.plants.base import InitialState
+from pinwalk.plants.robot import RobotPlant
+from pinwalk.scenarios import cycle_initial_state
+from pinwalk.stabilizers import make_stabilizer
+
+STANDING = InitialState(x0=0.0, xd0=0.0, z_swing=0.15, z_stance=-0.15)
+
+
+def step_to_step_errors(res):
+    """|measured − (2-19) predicted| of (p, q) at each touchdown, from the previous one with
+    the measured (L_i, T_i)."""
+    out = []
+    for a, b in zip(res.steps[:-1], res.steps[1:], strict=False):
+        if not (a.complete and b.complete) or b.i > (res.n_steps or b.i):
+            continue
+        p, q = step_map(a.p0, a.q0, a.L, a.T, res.omega)
+        out.append((b.p0 - float(p), b.q0 - float(q)))
+    return np.array(out)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["s1", "s2", "s3", "s4"])
+def test_each_stabilizer_walks_20_steps_from_standing(name):
+    r = walk(RobotPlant(), make_stabilizer(name), STANDING, 20, record_signals=False)
+    assert not r.fell, r.fall_reason
+    assert len(r.completed_steps) == 20
+    assert r.steps[-1].q0 > 0.1  # walking forward on (near) the cycle, q_c = 0.2 m
+
+
+@pytest.mark.slow
+def test_optimal_recovers_the_scaled_table_3_2_push_and_stops():
+    """Table 3-2 push × (robot mass / 50 kg) in step 7; the optimal controller replans online
+    (its index U(T, L, t) (4-12)); the robot recovers, then stops (|ẋ| < 5 cm/s)."""
+    plant = RobotPlant()
+    push = PushSpec(ratio=plant.M / 50.0, step=7)
+    r = walk(plant, make_stabilizer("optimal", replan="continuous"), STANDING, 20, push,
+             record_signals=False, stop_s=1.5)
+    assert not r.fell, r.fall_reason
+    assert r.steps_to_recover is not None
+    assert r.summary()["stopped"]
+
+
+@pytest.mark.slow
+def test_step_to_step_matches_the_swm():
+    """20 steps of steady walking (S2 from the cycle): at each touchdown the robot's measured
+    (p, q) against the SWM prediction (2-19) from the previous touchdown with the same (L, T):
+    mean error ≤ 1 cm and worst ≤ 3 cm (issue goal), in q and in p."""
+    st = make_stabilizer("s2")
+    r = walk(RobotPlant(), st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), 20)
+    assert not r.fell, r.fall_reason
+    e = np.abs(step_to_step_errors(r))
+    assert len(e) == 19
+    assert e[:, 1].mean() <= 0.01 and e[:, 1].max() <= 0.03
+    assert e[:, 0].mean() <= 0.01 and e[:, 0].max() <= 0.03
+    # the Principal Equation (2-2) along the whole walk: the CoP of the simulator's contact
+    # forces against z = x + (Ḣ − y L̇x)/(M g + L̇z) with the momentum rates taken from
+    # Pinocchio's centroidal momentum (finite differences over each 1 ms tick, no push).
+    # Semi-implicit Euler makes the linear part exact; the angular part sees the CoM move by
+    # ẋ·dt ≈ 1.4 mm within a tick, so 5 mm bounds the discretisation (measured max 2.5 mm).
+    s = r.signals
+    M, g, dt = 75.0, 9.8, 1e-3
+    Lx, Lz = M * np.diff(s["xd"]) / dt, M * np.diff(s["yd"]) / dt
+    Hd = np.diff(s["H"]) / dt
+    z_pe = s["x"][:-1] + (Hd - s["y"][:-1] * Lx) / (M * g + Lz)
+    cop = s["cop"][1:]
+    loaded = s["contact_forces"][1:, :, 1].sum(1) > 100.0
+    assert np.max(np.abs(z_pe[loaded] - cop[loaded])) < 5e-3
