@@ -50,4 +50,49 @@ def machine() -> dict:
 
 def run_bench(quick: bool = False) -> dict:
     reps = 5 if quick else 20
-    return {"machine": machine(), "step_map_1e6": bench_step_map(reps=reps)}
+    return {"machine": machine(), "step_map_1e6": bench_step_map(reps=reps),
+            "control_loop": bench_control_loop(2.0 if quick else 10.0)}
+
+
+def bench_control_loop(sim_seconds: float = 10.0) -> dict:
+    """One control tick of the robot, split, over a walk of ``sim_seconds`` at 1 kHz.
+
+    Reports median/p99 of: the Pinocchio calls of the controller, the QP assembly (numpy), the
+    ProxSuite update + solve, the controller tick (their sum), and the simulator step; the
+    real-time factor of the whole walk (simulated time / wall time, walking loop included);
+    the ratio of the controller tick to the unavoidable Pinocchio calls timed in the same run.
+    """
+    import time as _time
+
+    from .gait import walk
+    from .plants.robot import RobotPlant
+    from .scenarios import cycle_initial_state
+    from .stabilizers import make_stabilizer
+
+    st = make_stabilizer("s2")
+    plant = RobotPlant()
+    n = max(1, int(round(sim_seconds / st.T_c)))
+    t0 = _time.perf_counter()
+    r = walk(plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), n)
+    wall = _time.perf_counter() - t0
+    s = r.signals
+    ok = s["qp_status"] >= 0
+    pin_us = s["qp_pinocchio_us"][ok]
+    build = s["qp_build_us"][ok]
+    solve = s["qp_solve_us"][ok]
+    asm = build - pin_us
+    tick = build + solve
+
+    def stats(a):
+        return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99))}
+
+    return {
+        "walk": {"steps": len(r.completed_steps), "fell": r.fell, "sim_s": float(s["t"][-1]),
+                 "wall_s": wall, "real_time_factor": float(s["t"][-1]) / wall},
+        "pinocchio": stats(pin_us), "qp_assembly": stats(asm), "proxsuite_solve": stats(solve),
+        "controller_tick": stats(tick), "sim_step": stats(s["sim_step_us"][ok]),
+        "ratio_tick_to_pinocchio": float(np.median(tick) / np.median(pin_us)),
+        "qp_iterations_median": float(np.median(s["qp_iterations"][ok])),
+        "goals": {"controller_tick_median_us": 25.0, "real_time_factor": 20.0,
+                  "ratio": 3.0},
+    }

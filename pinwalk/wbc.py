@@ -175,6 +175,7 @@ class WbcOutput:
     solve_time_us: float
     build_time_us: float
     fallback: bool
+    pinocchio_time_us: float = 0.0  # the Pinocchio calls inside build_time_us
 
 
 _STATUS = {
@@ -244,6 +245,8 @@ class WholeBodyController:
         s.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self._initialized = False
         self._last_tau = np.zeros(6)
+        self._zero_v = np.zeros(nv)
+        self.last_pinocchio_us = 0.0
         self.ticks = 0
 
     def __repr__(self) -> str:
@@ -255,13 +258,15 @@ class WholeBodyController:
         """Assemble H, g, A, b, C, l, u and the boxes for this tick; returns the terms."""
         p = self.params
         m, d, nv = self.model, self.data, self.nv
+        t0 = time.perf_counter()
         pin.computeAllTerms(m, d, q, v)  # M, nle, J (joint Jacobians), Ag, com
         Mm = d.M
         nle = d.nle
         Ag = d.Ag[_P]
-        bias = pin.computeCentroidalMomentumTimeVariation(m, d, q, v, np.zeros(nv)).vector[_P]
+        bias = pin.computeCentroidalMomentumTimeVariation(m, d, q, v, self._zero_v).vector[_P]
         # forward kinematics with a = 0 is now in d: frame classical accelerations = drifts
         pin.updateFramePlacements(m, d)
+        self.last_pinocchio_us = (time.perf_counter() - t0) * 1e6
         Jc = self.Jc
         for k, fid in enumerate(self._pt_ids):
             Jc[2 * k: 2 * k + 2] = pin.getFrameJacobian(m, d, fid, _LWA)[0:3:2]
@@ -421,7 +426,7 @@ class WholeBodyController:
         return WbcOutput(tau=tau, vdot=vdot, forces=f.reshape(4, 2), hdot_achieved=hdot,
                          status=status, iterations=iters,
                          solve_time_us=(t2 - t1) * 1e6, build_time_us=(t1 - t0) * 1e6,
-                         fallback=fallback or relaxed)
+                         fallback=fallback or relaxed, pinocchio_time_us=self.last_pinocchio_us)
 
 
 def _planar_pose(M: pin.SE3) -> np.ndarray:

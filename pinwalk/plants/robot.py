@@ -22,6 +22,7 @@ more than ``touchdown_force_N`` after at least ``min_swing_fraction`` of its swi
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -150,6 +151,7 @@ class RobotPlant(Plant):
         self._step_qp_fail = 0
         self._last_res = None
         self._last_out = None
+        self._sim_us = 0.0
         self._hdot_ref = np.zeros(3)
         self.fall_reason = None
         d = self._data
@@ -211,6 +213,8 @@ class RobotPlant(Plant):
             "qp_iterations": out.iterations if out is not None else 0,
             "qp_solve_us": out.solve_time_us if out is not None else 0.0,
             "qp_build_us": out.build_time_us if out is not None else 0.0,
+            "qp_pinocchio_us": out.pinocchio_time_us if out is not None else 0.0,
+            "sim_step_us": self._sim_us,
             "qp_fallback": bool(out.fallback) if out is not None else False,
             "stance_left": self.stance == "left",
             "swing_ref": self.swing.state[:, 0].copy() if self._swinging else np.full(3, np.nan),
@@ -255,7 +259,9 @@ class RobotPlant(Plant):
         f_ext = None
         if not wrench.is_zero:
             f_ext = {p.push_frame: (wrench.fx, wrench.fy, -wrench.tau)}
+        ts = time.perf_counter()
         res = self.sim.step(out.tau, f_ext)
+        self._sim_us = (time.perf_counter() - ts) * 1e6
         self._last_res, self._last_out = res, out
         self._H_int += H * h
         self._t += h

@@ -1,0 +1,277 @@
+"""Multibody versus point mass: how far the thesis's point-mass stabilizers carry onto the robot.
+
+``pinwalk compare`` runs the same stabilizer from the same initial state on the SWM, the torso
+walker and the seven-link robot and reports, with plainly named figures:
+
+* ``step_to_step``: at each touchdown the robot's measured (p_{i,0}, q_{i,0}) against the SWM
+  prediction (2-19) from the previous touchdown with the same measured (L_i, T_i) — mean and
+  worst error over 20 steps of steady walking (from the cycle);
+* ``convergence``: steps to converge from the same perturbed start on the robot and the SWM;
+* ``push_tolerance``: the maximum tolerated push ratio (Table 3-2 push, scaled to the plant's
+  mass) on the robot beside the torso walker's and the thesis's (bisection to ``resolution``);
+* ``principal_equation``: the CoP of the contact forces against the Principal Equation (2-2)
+  evaluated from Pinocchio's centroidal momentum rate, along the whole walk;
+* ``momentum_tracking``: RMS of the achieved (contact-force) minus the reference momentum rate
+  on the ticks where no constraint is active (QP solved, CoP at least 1 cm inside the foot).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ParameterError
+from .gait import WalkResult, walk
+from .lipm.step import step_map
+from .params import PushSpec
+from .plants.base import InitialState
+from .plants.robot import RobotPlant
+from .plants.swm import SwmPlant
+from .plants.torso import TorsoWalker
+from .scenarios import cycle_initial_state
+from .stabilizers import STABILIZERS, make_stabilizer
+
+__all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking_rms",
+           "principal_equation_residual"]
+
+THESIS_PUSH = {"s1": 0.9, "s2": 0.5, "s3": 1.3, "s4": 1.4, "optimal": 1.2}
+
+
+@dataclass(frozen=True)
+class CompareConfig:
+    """Settings of the comparison.
+
+    Attributes:
+        stabilizers: which laws to compare (registry names).
+        n_steps: steps per walk. perturb_xd: the perturbed start is the cycle start with the
+            CoM velocity raised by this [m/s] (q raised by perturb_xd/ω = 3.2 cm). At 0.15 m/s
+            the deadbeat S2/S4 ask the robot for a 0.69 m first step (a 1.19 m swing in
+            0.35 s) and it falls — a robot limit, reported, not hidden.
+        push: also bisect the maximum tolerated push ratio (expensive on the robot).
+        resolution, max_ratio: of the push bisection.
+        optimal_replan: replanning of the optimal controller (continuous: its U(T, L, t)).
+    """
+
+    stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
+    n_steps: int = 20
+    perturb_xd: float = 0.10
+    push: bool = False
+    resolution: float = 0.1
+    max_ratio: float = 3.0
+    optimal_replan: str = "continuous"
+
+    def __post_init__(self) -> None:
+        for s in self.stabilizers:
+            if s not in STABILIZERS:
+                raise ParameterError(f"stabilizer = {s!r} is not a stabilizer; available: "
+                                     f"{', '.join(STABILIZERS)}")
+
+
+def step_to_step_errors(res: WalkResult) -> np.ndarray:
+    """(n, 2) errors (p, q) of each measured step start against (2-19) from the previous one
+    with the measured (L, T); only steps of the stabilizer (not the stop steps)."""
+    out = []
+    last = res.n_steps or res.steps[-1].i
+    for a, b in zip(res.steps[:-1], res.steps[1:], strict=False):
+        if a.complete and b.i <= last:
+            p, q = step_map(a.p0, a.q0, a.L, a.T, res.omega)
+            out.append((b.p0 - float(p), b.q0 - float(q)))
+    return np.array(out).reshape(-1, 2)
+
+
+def principal_equation_residual(res: WalkResult, M: float, g: float) -> float:
+    """max |CoP(contact forces) − (2-2)(centroidal momentum rate)| over loaded ticks [m]."""
+    s = res.signals
+    dt = np.diff(s["t"])
+    Lx, Lz = M * np.diff(s["xd"]) / dt, M * np.diff(s["yd"]) / dt
+    Hd = np.diff(s["H"]) / dt
+    z = s["x"][:-1] + (Hd - s["y"][:-1] * Lx) / (M * g + Lz)
+    cop = s["cop"][1:]
+    loaded = (s["contact_forces"][1:, :, 1].sum(1) > 0.1 * M * g) & ~s["push"][1:]
+    loaded &= np.isfinite(cop)
+    return float(np.max(np.abs(z[loaded] - cop[loaded]))) if loaded.any() else math.nan
+
+
+def momentum_tracking_rms(res: WalkResult, M: float, g: float, margin_m: float = 0.01,
+                          foot_half_m: float = 0.11, transfer_s: float = 0.06) -> dict:
+    """RMS of achieved − reference momentum rate (x, z in N) on unconstrained ticks: QP
+    solved, no push, single support (``t_i ≥ transfer_s``: the touchdown impact and the
+    double-support transfer are contact switching, not tracking), CoP ``margin_m`` inside the
+    foot (the CoP limit inactive)."""
+    s = res.signals
+    f = s["contact_forces"]
+    ach = np.stack([f[:, :, 0].sum(1), f[:, :, 1].sum(1) - M * g], axis=1)
+    ref = s["hdot_ref"][:, :2]
+    free = (s["qp_status"] == 0) & ~s["push"] & np.isfinite(s["cop"])
+    free &= np.abs(s["cop"] - (s["z_i"] + s["dz"])) < foot_half_m - margin_m
+    free &= s["t_i"] >= transfer_s
+    free[0] = False
+    e = (ach - ref)[free]
+    return {"rms_x_N": float(np.sqrt(np.mean(e[:, 0] ** 2))) if len(e) else math.nan,
+            "rms_z_N": float(np.sqrt(np.mean(e[:, 1] ** 2))) if len(e) else math.nan,
+            "ticks": int(free.sum()), "fraction_of_walk": float(free.mean())}
+
+
+def _stab(name: str, cfg: CompareConfig):
+    replan = cfg.optimal_replan if name == "optimal" else "touchdown"
+    return make_stabilizer(name, replan=replan)
+
+
+def _perturbed(st, dxd: float) -> InitialState:
+    c = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    return InitialState(x0=c.x0, xd0=c.xd0 + dxd, z_swing=c.z_swing, z_stance=c.z_stance)
+
+
+def _max_push(make_plant, name: str, cfg: CompareConfig, mass_kg: float) -> float:
+    """Bisection of the largest tolerated push ratio (of the mass-scaled Table 3-2 push)."""
+    def ok(r: float) -> bool:
+        st = _stab(name, cfg)
+        init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+        push = PushSpec(ratio=r * mass_kg / 50.0, step=7)
+        return walk(make_plant(), st, init, cfg.n_steps, push, record_signals=False).recovered
+
+    lo, hi = 0.0, 0.5
+    while ok(hi):
+        lo, hi = hi, min(2 * hi, cfg.max_ratio)
+        if lo >= cfg.max_ratio:
+            return lo
+    while hi - lo > cfg.resolution + 1e-9:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return round(lo, 3)
+
+
+def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dict:
+    """Run the comparison (see the module docstring); returns a JSON-ready dict."""
+    t0 = time.perf_counter()
+    out: dict = {"config": {k: (list(v) if isinstance(v, tuple) else v)
+                            for k, v in cfg.__dict__.items()}}
+    robot_plant = RobotPlant()
+    M, g = robot_plant.M, robot_plant.walker.g
+    st = make_stabilizer("s2")
+    steady = walk(robot_plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega),
+                  cfg.n_steps, progress=progress)
+    e = np.abs(step_to_step_errors(steady))
+    out["step_to_step"] = {
+        "stabilizer": "s2", "steps": len(e), "fell": steady.fell,
+        "mean_m": float(e[:, 1].mean()) if len(e) else math.nan,
+        "max_m": float(e[:, 1].max()) if len(e) else math.nan,
+        "mean_p_m": float(e[:, 0].mean()) if len(e) else math.nan,
+        "max_p_m": float(e[:, 0].max()) if len(e) else math.nan,
+        "robot_pq": [[s.p0, s.q0] for s in steady.steps],
+        "swm_predicted_pq": [[s.p0 - d[0], s.q0 - d[1]] for s, d in
+                             zip(steady.steps[1:], step_to_step_errors(steady), strict=False)],
+    }
+    out["principal_equation"] = {"max_m": principal_equation_residual(steady, M, g)}
+    out["momentum_tracking"] = momentum_tracking_rms(steady, M, g)
+    conv = {}
+    for name in cfg.stabilizers:
+        stab = _stab(name, cfg)
+        init = _perturbed(stab, cfg.perturb_xd)
+        rr = walk(RobotPlant(), stab, init, cfg.n_steps, record_signals=False,
+                  progress=progress)
+        rs = walk(SwmPlant(mass_kg=M), _stab(name, cfg), init, cfg.n_steps,
+                  record_signals=False)
+        conv[name] = {"robot": rr.steps_to_converge, "swm": rs.steps_to_converge,
+                      "robot_fell": rr.fell, "within_one_step": (
+                          rr.steps_to_converge is not None and rs.steps_to_converge is not None
+                          and abs(rr.steps_to_converge - rs.steps_to_converge) <= 1)}
+    out["convergence"] = conv
+    if cfg.push:
+        pt = {}
+        for name in cfg.stabilizers:
+            pt[name] = {"robot": _max_push(RobotPlant, name, cfg, M),
+                        "torso": _max_push(TorsoWalker, name, cfg, 50.0),
+                        "thesis": THESIS_PUSH.get(name)}
+        out["push_tolerance"] = pt
+    out["runtime_s"] = time.perf_counter() - t0
+    out["_steady_walk"] = steady
+    return out
+
+
+def phase_plane_figure(res: dict):
+    """The robot's and the SWM's (p, q) per step on one phase plane (the README figure)."""
+    from . import plots
+
+    steady: WalkResult = res["_steady_walk"]
+    fig = plots.walk_phase_plane(steady, "robot (measured) vs SWM (2-19) prediction, S2")
+    ax = fig.axes[0]
+    pr = np.array(res["step_to_step"]["robot_pq"])
+    ps = np.array(res["step_to_step"]["swm_predicted_pq"])
+    ax.plot(pr[:, 0], pr[:, 1], "o", color="#1f77b4", ms=5, label="robot (p_{i,0}, q_{i,0})")
+    if len(ps):
+        ax.plot(ps[:, 0], ps[:, 1], "x", color="#d62728", ms=7, label="SWM prediction (2-19)")
+    lim = max(0.9, float(np.max(np.abs(pr))) * 1.3)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.legend(loc="lower left", fontsize=7)
+    return fig
+
+
+def add_cli(sub) -> None:
+    """Register ``pinwalk compare``."""
+    p = sub.add_parser(
+        "compare", help="multibody robot vs point-mass models, step by step",
+        description="Same stabilizer, same start on the SWM, the torso walker and the seven-"
+                    "link robot: step-to-step error vs (2-19) [m], convergence steps, push "
+                    "tolerance (--push), the Principal Equation (2-2) residual [m] and the "
+                    "momentum-rate tracking RMS [N].")
+    p.add_argument("--stabilizer", default="s2,s4,optimal",
+                   help="comma list of stabilizers for the convergence/push comparisons "
+                        f"({', '.join(STABILIZERS)}; default s2,s4,optimal)")
+    p.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
+    p.add_argument("--perturb-xd", dest="perturb_xd", type=float, default=0.10,
+                   help="perturbed start: cycle start + this CoM velocity [m/s] (default 0.1)")
+    p.add_argument("--push", action="store_true",
+                   help="also bisect the max tolerated push ratio (slow: minutes)")
+    p.add_argument("--out", default=None, help="directory for compare.json and the figure")
+    p.add_argument("--force", action="store_true", help="write into an existing --out")
+    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
+    p.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args) -> int:
+    import json
+    import sys
+
+    from .cli import _clean, _ensure_out_dir, _json_default, print_json
+
+    out = _ensure_out_dir(args.out, args.force)
+    names = tuple(s.strip() for s in args.stabilizer.split(",") if s.strip())
+    if not names:
+        raise ParameterError("--stabilizer is empty; give a comma list of stabilizer names")
+    cfg = CompareConfig(stabilizers=names, n_steps=args.steps, perturb_xd=args.perturb_xd,
+                        push=args.push)
+    res = compare(cfg, progress=not args.json)
+    if out is not None:
+        from . import plots
+
+        res["figure"] = str(plots.save(phase_plane_figure(res), out / "compare_phase_plane.png"))
+    res.pop("_steady_walk")
+    if out is not None:
+        (out / "compare.json").write_text(json.dumps(
+            _clean(json.loads(json.dumps(res, default=_json_default))), indent=2))
+    if args.json:
+        print_json(res)
+        return 0
+    s = res["step_to_step"]
+    print(f"step-to-step (S2, {s['steps']} touchdowns): q error mean {100 * s['mean_m']:.2f} cm,"
+          f" max {100 * s['max_m']:.2f} cm; p error mean {100 * s['mean_p_m']:.2f} cm")
+    print(f"Principal Equation (2-2) residual along the walk: max "
+          f"{1000 * res['principal_equation']['max_m']:.2f} mm")
+    mt = res["momentum_tracking"]
+    print(f"momentum-rate tracking (single support, no constraint active, "
+          f"{100 * mt['fraction_of_walk']:.0f} % of ticks): RMS x {mt['rms_x_N']:.1f} N, "
+          f"z {mt['rms_z_N']:.1f} N")
+    for k, v in res["convergence"].items():
+        print(f"convergence {k}: robot {v['robot']} steps, SWM {v['swm']} steps"
+              f"{' (robot fell)' if v['robot_fell'] else ''}")
+    for k, v in res.get("push_tolerance", {}).items():
+        print(f"max push {k}: robot {100 * v['robot']:.0f} %, torso {100 * v['torso']:.0f} %, "
+              f"thesis {100 * v['thesis']:.0f} %" if v["thesis"] else f"max push {k}: {v}")
+    if out is not None:
+        print(f"figure: {res['figure']}", file=sys.stderr)
+    return 0
