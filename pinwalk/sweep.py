@@ -22,9 +22,10 @@ Two engines give the same verdicts:
 * ``"walk"`` — anything else (the torso walker, the optimal controller, continuous replanning,
   later the multibody robot): :func:`pinwalk.gait.walk` per case in a process pool.
 
-Vectorised laws. S1–S4 are written again here in numpy (:func:`decide_batch`) next to their
-scalar ``decide``; ``tests/test_sweep.py`` checks both agree to 1e-12 on random states — that
-test is what keeps the two copies in sync. The baselines carry their own ``decide_batch``.
+Vectorised laws. Every stabilizer of :data:`VECTOR_STABILIZERS` carries a numpy
+``decide_batch(p0, q0, L_prev) -> (L, T)`` next to its scalar ``decide`` (S1 also
+``step_gain_batch``); this module only calls them (:func:`decide_batch`).
+``tests/test_sweep.py`` checks each class's two paths agree to 1e-12 on random and edge states.
 
 Results are resumable: each (plant, stabilizer) writes ``<out>/<plant>__<stabilizer>.jsonl``,
 first line a header with every parameter that determines the results, then one line per
@@ -237,93 +238,14 @@ class SweepConfig:
 
 
 # -- vectorised stabilizer laws -------------------------------------------------------------
-def _clamp(x, lo, hi):
-    """Elementwise ``lo if x < lo else hi if x > hi else x`` (the scalar laws' clamp)."""
-    return np.where(x < lo, lo, np.where(x > hi, hi, x))
-
-
-def s1_gain_batch(stab, q0: np.ndarray) -> np.ndarray:
-    """Per-case gain k_i of :class:`~pinwalk.stabilizers.cop.CopModulation.step_gain`."""
-    q0 = np.asarray(q0, dtype=float)
-    k = np.full(q0.shape, stab.k)
-    if stab.gain_mode == "constant":
-        return k
-    e0 = q0 - stab.q_c
-    u = np.where(e0 > 0.0, stab.dz_max, stab.dz_min)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        k_sup = stab.adaptive_margin * u / e0
-    return np.where((e0 == 0.0) | (k_sup >= stab.k) | ~(k_sup > 1.0), k, k_sup)
-
-
 def decide_batch(stab, p0, q0, L_prev=0.0) -> tuple[np.ndarray, np.ndarray]:
-    """(L_i, T_i) arrays of ``stab.decide`` for arrays of step-initial (p_{i,0}, q_{i,0}).
-
-    S1–S4 are re-written here (see the module docstring: the tests keep them equal to the
-    scalar laws (3-8), (3-18), (3-25), (3-29)); any other stabilizer must provide its own
-    ``decide_batch`` (the baselines do).
-    """
-    from .stabilizers.cop import CopModulation
-    from .stabilizers.step_length import StepLength
-    from .stabilizers.step_length_time import StepLengthTime
-    from .stabilizers.step_time import StepTime
-
-    q0 = np.asarray(q0, dtype=float)
-    shape = q0.shape
-    inf = math.inf
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if isinstance(stab, CopModulation):                                   # (3-8)
-            return np.full(shape, stab.L_c), np.full(shape, stab.T_c)
-        if isinstance(stab, StepLength):                                      # (3-18)
-            e = q0 - stab.q_c
-            k = np.full(shape, stab.k_target)
-            if stab.enforce_L_max:
-                a = stab.L_max / np.abs(e)
-                b = stab.L_c / e
-                k = np.where(e != 0.0, _clamp(k, -a - b, a - b), k)
-            return stab.L_c + k * e, np.full(shape, stab.T_c)
-        if isinstance(stab, StepTime):                                        # (3-25)
-            e = q0 - stab.q_c
-            r = e / q0
-            k = np.full(shape, stab.k_target)
-            m = stab.margin / r
-            k = np.where(r > 0.0, np.where(k > m, m, k), k)
-            k = np.where(r < 0.0, np.where(k < m, m, k), k)
-            E = stab.E_c - k * r
-            T = np.where(E > stab.E_min, np.log(np.where(E > stab.E_min, E, 1.0)) / stab.omega,
-                         stab.T_min)
-            T = np.where(q0 == 0.0, stab.T_c, T)
-            return np.full(shape, stab.L_c), T
-        if isinstance(stab, StepLengthTime):                                  # (3-29)
-            e = q0 - stab.q_c
-            if stab.enforce_L_max:
-                a = stab.L_max / np.abs(e)
-                b = stab.L_c / e
-                nz = e != 0.0
-                kL_lo = np.where(nz, -a - b, -inf)
-                kL_hi = np.where(nz, a - b, inf)
-            else:
-                kL_lo = np.full(shape, -inf)
-                kL_hi = np.full(shape, inf)
-            small = np.abs(q0) < stab.eps
-            r = np.where(small, 0.0, e / np.where(small, 1.0, q0))
-            m = stab.margin / r
-            kT_lo = np.where(small, 0.0, np.where(r < 0.0, m, -inf))
-            kT_hi = np.where(small, 0.0, np.where(r > 0.0, m, inf))
-            S = _clamp(np.full(shape, stab.k_target), kL_lo + kT_lo, kL_hi + kT_hi)
-            if stab.split == "length_first":
-                kL = _clamp(S, kL_lo, kL_hi)
-                kT = _clamp(S - kL, kT_lo, kT_hi)
-            else:
-                kT = _clamp(S, kT_lo, kT_hi)
-                kL = _clamp(S - kT, kL_lo, kL_hi)
-            E = stab.E_c - kT * r
-            T = np.where(E > stab.E_min, np.log(np.where(E > stab.E_min, E, 1.0)) / stab.omega,
-                         stab.T_min)
-            return stab.L_c + kL * e, T
-    if hasattr(stab, "decide_batch"):
-        return stab.decide_batch(p0, q0, L_prev)
-    raise ParameterError(f"stabilizer {stab.name!r} has no vectorised law; run it with the "
-                         "'walk' engine")
+    """(L_i, T_i) arrays of ``stab.decide`` for arrays of step-initial (p_{i,0}, q_{i,0}):
+    the stabilizer's own ``decide_batch`` (S1–S4 and the baselines have one)."""
+    batch = getattr(stab, "decide_batch", None)
+    if batch is None:
+        raise ParameterError(f"stabilizer {stab.name!r} has no vectorised law; run it with the "
+                             "'walk' engine")
+    return batch(p0, q0, L_prev)
 
 
 # -- vectorised SWM engine --------------------------------------------------------------------
@@ -426,7 +348,7 @@ def simulate_swm_batch(cfg: SweepConfig, J, t0) -> dict[str, np.ndarray]:
     def step_s1(b: _Batch, live_idx, T, push=None):
         """One S1 step on the plant's ticks (ZOH CoP) for the cases ``live_idx``."""
         starts, hs = _tick_grid(T, cfg.dt)
-        k = s1_gain_batch(stab, b.q[live_idx])
+        k = stab.step_gain_batch(b.q[live_idx])
         p, q = b.p[live_idx], b.q[live_idx]
         if push is not None:
             ia, ib, shift = (x[live_idx] for x in push)
@@ -475,7 +397,7 @@ def simulate_swm_batch(cfg: SweepConfig, J, t0) -> dict[str, np.ndarray]:
             # unsaturated and inside the tolerance: e then decays monotonically (ZOH ratio
             # e^{ωh}(1 − k) + k ∈ (0, 1) per tick), so the verdict is "recovered"
             e = b.q - stab.q_c
-            ke = s1_gain_batch(stab, b.q) * e
+            ke = stab.step_gain_batch(b.q) * e
             done = live & (ke >= stab.dz_min) & (ke <= stab.dz_max) & \
                 (np.abs(e) < cfg.tol_cycle_m)
             settled |= done

@@ -22,7 +22,6 @@ from pinwalk.sweep import (
     decide_batch,
     prepush_icp,
     run_sweep,
-    s1_gain_batch,
     simulate_swm_batch,
     sweep,
 )
@@ -45,15 +44,34 @@ LAWS = [("s1", {}), ("s1", {"gain_mode": "adaptive"}), ("s2", {}), ("s2", {"k": 
 
 @pytest.mark.parametrize("name,kw", LAWS)
 def test_vectorised_laws_equal_scalar_decide(name, kw):
+    """Each class's ``decide_batch`` (and S1's ``step_gain_batch``) equals its ``decide``."""
     stab = make_stabilizer(name, **kw)
     p, q = _states()
-    L, T = decide_batch(stab, p, q, 0.2)
-    k = s1_gain_batch(stab, q) if name == "s1" else None
+    L, T = stab.decide_batch(p, q, 0.2)
+    k = stab.step_gain_batch(q) if name == "s1" else None
     for j in range(q.size):
         d = stab.decide(float(p[j]), float(q[j]), 0.2)
         assert abs(d.L - L[j]) <= 1e-12 and abs(d.T - T[j]) <= 1e-12, (q[j], d, L[j], T[j])
         if k is not None:
             assert abs(d.gains["k"] - k[j]) <= 1e-12
+
+
+def test_sweep_dispatches_to_each_stabilizers_decide_batch():
+    """The vector engine's stabilizers are exactly those carrying a ``decide_batch``; the
+    sweep's dispatcher only forwards to it and refuses the others."""
+    from pinwalk.stabilizers import STABILIZERS
+
+    assert set(VECTOR_STABILIZERS) == {n for n, c in STABILIZERS.items()
+                                       if hasattr(c, "decide_batch")}
+    rng = np.random.default_rng(5)                  # not RNG: keep the other tests' draws
+    p, q = rng.normal(-0.7, 0.3, 50), np.append(rng.uniform(-1.5, 1.5, 49), 0.0)
+    for name in VECTOR_STABILIZERS:
+        stab = make_stabilizer(name)
+        for got, want in zip(decide_batch(stab, p, q, 0.2), stab.decide_batch(p, q, 0.2),
+                             strict=True):
+            assert np.array_equal(got, want)
+    with pytest.raises(ParameterError, match="no vectorised law"):
+        decide_batch(make_stabilizer("optimal"), p, q)
 
 
 @pytest.mark.parametrize("name", VECTOR_STABILIZERS)

@@ -29,6 +29,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 from ..errors import ParameterError, check_finite, check_range
 from ..params import Cycle, Limits, WalkerParams
 from .base import StepDecision, StepStabilizer, StepState
@@ -137,6 +140,18 @@ class CopModulation(StepStabilizer):
             return k_sup, True
         return self.k, True                            # no admissible k > 1: saturate
 
+    def step_gain_batch(self, q0: ArrayLike) -> np.ndarray:
+        """Vectorised :meth:`step_gain`: the gains k_i for an array of q_{i,0}."""
+        q0 = np.asarray(q0, dtype=float)
+        k = np.full(q0.shape, self.k)
+        if self.gain_mode == "constant":
+            return k
+        e0 = q0 - self.q_c
+        u = np.where(e0 > 0.0, self.dz_max, self.dz_min)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k_sup = self.adaptive_margin * u / e0
+        return np.where((e0 == 0.0) | (k_sup >= self.k) | ~(k_sup > 1.0), k, k_sup)
+
     def decide(self, p0: float, q0: float, L_prev: float = 0.0) -> StepDecision:
         """Fixed steps L_i = L_c, T_i = T_c and the step gain k_i, thesis (3-8).
 
@@ -155,6 +170,13 @@ class CopModulation(StepStabilizer):
             alpha = self.error_at(e0, self.T_c, k) / e0
         return StepDecision(L=self.L_c, T=self.T_c, p0=p0, q0=q0, alpha=alpha,
                             gains={"k": k}, saturated=saturated, feasible=abs(alpha) < 1.0)
+
+    def decide_batch(self, p0: ArrayLike, q0: ArrayLike,
+                     L_prev: ArrayLike = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`decide`: arrays (L_i, T_i) = (L_c, T_c) for arrays of (p_{i,0},
+        q_{i,0}); the step gains are :meth:`step_gain_batch`."""
+        shape = np.shape(q0)
+        return np.full(shape, self.L_c), np.full(shape, self.T_c)
 
     def cop_offset(self, state: StepState, decision: StepDecision) -> float:
         """Δz(t_i) = clamp(k_i (q(t_i) − q_c e^{ωt_i}), Δz_min, Δz_max), thesis (3-8)/(3-15).

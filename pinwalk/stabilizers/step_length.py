@@ -21,11 +21,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 from ..errors import ParameterError, check_finite
 from ..params import Cycle, Limits, WalkerParams
 from .base import StepDecision, StepStabilizer
 
-__all__ = ["StepLength", "convergence_interval", "length_gain_limits", "check_gain"]
+__all__ = ["StepLength", "convergence_interval", "length_gain_limits", "length_gain_bounds",
+           "check_gain", "clamp_array"]
 
 
 def convergence_interval(E_c: float) -> tuple[float, float]:
@@ -43,6 +47,17 @@ def check_gain(name: str, k: float, E_c: float) -> float:
     return k
 
 
+def length_gain_bounds(e, L_c: float, L_max: float):
+    """``(−L_max/|e| − L_c/e, L_max/|e| − L_c/e)`` of (3-23) for ``e ≠ 0``.
+
+    Plain arithmetic, so one formula serves the scalar laws (floats) and their ``decide_batch``
+    (arrays; the caller masks ``e = 0``).
+    """
+    a = L_max / abs(e)
+    b = L_c / e
+    return -a - b, a - b
+
+
 def length_gain_limits(e: float, L_c: float, L_max: float) -> tuple[float, float]:
     """Gain interval keeping |L_c + k e| < L_max, thesis (3-23).
 
@@ -50,9 +65,12 @@ def length_gain_limits(e: float, L_c: float, L_max: float) -> tuple[float, float
     """
     if e == 0.0:
         return -math.inf, math.inf
-    a = L_max / abs(e)
-    b = L_c / e
-    return -a - b, a - b
+    return length_gain_bounds(e, L_c, L_max)
+
+
+def clamp_array(x, lo, hi) -> np.ndarray:
+    """Elementwise ``lo if x < lo else hi if x > hi else x`` (the scalar laws' clamp)."""
+    return np.where(x < lo, lo, np.where(x > hi, hi, x))
 
 
 class StepLength(StepStabilizer):
@@ -103,9 +121,7 @@ class StepLength(StepStabilizer):
         e = q0 - self.q_c
         k = self.k_target
         if self.enforce_L_max and e != 0.0:
-            a = self.L_max / abs(e)
-            b = self.L_c / e
-            lo, hi = -a - b, a - b
+            lo, hi = length_gain_bounds(e, self.L_c, self.L_max)
             if k > hi:
                 k = hi
             elif k < lo:
@@ -114,3 +130,15 @@ class StepLength(StepStabilizer):
         return StepDecision(L=self.L_c + k * e, T=self.T_c, p0=p0, q0=q0, alpha=alpha,
                             gains={"k": k}, saturated=k != self.k_target,
                             feasible=abs(alpha) < 1.0)
+
+    def decide_batch(self, p0: ArrayLike, q0: ArrayLike,
+                     L_prev: ArrayLike = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`decide`: arrays (L_i, T_i) for arrays of (p_{i,0}, q_{i,0})."""
+        q0 = np.asarray(q0, dtype=float)
+        e = q0 - self.q_c
+        k = np.full(q0.shape, self.k_target)
+        if self.enforce_L_max:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lo, hi = length_gain_bounds(e, self.L_c, self.L_max)
+            k = np.where(e != 0.0, clamp_array(k, lo, hi), k)
+        return self.L_c + k * e, np.full(q0.shape, self.T_c)

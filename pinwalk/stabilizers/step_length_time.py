@@ -25,11 +25,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 from ..errors import ParameterError, check_finite, check_range
 from ..params import Cycle, Limits, WalkerParams
 from .base import StepDecision, StepStabilizer
-from .step_length import check_gain, length_gain_limits
-from .step_time import time_gain_limits
+from .step_length import check_gain, clamp_array, length_gain_bounds, length_gain_limits
+from .step_time import step_duration_array, time_gain_bounds_array, time_gain_limits
 
 __all__ = ["StepLengthTime", "SPLITS"]
 
@@ -38,6 +41,18 @@ SPLITS = ("length_first", "time_first")
 
 def _clamp(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else hi if x > hi else x
+
+
+def _split_gains(length_first: bool, target, kL_lo, kL_hi, kT_lo, kT_hi, clamp):
+    """(S*, k_L, k_T): the target sum clamped to the sum of the intervals (3-31), split length-
+    or time-first (module docstring). ``clamp`` is :func:`_clamp` for floats (the scalar law)
+    or :func:`~pinwalk.stabilizers.step_length.clamp_array` for arrays (``decide_batch``)."""
+    S = clamp(target, kL_lo + kT_lo, kL_hi + kT_hi)
+    if length_first:
+        kL = clamp(S, kL_lo, kL_hi)
+        return S, kL, clamp(S - kL, kT_lo, kT_hi)
+    kT = clamp(S, kT_lo, kT_hi)
+    return S, clamp(S - kT, kL_lo, kL_hi), kT
 
 
 class StepLengthTime(StepStabilizer):
@@ -102,9 +117,7 @@ class StepLengthTime(StepStabilizer):
         inf = math.inf
         # k_L interval, (3-23)
         if self.enforce_L_max and e != 0.0:
-            a = self.L_max / abs(e)
-            b = self.L_c / e
-            kL_lo, kL_hi = -a - b, a - b
+            kL_lo, kL_hi = length_gain_bounds(e, self.L_c, self.L_max)
         else:
             kL_lo, kL_hi = -inf, inf
         # k_T interval, (3-27) with T_min(L_max)
@@ -120,13 +133,8 @@ class StepLengthTime(StepStabilizer):
             else:
                 kT_lo, kT_hi = -inf, inf
         target = self.k_target
-        S = _clamp(target, kL_lo + kT_lo, kL_hi + kT_hi)
-        if self.split == "length_first":
-            kL = _clamp(S, kL_lo, kL_hi)
-            kT = _clamp(S - kL, kT_lo, kT_hi)
-        else:
-            kT = _clamp(S, kT_lo, kT_hi)
-            kL = _clamp(S - kT, kL_lo, kL_hi)
+        S, kL, kT = _split_gains(self.split == "length_first", target, kL_lo, kL_hi, kT_lo,
+                                kT_hi, _clamp)
         E = self.E_c - kT * r
         T = math.log(E) / self.omega if E > self.E_min else self.T_min
         ksum = kL + kT
@@ -134,3 +142,26 @@ class StepLengthTime(StepStabilizer):
         return StepDecision(L=self.L_c + kL * e, T=T, p0=p0, q0=q0, alpha=alpha,
                             gains={"k_L": kL, "k_T": kT}, saturated=S != target,
                             feasible=abs(alpha) < 1.0)
+
+    def decide_batch(self, p0: ArrayLike, q0: ArrayLike,
+                     L_prev: ArrayLike = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`decide`: arrays (L_i, T_i) for arrays of (p_{i,0}, q_{i,0})."""
+        q0 = np.asarray(q0, dtype=float)
+        shape = q0.shape
+        inf = math.inf
+        e = q0 - self.q_c
+        with np.errstate(divide="ignore", invalid="ignore"):
+            if self.enforce_L_max:                               # k_L interval, (3-23)
+                lo, hi = length_gain_bounds(e, self.L_c, self.L_max)
+                nz = e != 0.0
+                kL_lo, kL_hi = np.where(nz, lo, -inf), np.where(nz, hi, inf)
+            else:
+                kL_lo, kL_hi = np.full(shape, -inf), np.full(shape, inf)
+            small = np.abs(q0) < self.eps                        # k_T interval, (3-27)
+            r = np.where(small, 0.0, e / np.where(small, 1.0, q0))
+            lo, hi = time_gain_bounds_array(r, self.margin)
+            kT_lo, kT_hi = np.where(small, 0.0, lo), np.where(small, 0.0, hi)
+            _, kL, kT = _split_gains(self.split == "length_first", np.full(shape, self.k_target),
+                                    kL_lo, kL_hi, kT_lo, kT_hi, clamp_array)
+            T = step_duration_array(self.E_c - kT * r, self.E_min, self.T_min, self.omega)
+        return self.L_c + kL * e, T

@@ -25,12 +25,15 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numpy.typing import ArrayLike
+
 from ..errors import check_finite
 from ..params import Cycle, Limits, WalkerParams
 from .base import StepDecision, StepStabilizer
-from .step_length import check_gain
+from .step_length import check_gain, clamp_array
 
-__all__ = ["StepTime", "time_gain_limits"]
+__all__ = ["StepTime", "time_gain_limits", "time_gain_bounds_array", "step_duration_array"]
 
 
 def time_gain_limits(q0: float, q_c: float, margin: float) -> tuple[float, float]:
@@ -48,6 +51,21 @@ def time_gain_limits(q0: float, q_c: float, margin: float) -> tuple[float, float
     if r < 0.0:
         return margin / r, math.inf
     return -math.inf, math.inf
+
+
+def time_gain_bounds_array(r: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`time_gain_limits` for an array of ``r = (q0 − q_c)/q0`` (the caller masks
+    ``q0 = 0``): ``k < margin/r`` where r > 0, ``k > margin/r`` where r < 0."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        m = margin / r
+    return np.where(r < 0.0, m, -math.inf), np.where(r > 0.0, m, math.inf)
+
+
+def step_duration_array(E: np.ndarray, E_min: float, T_min: float, omega: float) -> np.ndarray:
+    """``T = ln(E)/ω`` where ``E > e^{ωT_min}``, else ``T_min`` — the scalar laws' duration from
+    ``E = e^{ωT}`` of (3-25)/(3-29), for arrays."""
+    ok = E > E_min
+    return np.where(ok, np.log(np.where(ok, E, 1.0)) / omega, T_min)
 
 
 class StepTime(StepStabilizer):
@@ -110,3 +128,14 @@ class StepTime(StepStabilizer):
         alpha = self.E_c - k
         return StepDecision(L=self.L_c, T=T, p0=p0, q0=q0, alpha=alpha, gains={"k": k},
                             saturated=k != self.k_target, feasible=abs(alpha) < 1.0)
+
+    def decide_batch(self, p0: ArrayLike, q0: ArrayLike,
+                     L_prev: ArrayLike = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised :meth:`decide`: arrays (L_i, T_i) for arrays of (p_{i,0}, q_{i,0})."""
+        q0 = np.asarray(q0, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = (q0 - self.q_c) / q0
+            k = clamp_array(np.full(q0.shape, self.k_target),
+                            *time_gain_bounds_array(r, self.margin))
+            T = step_duration_array(self.E_c - k * r, self.E_min, self.T_min, self.omega)
+        return np.full(q0.shape, self.L_c), np.where(q0 == 0.0, self.T_c, T)
