@@ -64,6 +64,9 @@ class ReproduceConfig:
             conditions (2-21) (spec ch4 §1.3, A9); in "touchdown" mode the same controller is
             also reported, for comparison.
         tol_m, tol_cycle_m: convergence tolerances of :func:`pinwalk.gait.walk`.
+        bounded_band_m, bounded_last_steps: the looser "bounded" reading of a tolerated push:
+            no fall and the last ``bounded_last_steps`` step starts within ``bounded_band_m``
+            of q_c (the walker stays near the cycle without necessarily settling).
     """
 
     n_steps: int = 20
@@ -74,6 +77,8 @@ class ReproduceConfig:
     optimal_replan: str = "continuous"
     tol_m: float = 0.02
     tol_cycle_m: float = 0.05
+    bounded_band_m: float = 0.10
+    bounded_last_steps: int = 5
 
 
 def _stab(name: str, replan: str, **kw):
@@ -94,24 +99,39 @@ def _run(name: str, init, push: PushSpec | None, cfg: ReproduceConfig, record: b
                 tol_cycle_m=cfg.tol_cycle_m, record_signals=record)
 
 
+CRITERIA = ("settled", "bounded")
+
+
 def tolerated(name: str, ratio: float, cfg: ReproduceConfig, replan: str | None = None,
-              **kw) -> bool:
-    """A push is tolerated if the walker does not fall and is steady near the cycle again
-    before the end of the run (spec ch3 §7.1 [ASSUMPTION]); violations do not count."""
+              criterion: str = "settled", **kw) -> bool:
+    """Is a push of ``ratio`` tolerated? Violations never count (the thesis reports S2/S4 as
+    tolerating pushes while violating constraints). "Tolerable" is undefined in the thesis
+    (spec ch3 §7.1 [ASSUMPTION]); two readings:
+
+    * ``"settled"``: no fall and steady near the cycle again before the end of the run
+      (:attr:`pinwalk.gait.WalkResult.recovered`);
+    * ``"bounded"``: no fall and the last steps start within ``cfg.bounded_band_m`` of q_c.
+    """
     init = benchmark_initial_state(name, physical=True)
-    return _run(name, init, PushSpec(ratio=ratio, step=cfg.push_step), cfg, replan=replan,
-                **kw).recovered
+    res = _run(name, init, PushSpec(ratio=ratio, step=cfg.push_step), cfg, replan=replan, **kw)
+    if criterion == "settled":
+        return res.recovered
+    if criterion == "bounded":
+        tail = res.completed_steps[-cfg.bounded_last_steps:]
+        return (not res.fell and len(tail) == cfg.bounded_last_steps
+                and all(abs(st.q0 - res.q_c) < cfg.bounded_band_m for st in tail))
+    raise ValueError(f"criterion = {criterion!r}; allowed: {', '.join(CRITERIA)}")
 
 
 def max_push_ratio(name: str, cfg: ReproduceConfig = ReproduceConfig(),
-                   replan: str | None = None, **kw) -> float:
+                   replan: str | None = None, criterion: str = "settled", **kw) -> float:
     """Largest tolerated push ratio, by bracketing then bisection to ``cfg.resolution``.
 
     Assumes tolerance is monotone in the ratio (checked on the bracket ends only). Returns
     ``cfg.max_ratio`` when even that is tolerated (the search is capped).
     """
     lo, hi = 0.0, 0.5
-    while tolerated(name, hi, cfg, replan, **kw):
+    while tolerated(name, hi, cfg, replan, criterion, **kw):
         lo, hi = hi, min(hi * 2.0, cfg.max_ratio)
         if lo >= cfg.max_ratio:
             return lo
@@ -119,7 +139,7 @@ def max_push_ratio(name: str, cfg: ReproduceConfig = ReproduceConfig(),
         mid = round(0.5 * (lo + hi) / cfg.resolution) * cfg.resolution
         if mid <= lo or mid >= hi:
             mid = 0.5 * (lo + hi)
-        if tolerated(name, mid, cfg, replan, **kw):
+        if tolerated(name, mid, cfg, replan, criterion, **kw):
             lo = mid
         else:
             hi = mid
@@ -162,6 +182,7 @@ def reproduce(cfg: ReproduceConfig = ReproduceConfig(), out: Path | None = None,
                      "steps_to_recover": pushed.steps_to_recover,
                      "violations": _violations(pushed), "at_max_push": _row(pushed),
                      "thesis": THESIS[name]}
+            entry["max_push_ratio_bounded"] = max_push_ratio(name, cfg, criterion="bounded")
             entry["replan"] = _replan(name, cfg)
             entry["max_push_capped"] = r_max >= cfg.max_ratio
             if name == "optimal":
@@ -199,6 +220,13 @@ def reproduce(cfg: ReproduceConfig = ReproduceConfig(), out: Path | None = None,
                       >= r["s1"]["max_push_ratio"] >= r["s2"]["max_push_ratio"]),
         }
         opt = r["optimal"]["scenario_A"]
+        order = sorted(("s1", "s2", "s3", "s4"), key=lambda n: -r[n]["max_push_ratio_bounded"])
+        report["ranking_bounded"] = {
+            "pinwalk": " > ".join(n.upper() for n in order),
+            "holds": (r["s4"]["max_push_ratio_bounded"] >= r["s3"]["max_push_ratio_bounded"]
+                      >= r["s1"]["max_push_ratio_bounded"]
+                      >= r["s2"]["max_push_ratio_bounded"]),
+        }
         report["optimal_checks"] = {
             "tolerates_1.2": not opt["fell"] and opt["steps_to_recover"] is not None,
             "scenario_A_kinematic_violations": {k: v for k, v in opt["violations"].items()
@@ -252,21 +280,28 @@ def markdown(rep: dict) -> str:
              "k_p = 400 s⁻², k_v = 40 s⁻¹; Table 3-2 references; 20 steps; push at t = 0.15 s of "
              "step 7 for 0.05 s, (+10 N·s, −10 N·s, −10 N·m·s) × ratio.")
     L.append("")
-    L.append("| stabilizer | max push (pinwalk) | max push (thesis) | steps to converge "
-             "(pinwalk / thesis) | steps to recover at max push (pinwalk / thesis) | "
-             "violations at max push | thesis on constraints |")
-    L.append("|---|---|---|---|---|---|---|")
+    L.append("| stabilizer | max push, settled (pinwalk) | max push, bounded (pinwalk) | "
+             "max push (thesis) | steps to converge (pinwalk / thesis) | steps to recover at "
+             "max push (pinwalk / thesis) | violations at max push | thesis on constraints |")
+    L.append("|---|---|---|---|---|---|---|---|")
     for n, e in rep["stabilizers"].items():
         t = e["thesis"]
         cap = "≥ " if e.get("max_push_capped") else ""
         L.append(f"| {n.upper()} ({e['replan']}) | {cap}{100 * e['max_push_ratio']:.0f} % | "
+                 f"{100 * e['max_push_ratio_bounded']:.0f} % | "
                  f"{100 * t['max_push_ratio']:.0f} % | {_fmt(e['steps_to_converge'])} / "
                  f"{t['steps_to_converge']} | {_fmt(e['steps_to_recover'])} / "
                  f"{t['steps_to_recover']} | {_fmt(e['violations'])} | {t['constraints']} |")
     L.append("")
-    rk = rep["ranking"]
-    L.append(f"Push-tolerance ranking: pinwalk {rk['pinwalk']}; thesis {rk['thesis']} "
-             f"({'holds' if rk['holds'] else 'does NOT hold'}).")
+    rk, rb = rep["ranking"], rep["ranking_bounded"]
+    L.append(f"Push-tolerance ranking (S1–S4), thesis {rk['thesis']}: pinwalk settled "
+             f"{rk['pinwalk']} ({'holds' if rk['holds'] else 'does NOT hold'}); pinwalk "
+             f"bounded {rb['pinwalk']} ({'holds' if rb['holds'] else 'does NOT hold'}).")
+    L.append("")
+    L.append("*Settled*: no fall and steady near the cycle again before step 20. *Bounded*: no "
+             f"fall and the last {rep['config']['bounded_last_steps']} step starts within "
+             f"{rep['config']['bounded_band_m']} m of q_c. The thesis does not define "
+             "\"tolerable\" (spec ch3 §7.1).")
     o = rep["stabilizers"]["optimal"]
     a = o.get("scenario_A")
     if a:
