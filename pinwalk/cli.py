@@ -23,6 +23,13 @@ class CliError(Exception):
     """A user error detected by the CLI itself (e.g. an existing output directory)."""
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors (exit status 2), like pinwalk's own errors."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def _json_default(o):
     try:
         import numpy as np
@@ -154,7 +161,7 @@ def cmd_bench(args) -> int:
 
 # -- parser -----------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = _Parser(
         prog="pinwalk",
         description="Momentum-based stability control of walking bipeds "
                     "(Ghobadi Shahreza 2012) on point-mass models and a multibody robot.")
@@ -179,25 +186,55 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_phase_plane)
 
-    p = sub.add_parser("walk", help="walk a plant under a stabilizer",
-                       description="Walk a plant (swm, cwm, torso) under a step-level "
-                                   "stabilizer and print the per-step table.")
-    p.add_argument("--plant", default="swm", help="plant: swm | cwm | torso (default swm)")
+    from .plants import PLANTS
+    from .stabilizers import STABILIZERS
+
+    p = sub.add_parser(
+        "walk", help="walk a plant under a stabilizer; writes a run directory with a replay",
+        description="Walk a plant under a step-level stabilizer from its thesis benchmark start "
+                    "(Table 3-1/3-2; the robot starts standing, feet at -0.15 and +0.15 m), "
+                    "print the per-step table (p_{i,0}, q_{i,0} [m], L_i [m], "
+                    "T_i [s], V [m/s], D_1, D_2 [m]) and write the run directory: summary.json, "
+                    "steps.json, log.npz (every signal), PNG plots and replay.html (Meshcat, "
+                    "opens offline). Deterministic: there is no randomness, hence no --seed.")
+    p.add_argument("--plant", default="swm",
+                   help=f"plant: {' | '.join(PLANTS)} (default swm)")
     p.add_argument("--stabilizer", default="s4",
-                   help="s1 | s2 | s3 | s4 | optimal | open_loop (default s4)")
-    p.add_argument("--steps", type=int, default=20, help="number of steps (default 20)")
+                   help=f"stabilizer: {' | '.join(STABILIZERS)} (default s4)")
+    p.add_argument("--steps", type=int, default=20,
+                   help="number of steps, 1..10000 (default 20)")
     p.add_argument("--x0", type=float, default=None,
-                   help="initial CoM position [m] (default -0.1, Table 3-1)")
+                   help="initial CoM position x_0 [m], -1..1 (default -0.1, Table 3-1; robot: "
+                        "the standing start)")
     p.add_argument("--xd0", type=float, default=None,
-                   help="initial CoM velocity [m/s] (default: the stabilizer's Table 3-2 value)")
-    p.add_argument("--push", type=float, default=0.0,
-                   help="push as a multiple of the Table 3-2 benchmark impulse (default 0)")
-    p.add_argument("--push-step", type=int, default=7, help="step of the push (default 7)")
-    p.add_argument("--replan", default="touchdown", help="touchdown | continuous")
-    p.add_argument("--dt", type=float, default=1e-3, help="tick [s] (default 0.001)")
-    p.add_argument("--out", default=None, help="run directory for plots and logs")
-    p.add_argument("--force", action="store_true", help="overwrite an existing --out")
-    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
+                   help="initial CoM velocity [m/s], -5..5 (default: the stabilizer's "
+                        "Table 3-2 value)")
+    p.add_argument("--push", type=float, default=0.0, metavar="RATIO",
+                   help="push as a multiple of the Table 3-2 benchmark impulse (10 N s forward, "
+                        "-10 N s vertical, -10 N m s pitch, over 0.05 s from 0.15 s into the "
+                        "step), 0..1000 (default 0 = no push). On the robot plant the impulses "
+                        "are scaled by robot mass / 50 kg (the thesis's torso model mass)")
+    p.add_argument("--push-step", type=int, default=7, metavar="K",
+                   help="step in which the push acts, 1..--steps (default 7, thesis)")
+    p.add_argument("--replan", default=None,
+                   help="touchdown | continuous (default: touchdown; continuous for optimal)")
+    p.add_argument("--dt", type=float, default=1e-3,
+                   help="tick [s], 1e-4..1e-2 (default 0.001)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="run directory; refused if it exists and is not empty, unless --force "
+                        "(default runs/walk-<plant>-<stabilizer>; if that is taken, the next "
+                        "free -2, -3, ... — an earlier run is never overwritten without --force)")
+    p.add_argument("--force", action="store_true",
+                   help="write into an existing non-empty --out (its files are replaced)")
+    p.add_argument("--viz", default="html", metavar="MODE",
+                   help="html (default): write replay.html | live: also play the run on a "
+                        "Meshcat server (started, or --zmq-url) and print its URL; falls back "
+                        "to html if none can be started | none: no replay")
+    p.add_argument("--zmq-url", dest="zmq_url", default=None,
+                   help="with --viz live: attach to this running meshcat-server "
+                        "(e.g. tcp://127.0.0.1:6000) instead of starting one")
+    p.add_argument("--json", action="store_true",
+                   help="print only JSON on stdout (file locations go to stderr)")
     _add_walker_args(p)
     p.set_defaults(func=cmd_walk)
 
@@ -222,7 +259,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bench", help="benchmarks (JSON)",
                        description="Time the hot paths: the vectorised step-to-step map over "
-                                   "10^6 states, and more as the project grows.")
+                                   "10^6 states, and more as the project grows. Times are "
+                                   "wall-clock seconds [s]; rates are per second [1/s].")
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_bench)

@@ -6,6 +6,9 @@
 * :func:`walk_discrete` — the per-step plots (L_i, T_i, p_{i,0}, q_{i,0}, V_avg, D_1, D_2,
   V̄_swing with the cycle values and limits).
 * :func:`walk_continuous` — ẋ, ẍ, Δz (and y, θ, forces where the plant has them).
+* :func:`robot_torques`, :func:`robot_contact_forces`, :func:`robot_momentum` — the multibody
+  robot's joint torques, contact forces per heel/toe point, and ḣ_ref vs achieved + QP time.
+* :func:`compare_phase_plane` — per-step (p_{i,0}, q_{i,0}) of several models on one figure.
 
 Axes: horizontal = convergent component p, vertical = divergent component q (spec ch2 A14).
 """
@@ -25,17 +28,22 @@ from .lipm.cycles import admissible_q_range, simple_cycle  # noqa: E402
 from .lipm.step import flow  # noqa: E402
 from .params import Limits, WalkerParams  # noqa: E402
 
-__all__ = ["phase_plane", "walk_phase_plane", "walk_discrete", "walk_continuous", "save"]
+__all__ = ["phase_plane", "walk_phase_plane", "walk_discrete", "walk_continuous",
+           "robot_torques", "robot_contact_forces", "robot_momentum", "compare_phase_plane",
+           "save"]
 
 CYCLE_COLOR = "#d62728"
 PATH_COLOR = "#1f77b4"
 
 
 def save(fig, path: str | Path) -> Path:
+    """Write ``fig`` as PNG to ``path`` (atomically: a temporary file, then renamed)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120, bbox_inches="tight")
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
     plt.close(fig)
+    tmp.replace(path)
     return path
 
 
@@ -217,4 +225,108 @@ def walk_continuous(result, title: str | None = None):
         ax.set_xlabel("t [s]")
     fig.suptitle(title or f"{result.plant} / {result.stabilizer}: continuous signals")
     fig.tight_layout()
+    return fig
+
+
+def _push_span(ax, s) -> None:
+    if "push" in s and np.any(s["push"]):
+        tp = s["t"][np.asarray(s["push"], dtype=bool)]
+        ax.axvspan(tp[0], tp[-1], color="#ff7f0e", alpha=0.3)
+
+
+def robot_torques(result, joint_names, tau_max=None, title: str | None = None):
+    """Joint torques τ [N·m] of the multibody robot, one panel per leg, limits dashed.
+
+    Args:
+        result: a robot walk (signal ``tau`` (N, 6) in ``joint_names`` order).
+        joint_names: actuated joint names, e.g. ``left_hip`` … ``right_ankle``.
+        tau_max: torque limits [N·m] (6,), drawn as ± dashed lines.
+    """
+    s = result.signals
+    tau = np.asarray(s["tau"], dtype=float)
+    sides = sorted({n.split("_")[0] for n in joint_names})
+    fig, axs = plt.subplots(len(sides), 1, figsize=(10, 2.6 * len(sides)), sharex=True,
+                            squeeze=False)
+    for ax, side in zip(axs[:, 0], sides, strict=True):
+        for j, name in enumerate(joint_names):
+            if not name.startswith(side + "_"):
+                continue
+            (ln,) = ax.plot(s["t"], tau[:, j], lw=0.9, label=name)
+            if tau_max is not None:
+                for sgn in (1, -1):
+                    ax.axhline(sgn * float(tau_max[j]), color=ln.get_color(), lw=0.8, ls="--")
+        ax.set_ylabel(f"{side} τ [N·m]")
+        ax.legend(fontsize=7, loc="upper right")
+        _push_span(ax, s)
+    axs[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: joint torques")
+    fig.tight_layout()
+    return fig
+
+
+def robot_contact_forces(result, point_names, title: str | None = None):
+    """Contact forces per heel/toe point [N]: normal f_z and tangential f_x (signal
+    ``contact_forces`` (N, n_points, 2) = (f_x, f_z) in ``point_names`` order)."""
+    s = result.signals
+    f = np.asarray(s["contact_forces"], dtype=float)
+    n = len(point_names)
+    rows = math.ceil(n / 2)
+    fig, axs = plt.subplots(rows, 2, figsize=(10, 2.6 * rows), sharex=True, squeeze=False)
+    for k, (ax, name) in enumerate(zip(axs.flat, point_names, strict=False)):
+        ax.plot(s["t"], f[:, k, 1], lw=0.9, label="normal f_z")
+        ax.plot(s["t"], f[:, k, 0], lw=0.9, label="tangential f_x")
+        ax.set_ylabel(f"{name} [N]")
+        ax.legend(fontsize=7, loc="upper right")
+        _push_span(ax, s)
+    for ax in axs[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: contact forces per point")
+    fig.tight_layout()
+    return fig
+
+
+def robot_momentum(result, title: str | None = None):
+    """Centroidal momentum rate: ḣ_ref (the stabilizer's, (3-34)) vs the QP's achieved
+    A_G v̇ + Ȧ_G v, for (x [N], z [N], pitch [N·m]), and the QP solve time [µs]."""
+    s = result.signals
+    ref = np.asarray(s["hdot_ref"], dtype=float)
+    ach = np.asarray(s["hdot_achieved"], dtype=float)
+    labels = ("ḣ_x [N]", "ḣ_z [N]", "k̇_pitch [N·m]")
+    fig, axs = plt.subplots(4, 1, figsize=(10, 8), sharex=True)
+    for j, ax in enumerate(axs[:3]):
+        ax.plot(s["t"], ref[:, j], lw=1.2, label="reference")
+        ax.plot(s["t"], ach[:, j], lw=0.8, ls="--", label="achieved (QP)")
+        ax.set_ylabel(labels[j])
+        ax.legend(fontsize=7, loc="upper right")
+        _push_span(ax, s)
+    axs[3].plot(s["t"], s["qp_solve_us"], lw=0.6, color="0.3")
+    axs[3].set_ylabel("QP solve [µs]")
+    axs[3].set_xlabel("t [s]")
+    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: momentum rate and QP")
+    fig.tight_layout()
+    return fig
+
+
+def compare_phase_plane(results: dict, title: str | None = None):
+    """Per-step initial points (p_{i,0}, q_{i,0}) of several walks (one per model) on one
+    phase plane, joined in step order, with the desired cycle of the first."""
+    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    first = next(iter(results.values()))
+    pts = np.vstack([r.initial_states() for r in results.values()])
+    lim = min(3.0, max(1.0, float(np.nanmax(np.abs(pts))) * 1.2))
+    _hyperbolas(ax, first.omega, lim)
+    _cycle_path(ax, first.p_c, first.q_c, first.L_c, first.T_c, first.omega)
+    markers = "osD^v<>"
+    for k, (name, r) in enumerate(results.items()):
+        pq = r.initial_states()
+        lab = name + (f" (fell at step {r.fall_step})" if r.fell else "")
+        ax.plot(pq[:, 0], pq[:, 1], marker=markers[k % len(markers)], ms=max(8 - 2 * k, 3),
+                lw=1.6 - 0.3 * k, ls=("-", "--", ":", "-.")[k % 4], label=lab)
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("convergent component p [m]")
+    ax.set_ylabel("divergent component q [m]")
+    ax.set_title(title or f"per-step (p, q) under {first.stabilizer}")
+    ax.legend(loc="lower left", fontsize=7)
     return fig
