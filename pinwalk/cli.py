@@ -257,6 +257,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sweep_cli(sub)
 
+    from .compare import add_cli as add_compare_cli
+
+    add_compare_cli(sub)
+
     p = sub.add_parser("bench", help="benchmarks (JSON)",
                        description="Time the hot paths: the vectorised step-to-step map over "
                                    "10^6 states, and more as the project grows. Times are "

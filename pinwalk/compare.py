@@ -193,21 +193,33 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
 
 
 def phase_plane_figure(res: dict):
-    """The robot's and the SWM's (p, q) per step on one phase plane (the README figure)."""
+    """The robot's and the SWM's (p, q) per step on one phase plane (the README figure):
+    left the whole walk with the in-step paths, right a zoom on the step starts, where each
+    robot touchdown (dot) sits next to the SWM's prediction from the previous one (cross)."""
     from . import plots
 
     steady: WalkResult = res["_steady_walk"]
-    fig = plots.walk_phase_plane(steady, "robot (measured) vs SWM (2-19) prediction, S2")
+    fig = plots.walk_phase_plane(steady, "robot, S2: measured paths")
     ax = fig.axes[0]
     pr = np.array(res["step_to_step"]["robot_pq"])
     ps = np.array(res["step_to_step"]["swm_predicted_pq"])
-    ax.plot(pr[:, 0], pr[:, 1], "o", color="#1f77b4", ms=5, label="robot (p_{i,0}, q_{i,0})")
+    fig.set_size_inches(12.0, 6.0)
+    ax.set_position([0.05, 0.1, 0.42, 0.8])
+    az = fig.add_axes([0.55, 0.1, 0.42, 0.8])
+    az.plot(pr[:, 0], pr[:, 1], "o", color="#1f77b4", ms=6, label="robot (p_{i,0}, q_{i,0})")
     if len(ps):
-        ax.plot(ps[:, 0], ps[:, 1], "x", color="#d62728", ms=7, label="SWM prediction (2-19)")
-    lim = max(0.9, float(np.max(np.abs(pr))) * 1.3)
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.legend(loc="lower left", fontsize=7)
+        az.plot(ps[:, 0], ps[:, 1], "x", color="#d62728", ms=8,
+                label="SWM prediction (2-19) from the previous touchdown")
+        for a, b in zip(pr[1:], ps, strict=False):
+            az.plot([a[0], b[0]], [a[1], b[1]], "-", color="0.6", lw=0.6)
+    az.plot([steady.p_c], [steady.q_c], "*", color="k", ms=12, label="desired cycle (p_c, q_c)")
+    e = res["step_to_step"]
+    az.set_title(f"step starts (zoom): q error mean {100 * e['mean_m']:.2f} cm, "
+                 f"max {100 * e['max_m']:.2f} cm")
+    az.set_xlabel("convergent component p [m]")
+    az.set_ylabel("divergent component q [m]")
+    az.grid(True, lw=0.3)
+    az.legend(loc="best", fontsize=8)
     return fig
 
 
