@@ -1,11 +1,13 @@
-"""The seven-link planar biped as a Pinocchio model with a planar floating base.
+"""Planar bipeds (the seven-link robot, Talos legs, ...) as Pinocchio models with a planar base.
 
-:func:`load_robot` parses ``robots/seven_link.urdf`` (fixed base, 6 revolute pitch joints) and
-prepends a planar floating base made of **three separate one-dof joints**
-``base_x`` (PX) -> ``base_z`` (PZ) -> ``base_pitch`` (RY) with massless intermediate bodies, so
-``q = v`` coordinates are Euclidean (nq = nv = 9). A ``JointModelComposite`` base is *not* used:
-in Pinocchio 4.1 its time-variation Jacobians (``dJ``, ``dA_G``) are wrong (shared notes §1.6;
-``tests/test_robot.py`` pins both facts).
+:func:`load_robot` parses a robot's URDF as a fixed-base model (default ``robots/seven_link.urdf``,
+6 revolute pitch joints; other robots come from :mod:`pinwalk.robots`, which says which subtrees
+to drop, which lateral joints to lock with ``pin.buildReducedModel`` and which frames to alias to
+the canonical names ``left_sole``, ``torso``, ...) and prepends a planar floating base made of
+**three separate one-dof joints** ``base_x`` (PX) -> ``base_z`` (PZ) -> ``base_pitch`` (RY) with
+massless intermediate bodies, so ``q = v`` coordinates are Euclidean (nq = nv = 9). A
+``JointModelComposite`` base is *not* used: in Pinocchio 4.1 its time-variation Jacobians
+(``dJ``, ``dA_G``) are wrong (shared notes §1.6; ``tests/test_robot.py`` pins both facts).
 
 Conventions: x forward, z up, pitch about +y. A positive pitch rotates z toward x; seen with x to
 the right and z up (y into the page) that is *clockwise*, the opposite sense of the thesis'
@@ -146,12 +148,23 @@ class Robot:
         tau_max: actuated torque limits [N m] (6,), from the URDF ``effort``.
         q_min, q_max: actuated position limits [rad] (6,); v_max: velocity limits [rad/s] (6,).
         q_standing, q_walking: nominal postures (nq,) found by :meth:`solve_posture` at load.
+        description: the :class:`~pinwalk.robots.RobotDescription` it was built from
+            (default: the seven-link robot's).
+        name: the description's name.
+        joint_names: canonical joint name (``left_hip`` ...) -> model joint name.
+        com_height: nominal CoM height h [m] (given by the description, or the CoM height of
+            its reference posture, e.g. Talos' half_sitting).
+        foot_offsets: per side, (heel x, toe x) along the sole frame [m].
+        leg_length_m: hip-pitch joint -> sole, straight leg [m].
+        step_reach_m: largest double-support foot distance with both legs straight at the
+            walking posture's hip height [m], ``2 sqrt(leg_length² − z_hip²)``.
     """
 
     model: pin.Model
     visual_model: pin.GeometryModel
     collision_model: pin.GeometryModel
     urdf: str
+    description: object | None = None
     data: pin.Data = field(init=False)
     mass: float = field(init=False)
     idx_q: dict[str, int] = field(init=False)
@@ -168,14 +181,22 @@ class Robot:
     q_walking: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
+        from .robots import cycle_for, describe
+
+        if self.description is None:
+            self.description = describe("seven_link")
+        desc = self.description
+        self.name = desc.name
         m = self.model
         self.data = m.createData()
         self.mass = float(pin.computeTotalMass(m))
+        self.joint_names = {n: desc.model_joint(n) for n in BASE_JOINTS + ACTUATED_JOINTS}
         self.idx_q, self.idx_v = {}, {}
         for name in BASE_JOINTS + ACTUATED_JOINTS:
-            if not m.existJointName(name):
-                raise ModelError(f"{self.urdf}: model has no joint {name!r}")
-            j = m.joints[m.getJointId(name)]
+            mname = self.joint_names[name]
+            if not m.existJointName(mname):
+                raise ModelError(f"{self.urdf}: model has no joint {mname!r}")
+            j = m.joints[m.getJointId(mname)]
             if j.nq != 1 or j.nv != 1:
                 raise ModelError(f"{self.urdf}: joint {name!r} must have 1 dof, has nq={j.nq}")
             self.idx_q[name], self.idx_v[name] = j.idx_q, j.idx_v
@@ -192,8 +213,40 @@ class Robot:
         self.q_min = np.asarray(m.lowerPositionLimit)[self.actuated_q].copy()
         self.q_max = np.asarray(m.upperPositionLimit)[self.actuated_q].copy()
         self.v_max = np.asarray(m.velocityLimit)[self.actuated_v].copy()
-        self.q_standing = self.solve_posture(STANDING)
-        self.q_walking = self.solve_posture(WALKING)
+        for k, n in enumerate(ACTUATED_JOINTS):
+            if n in desc.tau_max_Nm:
+                self.tau_max[k] = float(desc.tau_max_Nm[n])
+            if n in desc.v_max_radps:
+                self.v_max[k] = float(desc.v_max_radps[n])
+        self.foot_offsets = {s: (desc.feet[s].heel_x_m, desc.feet[s].toe_x_m) for s in SIDES}
+        self.com_height = (float(desc.com_height_m) if desc.com_height_m is not None
+                           else self._reference_com_height(desc.reference_angles()))
+        q0 = pin.neutral(m)
+        self.leg_length_m = float(np.linalg.norm(self.frame_position(q0, "left_hip")
+                                                 - self.frame_position(q0, "left_sole")))
+        step = desc.walking_step_m
+        if step is None:
+            step = cycle_for(self).L_c
+        h_stand = desc.standing_com_height_m
+        self.standing_targets = PostureTargets(0.0, self.com_height if h_stand is None
+                                               else float(h_stand))
+        self.walking_targets = PostureTargets(float(step), self.com_height)
+        self.q_standing = self.solve_posture(self.standing_targets)
+        self.q_walking = self.solve_posture(self.walking_targets)
+        z_hip = float(self.frame_position(self.q_walking, "left_hip")[2])
+        self.step_reach_m = 2.0 * math.sqrt(max(self.leg_length_m ** 2 - z_hip ** 2, 0.0))
+
+    def _reference_com_height(self, angles: dict[str, float]) -> float:
+        """CoM height above the soles in a reference posture (joint angles by canonical name)."""
+        q = pin.neutral(self.model)
+        for n, a in angles.items():
+            q[self.idx_q[n]] = a
+        c, _ = self.com(q)
+        soles = [self.sole_pose(q, s) for s in SIDES]
+        if max(abs(p[2]) for p in soles) > 1e-3:
+            raise ModelError(f"{self.name}: the reference posture does not keep the soles flat "
+                             f"(pitch {[round(float(p[2]), 4) for p in soles]} rad)")
+        return float(c[2] - 0.5 * (soles[0][1] + soles[1][1]))
 
     # ------------------------------------------------------------------ basic accessors
     @property
@@ -377,65 +430,221 @@ class Robot:
         return q
 
     def _ik_seed(self, t: PostureTargets) -> np.ndarray:
+        """Bent-knee seed (angles from the description), base placed for the CoM height."""
+        hip, knee, ankle = self.description.ik_seed
         q = pin.neutral(self.model)
-        q[self.idx_q["base_z"]] = t.com_height_m - 0.1
         q[self.idx_q["base_pitch"]] = t.torso_pitch_rad
         for s, sign in (("left", -1.0), ("right", 1.0)):
-            q[self.idx_q[f"{s}_hip"]] = -0.3 + sign * 0.2 * t.step_length_m
-            q[self.idx_q[f"{s}_knee"]] = 0.6
-            q[self.idx_q[f"{s}_ankle"]] = -0.3
+            q[self.idx_q[f"{s}_hip"]] = hip + sign * 0.2 * t.step_length_m
+            q[self.idx_q[f"{s}_knee"]] = knee
+            q[self.idx_q[f"{s}_ankle"]] = ankle
+        below = self.description.ik_seed_base_below_com_m
+        if below is None:
+            q[self.idx_q["base_z"]] = t.com_height_m - float(self.com(q)[0][2])
+        else:
+            q[self.idx_q["base_z"]] = t.com_height_m - below
         return q
 
     # ------------------------------------------------------------------ misc
     def __repr__(self) -> str:
         return (
-            f"Robot(urdf={self.urdf!r}, mass={self.mass:.2f} kg, nq={self.nq}, nv={self.nv}, "
+            f"Robot(name={self.name!r}, urdf={self.urdf!r}, mass={self.mass:.2f} kg, "
+            f"nq={self.nq}, nv={self.nv}, "
             f"base={BASE_JOINTS}, actuated={ACTUATED_JOINTS}, "
             f"tau_max={np.round(self.tau_max, 1).tolist()} N m)"
         )
 
 
-def load_robot(path: str | pathlib.Path | None = None, *, urdf_xml: str | None = None,
-               gravity_mps2: float = 9.8) -> Robot:
-    """Load the seven-link biped with a planar floating base x -> z -> pitch.
+def _prune(root: ET.Element, joints: tuple[str, ...], origin: str) -> None:
+    """Delete each named joint, its child link and the whole subtree below (and transmissions)."""
+    if not joints:
+        return
+    by_parent: dict[str, list[ET.Element]] = {}
+    by_name = {}
+    for j in root.findall("joint"):
+        by_name[j.get("name")] = j
+        par = j.find("parent")
+        if par is not None:
+            by_parent.setdefault(par.get("link"), []).append(j)
+    missing = [n for n in joints if n not in by_name]
+    if missing:
+        raise ModelError(f"{origin}: cannot prune below missing joints {missing}")
+    drop_links, drop_joints = set(), set()
+    stack = [by_name[n] for n in joints]
+    while stack:
+        j = stack.pop()
+        drop_joints.add(j.get("name"))
+        child = j.find("child").get("link")
+        drop_links.add(child)
+        stack.extend(by_parent.get(child, []))
+    for el in list(root):
+        if ((el.tag == "link" and el.get("name") in drop_links)
+                or (el.tag == "joint" and el.get("name") in drop_joints)
+                or el.tag == "transmission"):
+            root.remove(el)
+
+
+def _check_description(root: ET.Element, origin: str, desc) -> None:
+    """Every joint and frame the description uses must be in the URDF (after pruning)."""
+    if desc.strict_urdf:
+        _check_names(root, origin)
+        return
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    names = {lk.get("name") for lk in root.iter("link")} | set(joints)
+    actuated = [desc.model_joint(n) for n in ACTUATED_JOINTS]
+    missing_j = [n for n in actuated + list(desc.locked_joints) if n not in joints]
+    srcs = []
+    for s in SIDES:
+        f = desc.feet[s]
+        srcs += [f.sole_frame] + [x for x in (f.heel_frame, f.toe_frame) if x is not None]
+    srcs += [src for src, _ in desc.frame_aliases.values()]
+    missing_f = list(dict.fromkeys(n for n in srcs if n not in names))
+    if missing_j or missing_f:
+        parts = []
+        if missing_j:
+            parts.append(f"joints {missing_j}")
+        if missing_f:
+            parts.append(f"frames (links) {missing_f}")
+        raise ModelError(f"{origin} (robot {desc.name!r}) lacks required " + " and ".join(parts))
+    for n in actuated:
+        j = joints[n]
+        if j.get("type") not in ("revolute", "continuous"):
+            raise ModelError(f"{origin}: joint {n!r} has type {j.get('type')!r}, expected "
+                             "'revolute'")
+        axis = j.find("axis")
+        xyz = [float(t) for t in (axis.get("xyz", "1 0 0") if axis is not None
+                                  else "1 0 0").split()]
+        if not np.allclose(xyz, [0.0, 1.0, 0.0]):
+            raise ModelError(f"{origin}: joint {n!r} has axis {xyz}, expected pitch axis [0, 1, 0]")
+
+
+def _add_frame_alias(model: pin.Model, name: str, src: str, offset, origin: str) -> None:
+    if model.existFrame(name):
+        return
+    if not model.existFrame(src):
+        raise ModelError(f"{origin}: model has no frame {src!r} (needed for {name!r})")
+    f = model.frames[model.getFrameId(src)]
+    placement = f.placement * pin.SE3(np.eye(3), np.asarray(offset, dtype=float))
+    model.addFrame(pin.Frame(name, f.parentJoint, model.getFrameId(src), placement,
+                             pin.FrameType.OP_FRAME))
+
+
+def _add_canonical_frames(model: pin.Model, desc, origin: str) -> None:
+    """OP_FRAMEs with the canonical names where the model's names differ."""
+    for n in ACTUATED_JOINTS:
+        mj = desc.model_joint(n)
+        if not model.existFrame(n):
+            jid = model.getJointId(mj)
+            model.addFrame(pin.Frame(n, jid, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    for s in SIDES:
+        f = desc.feet[s]
+        _add_frame_alias(model, f"{s}_sole", f.sole_frame, (0.0, 0.0, 0.0), origin)
+        for k, fr, x in (("heel", f.heel_frame, f.heel_x_m), ("toe", f.toe_frame, f.toe_x_m)):
+            if fr is None:
+                _add_frame_alias(model, f"{s}_{k}", f.sole_frame, (x, 0.0, 0.0), origin)
+            else:
+                _add_frame_alias(model, f"{s}_{k}", fr, (0.0, 0.0, 0.0), origin)
+    for name, (src, off) in desc.frame_aliases.items():
+        _add_frame_alias(model, name, src, off, origin)
+    # the heel/toe frames must lie on the sole at the described offsets
+    d = model.createData()
+    pin.framesForwardKinematics(model, d, pin.neutral(model))
+    for s in SIDES:
+        f = desc.feet[s]
+        sole = d.oMf[model.getFrameId(f"{s}_sole")]
+        for k, x in (("heel", f.heel_x_m), ("toe", f.toe_x_m)):
+            p = sole.actInv(d.oMf[model.getFrameId(f"{s}_{k}")].translation)
+            if abs(p[0] - x) > 1e-6 or abs(p[2]) > 1e-6:
+                raise ModelError(f"{origin}: frame {s}_{k} is at {np.round(p, 4).tolist()} in "
+                                 f"the sole frame, the description says x = {x}")
+
+
+def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str | None = None,
+               gravity_mps2: float = 9.8, description=None) -> Robot:
+    """Load a planar biped with a planar floating base x -> z -> pitch.
 
     Args:
-        path: URDF file; default :data:`DEFAULT_URDF` (``robots/seven_link.urdf``).
-        urdf_xml: URDF text instead of a file (then ``path`` must be None).
+        name_or_path: a registered robot name (:data:`pinwalk.robots.ROBOTS`:
+            ``"seven_link"``, ``"talos_legs"``), or a URDF file following the seven-link
+            naming contract (a :class:`pathlib.Path`, or a string with a ``/`` or ending in
+            ``.urdf``); default ``"seven_link"`` (``robots/seven_link.urdf``).
+        urdf_xml: seven-link-style URDF text instead of a file (then ``name_or_path`` must be
+            None).
         gravity_mps2: gravity along −z [m/s²]; default the thesis's 9.8 (Pinocchio's own
             default is 9.81), so the robot and the point-mass models share one g.
+        description: a :class:`~pinwalk.robots.RobotDescription` to build instead of a
+            registered one.
 
     Returns:
-        :class:`Robot` with nq = nv = 9: base (x, z, pitch) followed by the actuated joints,
-        whose indices are looked up by name (never by file order).
+        :class:`Robot` with nq = nv = 9: base (x, z, pitch) followed by the six pitch joints,
+        whose indices are looked up by name (never by file order); the canonical frame names
+        (``left_sole``, ``left_heel``, ``left_toe``, ``torso``, ``pelvis``, ...) and joint keys
+        (``left_hip`` ...) are the same for every robot.
 
     Raises:
-        ModelError: the file is missing, the XML is malformed, or a required joint/frame is
-            missing or of the wrong type; the message names the file and what is missing.
+        ModelError: an unknown robot name (the message lists the available ones), the file is
+            missing, the XML is malformed, or a required joint/frame is missing or of the wrong
+            type; the message names the file and what is missing.
     """
-    if urdf_xml is not None and path is not None:
-        raise ModelError("give either path or urdf_xml, not both")
+    from .robots import describe
+
+    if urdf_xml is not None and (name_or_path is not None or description is not None):
+        raise ModelError("give either a robot name/path, a description or urdf_xml, not several")
+    if description is not None and name_or_path is not None:
+        raise ModelError("give either a robot name/path or a description, not both")
+    desc = description
+    path = None
+    if desc is None:
+        if name_or_path is None:
+            desc = describe("seven_link")
+        elif isinstance(name_or_path, pathlib.Path) or any(
+                c in str(name_or_path) for c in ("/", "\\")) or str(name_or_path).endswith(
+                ".urdf"):
+            desc, path = describe("seven_link"), pathlib.Path(name_or_path)
+        else:
+            desc = describe(str(name_or_path))
     if urdf_xml is None:
-        p = pathlib.Path(DEFAULT_URDF if path is None else path)
+        p = desc.urdf_path() if path is None else path
         origin = str(p)
         if not p.is_file():
             raise ModelError(f"URDF file not found: {origin}")
         text = p.read_text()
     else:
         origin, text = "<string>", urdf_xml
-    _check_names(_validate_urdf_text(text, origin), origin)
+    root = _validate_urdf_text(text, origin)
+    if desc.prune_below:
+        _prune(root, tuple(desc.prune_below), origin)
+        text = ET.tostring(root, encoding="unicode")
+    _check_description(root, origin, desc)
+    dirs = desc.resolved_package_dirs()
     try:
         fixed = pin.buildModelFromXML(text)
-        vis = pin.buildGeomFromUrdfString(fixed, text, pin.GeometryType.VISUAL)
-        col = pin.buildGeomFromUrdfString(fixed, text, pin.GeometryType.COLLISION)
+        vis = pin.buildGeomFromUrdfString(fixed, text, pin.GeometryType.VISUAL,
+                                          package_dirs=dirs)
+        col = pin.buildGeomFromUrdfString(fixed, text, pin.GeometryType.COLLISION,
+                                          package_dirs=dirs)
     except (RuntimeError, ValueError) as exc:
         raise ModelError(f"Pinocchio could not parse URDF {origin}: {exc}") from None
+    if desc.locked_joints:
+        q_lock = pin.neutral(fixed)
+        ids = []
+        for n, val in desc.locked_joints.items():
+            jid = fixed.getJointId(n)
+            q_lock[fixed.joints[jid].idx_q] = float(val)
+            ids.append(jid)
+        fixed, (vis, col) = pin.buildReducedModel(fixed, [vis, col], ids, q_lock)
+    if fixed.nq != len(ACTUATED_JOINTS):
+        raise ModelError(f"{origin}: after locking, the model has nq = {fixed.nq}; a planar "
+                         f"biped needs the {len(ACTUATED_JOINTS)} pitch joints only "
+                         f"(joints: {list(fixed.names)[1:]})")
     base, f_base = _planar_base()
     model, vis_model = pin.appendModel(base, fixed, pin.GeometryModel(), vis, f_base,
                                        pin.SE3.Identity())
     _, col_model = pin.appendModel(base, fixed, pin.GeometryModel(), col, f_base,
                                    pin.SE3.Identity())
     model.name = fixed.name
+    _add_canonical_frames(model, desc, origin)
     model.gravity.linear = np.array([0.0, 0.0, -check_range("gravity_mps2", gravity_mps2, 0.0,
                                                             100.0, unit="m/s^2")])
-    return Robot(model=model, visual_model=vis_model, collision_model=col_model, urdf=origin)
+    return Robot(model=model, visual_model=vis_model, collision_model=col_model, urdf=origin,
+                 description=desc)

@@ -86,6 +86,9 @@ class RobotPlant(Plant):
             the stabilizers and the height reference.
         robot: a loaded :class:`~pinwalk.robot.Robot` (default: the seven-link robot).
         wbc: QP parameters. sim: simulator parameters. params: gait-execution parameters.
+            ``wbc`` and ``params`` default to the robot description's (``robot.description``,
+            :mod:`pinwalk.robots`), else to the :class:`WbcParams` / :class:`RobotPlantParams`
+            defaults.
         dt: control/simulation tick [s].
     """
 
@@ -102,7 +105,11 @@ class RobotPlant(Plant):
         if abs(self.robot.gravity - self.walker.g) > 1e-12:
             raise ParameterError(f"walker g = {self.walker.g} m/s^2 differs from the robot "
                                  f"model's gravity {self.robot.gravity} m/s^2")
-        self.params = params or RobotPlantParams()
+        desc = getattr(self.robot, "description", None)
+        # robot-specific defaults come from its description (pinwalk.robots), never from here
+        self.params = params or getattr(desc, "plant", None) or RobotPlantParams()
+        if wbc is None:
+            wbc = getattr(desc, "wbc", None)
         sp = sim or SimParams()
         self.sim = Simulator(self.robot, params=SimParams(**{**sp.__dict__, "dt_s": dt,
                                                              "gravity_mps2": self.walker.g}))
