@@ -197,8 +197,11 @@ def build_parser() -> argparse.ArgumentParser:
                     "T_i [s], V [m/s], D_1, D_2 [m]) and write the run directory: summary.json, "
                     "steps.json, log.npz (every signal), PNG plots and replay.html (Meshcat, "
                     "opens offline). Deterministic: there is no randomness, hence no --seed.")
-    p.add_argument("--plant", default="swm",
-                   help=f"plant: {' | '.join(PLANTS)} (default swm)")
+    p.add_argument("--plant", default="robot",
+                   help=f"plant: {' | '.join(PLANTS)} (default robot: the full-body walk)")
+    p.add_argument("--robot", default="seven_link",
+                   help="for --plant robot: seven_link (default) | talos_legs (example-robot-"
+                        "data, sagittal reduction; walks its Froude-scaled cycle)")
     p.add_argument("--stabilizer", default="s4",
                    help=f"stabilizer: {' | '.join(STABILIZERS)} (default s4)")
     p.add_argument("--steps", type=int, default=20,

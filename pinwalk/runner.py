@@ -61,7 +61,11 @@ class WalkSpec:
         push_step: step in which the push starts, 1…steps.
         replan: touchdown | continuous (the optimal controller defaults to continuous).
         dt: tick [s], 1e-4…1e-2.
-        walker, limits: thesis Table 3-1 parameters.
+        walker, limits: thesis Table 3-1 parameters (point-mass plants; the seven-link robot
+            uses them too).
+        robot: for ``plant="robot"``, a :data:`pinwalk.robots.ROBOTS` name. Robots other than
+            the seven-link one walk their own Froude-scaled cycle, CoM height and limits
+            (:func:`pinwalk.robots.walker_for`, ``cycle_for``, ``limits_for``).
     """
 
     plant: str = "swm"
@@ -75,12 +79,17 @@ class WalkSpec:
     dt: float = 1e-3
     walker: WalkerParams = field(default_factory=WalkerParams)
     limits: Limits = field(default_factory=Limits)
+    robot: str = "seven_link"
 
     def validate(self) -> None:
         """Check names and numbers without building anything (cheap, before any output)."""
         from .plants import PLANTS
+        from .robots import ROBOTS
         from .stabilizers import REPLAN_MODES, STABILIZERS
 
+        if self.robot not in ROBOTS:
+            raise ParameterError(f"unknown robot {self.robot!r}; available: "
+                                 f"{', '.join(ROBOTS)}")
         if self.plant not in PLANTS:
             raise ParameterError(f"unknown plant {self.plant!r}; available: "
                                  f"{', '.join(PLANTS)}")
@@ -160,12 +169,22 @@ def prepare(spec: WalkSpec):
     from .stabilizers import make_stabilizer
 
     spec.validate()
-    stab = make_stabilizer(spec.stabilizer, cycle=Cycle(), walker=spec.walker,
-                           limits=spec.limits, replan=spec.replan_mode)
-    plant = make_plant(spec.plant, walker=spec.walker, dt=spec.dt)
+    walker, limits, cycle = spec.walker, spec.limits, Cycle()
+    plant_kw = {}
+    if spec.plant == "robot" and spec.robot != "seven_link":
+        from .robot import load_robot
+        from .robots import cycle_for, limits_for, walker_for
+
+        robot = load_robot(spec.robot)
+        walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
+        plant_kw["robot"] = robot
+    stab = make_stabilizer(spec.stabilizer, cycle=cycle, walker=walker, limits=limits,
+                           replan=spec.replan_mode)
+    plant = make_plant(spec.plant, walker=walker, dt=spec.dt, **plant_kw)
     x0 = -0.1 if spec.x0 is None else spec.x0
     if spec.plant == "robot" and spec.x0 is None and spec.xd0 is None:
-        init = ROBOT_STANDING
+        d = ROBOT_STANDING.z_swing * cycle.L_c / Cycle().L_c  # ±0.3 L_c: ±0.15 m at L_c = 0.5
+        init = InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d)
     elif spec.stabilizer in BENCHMARK_XD0 or spec.xd0 is not None:
         init = benchmark_initial_state(spec.stabilizer, physical=spec.plant == "torso",
                                        xd0=spec.xd0, x0=x0)
@@ -338,7 +357,8 @@ def run_walk(args) -> int:
         raise ParameterError(f"unknown --viz {args.viz!r}; available: {', '.join(VIZ_MODES)}")
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
                     xd0=args.xd0, push_ratio=args.push, push_step=args.push_step,
-                    replan=args.replan, dt=args.dt, walker=walker, limits=limits)
+                    replan=args.replan, dt=args.dt, walker=walker, limits=limits,
+                    robot=getattr(args, "robot", "seven_link"))
     spec.validate()  # before touching the disk
     if args.out is None:
         out = default_out_dir(args.plant, args.stabilizer)

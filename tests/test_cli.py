@@ -77,11 +77,18 @@ def test_walk_json_prints_only_json(tmp_path, capsys):
 
 def test_walk_default_out_dir(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert main(["walk", "--steps", "2", "--viz", "none"]) == 0
+    assert main(["walk", "--plant", "swm", "--steps", "2", "--viz", "none"]) == 0
     assert (tmp_path / "runs" / "walk-swm-s4" / "summary.json").is_file()
     # the default directory taken: the next free one, the earlier run untouched
-    assert main(["walk", "--steps", "2", "--viz", "none"]) == 0
+    assert main(["walk", "--plant", "swm", "--steps", "2", "--viz", "none"]) == 0
     assert (tmp_path / "runs" / "walk-swm-s4-2" / "summary.json").is_file()
+
+
+def test_walk_defaults_to_the_full_body_robot():
+    from pinwalk.cli import build_parser
+
+    args = build_parser().parse_args(["walk"])
+    assert args.plant == "robot" and args.robot == "seven_link"
 
 
 def test_live_viewer_unavailable_falls_back_to_html(tmp_path, monkeypatch, capsys):
@@ -91,7 +98,8 @@ def test_live_viewer_unavailable_falls_back_to_html(tmp_path, monkeypatch, capsy
         raise viz.ViewerUnavailable("no server (test)")
 
     monkeypatch.setattr(viz, "LiveViewer", unavailable)
-    assert main(["walk", "--steps", "2", "--viz", "live", "--out", str(tmp_path / "r")]) == 0
+    assert main(["walk", "--plant", "swm", "--steps", "2", "--viz", "live",
+                 "--out", str(tmp_path / "r")]) == 0
     out = capsys.readouterr().out
     assert "live viewer unavailable" in out and "no server (test)" in out
     assert (tmp_path / "r" / "replay.html").is_file()
