@@ -200,8 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plant", default="robot",
                    help=f"plant: {' | '.join(PLANTS)} (default robot: the full-body walk)")
     p.add_argument("--robot", default="seven_link",
-                   help="for --plant robot: seven_link (default) | talos_legs (example-robot-"
-                        "data, sagittal reduction; walks its Froude-scaled cycle)")
+                   help="for --plant robot: seven_link (default) | talos (example-robot-data, "
+                        "upper body locked, sagittal) | talos_legs; a robot other than the "
+                        "seven-link one walks its own Froude-scaled cycle")
     p.add_argument("--stabilizer", default="s4",
                    help=f"stabilizer: {' | '.join(STABILIZERS)} (default s4)")
     p.add_argument("--steps", type=int, default=20,

@@ -1,7 +1,8 @@
 """Multibody versus point mass: how far the thesis's point-mass stabilizers carry onto the robot.
 
 ``pinwalk compare`` runs the same stabilizer from the same initial state on the SWM, the torso
-walker and the seven-link robot and reports, with plainly named figures:
+walker and a multibody robot of the registry (:mod:`pinwalk.robots`; default the seven-link
+robot, ``--robot talos`` / ``talos_legs``) and reports, with plainly named figures:
 
 * ``step_to_step``: at each touchdown the robot's measured (p_{i,0}, q_{i,0}) against the SWM
   prediction (2-19) from the previous touchdown with the same measured (L_i, T_i) — mean and
@@ -9,10 +10,17 @@ walker and the seven-link robot and reports, with plainly named figures:
 * ``convergence``: steps to converge from the same perturbed start on the robot and the SWM;
 * ``push_tolerance``: the maximum tolerated push ratio (Table 3-2 push, scaled to the plant's
   mass) on the robot beside the torso walker's and the thesis's (bisection to ``resolution``);
+  the torso walker is the thesis's (h = 1 m, 50 kg, thesis stabilizers) for every robot;
 * ``principal_equation``: the CoP of the contact forces against the Principal Equation (2-2)
   evaluated from Pinocchio's centroidal momentum rate, along the whole walk;
 * ``momentum_tracking``: RMS of the achieved (contact-force) minus the reference momentum rate
   on the ticks where no constraint is active (QP solved, CoP at least 1 cm inside the foot).
+
+Every robot runs its own gait: the stabilizers, the SWM and the perturbed start use
+``robots.walker_for/cycle_for/limits_for(robot)`` (the thesis values Froude-scaled to the robot's
+CoM height; for the seven-link robot exactly the thesis's), pushes are scaled by robot mass /
+50 kg, and the JSON names the robot (``robot``). A walk that falls is a result (``fell``, the
+figures of the steps it took), never an error.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import robots
 from .errors import ParameterError
 from .gait import WalkResult, walk
 from .lipm.step import step_map
@@ -31,6 +40,7 @@ from .plants.base import InitialState
 from .plants.robot import RobotPlant
 from .plants.swm import SwmPlant
 from .plants.torso import TorsoWalker
+from .robot import load_robot
 from .scenarios import cycle_initial_state
 from .stabilizers import STABILIZERS, make_stabilizer
 
@@ -53,6 +63,8 @@ class CompareConfig:
         push: also bisect the maximum tolerated push ratio (expensive on the robot).
         resolution, max_ratio: of the push bisection.
         optimal_replan: replanning of the optimal controller (continuous: its U(T, L, t)).
+        robot: registered robot name (:data:`pinwalk.robots.ROBOTS`); its gait comes from
+            ``robots.walker_for/cycle_for/limits_for``.
     """
 
     stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
@@ -62,8 +74,12 @@ class CompareConfig:
     resolution: float = 0.1
     max_ratio: float = 3.0
     optimal_replan: str = "continuous"
+    robot: str = "seven_link"
 
     def __post_init__(self) -> None:
+        if self.robot not in robots.ROBOTS:
+            raise ParameterError(f"robot = {self.robot!r} is not a known robot; available: "
+                                 f"{', '.join(robots.robot_names())}")
         for s in self.stabilizers:
             if s not in STABILIZERS:
                 raise ParameterError(f"stabilizer = {s!r} is not a stabilizer; available: "
@@ -115,9 +131,11 @@ def momentum_tracking_rms(res: WalkResult, M: float, g: float, margin_m: float =
             "ticks": int(free.sum()), "fraction_of_walk": float(free.mean())}
 
 
-def _stab(name: str, cfg: CompareConfig):
+def _stab(name: str, cfg: CompareConfig, gait: dict | None = None):
+    """Stabilizer ``name`` on the robot's gait (``gait`` = cycle, walker, limits; None = the
+    thesis's, for the torso walker)."""
     replan = cfg.optimal_replan if name == "optimal" else "touchdown"
-    return make_stabilizer(name, replan=replan)
+    return make_stabilizer(name, replan=replan, **(gait or {}))
 
 
 def _perturbed(st, dxd: float) -> InitialState:
@@ -125,10 +143,11 @@ def _perturbed(st, dxd: float) -> InitialState:
     return InitialState(x0=c.x0, xd0=c.xd0 + dxd, z_swing=c.z_swing, z_stance=c.z_stance)
 
 
-def _max_push(make_plant, name: str, cfg: CompareConfig, mass_kg: float) -> float:
+def _max_push(make_plant, name: str, cfg: CompareConfig, mass_kg: float,
+              gait: dict | None = None) -> float:
     """Bisection of the largest tolerated push ratio (of the mass-scaled Table 3-2 push)."""
     def ok(r: float) -> bool:
-        st = _stab(name, cfg)
+        st = _stab(name, cfg, gait)
         init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
         push = PushSpec(ratio=r * mass_kg / 50.0, step=7)
         return walk(make_plant(), st, init, cfg.n_steps, push, record_signals=False).recovered
@@ -149,14 +168,29 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
     t0 = time.perf_counter()
     out: dict = {"config": {k: (list(v) if isinstance(v, tuple) else v)
                             for k, v in cfg.__dict__.items()}}
-    robot_plant = RobotPlant()
+    robot = load_robot(cfg.robot)
+    walker = robots.walker_for(robot)
+    gait = {"cycle": robots.cycle_for(robot), "walker": walker,
+            "limits": robots.limits_for(robot)}
+
+    def make_robot_plant() -> RobotPlant:
+        return RobotPlant(walker, robot=robot)
+
+    robot_plant = make_robot_plant()
     M, g = robot_plant.M, robot_plant.walker.g
-    st = make_stabilizer("s2")
+    lim = gait["limits"]
+    out["robot"] = {"name": robot.name, "mass_kg": M, "com_height_m": robot.com_height,
+                    "cycle": {"L_c": gait["cycle"].L_c, "T_c": gait["cycle"].T_c},
+                    "limits": {"L_max": lim.L_max, "V_max": lim.V_max, "T_0": lim.T_0,
+                               "dz_min": lim.dz_min, "dz_max": lim.dz_max},
+                    "push_scale": M / 50.0}
+    st = _stab("s2", cfg, gait)
     steady = walk(robot_plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega),
                   cfg.n_steps, progress=progress)
     e = np.abs(step_to_step_errors(steady))
     out["step_to_step"] = {
         "stabilizer": "s2", "steps": len(e), "fell": steady.fell,
+        "fall_reason": steady.fall_reason, "steps_walked": len(steady.completed_steps),
         "mean_m": float(e[:, 1].mean()) if len(e) else math.nan,
         "max_m": float(e[:, 1].max()) if len(e) else math.nan,
         "mean_p_m": float(e[:, 0].mean()) if len(e) else math.nan,
@@ -166,14 +200,15 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
                              zip(steady.steps[1:], step_to_step_errors(steady), strict=False)],
     }
     out["principal_equation"] = {"max_m": principal_equation_residual(steady, M, g)}
-    out["momentum_tracking"] = momentum_tracking_rms(steady, M, g)
+    out["momentum_tracking"] = momentum_tracking_rms(
+        steady, M, g, foot_half_m=min(-lim.dz_min, lim.dz_max))
     conv = {}
     for name in cfg.stabilizers:
-        stab = _stab(name, cfg)
+        stab = _stab(name, cfg, gait)
         init = _perturbed(stab, cfg.perturb_xd)
-        rr = walk(RobotPlant(), stab, init, cfg.n_steps, record_signals=False,
+        rr = walk(make_robot_plant(), stab, init, cfg.n_steps, record_signals=False,
                   progress=progress)
-        rs = walk(SwmPlant(mass_kg=M), _stab(name, cfg), init, cfg.n_steps,
+        rs = walk(SwmPlant(walker, mass_kg=M), _stab(name, cfg, gait), init, cfg.n_steps,
                   record_signals=False)
         conv[name] = {"robot": rr.steps_to_converge, "swm": rs.steps_to_converge,
                       "robot_fell": rr.fell, "within_one_step": (
@@ -183,7 +218,7 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
     if cfg.push:
         pt = {}
         for name in cfg.stabilizers:
-            pt[name] = {"robot": _max_push(RobotPlant, name, cfg, M),
+            pt[name] = {"robot": _max_push(make_robot_plant, name, cfg, M, gait),
                         "torso": _max_push(TorsoWalker, name, cfg, 50.0),
                         "thesis": THESIS_PUSH.get(name)}
         out["push_tolerance"] = pt
@@ -227,10 +262,15 @@ def add_cli(sub) -> None:
     """Register ``pinwalk compare``."""
     p = sub.add_parser(
         "compare", help="multibody robot vs point-mass models, step by step",
-        description="Same stabilizer, same start on the SWM, the torso walker and the seven-"
-                    "link robot: step-to-step error vs (2-19) [m], convergence steps, push "
-                    "tolerance (--push), the Principal Equation (2-2) residual [m] and the "
-                    "momentum-rate tracking RMS [N].")
+        description="Same stabilizer, same start on the SWM, the torso walker and a multibody "
+                    "robot (--robot, default the seven-link one): step-to-step error vs (2-19) "
+                    "[m], convergence steps, push tolerance (--push), the Principal Equation "
+                    "(2-2) residual [m] and the momentum-rate tracking RMS [N]. A fall is "
+                    "reported, not an error.")
+    p.add_argument("--robot", default="seven_link",
+                   help="robot of the registry: " + " | ".join(robots.robot_names())
+                        + " (default seven_link); its gait is the thesis's Froude-scaled to "
+                          "its CoM height, pushes are scaled by its mass / 50 kg")
     p.add_argument("--stabilizer", default="s2,s4,optimal",
                    help="comma list of stabilizers for the convergence/push comparisons "
                         f"({', '.join(STABILIZERS)}; default s2,s4,optimal)")
@@ -256,7 +296,7 @@ def cmd_compare(args) -> int:
     if not names:
         raise ParameterError("--stabilizer is empty; give a comma list of stabilizer names")
     cfg = CompareConfig(stabilizers=names, n_steps=args.steps, perturb_xd=args.perturb_xd,
-                        push=args.push)
+                        push=args.push, robot=args.robot)
     res = compare(cfg, progress=not args.json)
     if out is not None:
         from . import plots
@@ -270,6 +310,12 @@ def cmd_compare(args) -> int:
         print_json(res)
         return 0
     s = res["step_to_step"]
+    rb = res["robot"]
+    print(f"robot {rb['name']}: {rb['mass_kg']:.1f} kg, h = {rb['com_height_m']:.3f} m, cycle "
+          f"L_c = {rb['cycle']['L_c']:.3f} m, T_c = {rb['cycle']['T_c']:.3f} s")
+    if s["fell"]:
+        print(f"steady walk (S2 from the cycle) FELL after {s['steps_walked']} steps: "
+              f"{s['fall_reason']}")
     print(f"step-to-step (S2, {s['steps']} touchdowns): q error mean {100 * s['mean_m']:.2f} cm,"
           f" max {100 * s['max_m']:.2f} cm; p error mean {100 * s['mean_p_m']:.2f} cm")
     print(f"Principal Equation (2-2) residual along the walk: max "

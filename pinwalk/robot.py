@@ -489,8 +489,10 @@ def _check_description(root: ET.Element, origin: str, desc) -> None:
     if desc.strict_urdf:
         _check_names(root, origin)
         return
-    joints = {j.get("name"): j for j in root.iter("joint")}
-    names = {lk.get("name") for lk in root.iter("link")} | set(joints)
+    # the robot's own <joint>s only: root.iter would also yield the <joint> references inside
+    # <transmission> elements (kept when nothing is pruned) and shadow the real ones
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    names = {lk.get("name") for lk in root.findall("link")} | set(joints)
     actuated = [desc.model_joint(n) for n in ACTUATED_JOINTS]
     missing_j = [n for n in actuated + list(desc.locked_joints) if n not in joints]
     srcs = []

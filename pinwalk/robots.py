@@ -310,8 +310,60 @@ def _talos_legs() -> RobotDescription:
     )
 
 
+#: SRDF ``half_sitting`` of example-robot-data's talos.srdf: the upper-body joints of the full
+#: Talos (``talos``) are locked at these values (tests/test_talos.py re-reads them from the file);
+#: the grippers, absent from the SRDF, at 0.
+TALOS_HALF_SITTING_UPPER = {
+    "torso_1_joint": 0.0, "torso_2_joint": 0.006761,
+    "head_1_joint": 0.0, "head_2_joint": 0.0,
+    "arm_left_1_joint": 0.25847, "arm_left_2_joint": 0.173046, "arm_left_3_joint": -0.0002,
+    "arm_left_4_joint": -0.525366, "arm_left_5_joint": 0.0, "arm_left_6_joint": 0.0,
+    "arm_left_7_joint": 0.1,
+    "arm_right_1_joint": -0.25847, "arm_right_2_joint": -0.173046, "arm_right_3_joint": 0.0002,
+    "arm_right_4_joint": -0.525366, "arm_right_5_joint": 0.0, "arm_right_6_joint": 0.0,
+    "arm_right_7_joint": 0.1,
+}
+TALOS_GRIPPERS = ("gripper_left_joint", "gripper_right_joint")
+
+
+def _talos() -> RobotDescription:
+    """Full Talos (example-robot-data's ``talos``: talos_reduced.urdf, 90.3 kg) with the upper
+    body kept as one rigid body with the pelvis: torso, head and arm joints locked at the SRDF
+    half_sitting, grippers at 0, the lateral leg joints at 0 as for ``talos_legs``."""
+    from .plants.robot import RobotPlantParams
+    from .wbc import WbcParams
+
+    legs = _talos_legs()
+    locked = {**legs.locked_joints, **TALOS_HALF_SITTING_UPPER,
+              **{n: 0.0 for n in TALOS_GRIPPERS}}
+    aliases = dict(legs.frame_aliases)
+    # the upper body exists here: the shoulder point is the arm_*_1 joint height on the
+    # sagittal plane (0.232 m above torso_2_link), the head point the head's RGB-D camera
+    aliases["shoulder"] = ("torso_2_link", (0.0, 0.0, 0.232))
+    aliases["head_top"] = ("rgbd_link", (0.0, 0.0, 0.0))
+    return replace(
+        legs,
+        name="talos",
+        locked_joints=locked,
+        prune_below=(),
+        frame_aliases=aliases,
+        # tuned here (robots/README.md, issue 9): with the upper body in the model, 61 % of the
+        # mass is above the hips, as on the seven-link robot, so its QP weights carry over
+        # (w_ang 600, torso 0.3/100/20); the plant adds angular-momentum damping kd_angular = 5
+        # (the first steps from standing and the push are pitch-limited without it) and the
+        # swing apex and landing speed Froude-scaled from the seven-link's 0.06 m / -0.25 m/s
+        # (x h, x sqrt(h), h = 0.877 m)
+        wbc=WbcParams(),
+        plant=RobotPlantParams(kd_angular=5.0, clearance_m=0.053, v_touchdown=-0.234),
+        notes=("PAL Talos, whole model (example-robot-data talos_reduced.urdf, the file of its "
+               "talos loader): torso, head and arms locked at the SRDF half_sitting (grippers "
+               "0), lateral leg joints locked at 0; the upper-body mass stays in the "
+               "dynamics. Foot and h as talos_legs (h from the whole-body half_sitting)."),
+    )
+
+
 #: name -> factory of its description
-ROBOTS = {"seven_link": _seven_link, "talos_legs": _talos_legs}
+ROBOTS = {"seven_link": _seven_link, "talos_legs": _talos_legs, "talos": _talos}
 
 
 def robot_names() -> tuple[str, ...]:

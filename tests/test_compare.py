@@ -1,9 +1,21 @@
 """`pinwalk compare`: the multibody robot against the SWM on the same stabilizer and start."""
 
+import argparse
+import json
+import math
+
 import pytest
 
-from pinwalk.compare import CompareConfig, compare
-from pinwalk.errors import ParameterError
+from pinwalk import robots
+from pinwalk.compare import CompareConfig, add_cli, compare
+from pinwalk.errors import ModelError, ParameterError
+
+try:
+    robots.erd_share_dir()
+    HAVE_ERD = True
+except ModelError:  # pragma: no cover - the project's venv has example-robot-data 6
+    HAVE_ERD = False
+needs_erd = pytest.mark.skipif(not HAVE_ERD, reason="example-robot-data is not installed")
 
 
 @pytest.mark.slow
@@ -26,3 +38,50 @@ def test_compare_figures():
 def test_compare_rejects_unknown_stabilizer():
     with pytest.raises(ParameterError, match="s9.*available"):
         CompareConfig(stabilizers=("s9",))
+
+
+def test_compare_rejects_unknown_robot_listing_the_available_ones():
+    with pytest.raises(ParameterError,
+                       match="robot = 'atlas' is not a known robot; available: seven_link, "
+                             "talos_legs, talos"):
+        CompareConfig(robot="atlas")
+    assert CompareConfig().robot == "seven_link"
+
+
+def test_compare_cli_has_a_robot_option():
+    ap = argparse.ArgumentParser()
+    add_cli(ap.add_subparsers(dest="command"))
+    assert ap.parse_args(["compare"]).robot == "seven_link"
+    assert ap.parse_args(["compare", "--robot", "talos"]).robot == "talos"
+
+
+@needs_erd
+@pytest.mark.slow
+def test_compare_on_talos_uses_its_gait_and_names_it():
+    res = compare(CompareConfig(robot="talos", stabilizers=("s2",), n_steps=10))
+    rb = res["robot"]
+    assert rb["name"] == "talos" and rb["mass_kg"] == pytest.approx(90.27, abs=0.01)
+    assert rb["cycle"]["L_c"] == pytest.approx(0.5 * rb["com_height_m"])
+    assert rb["push_scale"] == pytest.approx(rb["mass_kg"] / 50.0)
+    assert res["config"]["robot"] == "talos"
+    s = res["step_to_step"]
+    assert not s["fell"] and s["steps"] == 9
+    assert s["mean_m"] <= 0.01 and s["max_m"] <= 0.03  # measured 0.3 / 0.8 cm
+    assert math.isfinite(s["mean_p_m"]) and math.isfinite(s["max_p_m"])
+    assert "s2" in res["convergence"]
+
+
+@needs_erd
+@pytest.mark.slow
+def test_compare_cli_prints_json_for_another_robot(capsys):
+    """``pinwalk compare --robot talos_legs --json`` prints JSON naming the robot, whether or
+    not it falls (a fall is a result)."""
+    from pinwalk.cli import main
+
+    rc = main(["compare", "--robot", "talos_legs", "--json", "--steps", "6",
+               "--stabilizer", "s2"])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["robot"]["name"] == "talos_legs"
+    assert isinstance(out["step_to_step"]["fell"], bool)
+    assert "mean_m" in out["step_to_step"] and "max_m" in out["step_to_step"]

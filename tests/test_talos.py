@@ -1,4 +1,5 @@
-"""Talos legs (example-robot-data, offline) as a planar robot of the registry (pinwalk.robots)."""
+"""Talos (example-robot-data, offline) as planar robots of the registry (pinwalk.robots):
+``talos_legs`` (legs + pelvis) and ``talos`` (the whole robot, upper body locked)."""
 
 from __future__ import annotations
 
@@ -104,9 +105,9 @@ def test_seven_link_gait_is_the_thesis_one():
 
 
 def test_unknown_robot_lists_the_available_ones():
-    with pytest.raises(ModelError, match="'atlas'.*available: seven_link, talos_legs"):
+    with pytest.raises(ModelError, match="'atlas'.*available: seven_link, talos_legs, talos"):
         load_robot("atlas")
-    with pytest.raises(ModelError, match="available: seven_link, talos_legs"):
+    with pytest.raises(ModelError, match="available: seven_link, talos_legs, talos"):
         robots.describe("nao")
 
 
@@ -148,3 +149,153 @@ def test_talos_walks_without_falling():
                record_signals=False)
     assert not res.fell, res.fall_reason
     assert len(res.completed_steps) == 10
+
+
+# ----------------------------------------------------------------------------- full Talos
+TALOS_DIR = "example-robot-data/robots/talos_data"
+
+
+@pytest.fixture(scope="module")
+def talos_full():
+    return load_robot("talos")
+
+
+def _srdf_half_sitting() -> dict[str, float]:
+    root = ET.parse(robots.erd_share_dir() / TALOS_DIR / "srdf/talos.srdf").getroot()
+    gs = next(g for g in root.iter("group_state") if g.get("name") == "half_sitting")
+    return {j.get("name"): j.get("value") for j in gs.iter("joint")}
+
+
+@needs_erd
+def test_full_talos_loads_offline_with_the_upper_body_mass(talos_full, talos):
+    import pinocchio as pin
+
+    m = talos_full.model
+    assert (m.nq, m.nv) == (9, 9)
+    kinds = [m.joints[m.getJointId(n)].shortname() for n in BASE_JOINTS]
+    assert kinds == ["JointModelPX", "JointModelPZ", "JointModelRY"]
+    share = robots.erd_share_dir()
+    path = share / TALOS_DIR / "robots/talos_reduced.urdf"
+    assert talos_full.urdf == str(path)  # the installed package's file: no network
+    # the whole robot's mass (free-flyer model of the same file, no joint locked) takes part
+    full = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+    assert talos_full.mass == pytest.approx(pin.computeTotalMass(full), abs=1e-9)
+    assert talos_full.mass == pytest.approx(90.272, abs=1e-2)
+    assert talos_full.mass - talos.mass == pytest.approx(41.585, abs=1e-2)  # torso, arms, head
+    # upper-body joints locked (gone as joints), their links kept as frames
+    for n in ("torso_1_joint", "torso_2_joint", "head_2_joint", "arm_left_4_joint",
+              "gripper_right_joint", "leg_left_1_joint", "leg_right_6_joint"):
+        assert not m.existJointName(n)
+    for n in ("torso_2_link", "head_2_link", "arm_left_7_link", "arm_right_7_link"):
+        assert m.existFrame(n)
+    assert talos_full.joint_names["left_knee"] == "leg_left_4_joint"
+    np.testing.assert_allclose(talos_full.tau_max, [160, 300, 160, 160, 300, 160])
+    assert talos_full.visual_model.ngeoms > talos.visual_model.ngeoms
+
+
+@needs_erd
+def test_full_talos_upper_body_locked_at_the_srdf_half_sitting(talos_full):
+    import pinocchio as pin
+
+    hs = _srdf_half_sitting()
+    d = robots.describe("talos")
+    for n, v in robots.TALOS_HALF_SITTING_UPPER.items():
+        assert v == pytest.approx(float(hs[n]), abs=0), n
+    upper = [n for n in hs if n.startswith(("arm_", "head_", "torso_"))]
+    assert sorted(upper) == sorted(robots.TALOS_HALF_SITTING_UPPER)
+    for s in ("left", "right"):
+        for k in (1, 2, 6):
+            assert d.locked_joints[f"leg_{s}_{k}_joint"] == 0.0  # as talos_legs
+        assert d.locked_joints[f"gripper_{s}_joint"] == 0.0
+    # the reduced model's hand sits where the full model at half_sitting puts it (relative to
+    # the pelvis, base at the identity): the lock values reached buildReducedModel
+    path = robots.erd_share_dir() / TALOS_DIR / "robots/talos_reduced.urdf"
+    full = pin.buildModelFromUrdf(str(path))
+    qf = pin.neutral(full)
+    for n, v in d.locked_joints.items():
+        qf[full.joints[full.getJointId(n)].idx_q] = v
+    df = full.createData()
+    pin.framesForwardKinematics(full, df, qf)
+    q = talos_full.neutral()
+    for n in ("arm_left_7_link", "arm_right_7_link", "rgbd_link"):
+        np.testing.assert_allclose(talos_full.frame_position(q, n),
+                                   df.oMf[full.getFrameId(n)].translation, atol=1e-12)
+
+
+@needs_erd
+def test_full_talos_frames_and_gait(talos_full):
+    r = talos_full
+    q = r.q_walking
+    assert set(CONTACT_POINTS) <= set(r.frame_ids)
+    z = {n: r.frame_position(q, n)[2] for n in ("pelvis", "torso", "shoulder", "head_top")}
+    assert z["pelvis"] < z["torso"] < z["shoulder"] < z["head_top"]
+    for side in ("left", "right"):
+        heel, toe = (r.frame_position(q, f"{side}_{k}") for k in ("heel", "toe"))
+        assert np.linalg.norm(toe - heel) == pytest.approx(0.21, abs=1e-12)
+    # h = CoM height of the whole-body half_sitting; the heavy upper body puts it above the hips
+    assert r.com_height == pytest.approx(0.8767, abs=1e-3)
+    assert r.com_height > z["pelvis"]
+    cyc, lim = robots.cycle_for(r), robots.limits_for(r)
+    assert cyc.L_c == pytest.approx(0.5 * r.com_height)
+    assert lim.L_max == pytest.approx(r.step_reach_m)  # reach-limited: 0.631 < 0.75 h
+    cyc.check_feasible(lim)
+
+
+def _walk_talos(name, stab, start, n_steps, push_ratio=None, stop_s=0.0):
+    from pinwalk.gait import walk
+    from pinwalk.params import PushSpec
+    from pinwalk.plants.base import InitialState
+    from pinwalk.plants.robot import RobotPlant
+    from pinwalk.scenarios import cycle_initial_state
+    from pinwalk.stabilizers import make_stabilizer
+
+    r = load_robot(name)
+    w, lim, cyc = robots.walker_for(r), robots.limits_for(r), robots.cycle_for(r)
+    kw = {"replan": "continuous"} if stab == "optimal" else {}
+    st = make_stabilizer(stab, cycle=cyc, walker=w, limits=lim, **kw)
+    if start == "standing":
+        d = 0.3 * cyc.L_c
+        init = InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d)
+    else:
+        init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    push = None if push_ratio is None else PushSpec(ratio=push_ratio * r.mass / 50.0, step=7)
+    return walk(RobotPlant(w, robot=r), st, init, n_steps, push, record_signals=False,
+                stop_s=stop_s)
+
+
+@needs_erd
+@pytest.mark.slow
+@pytest.mark.parametrize("stab", ["s2", "s4"])
+def test_full_talos_walks_20_steps_from_standing(stab):
+    """S2 / S4 from standing (feet ±0.3 L_c): 20 steps, no fall (S1 and S3 fall from standing
+    in step 3, robots/README.md)."""
+    res = _walk_talos("talos", stab, "standing", 20)
+    assert not res.fell, res.fall_reason
+    assert len(res.completed_steps) == 20
+    assert res.steps[-1].q0 > 0.5 * res.q_c
+
+
+@needs_erd
+@pytest.mark.slow
+def test_full_talos_steady_walk_matches_the_swm():
+    """S2 from the cycle: the step-to-step error against (2-19) is below the seven-link's
+    (measured q error mean 0.34 cm, max 0.78 cm)."""
+    from pinwalk.compare import step_to_step_errors
+
+    res = _walk_talos("talos", "s2", "cycle", 20)
+    assert not res.fell, res.fall_reason
+    e = np.abs(step_to_step_errors(res))
+    assert len(e) == 19
+    assert e[:, 1].mean() <= 0.01 and e[:, 1].max() <= 0.03
+    assert e[:, 0].mean() <= 0.01 and e[:, 0].max() <= 0.03
+
+
+@needs_erd
+@pytest.mark.slow
+def test_full_talos_optimal_recovers_the_mass_scaled_push():
+    """Table 3-2 push x (90.3 kg / 50 kg) in step 7, the optimal controller replanning
+    continuously, from standing (the seven-link push scenario): recovered. From the cycle it
+    recovers x 0.8 and falls at x 0.9 (robots/README.md)."""
+    res = _walk_talos("talos", "optimal", "standing", 20, push_ratio=1.0)
+    assert not res.fell, res.fall_reason
+    assert res.recovered
