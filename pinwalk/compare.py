@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import robots
-from .errors import ParameterError
+from .errors import ParameterError, check_choice
 from .gait import WalkResult, walk
 from .lipm.step import step_map
 from .params import PushSpec
@@ -77,13 +77,9 @@ class CompareConfig:
     robot: str = "seven_link"
 
     def __post_init__(self) -> None:
-        if self.robot not in robots.ROBOTS:
-            raise ParameterError(f"robot = {self.robot!r} is not a known robot; available: "
-                                 f"{', '.join(robots.robot_names())}")
+        check_choice("robot", self.robot, robots.robot_names())
         for s in self.stabilizers:
-            if s not in STABILIZERS:
-                raise ParameterError(f"stabilizer = {s!r} is not a stabilizer; available: "
-                                     f"{', '.join(STABILIZERS)}")
+            check_choice("stabilizer", s, STABILIZERS)
 
 
 def step_to_step_errors(res: WalkResult) -> np.ndarray:

@@ -11,6 +11,7 @@ import math
 from typing import Any
 
 __all__ = [
+    "check_choice",
     "ParameterError",
     "CycleInfeasibleError",
     "ModelError",
@@ -75,3 +76,15 @@ def check_range(
             f"{left}{_fmt(lo)}, {_fmt(hi)}{right}{u}"
         )
     return v
+
+
+def check_choice(kind: str, value: Any, choices, error: type[Exception] = ParameterError) -> Any:
+    """Return ``value`` if it is one of ``choices``, else raise ``error`` listing them.
+
+    The one message every registry lookup gives: ``plant = 'x' is not a known plant;
+    available: swm, cwm, torso, robot``.
+    """
+    if value not in choices:
+        raise error(f"{kind} = {value!r} is not a known {kind}; available: "
+                    f"{', '.join(map(str, choices))}")
+    return value

@@ -96,11 +96,8 @@ def _validate_urdf_text(text: str, origin: str) -> ET.Element:
     return root
 
 
-def _check_names(root: ET.Element, origin: str) -> None:
-    joints = {j.get("name"): j for j in root.iter("joint")}
-    links = {lk.get("name") for lk in root.iter("link")}
-    missing_j = [n for n in ACTUATED_JOINTS if n not in joints]
-    missing_f = [n for n in REQUIRED_FRAMES if n not in links]
+def _raise_missing(origin: str, missing_j: list, missing_f: list) -> None:
+    """ModelError naming every missing joint and frame, if any."""
     if missing_j or missing_f:
         parts = []
         if missing_j:
@@ -108,6 +105,13 @@ def _check_names(root: ET.Element, origin: str) -> None:
         if missing_f:
             parts.append(f"frames (links) {missing_f}")
         raise ModelError(f"{origin} lacks required " + " and ".join(parts))
+
+
+def _check_names(root: ET.Element, origin: str) -> None:
+    joints = {j.get("name"): j for j in root.iter("joint")}
+    links = {lk.get("name") for lk in root.iter("link")}
+    _raise_missing(origin, [n for n in ACTUATED_JOINTS if n not in joints],
+                   [n for n in REQUIRED_FRAMES if n not in links])
     for n in ACTUATED_JOINTS:
         j = joints[n]
         if j.get("type") != "revolute":
@@ -501,13 +505,7 @@ def _check_description(root: ET.Element, origin: str, desc) -> None:
         srcs += [f.sole_frame] + [x for x in (f.heel_frame, f.toe_frame) if x is not None]
     srcs += [src for src, _ in desc.frame_aliases.values()]
     missing_f = list(dict.fromkeys(n for n in srcs if n not in names))
-    if missing_j or missing_f:
-        parts = []
-        if missing_j:
-            parts.append(f"joints {missing_j}")
-        if missing_f:
-            parts.append(f"frames (links) {missing_f}")
-        raise ModelError(f"{origin} (robot {desc.name!r}) lacks required " + " and ".join(parts))
+    _raise_missing(f"{origin} (robot {desc.name!r})", missing_j, missing_f)
     for n in actuated:
         j = joints[n]
         if j.get("type") not in ("revolute", "continuous"):

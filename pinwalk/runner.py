@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ParameterError, check_range
+from .errors import ParameterError, check_choice, check_range
 from .gait import WalkResult, walk
 from .params import Cycle, Limits, PushSpec, WalkerParams
 from .plants.base import InitialState, Plant
@@ -87,18 +87,11 @@ class WalkSpec:
         from .robots import ROBOTS
         from .stabilizers import REPLAN_MODES, STABILIZERS
 
-        if self.robot not in ROBOTS:
-            raise ParameterError(f"unknown robot {self.robot!r}; available: "
-                                 f"{', '.join(ROBOTS)}")
-        if self.plant not in PLANTS:
-            raise ParameterError(f"unknown plant {self.plant!r}; available: "
-                                 f"{', '.join(PLANTS)}")
-        if self.stabilizer not in STABILIZERS:
-            raise ParameterError(f"unknown stabilizer {self.stabilizer!r}; available: "
-                                 f"{', '.join(STABILIZERS)}")
-        if self.replan is not None and self.replan not in REPLAN_MODES:
-            raise ParameterError(f"unknown --replan {self.replan!r}; available: "
-                                 f"{', '.join(REPLAN_MODES)}")
+        check_choice("robot", self.robot, ROBOTS)
+        check_choice("plant", self.plant, PLANTS)
+        check_choice("stabilizer", self.stabilizer, STABILIZERS)
+        if self.replan is not None:
+            check_choice("--replan", self.replan, REPLAN_MODES)
         check_range("--steps", self.steps, 1, 10000)
         check_range("--dt", self.dt, 1e-4, 1e-2, unit="s")
         check_range("push ratio --push", self.push_ratio, 0.0, 1e3)

@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ParameterError, check_range
+from .errors import ParameterError, check_choice, check_range
 from .gait import DIVERGED_DISTANCE_M, DIVERGED_SPEED_MPS
 from .params import PushSpec
 from .plants.base import InitialState
@@ -164,12 +164,8 @@ class SweepConfig:
         from .plants import PLANTS
         from .stabilizers import REPLAN_MODES, STABILIZERS
 
-        if self.plant not in PLANTS:
-            raise ParameterError(f"plant = {self.plant!r} is not a plant; available: "
-                                 f"{', '.join(PLANTS)}")
-        if self.stabilizer not in STABILIZERS:
-            raise ParameterError(f"stabilizer = {self.stabilizer!r} is not a stabilizer; "
-                                 f"available: {', '.join(STABILIZERS)}")
+        check_choice("plant", self.plant, PLANTS)
+        check_choice("stabilizer", self.stabilizer, STABILIZERS)
         for name, lo in (("n_steps", 2), ("push_step", 1)):
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or v < lo:

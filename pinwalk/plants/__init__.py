@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from ..errors import ParameterError
+from ..errors import ParameterError, check_choice
 from .base import InitialState, Measurement, Plant, Wrench
 
 __all__ = ["InitialState", "Measurement", "Plant", "Wrench", "PLANTS", "make_plant"]
@@ -20,8 +20,7 @@ def make_plant(name: str, **kwargs) -> Plant:
     """Instantiate a plant by its command-line name; unknown names list the available ones."""
     import importlib
 
-    if name not in PLANTS:
-        raise ParameterError(f"unknown plant {name!r}; available: {', '.join(PLANTS)}")
+    check_choice("plant", name, PLANTS)
     mod, cls = PLANTS[name].split(":")
     try:
         klass = getattr(importlib.import_module(mod), cls)

@@ -13,7 +13,7 @@ Use :func:`make_stabilizer` to build one by name.
 
 from __future__ import annotations
 
-from ..errors import ParameterError
+from ..errors import ParameterError, check_choice
 from .base import REPLAN_MODES, StepDecision, StepPlan, StepStabilizer, StepState
 from .capture_point import CapturePointStepping
 from .cop import CopModulation
@@ -47,8 +47,8 @@ def make_stabilizer(name: str, **kwargs) -> StepStabilizer:
         ParameterError: for an unknown name, listing the available ones.
     """
     try:
-        cls = STABILIZERS[name]
-    except (KeyError, TypeError):
-        raise ParameterError(f"stabilizer = {name!r} is not a stabilizer; available: "
+        check_choice("stabilizer", name, STABILIZERS)
+    except TypeError:  # an unhashable name
+        raise ParameterError(f"stabilizer = {name!r} is not a known stabilizer; available: "
                              f"{', '.join(STABILIZERS)}") from None
-    return cls(**kwargs)
+    return STABILIZERS[name](**kwargs)
