@@ -75,6 +75,11 @@ _WORLD = pin.Convention.WORLD
 #: Body points checked for "a non-foot body touches the ground".
 BODY_CHECK_FRAMES = ("left_knee", "right_knee", "pelvis", "shoulder", "head_top")
 
+# contact-row slices of the candidate sets that are contiguous (one foot, or two neighbours)
+_ROW_SLICES = {(0, 1): slice(0, 4), (1, 2): slice(2, 6), (2, 3): slice(4, 8),
+               (0, 1, 2): slice(0, 6), (1, 2, 3): slice(2, 8), (0,): slice(0, 2),
+               (1,): slice(2, 4), (2,): slice(4, 6), (3,): slice(6, 8)}
+
 # contact modes of one point
 _SEP, _STICK, _SLIDE_POS, _SLIDE_NEG = 0, 1, 2, 3  # slide+: lambda_t = +mu lambda_n (u_t <= 0)
 
@@ -414,15 +419,15 @@ class Simulator:
                 v_free += dt * (Minv @ gen)
         # --- contact candidates (frames updated one by one: cheaper than all frames)
         ufp, gfj = pin.updateFramePlacement, pin.getFrameJacobian
-        fids = self._contact_fids
-        trans = [ufp(m, d, fid).translation for fid in fids]
+        f0, f1, f2, f3 = self._contact_fids
+        P = np.array((ufp(m, d, f0).translation, ufp(m, d, f1).translation,
+                      ufp(m, d, f2).translation, ufp(m, d, f3).translation))
         Jc = self._Jc
-        Jc[0:2] = gfj(m, d, fids[0], _LWA)[0:3:2]
-        Jc[2:4] = gfj(m, d, fids[1], _LWA)[0:3:2]
-        Jc[4:6] = gfj(m, d, fids[2], _LWA)[0:3:2]
-        Jc[6:8] = gfj(m, d, fids[3], _LWA)[0:3:2]
+        Jc[0:2] = gfj(m, d, f0, _LWA)[0:3:2]
+        Jc[2:4] = gfj(m, d, f1, _LWA)[0:3:2]
+        Jc[4:6] = gfj(m, d, f2, _LWA)[0:3:2]
+        Jc[6:8] = gfj(m, d, f3, _LWA)[0:3:2]
         u_free = Jc @ v_free
-        P = np.array(trans)
         phi = P[:, 2].tolist()
         un = u_free[1::2].tolist()
         gap = p.contact_gap_m
@@ -441,7 +446,11 @@ class Simulator:
                 lam = lam_a
             else:
                 lam = np.zeros(8)
-                lam[[r for k in idx for r in (2 * k, 2 * k + 1)]] = lam_a
+                sl = _ROW_SLICES.get(tuple(idx))
+                if sl is not None:
+                    lam[sl] = lam_a
+                else:
+                    lam[[r for k in idx for r in (2 * k, 2 * k + 1)]] = lam_a
         else:
             self._modes = [_SEP] * 4
             self._lam_prev = [(0.0, 0.0)] * 4
@@ -478,22 +487,30 @@ class Simulator:
     def _check_fall(self, v: np.ndarray, phi: list[float]) -> str | None:
         """Fall reasons, evaluated on the new velocity and the step-start kinematics."""
         p = self.params
-        vmax = float(abs(v).max())
-        if not vmax <= p.fall_max_speed:  # also catches NaN (q = q + dt v is then finite too)
+        vl = v.tolist()
+        vmax = max(max(vl), -min(vl))  # = max |v_i| for finite v (NaN: the sum check below)
+        if not (vmax <= p.fall_max_speed and math.isfinite(sum(vl))):
+            vmax = float(abs(v).max())  # NaN-propagating, as reported
             if not math.isfinite(vmax):
                 return f"non-finite state at t = {self.t:.4f} s"
-            return f"blow-up: |v| = {vmax:.3g} > {p.fall_max_speed:g} at t = {self.t:.4f} s"
+            if vmax > p.fall_max_speed:
+                return f"blow-up: |v| = {vmax:.3g} > {p.fall_max_speed:g} at t = {self.t:.4f} s"
         dmin = min(phi)
         if dmin < -p.fall_penetration_m:
             k = phi.index(dmin)
             return (f"{CONTACT_POINTS[k]} penetrates {-dmin * 1e3:.1f} mm > "
                     f"{p.fall_penetration_m * 1e3:.1f} mm at t = {self.t:.4f} s")
         m, d, ufp = self.model, self.data, pin.updateFramePlacement
-        zp = ufp(m, d, self._pelvis_fid).translation[2]
+        zp = ufp(m, d, self._pelvis_fid).np[2, 3]
         if zp < p.fall_pelvis_height_m:
             return (f"pelvis height {zp:.3f} m < {p.fall_pelvis_height_m:.3f} m at "
                     f"t = {self.t:.4f} s")
         clearance = p.fall_body_clearance_m
+        for fid in self._body_fids:
+            if ufp(m, d, fid).np[2, 3] < clearance:
+                break
+        else:
+            return None
         for name, fid in zip(BODY_CHECK_FRAMES, self._body_fids, strict=True):
             z = ufp(m, d, fid).translation[2]
             if z < clearance:
@@ -515,9 +532,14 @@ class Simulator:
             J = Jc
             b = u_free.copy()
         else:
-            rows = [r for k in idx for r in (2 * k, 2 * k + 1)]
-            J = Jc[rows]
-            b = u_free[rows]
+            sl = _ROW_SLICES.get(tuple(idx))
+            if sl is not None:  # one foot, or two neighbouring points: views, no fancy copy
+                J = Jc[sl]
+                b = u_free[sl].copy()
+            else:
+                rows = [r for k in idx for r in (2 * k, 2 * k + 1)]
+                J = Jc[rows]
+                b = u_free[rows]
         MJt = Minv @ J.T
         W = J @ MJt
         wbar = float(W[1, 1])  # scale of the Delassus matrix [1/kg] (first normal diagonal)
@@ -570,9 +592,9 @@ class Simulator:
         ll = lam.tolist()
         if len(idx) == 4:
             self._modes = modes
-            self._lam_prev = list(zip(ll[0::2], ll[1::2], strict=True))
+            self._lam_prev = [(ll[0], ll[1]), (ll[2], ll[3]), (ll[4], ll[5]), (ll[6], ll[7])]
             return
-        new_modes = [_SEP] * 4
+        new_modes = [_SEP, _SEP, _SEP, _SEP]
         new_lam = [(0.0, 0.0)] * 4
         for j, k in enumerate(idx):
             new_modes[k] = modes[j]

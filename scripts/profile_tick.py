@@ -1,0 +1,268 @@
+#!/usr/bin/env python
+"""Per-part timing of one control tick of the robot walk (controller + simulator + loop).
+
+Records the inputs of every controller tick and simulator step of a walk (RobotPlant, the "s2"
+stabilizer, the benchmark's start), then replays them offline, part by part:
+
+* controller: Pinocchio calls, QP assembly (numpy), ProxSuite ``update``, ProxSuite ``solve``
+  (with ProxSuite's own internal solve time), the torque recovery / output; plus the whole
+  ``WholeBodyController.solve`` as the benchmark sees it;
+* simulator: the whole ``Simulator.step``, its Pinocchio pass (aba + computeMinverse +
+  computeJointJacobians, timed on the same states), the contact solve and the fall check;
+* the walking loop: wall time per tick of the recorded walk minus the controller and the sim.
+
+The replayed simulator must reproduce the walk bit for bit (a determinism check, printed).
+
+    /tmp/venv/bin/python scripts/profile_tick.py [--steps 6] [--json] [--line] [--check]
+
+``--line`` additionally runs ``line_profiler`` (if installed) over the controller build/solve
+and ``Simulator.step`` and prints the per-line tables. ``--check`` compares every tick the
+controller solved on its exact active-set path with ProxSuite run to eps_abs = 1e-11.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from pinwalk.gait import walk
+from pinwalk.plants.robot import RobotPlant
+from pinwalk.scenarios import cycle_initial_state
+from pinwalk.sim import Simulator
+from pinwalk.stabilizers import make_stabilizer
+from pinwalk.wbc import WholeBodyController
+
+_WORLD = pin.Convention.WORLD
+
+
+def _stats(a_us) -> dict[str, float]:
+    a = np.asarray(a_us, dtype=float)
+    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)),
+            "mean_us": float(a.mean())}
+
+
+def record(steps: int):
+    """Walk ``steps`` steps; returns (plant, controller inputs, sim inputs, wall per tick)."""
+    st = make_stabilizer("s2")
+    plant = RobotPlant()
+    ctrl, sims = [], []
+    solve0, step0 = plant.wbc.solve, plant.sim.step
+
+    def solve(q, v, task):
+        ctrl.append((q.copy(), v.copy(), copy.deepcopy(task)))
+        return solve0(q, v, task)
+
+    def step(tau, f_ext=None):
+        sims.append((np.array(tau, dtype=float), copy.deepcopy(f_ext)))
+        res = step0(tau, f_ext)
+        sims[-1] += (plant.sim.q.copy(), plant.sim.v.copy())
+        return res
+
+    plant.wbc.solve, plant.sim.step = solve, step
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    plant.reset(init)
+    q0, v0 = plant.sim.q.copy(), plant.sim.v.copy()
+    # a second, uninstrumented walk for the loop's wall time
+    plant2 = RobotPlant()
+    t0 = time.perf_counter()
+    r2 = walk(plant2, make_stabilizer("s2"), init, steps)
+    wall = time.perf_counter() - t0
+    ticks = len(r2.signals["t"])
+    walk(plant, st, init, steps)
+    sig = r2.signals
+    loop = {"ticks": ticks, "sim_s": float(sig["t"][-1]), "wall_s": wall,
+            "real_time_factor": float(sig["t"][-1]) / wall,
+            "wall_per_tick_us": wall / ticks * 1e6,
+            "tick_in_walk_median_us": float(np.median(sig["qp_build_us"] + sig["qp_solve_us"])),
+            "sim_in_walk_median_us": float(np.median(sig["sim_step_us"]))}
+    loop["loop_overhead_mean_us"] = loop["wall_per_tick_us"] - float(
+        np.mean(sig["qp_build_us"] + sig["qp_solve_us"] + sig["sim_step_us"]))
+    return plant, ctrl, sims, (q0, v0), loop
+
+
+def check_exact(robot, ctrl) -> dict:
+    """On every tick solved by the exact active-set path, the same QP solved by ProxSuite to
+    eps_abs = 1e-11 (cold): the largest differences of v̇ and of the torques."""
+    from proxsuite import proxqp
+
+    w = WholeBodyController(robot)
+    dv, dt, n = 0.0, 0.0, 0
+    for q, v, task in ctrl:
+        out = w.solve(q, v, task)
+        if w.last_path != "active_set":
+            continue
+        res = proxqp.dense.solve(w.H, w.gv, w.A, w.b, w.C, w.lo, w.up, l_box=w.lbox,
+                                 u_box=w.ubox, eps_abs=1e-11, eps_rel=0.0, max_iter=100000)
+        x = res.x
+        tau = np.clip(w.C[8:14] @ x + w.data.nle[robot.actuated_v], -w.tau_max, w.tau_max)
+        dv = max(dv, float(np.abs(x[: w.nv] - out.vdot).max()))
+        dt = max(dt, float(np.abs(tau - out.tau).max()))
+        n += 1
+    return {"exact_ticks_checked": n, "max_abs_dvdot": dv, "max_abs_dtau_Nm": dt}
+
+
+def profile_controller(robot, ctrl) -> dict:
+    pc = time.perf_counter
+    # pass 1: the public tick, as the benchmark splits it
+    w = WholeBodyController(robot)
+    pin_us, build, solve, total, paths = [], [], [], [], []
+    for q, v, task in ctrl:
+        t0 = pc()
+        out = w.solve(q, v, task)
+        total.append((pc() - t0) * 1e6)
+        pin_us.append(out.pinocchio_time_us)
+        build.append(out.build_time_us)
+        solve.append(out.solve_time_us)
+        paths.append(w.last_path)
+    paths_a = np.array(paths)
+    solve_a = np.array(solve)
+    exact = paths_a == "active_set"
+    # pass 2 (reference): ProxSuite on every tick, update and solve timed apart
+    w2 = WholeBodyController(robot)
+    qp = w2.qp
+    b2, up, so, internal, iters = [], [], [], [], []
+    for k, (q, v, task) in enumerate(ctrl):
+        t0 = pc()
+        w2._build(q, v, task)
+        t1 = pc()
+        if k == 0:
+            qp.init(w2.H, w2.gv, w2.A, w2.b, w2.C, w2.lo, w2.up, w2.lbox, w2.ubox)
+        else:
+            qp.update(w2.H, w2.gv, w2.A, w2.b, w2.C, w2.lo, w2.up, w2.lbox, w2.ubox,
+                      update_preconditioner=False)
+        t2 = pc()
+        qp.solve()
+        t3 = pc()
+        b2.append((t1 - t0) * 1e6)
+        up.append((t2 - t1) * 1e6)
+        so.append((t3 - t2) * 1e6)
+        internal.append(qp.results.info.solve_time)
+        iters.append(qp.results.info.iter)
+    pin_a, build_a = np.array(pin_us), np.array(build)
+    return {
+        "ticks": len(ctrl),
+        "tick_total (solve() wall)": _stats(total),
+        "pinocchio": _stats(pin_a),
+        "qp_assembly (build - pinocchio)": _stats(build_a - pin_a),
+        "solve + recovery (solve_time_us), all ticks": _stats(solve_a),
+        "  ... on exact active-set ticks": _stats(solve_a[exact]) if exact.any() else None,
+        "  ... on ProxSuite ticks": _stats(solve_a[~exact]) if (~exact).any() else None,
+        "exact_active_set_fraction": float(exact.mean()),
+        "reference, ProxSuite every tick: update": _stats(up[1:]),
+        "reference, ProxSuite every tick: solve": _stats(so),
+        "reference, ProxSuite every tick: internal solve_time": _stats(internal),
+        "reference, ProxSuite every tick: iterations (median)": float(np.median(iters)),
+        "ratio_tick_to_pinocchio": float(np.median(build_a + np.array(solve))
+                                         / np.median(pin_a)),
+    }
+
+
+def profile_sim(robot, sims, state0) -> dict:
+    pc = time.perf_counter
+    sim = Simulator(robot)
+    sim.reset(*state0)
+    t_contact, t_fall = [], []
+    sc, cf = sim._solve_contacts, sim._check_fall
+
+    def solve_contacts(*a):
+        t0 = pc()
+        r = sc(*a)
+        t_contact.append((pc() - t0) * 1e6)
+        return r
+
+    def check_fall(*a):
+        t0 = pc()
+        r = cf(*a)
+        t_fall.append((pc() - t0) * 1e6)
+        return r
+
+    step_us, states = [], []
+    exact = True
+    for tau, f_ext, q_ref, v_ref in sims:
+        states.append((sim.q.copy(), sim.v.copy(), tau))
+        t0 = pc()
+        sim.step(tau, f_ext)
+        step_us.append((pc() - t0) * 1e6)
+        exact &= bool(np.array_equal(sim.q, q_ref) and np.array_equal(sim.v, v_ref))
+    # the same steps with the contact solve and the fall check timed (wrappers add ~0.2 us)
+    sim2 = Simulator(robot)
+    sim2.reset(*state0)
+    sim2._solve_contacts, sim2._check_fall = solve_contacts, check_fall
+    for tau, f_ext, _, _ in sims:
+        sim2.step(tau, f_ext)
+    # the Pinocchio pass of a step, on the recorded states
+    m, d = sim.model, sim.model.createData()
+    tf = np.zeros(m.nv)
+    act = robot.actuated_v
+    t_pin = []
+    for q, v, tau in states:
+        tf[act] = tau
+        t0 = pc()
+        pin.aba(m, d, q, v, tf, _WORLD)
+        pin.computeMinverse(m, d)
+        pin.computeJointJacobians(m, d)
+        t_pin.append((pc() - t0) * 1e6)
+    return {"steps": len(sims), "replay_bit_exact": exact, "sim_step": _stats(step_us),
+            "pinocchio_pass (aba+Minv+jacobians)": _stats(t_pin),
+            "contact_solve": _stats(t_contact) if t_contact else None,
+            "fall_check": _stats(t_fall)}
+
+
+def line_profile(robot, ctrl, sims, state0) -> None:
+    try:
+        from line_profiler import LineProfiler
+    except ImportError:
+        print("line_profiler is not installed (pip install line_profiler)")
+        return
+    w = WholeBodyController(robot)
+    sim = Simulator(robot)
+    sim.reset(*state0)
+    lp = LineProfiler(WholeBodyController._build, WholeBodyController.solve, Simulator.step,
+                      Simulator._solve_contacts)
+    f, g = lp(w.solve), lp(sim.step)
+    for q, v, task in ctrl:
+        f(q, v, task)
+    for tau, f_ext, _, _ in sims:
+        g(tau, f_ext)
+    lp.print_stats(output_unit=1e-6)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=6, help="walking steps recorded (default 6)")
+    ap.add_argument("--json", action="store_true", help="print JSON only")
+    ap.add_argument("--line", action="store_true", help="also run line_profiler")
+    ap.add_argument("--check", action="store_true",
+                    help="check the exact active-set ticks against ProxSuite at eps 1e-11")
+    args = ap.parse_args()
+    plant, ctrl, sims, state0, loop = record(args.steps)
+    out = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
+           "controller": profile_controller(plant.robot, ctrl),
+           "simulator": profile_sim(plant.robot, sims, state0), "walk_loop": loop}
+    if args.check:
+        out["exact_path_check"] = check_exact(plant.robot, ctrl)
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        for part, d in out.items():
+            print(f"== {part}")
+            for k, v in d.items():
+                if v is None:
+                    continue
+                if isinstance(v, dict):
+                    s = "  ".join(f"{kk.replace('_us', '')} {vv:8.2f}" for kk, vv in v.items())
+                    print(f"   {k:52s} {s}  [us]")
+                else:
+                    print(f"   {k:52s} {v}")
+    if args.line:
+        line_profile(plant.robot, ctrl, sims, state0)
+
+
+if __name__ == "__main__":
+    main()
