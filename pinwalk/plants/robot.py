@@ -125,6 +125,8 @@ class RobotPlant(Plant):
         self._landed = False
         self._step_qp_fail = 0
         self._I = 10.0
+        self._com_cache = None
+        self._meas_cache = None
 
     def __repr__(self) -> str:
         return f"RobotPlant(M={self.M:.2f} kg, dt={self.dt:g} s, params={self.params})"
@@ -159,6 +161,8 @@ class RobotPlant(Plant):
         self._last_res = None
         self._last_out = None
         self._sim_us = 0.0
+        self._com_cache = None
+        self._meas_cache = None
         self._hdot_ref = np.zeros(3)
         self.fall_reason = None
         d = self._data
@@ -198,14 +202,27 @@ class RobotPlant(Plant):
         return v
 
     def _com(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """CoM position, velocity and thesis-sense angular momentum of the current state
+        (computed once per simulator state: measure() and advance() share it)."""
+        key = self.sim.step_count
+        if self._com_cache is not None and self._com_cache[0] == key:
+            return self._com_cache[1]
         r, d = self.robot, self._data
         q, v = self.sim.q, self.sim.v
         h = pin.computeCentroidalMomentum(r.model, d, q, v)
-        c = d.com[0].copy()
-        cd = h.linear / self.M
-        return c, cd, -float(h.angular[1])
+        out = (d.com[0].copy(), h.linear / self.M, -float(h.angular[1]))
+        self._com_cache = (key, out)
+        return out
 
     def measure(self) -> Measurement:
+        key = (self.sim.step_count, self.stance)
+        if self._meas_cache is not None and self._meas_cache[0] == key:
+            return self._meas_cache[1]
+        m = self._measure()
+        self._meas_cache = (key, m)
+        return m
+
+    def _measure(self) -> Measurement:
         c, cd, H = self._com()
         res, out = self._last_res, self._last_out
         cop = res.cop_x if res is not None else math.nan
