@@ -47,6 +47,17 @@ def save(fig, path: str | Path) -> Path:
     return path
 
 
+def _pq_axes(ax, lim: float, title: str) -> None:
+    """Square p–q axes of half-width ``lim`` [m] in the thesis's orientation, with a legend."""
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.set_xlabel("convergent component p [m]")
+    ax.set_ylabel("divergent component q [m]")
+    ax.set_title(title)
+    ax.legend(loc="lower left", fontsize=7)
+
+
 def _hyperbolas(ax, omega: float, lim: float) -> None:
     """In-step streamlines p·q = k (2-13) with the time direction (2-12)."""
     P, Q = np.meshgrid(np.linspace(-lim, lim, 25), np.linspace(-lim, lim, 25))
@@ -95,13 +106,7 @@ def phase_plane(cycles: list[tuple[float, float]] | None = None,
         pc, qc = (float(v) for v in simple_cycle(L, T, w))
         _cycle_path(ax, pc, qc, L, T, w,
                     label=f"cycle L={L:g} m, T={T:g} s" if k < 6 else None)
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("convergent component p [m]")
-    ax.set_ylabel("divergent component q [m]")
-    ax.set_title(title or f"SWM phase plane (ω = {w:.4g} 1/s)")
-    ax.legend(loc="lower left", fontsize=7)
+    _pq_axes(ax, lim, title or f"SWM phase plane (ω = {w:.4g} 1/s)")
     return fig
 
 
@@ -132,13 +137,7 @@ def walk_phase_plane(result, title: str | None = None):
     if len(pq0):
         ax.plot(*pq0[0], "s", color="k", ms=6, label="first step initial point")
         ax.plot(*pq0[-1], "*", color="#ff7f0e", ms=10, label="after the last step")
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("convergent component p [m]")
-    ax.set_ylabel("divergent component q [m]")
-    ax.set_title(title or f"{result.plant} / {result.stabilizer}")
-    ax.legend(loc="lower left", fontsize=7)
+    _pq_axes(ax, lim, title or f"{result.plant} / {result.stabilizer}")
     return fig
 
 
@@ -322,11 +321,5 @@ def compare_phase_plane(results: dict, title: str | None = None):
         lab = name + (f" (fell at step {r.fall_step})" if r.fell else "")
         ax.plot(pq[:, 0], pq[:, 1], marker=markers[k % len(markers)], ms=max(8 - 2 * k, 3),
                 lw=1.6 - 0.3 * k, ls=("-", "--", ":", "-.")[k % 4], label=lab)
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
-    ax.set_xlabel("convergent component p [m]")
-    ax.set_ylabel("divergent component q [m]")
-    ax.set_title(title or f"per-step (p, q) under {first.stabilizer}")
-    ax.legend(loc="lower left", fontsize=7)
+    _pq_axes(ax, lim, title or f"per-step (p, q) under {first.stabilizer}")
     return fig
