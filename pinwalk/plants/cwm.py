@@ -77,7 +77,6 @@ class CwmPlant(Plant):
         self.theta0 = 0.0
         self._forces = (0.0, self.M * self.walker.g, 0.0)
         self._acc = (0.0, 0.0)
-        self._z_ref = 0.0
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(M={self.M:g} kg, I={self.I:g} kg m^2, "
@@ -91,7 +90,6 @@ class CwmPlant(Plant):
         yd0 = yd_des if init.y0 is None else init.yd0
         self.theta0 = init.theta0
         self.s = np.array([init.x0, init.xd0, y0, yd0, self.I * init.thetad0 / self.M, 0.0])
-        self._z_ref = init.z_stance
         self._T_i = None
         self._t = self._t_step_start = 0.0
         self._fy_min = math.inf
@@ -152,7 +150,6 @@ class CwmPlant(Plant):
         self._T_i = plan.T if plan is not None else None
         self.s = rk4_step(lambda t, s: self._rates(t, s, z_cop_ref, wrench), t_i, self.s, h)
         self._t += h
-        self._z_ref = z_cop_ref
         self._forces = self.control_forces(self.s, z_cop_ref, t_i + h)
         self._acc = self._accelerations(self.s, self._forces, wrench)
         self._fy_min = min(self._fy_min, self._forces[1])

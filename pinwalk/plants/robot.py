@@ -32,7 +32,7 @@ from ..errors import ParameterError, check_range
 from ..lipm.cwm import MomentumReferences
 from ..momentum import MomentumGains, momentum_forces
 from ..params import WalkerParams
-from ..robot import CONTACT_POINTS, PostureTargets, Robot, load_robot
+from ..robot import PostureTargets, Robot, load_robot
 from ..sim import SimParams, Simulator
 from ..swing import SwingTrajectory
 from ..wbc import FootTask, WbcParams, WbcTask, WholeBodyController
@@ -317,7 +317,3 @@ class RobotPlant(Plant):
             out["violations"] = ["qp"]
         self._step_qp_fail = 0
         return out
-
-    @property
-    def contact_point_names(self) -> tuple[str, ...]:
-        return CONTACT_POINTS

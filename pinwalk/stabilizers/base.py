@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 from ..errors import ParameterError, check_finite
 from ..lipm.cycles import simple_cycle
@@ -179,7 +179,3 @@ class StepStabilizer(ABC):
             self._decision_step = state.step
         assert self._decision is not None
         return StepPlan(self._decision, self.cop_offset(state, self._decision))
-
-    def with_decision(self, decision: StepDecision, **changes) -> StepDecision:
-        """Copy of ``decision`` with fields changed (helper for subclasses)."""
-        return replace(decision, **changes)
