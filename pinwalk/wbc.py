@@ -93,9 +93,6 @@ class WbcParams:
         kd_contact: sole-velocity damping in the contact constraint [1/s].
         swing_z_factor: extra weight factor of the swing foot's vertical row (landing on time
             matters more than the exact horizontal path).
-        w_roll: weight of the task keeping an unloading (toe-rolling) foot near flat.
-        limit_margin, w_limit, kp_limit, kd_limit: soft joint-limit barrier: within
-            ``limit_margin`` [rad] of a position limit a PD task (weight w_limit) pushes back.
         eps_abs: ProxSuite absolute tolerance. max_iter: ProxSuite iteration cap.
         exact_active_set: with at most one foot on the ground, solve the QP exactly from the
             previous tick's active set (one KKT solve) before calling ProxSuite (see the
@@ -120,11 +117,6 @@ class WbcParams:
     kd_posture: float = 20.0
     kd_contact: float = 20.0
     swing_z_factor: float = 30.0
-    w_roll: float = 0.0
-    limit_margin: float = 0.1
-    w_limit: float = 0.0
-    kp_limit: float = 400.0
-    kd_limit: float = 40.0
     eps_abs: float = 1e-6
     max_iter: int = 200
     exact_active_set: bool = True
@@ -135,8 +127,7 @@ class WbcParams:
         check_range("f_max_N", self.f_max_N, self.f_min_N, 1e6, lo_open=True, unit="N")
         for n in ("w_lin", "w_ang", "w_swing", "w_torso", "w_posture", "w_acc", "w_force",
                   "kp_swing", "kd_swing", "kp_torso", "kd_torso", "kp_posture", "kd_posture",
-                  "kd_contact", "swing_z_factor", "w_roll", "limit_margin", "w_limit",
-                  "kp_limit", "kd_limit"):
+                  "kd_contact", "swing_z_factor"):
             check_range(n, getattr(self, n), 0.0, 1e8)
         check_range("eps_abs", self.eps_abs, 0.0, 1.0, lo_open=True)
         check_range("max_iter", self.max_iter, 1, 1e6)
@@ -360,7 +351,7 @@ class WholeBodyController:
             ubox[fh: fh + 2] = 0.0
             lbox[ftoe], ubox[ftoe] = -INF, INF
             lbox[ftoe + 1] = 0.0
-            w[o: o + 3, 0] = (p.w_roll, 0.0, 0.0)
+            w[o: o + 3, 0] = 0.0
         self._modes[j] = mode
         self._box_dirty = True
 
@@ -483,11 +474,6 @@ class WholeBodyController:
                 self.ubox[nv + jt + 1] = cap
                 capz[j] = cap == 0.0
                 self._box_dirty = True
-                # keep the rolling foot's pitch near flat (a heel-off, not a tip-over)
-                pitch = _planar_pose_f(pin.updateFramePlacement(m, d, fid))[2]
-                a_ref = -p.kp_swing * pitch - p.kd_swing * vel[js + 2]
-                R[o] = Jall[js + 2]
-                r[o] = float(gfa(m, d, fid, _LWA).angular[1]) - a_ref
         self._fix_key = (self._modes[0], self._modes[1], capz[0], capz[1])
         # --- cost: H_vv = Rᵀ W R + w_acc I, g_v = Rᵀ W r (the f block of H is constant)
         RW = self._RW
@@ -497,26 +483,6 @@ class WholeBodyController:
         H, gv = self.H, self.gv
         np.add(Hvv, self._D_acc, out=H[:nv, :nv])
         np.dot(RW.T, r, out=gv[:nv])
-        if p.w_limit != 0.0:
-            # joint position limits as a soft barrier: inside ``limit_margin`` of a limit, a
-            # stiff PD pushes the joint back (a hard bound could contradict the contact
-            # equalities)
-            rob = self.robot
-            qal, val = qa.tolist(), va.tolist()
-            act = self._act
-            for k in range(len(qal)):
-                lo_k = float(rob.q_min[k]) + p.limit_margin
-                hi_k = float(rob.q_max[k]) - p.limit_margin
-                if qal[k] < lo_k:
-                    tgt = lo_k
-                elif qal[k] > hi_k:
-                    tgt = hi_k
-                else:
-                    continue
-                iv = act[k]
-                a_l = p.kp_limit * (tgt - qal[k]) - p.kd_limit * val[k]
-                H[iv, iv] += p.w_limit
-                gv[iv] -= p.w_limit * a_l
         return {"nle_act": nle_a, "Ag": R[0:3], "bias": bias3}
 
 
@@ -725,6 +691,17 @@ class WholeBodyController:
         return qp.results.x, status, iters, relaxed
 
     # ------------------------------------------------------------------ solve
+    def reference_solution(self, eps_abs: float = 1e-11) -> tuple[np.ndarray, np.ndarray]:
+        """(v̇, τ) of the QP built by the last :meth:`solve`, re-solved cold by ProxSuite to
+        ``eps_abs`` — the yardstick for the exact active-set path (tests, profiling)."""
+        res = proxqp.dense.solve(self.H, self.gv, self.A, self.b, self.C, self.lo, self.up,
+                                 l_box=self.lbox, u_box=self.ubox, eps_abs=eps_abs,
+                                 eps_rel=0.0, max_iter=100000)
+        x = res.x
+        tau = np.clip(self.C[8:14] @ x + self.data.nle[self._act], -self.tau_max,
+                      self.tau_max)
+        return x[: self.nv].copy(), tau
+
     def solve(self, q: np.ndarray, v: np.ndarray, task: WbcTask) -> WbcOutput:
         """One control tick: build, update + warm-started solve, recover the torques."""
         pc = time.perf_counter

@@ -89,19 +89,14 @@ def record(steps: int):
 def check_exact(robot, ctrl) -> dict:
     """On every tick solved by the exact active-set path, the same QP solved by ProxSuite to
     eps_abs = 1e-11 (cold): the largest differences of v̇ and of the torques."""
-    from proxsuite import proxqp
-
     w = WholeBodyController(robot)
     dv, dt, n = 0.0, 0.0, 0
     for q, v, task in ctrl:
         out = w.solve(q, v, task)
         if w.last_path != "active_set":
             continue
-        res = proxqp.dense.solve(w.H, w.gv, w.A, w.b, w.C, w.lo, w.up, l_box=w.lbox,
-                                 u_box=w.ubox, eps_abs=1e-11, eps_rel=0.0, max_iter=100000)
-        x = res.x
-        tau = np.clip(w.C[8:14] @ x + w.data.nle[robot.actuated_v], -w.tau_max, w.tau_max)
-        dv = max(dv, float(np.abs(x[: w.nv] - out.vdot).max()))
+        vdot, tau = w.reference_solution(1e-11)
+        dv = max(dv, float(np.abs(vdot - out.vdot).max()))
         dt = max(dt, float(np.abs(tau - out.tau).max()))
         n += 1
     return {"exact_ticks_checked": n, "max_abs_dvdot": dv, "max_abs_dtau_Nm": dt}

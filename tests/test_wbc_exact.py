@@ -13,7 +13,6 @@ its sum enters the dynamics, so it is not compared.)
 import copy
 
 import numpy as np
-from proxsuite import proxqp
 
 from pinwalk.gait import walk
 from pinwalk.plants.robot import RobotPlant
@@ -42,12 +41,8 @@ def test_exact_active_set_matches_proxsuite():
         out = w.solve(q, v, task)
         if w.last_path != "active_set":
             continue
-        ref = proxqp.dense.solve(w.H, w.gv, w.A, w.b, w.C, w.lo, w.up, l_box=w.lbox,
-                                 u_box=w.ubox, eps_abs=1e-11, eps_rel=0.0, max_iter=100000)
-        x = ref.x
-        tau = np.clip(w.C[8:14] @ x + w.data.nle[plant.robot.actuated_v], -w.tau_max,
-                      w.tau_max)
-        assert np.max(np.abs(x[: w.nv] - out.vdot)) < 1e-6
+        vdot, tau = w.reference_solution(1e-11)
+        assert np.max(np.abs(vdot - out.vdot)) < 1e-6
         assert np.max(np.abs(tau - out.tau)) < 1e-4
         checked += 1
     assert checked > 0.5 * len(inputs)  # most single-support ticks take the exact path
