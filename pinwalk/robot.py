@@ -316,6 +316,20 @@ class Robot:
         """h_G (6,) = [m c_dot; angular momentum about the CoM] [kg m/s; kg m^2/s]."""
         return pin.computeCentroidalMomentum(self.model, self.data, q, v).vector.copy()
 
+    def contact_gravity_torques(self, q: np.ndarray) -> np.ndarray:
+        """Static actuated torques (6,) [N m] that hold ``q`` with all four sole points loaded.
+
+        The least-norm solution over (τ, f) of ``Sᵀ τ + J_cᵀ f = g(q)`` (gravity compensation
+        through the contacts), for posture controllers in tests and benchmarks.
+        """
+        m, d = self.model, self.data
+        g = pin.computeGeneralizedGravity(m, d, q)
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        Jc = np.vstack([pin.getFrameJacobian(m, d, self.frame_id(n), pin.LOCAL_WORLD_ALIGNED)
+                        [[0, 2]] for n in CONTACT_POINTS])
+        return np.linalg.lstsq(np.hstack([self.S.T, Jc.T]), g, rcond=None)[0][:6]
+
     def frame_jacobian_planar(self, q: np.ndarray, frame: str) -> np.ndarray:
         """Planar Jacobian (3, nv) of a frame: rows (x, z, pitch) in LOCAL_WORLD_ALIGNED."""
         J = pin.computeFrameJacobian(

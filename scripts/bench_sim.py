@@ -21,29 +21,21 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from pinwalk.robot import CONTACT_POINTS, load_robot
+from pinwalk.robot import load_robot
 from pinwalk.sim import Simulator
 
 KP, KD = 1500.0, 60.0
 
 
 def _settle(robot, sim: Simulator, T: float = 0.5) -> np.ndarray:
-    m = robot.model
-    d = m.createData()
-    fids = [robot.frame_id(n) for n in CONTACT_POINTS]
     qa0 = robot.joint_angles(robot.q_standing)
     tau = np.zeros(6)
     for _ in range(int(T / sim.params.dt_s)):
         q, v = sim.q, sim.v
-        g = pin.computeGeneralizedGravity(m, d, q)
-        pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacements(m, d)
-        Jc = np.vstack([pin.getFrameJacobian(m, d, f, pin.LOCAL_WORLD_ALIGNED)[[0, 2]]
-                        for f in fids])
-        x = np.linalg.lstsq(np.hstack([robot.S.T, Jc.T]), g, rcond=None)[0]
-        tau = x[:6] + KP * (qa0 - q[robot.actuated_q]) - KD * v[robot.actuated_v]
+        tau_g = robot.contact_gravity_torques(q)
+        tau = tau_g + KP * (qa0 - q[robot.actuated_q]) - KD * v[robot.actuated_v]
         sim.step(tau)
-    return x[:6]
+    return tau_g
 
 
 def _stats(ns: np.ndarray) -> dict[str, float]:

@@ -24,20 +24,12 @@ def posture_controller(robot, qa_ref=None, kp=1500.0, kd=60.0):
     Gravity compensation: the static torques tau_g of ``S^T tau + J_c^T f = g(q)`` (least-norm
     solution over (tau, f)), i.e. what holds the posture still when all four points are loaded.
     """
-    m = robot.model
-    d = m.createData()
-    fids = [robot.frame_id(n) for n in CONTACT_POINTS]
     ref = robot.joint_angles(robot.q_standing) if qa_ref is None else qa_ref
 
     def ctrl(t, q, v):
-        g = pin.computeGeneralizedGravity(m, d, q)
-        pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacements(m, d)
-        Jc = np.vstack([pin.getFrameJacobian(m, d, f, pin.LOCAL_WORLD_ALIGNED)[[0, 2]]
-                        for f in fids])
-        x = np.linalg.lstsq(np.hstack([robot.S.T, Jc.T]), g, rcond=None)[0]
         r = ref(t) if callable(ref) else ref
-        return x[:6] + kp * (r - q[robot.actuated_q]) - kd * v[robot.actuated_v]
+        return (robot.contact_gravity_torques(q) + kp * (r - q[robot.actuated_q])
+                - kd * v[robot.actuated_v])
 
     return ctrl
 
