@@ -78,6 +78,18 @@ class Segment:
     radius_of_gyration: float  # about the CoM [m]
 
 
+def _limb_link(name: str, seg: Segment, radius_m: float, rgba: str) -> str:
+    """A thigh or shank: a cylinder hanging from its proximal joint, Winter inertia about
+    its CoM (radius of gyration ρ for pitch and roll, 0.3 ρ about the long axis)."""
+    r = seg.radius_of_gyration
+    return (f'  <link name="{name}">\n'
+            + _inertial(seg.mass, (0.0, 0.0, -seg.com_from_proximal), seg.mass * r**2,
+                        seg.mass * r**2, seg.mass * (0.3 * r) ** 2)
+            + _vis_col((0.0, 0.0, -seg.length / 2),
+                       f'<cylinder radius="{radius_m:g}" length="{seg.length:.6f}"/>', rgba)
+            + "  </link>\n")
+
+
 def segments(mass: float = MASS_KG, height: float = HEIGHT_M) -> dict[str, Segment]:
     """Scale Winter's fractions to a body of ``mass`` kg and ``height`` m."""
     out: dict[str, Segment] = {}
@@ -178,23 +190,9 @@ def make_urdf(mass: float = MASS_KG, height: float = HEIGHT_M) -> str:
     s.append(_fixed_frame("head_top", "torso", (0.0, 0.0, hat.length + head_len)))
     for side, sy, rgba in (("left", 1.0, "0.2 0.4 0.9 1"), ("right", -1.0, "0.9 0.35 0.2 1")):
         y = sy * HIP_HALF_WIDTH_M
-        # thigh
-        r = thigh.radius_of_gyration
-        s.append(f'  <link name="{side}_thigh">\n')
-        s.append(_inertial(thigh.mass, (0.0, 0.0, -thigh.com_from_proximal), thigh.mass * r**2,
-                           thigh.mass * r**2, thigh.mass * (0.3 * r) ** 2))
-        s.append(_vis_col((0.0, 0.0, -thigh.length / 2),
-                          f'<cylinder radius="0.06" length="{thigh.length:.6f}"/>', rgba))
-        s.append("  </link>\n")
+        s.append(_limb_link(f"{side}_thigh", thigh, 0.06, rgba))
         s.append(_revolute(f"{side}_hip", "torso", f"{side}_thigh", (0.0, y, 0.0), "hip"))
-        # shank
-        r = shank.radius_of_gyration
-        s.append(f'  <link name="{side}_shank">\n')
-        s.append(_inertial(shank.mass, (0.0, 0.0, -shank.com_from_proximal), shank.mass * r**2,
-                           shank.mass * r**2, shank.mass * (0.3 * r) ** 2))
-        s.append(_vis_col((0.0, 0.0, -shank.length / 2),
-                          f'<cylinder radius="0.045" length="{shank.length:.6f}"/>', rgba))
-        s.append("  </link>\n")
+        s.append(_limb_link(f"{side}_shank", shank, 0.045, rgba))
         s.append(_revolute(f"{side}_knee", f"{side}_thigh", f"{side}_shank",
                            (0.0, 0.0, -thigh.length), "knee"))
         # foot: ankle directly above the sole centre (robot design choice, see README)
