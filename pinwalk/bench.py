@@ -93,7 +93,7 @@ def bench_control_loop(sim_seconds: float = 10.0) -> dict:
         "controller_tick": stats(tick), "sim_step": stats(s["sim_step_us"][ok]),
         "ratio_tick_to_pinocchio": float(np.median(tick) / np.median(pin_us)),
         "qp_iterations_median": float(np.median(s["qp_iterations"][ok])),
-        "qp_exact_active_set_fraction": (getattr(plant.wbc, "active_set_ticks", 0)
+        "qp_unconstrained_fraction": (plant.wbc.unconstrained_ticks
                                          / max(plant.wbc.ticks, 1)),
         "goals": {"controller_tick_median_us": 25.0, "real_time_factor": 20.0,
                   "ratio": 3.0},
