@@ -53,6 +53,14 @@ Stacking the weighted residual rows as ``Y = R X + r`` gives ``H = Y_τᵀ Y_τ`
 ``g = Y_τᵀ y₀`` in one product. H is positive definite (τ ↦ v̇ is injective and v̇ is
 regularised).
 
+Assembly: the Pinocchio calls of a tick (``computeAllTerms``, the centroidal bias, the frame
+Jacobians and drifts) are timed as one block and written into a per-foot-mode workspace; the
+rest of the tick — (K)'s solve, Y, Q, D, the unconstrained minimiser and its check — is a few
+hundred floating-point loops that NumPy would spend ~30 µs of call overhead on. They run in the C
+extension :mod:`pinwalk._wbc_kernel` (``pinwalk/_wbc_kernel.c``, built by ``pip install``;
+about 3 µs), or, if it is not built, in :meth:`WholeBodyController._assemble_numpy` — the
+readable reference of the same steps (``tests/test_wbc_kernel.py`` compares them).
+
 Solving: the unconstrained minimiser ``τ* = −H⁻¹ g`` (LAPACK Cholesky) is taken when it satisfies
 every inequality and torque limit to ``eps_abs`` — it is then the QP's optimum exactly (all KKT
 conditions hold with no active constraint). Otherwise ProxSuite solves the QP, warm-started from
@@ -74,8 +82,13 @@ import pinocchio as pin
 from proxsuite import proxqp
 from scipy.linalg import lapack
 
-from .errors import ParameterError, check_range
+from .errors import ParameterError, check_choice, check_range
 from .robot import SIDES, Robot
+
+try:  # the compiled assembly (setup.py builds it; optional: NumPy does the same otherwise)
+    from . import _wbc_kernel
+except ImportError:  # pragma: no cover - depends on the build
+    _wbc_kernel = None
 
 __all__ = ["WbcParams", "FootTask", "WbcTask", "WbcOutput", "WholeBodyController"]
 
@@ -84,6 +97,7 @@ _LOCAL = pin.LOCAL
 INF = 1e20
 FOOT_MODES = ("stance", "unload", "swing")
 _FOOT_ROWS = {"stance": 3, "unload": 2, "swing": 0}  # contact rows (= force variables) per mode
+ASSEMBLIES = ("auto", "compiled", "numpy")
 N_IN_PER_FOOT = 4  # inequality rows per foot (friction ×2, heel and toe normal force)
 
 
@@ -110,6 +124,8 @@ class WbcParams:
             minimiser must satisfy the inequalities to be accepted. max_iter: ProxSuite cap.
         exact_unconstrained: accept the unconstrained minimiser when it is feasible (the exact
             optimum); False: ProxSuite every tick.
+        assembly: "compiled" (the C kernel :mod:`pinwalk._wbc_kernel`), "numpy" (the same
+            steps with NumPy/LAPACK), or "auto" (compiled if it is built).
     """
 
     mu: float = 0.7
@@ -133,8 +149,10 @@ class WbcParams:
     eps_abs: float = 1e-6
     max_iter: int = 200
     exact_unconstrained: bool = True
+    assembly: str = "auto"
 
     def __post_init__(self) -> None:
+        check_choice("assembly", self.assembly, ASSEMBLIES)
         check_range("mu", self.mu, 0.0, 10.0, lo_open=True)
         check_range("f_min_N", self.f_min_N, 0.0, 1e4, unit="N")
         check_range("f_max_N", self.f_max_N, self.f_min_N, 1e6, lo_open=True, unit="N")
@@ -186,19 +204,20 @@ class WbcTask:
     q_posture: np.ndarray | None = None
 
 
-@dataclass
+@dataclass(slots=True)
 class WbcOutput:
     """Result of one tick: torques, the QP's accelerations and forces, and diagnostics.
 
-    ``path``: "unconstrained" (the unconstrained minimiser was feasible, hence optimal) or
-    "proxsuite". ``contact_frame_forces``: the QP's (f_x, f_z) at the points of
-    :data:`~pinwalk.robot.CONTACT_POINTS` [N] in their contact frames (a stance foot: its sole
-    frame, tangential force split equally between heel and toe; an unloading toe: world axes);
-    :attr:`forces` gives them in world axes.
+    ``forces``: the QP's (f_x, f_z) at the points of :data:`~pinwalk.robot.CONTACT_POINTS`
+    [N] in their contact frames — a stance foot's in its sole frame (the tangential force split
+    equally between heel and toe; the contact holds the sole flat, so these are world axes up
+    to the sole's pitch), an unloading toe's in world axes. ``path``: "unconstrained" (the
+    unconstrained minimiser was feasible, hence optimal) or "proxsuite".
     """
 
     tau: np.ndarray
     vdot: np.ndarray
+    forces: np.ndarray  # (4, 2) in CONTACT_POINTS order
     hdot_achieved: np.ndarray  # A_G v̇ + Ȧ_G v (planar rows), predicted by the QP
     status: str
     iterations: int
@@ -207,20 +226,6 @@ class WbcOutput:
     fallback: bool
     pinocchio_time_us: float = 0.0  # the Pinocchio calls inside build_time_us
     path: str = "proxsuite"
-    contact_frame_forces: np.ndarray = field(default_factory=lambda: np.zeros((4, 2)))
-    foot_rotations: tuple = (None, None)  # (cos, sin) of each stance sole's pitch, else None
-
-    @property
-    def forces(self) -> np.ndarray:
-        """(4, 2) contact forces (f_x, f_z) in world axes, CONTACT_POINTS order [N]."""
-        f = self.contact_frame_forces.copy()
-        for j, cs in enumerate(self.foot_rotations):
-            if cs is not None:
-                c, s = cs
-                fl = f[2 * j: 2 * j + 2].copy()
-                f[2 * j: 2 * j + 2, 0] = c * fl[:, 0] + s * fl[:, 1]
-                f[2 * j: 2 * j + 2, 1] = -s * fl[:, 0] + c * fl[:, 1]
-        return f
 
 
 _STATUS = {
@@ -234,34 +239,65 @@ _STATUS = {
 
 
 class _Layout:
-    """The constant structure of the reduced QP for one pair of foot modes (built once per pair).
+    """The structure of the reduced QP for one pair of foot modes (built once per pair).
 
-    * ``K``, ``B``: (K) with its constant blocks (zeros, Sᵀ);
+    All arrays are views into one float64 workspace ``ws`` (offsets in the int64 ``meta``), so
+    the compiled assembly (:mod:`pinwalk._wbc_kernel`) and the NumPy one work on the same data:
+
+    * ``K``, ``B``: (K) with its constant blocks (zeros, Sᵀ); ``X``: its solution;
     * ``R``, ``sw``: the stacked residual rows over (v̇, λ) — 0:3 momentum rate (A_G, per tick),
       then the PD rows (torso pitch, joint posture: selectors of v̇), the swing-foot rows
-      (Jacobian, per tick), the regularisation rows (identity) — and their √weights;
+      (Jacobian, per tick), the regularisation rows (identity) — and their √weights; ``r``:
+      the residual offsets; ``Y``, ``Q = YᵀY``;
     * ``D``: the inequalities as ``D (τ, 1) ≤ 0``: rows 0:n_in ``Sel (v̇, λ) ≤ uc``, then
-      ``−Sel (v̇, λ) ≤ −lc``, then the torque limits ``±τ ≤ τ_max`` (constant);
-    * ``F``: λ ↦ the points' (f_x, f_z) in their contact frames.
+      ``−Sel (v̇, λ) ≤ −lc`` (``SelD``, ``bnd``), then the torque limits ``±τ ≤ τ_max``;
+    * ``F``: λ ↦ the points' (f_x, f_z) in their contact frames;
+    * ``inp``: ḣ_ref, the bias Ȧ_G v, then per swing foot its drift J̇ v, pose and reference
+      (position, velocity, acceleration); ``pdref``/``pdkp``/``pdkd``: the PD rows' references
+      and gains; ``scal``: (K_d contact, kp swing, kd swing, eps_abs);
+    * outputs of the unconstrained path: ``tau1`` = (τ, 1), ``xs`` = (v̇, λ), ``hdot``, ``fl``.
     """
+
+    _META = ("nv", "na", "k", "nr", "o_swing", "n_swing", "n_pd", "n2", "nD")
+    _ARRAYS = ("K", "B", "X", "R", "r", "sw", "Y", "Q", "SelD", "bnd", "D", "F", "xs", "hdot",
+               "fl", "tau1", "pdref", "pdkp", "pdkd", "inp", "scal", "LU")
 
     def __init__(self, ctrl: WholeBodyController, modes: tuple[str, str]) -> None:
         p, nv, na, n_in = ctrl.params, ctrl.nv, ctrl.na, ctrl.n_in
         self.modes = modes
         self.nl = nl = sum(_FOOT_ROWS[md] for md in modes)
         self.k = k = nv + nl
-        self.K = np.zeros((k, k))
-        self.B = np.zeros((k, na + 1))
-        self.B[ctrl.actuated_v, np.arange(na)] = 1.0
-        # per contact foot: (side index, mode, first λ row in K); per swing foot: (side, row in R)
-        self.contacts: list[tuple[int, str, int]] = []
-        self.swings: list[tuple[int, str, int]] = []
+        c1 = na + 1
         n_pd = 1 + na
+        n_sw = sum(md == "swing" for md in modes)
         self.o_swing = o = 3 + n_pd
-        self.n_task = o + 3 * sum(md == "swing" for md in modes)
+        self.n_task = o + 3 * n_sw
         nr = self.n_task + nv + nl
-        self.R = np.zeros((nr, k))
-        self.r = np.zeros(nr)  # residual offsets (task rows; the regularisation rows stay 0)
+        n2, nD = 2 * n_in, 2 * n_in + 2 * na
+        shapes = {"K": (k, k), "B": (k, c1), "X": (k, c1), "R": (nr, k), "r": (nr,),
+                  "sw": (nr,), "Y": (nr, c1), "Q": (c1, c1), "SelD": (n2, k), "bnd": (n2,),
+                  "D": (nD, c1), "F": (8, k), "xs": (k,), "hdot": (3,), "fl": (8,),
+                  "tau1": (c1,), "pdref": (n_pd,), "pdkp": (n_pd,), "pdkd": (n_pd,),
+                  "inp": (6 + 15 * n_sw,), "scal": (4,), "LU": (k, k)}
+        sizes = [math.prod(shapes[a]) for a in self._ARRAYS]
+        offsets = np.cumsum([0] + sizes)
+        self.ws = np.zeros(int(offsets[-1]))
+        for a, off, shp in zip(self._ARRAYS, offsets, (shapes[a] for a in self._ARRAYS),
+                               strict=False):
+            setattr(self, a, self.ws[off: off + math.prod(shp)].reshape(shp))
+        dims = dict(nv=nv, na=na, k=k, nr=nr, o_swing=o, n_swing=n_sw, n_pd=n_pd, n2=n2, nD=nD)
+        self.meta = np.array([dims[d] for d in self._META] + list(offsets[:-1])
+                             + list(ctrl.pd_q) + list(ctrl.pd_v), dtype=np.int64)
+        self.B[ctrl.actuated_v, np.arange(na)] = 1.0
+        self.tau1[na] = 1.0
+        self.pdref[:] = ctrl.pd_ref
+        self.pdkp[:] = np.r_[p.kp_torso, np.full(na, p.kp_posture)]
+        self.pdkd[:] = np.r_[p.kd_torso, np.full(na, p.kd_posture)]
+        self.scal[:] = (p.kd_contact, p.kp_swing, p.kd_swing, p.eps_abs)
+        # per contact foot: (side index, mode, first λ row in K); per swing foot: (side, row
+        # in R, offset in inp)
+        self.contacts: list[tuple[int, str, int]] = []
+        self.swings: list[tuple[int, str, int, int]] = []
         M2, Mg = ctrl.M_total ** 2, ctrl.M_total * ctrl.g
         w = np.zeros(nr)
         w[0:3] = (p.w_lin / M2, p.w_lin / M2, p.w_ang / M2)
@@ -274,15 +310,15 @@ class _Layout:
         w[self.n_task + nv:] = p.w_force / Mg ** 2
         Sel = np.zeros((n_in, k))
         lc, uc = np.full(n_in, -INF), np.full(n_in, INF)
-        self.F = np.zeros((8, k))
         self.cap_row: dict[int, int] = {}
-        row, mu = nv, p.mu
+        row, mu, s_in = nv, p.mu, 6
         for j, (side, md) in enumerate(zip(SIDES, modes, strict=True)):
             i0, fh, ft = N_IN_PER_FOOT * j, 4 * j, 4 * j + 2  # (F rows of heel and toe)
             if md == "swing":
-                self.swings.append((j, side, o))
+                self.swings.append((j, side, o, s_in))
                 w[o: o + 3] = (p.w_swing, p.w_swing * p.swing_z_factor, p.w_swing)
                 o += 3
+                s_in += 15
                 continue
             self.contacts.append((j, md, row))
             Sel[i0, row: row + 2] = (1.0, -mu)  # f_x − μ f_z ≤ 0
@@ -304,12 +340,15 @@ class _Layout:
                 self.cap_row[j] = i0 + 2
                 self.F[ft, row] = self.F[ft + 1, row + 1] = 1.0
             row += _FOOT_ROWS[md]
-        self.sw = np.sqrt(w)[:, None]
-        self.SelD = np.vstack([Sel, -Sel])
-        self.bnd = np.r_[uc, -lc]  # (the unload cap, row cap_row, is written per tick)
-        self.D = np.zeros((2 * n_in + 2 * na, na + 1))
-        self.D[2 * n_in:, :na] = np.vstack([np.eye(na), -np.eye(na)])
+        self.sw[:] = np.sqrt(w)
+        self.sw_col = self.sw[:, None]
+        self.SelD[:] = np.vstack([Sel, -Sel])
+        self.bnd[:] = np.r_[uc, -lc]  # (the unload cap, row cap_row, is written per tick)
+        self.D[n2:, :na] = np.vstack([np.eye(na), -np.eye(na)])
         ctrl.write_torque_rows(self)
+        # the outputs xs, hdot, fl, τ are contiguous in ws: one copy per tick hands them out
+        o_xs = int(offsets[self._ARRAYS.index("xs")])
+        self.out = self.ws[o_xs: o_xs + k + 3 + 8 + na]
 
 
 class WholeBodyController:
@@ -324,6 +363,11 @@ class WholeBodyController:
     def __init__(self, robot: Robot, params: WbcParams | None = None) -> None:
         self.robot = robot
         self.params = p = params or WbcParams()
+        if p.assembly == "compiled" and _wbc_kernel is None:
+            raise ParameterError("WbcParams.assembly = 'compiled' but the extension "
+                                 "pinwalk._wbc_kernel is not built (reinstall with a C "
+                                 "compiler: pip install -e .); allowed: 'auto', 'numpy'")
+        self.assembly = "numpy" if p.assembly == "numpy" or _wbc_kernel is None else "compiled"
         m = robot.model
         self.model = m
         self.data = m.createData()
@@ -338,19 +382,14 @@ class WholeBodyController:
         self.foot_geometry = {s: _foot_geometry(robot, s) for s in SIDES}
         # PD rows: torso pitch then the actuated joints; residual kp (q − q_ref) + kd v
         self.pd_v = np.r_[robot.idx_v["base_pitch"], self.actuated_v]
-        self._pd_q = np.r_[robot.idx_q["base_pitch"], robot.actuated_q]
-        self._pd_ref = np.r_[0.0, robot.joint_angles(robot.q_walking)]
-        self._pd_kp = np.r_[p.kp_torso, np.full(na, p.kp_posture)]
-        self._pd_kd = np.r_[p.kd_torso, np.full(na, p.kd_posture)]
+        self.pd_q = np.r_[robot.idx_q["base_pitch"], robot.actuated_q]
+        self.pd_ref = np.r_[0.0, robot.joint_angles(robot.q_walking)]
         self._pd_tmp = np.zeros(1 + na)
         self._layouts: dict[tuple[str, str], _Layout] = {}
         self._lay: _Layout | None = None
         self._zero_v = np.zeros(nv)
-        self._bias = np.zeros(3)
-        self._tau1 = np.zeros(na + 1)
-        self._tau1[na] = 1.0
         self._X = np.zeros((nv, na + 1))
-        self._rot: list[tuple[float, float] | None] = [None, None]
+        self._posture_override = False
         # the reduced QP as ProxSuite takes it (contiguous buffers, written on ProxSuite ticks)
         self.H = np.zeros((na, na))
         self.gv = np.zeros(na)
@@ -375,11 +414,13 @@ class WholeBodyController:
     @property
     def q_posture(self) -> np.ndarray:
         """Default joint posture reference [rad] (the robot's walking posture; assignable)."""
-        return self._pd_ref[1:]
+        return self.pd_ref[1:].copy()
 
     @q_posture.setter
     def q_posture(self, value: np.ndarray) -> None:
-        self._pd_ref[1:] = value
+        self.pd_ref[1:] = value
+        for lay in self._layouts.values():
+            lay.pdref[1:] = value
 
     @property
     def tau_max(self) -> np.ndarray:
@@ -403,7 +444,7 @@ class WholeBodyController:
 
     def __repr__(self) -> str:
         return (f"WholeBodyController(n={self.na} torques, n_in={self.n_in}, "
-                f"params={self.params})")
+                f"assembly={self.assembly!r}, params={self.params})")
 
     # ------------------------------------------------------------------ build
     def _layout(self, feet: dict[str, FootTask]) -> _Layout:
@@ -416,121 +457,139 @@ class WholeBodyController:
             lay = self._layouts[key] = _Layout(self, key)
         return lay
 
-    def _build(self, q: np.ndarray, v: np.ndarray, task: WbcTask, lay: _Layout) -> np.ndarray:
-        """This tick's reduced QP (module docstring): X from (K), the weighted residual rows
-        Y = (R X + r) √w and the inequality rows D; returns ``Q = Yᵀ Y`` (H = Q[:6, :6],
-        g = Q[:6, 6])."""
-        p = self.params
+    def _write_inputs(self, q: np.ndarray, v: np.ndarray, task: WbcTask, lay: _Layout) -> None:
+        """The tick's Pinocchio calls (one block, timed) and the task references, written into
+        the layout's workspace: M, h, A_G, the contact rows of K with their drifts J̇ v in B,
+        the swing rows of R, ``inp`` and the PD references."""
         m, d, nv, na = self.model, self.data, self.nv, self.na
         gfj, gfa, ufp = pin.getFrameJacobian, pin.getFrameClassicalAcceleration, \
             pin.updateFramePlacement
+        K, B, Rr, inp = lay.K, lay.B, lay.R, lay.inp
         feet = task.feet
-        # --- every Pinocchio call of the tick, in one block
+        # --- the Pinocchio calls (timed alone: the benchmark's "unavoidable" part)
         pc = time.perf_counter
         t0 = pc()
         pin.computeAllTerms(m, d, q, v)  # M, nle, joint Jacobians, A_G
         # Ȧ_G v; its forward pass with v̇ = 0 leaves the frames' drift accelerations J̇ v
         bias = pin.computeCentroidalMomentumTimeVariation(m, d, q, v, self._zero_v).vector
-        K, B, Rr, r = lay.K, lay.B, lay.R, lay.r
-        K[:nv, :nv] = d.M
-        np.negative(d.nle, out=B[:nv, na])
-        Rr[0:3, :nv] = d.Ag[0:5:2]
-        for j, md, row in lay.contacts:
-            if md == "stance":
-                fid = self._sole_ids[j]
-                K[row: row + 3, :nv] = gfj(m, d, fid, _LOCAL)[0:5:2]
-                B[row: row + 3, na] = gfa(m, d, fid, _LOCAL).vector[0:5:2]
-                R = ufp(m, d, fid).rotation
-                self._rot[j] = (float(R[0, 0]), float(R[0, 2]))
-            else:
-                fid = self._toe_ids[j]
-                K[row: row + 2, :nv] = gfj(m, d, fid, _LWA)[0:3:2]
-                B[row: row + 2, na] = gfa(m, d, fid, _LWA).linear[0:3:2]
-                self._rot[j] = None
-        swing = []
-        for j, side, o in lay.swings:
-            fid = self._sole_ids[j]
-            Rr[o: o + 3, :nv] = gfj(m, d, fid, _LWA)[0:5:2]
-            swing.append((o, feet[side], gfa(m, d, fid, _LWA).vector[0:5:2].tolist(),
-                          _planar_pose(ufp(m, d, fid))))
-            self._rot[j] = None
+        Mm, nle, Ag = d.M, d.nle, d.Ag
+        cont = [(md, row, gfj(m, d, self._sole_ids[j], _LOCAL),
+                 gfa(m, d, self._sole_ids[j], _LOCAL).vector) if md == "stance" else
+                (md, row, gfj(m, d, self._toe_ids[j], _LWA),
+                 gfa(m, d, self._toe_ids[j], _LWA).linear)
+                for j, md, row in lay.contacts]
+        swing = [(o, s, feet[side], gfj(m, d, self._sole_ids[j], _LWA),
+                  gfa(m, d, self._sole_ids[j], _LWA).vector,
+                  ufp(m, d, self._sole_ids[j]).np)
+                 for j, side, o, s in lay.swings]
         self.last_pinocchio_us = (pc() - t0) * 1e6
-        # --- (K): J_c v̇ = −J̇_c v − K_d J_c v (B holds J̇_c v so far), −J_λᵀ = −J_cᵀ
+        # --- written into the workspace
+        inp[3:6] = bias[0:5:2]
+        K[:nv, :nv] = Mm
+        np.negative(nle, out=B[:nv, na])
+        Rr[0:3, :nv] = Ag[0:5:2]
+        for md, row, J, a0 in cont:
+            if md == "stance":  # sole rows (x, z, pitch), LOCAL
+                K[row: row + 3, :nv] = J[0:5:2]
+                B[row: row + 3, na] = a0[0:5:2]
+            else:  # unload: toe rows (x, z), LOCAL_WORLD_ALIGNED
+                K[row: row + 2, :nv] = J[0:3:2]
+                B[row: row + 2, na] = a0[0:3:2]
+        for o, s, ft, J, a0, Mh in swing:
+            Rr[o: o + 3, :nv] = J[0:5:2]
+            inp[s: s + 3] = a0[0:5:2]
+            inp[s + 3: s + 6] = (Mh[0, 3], Mh[2, 3], math.atan2(Mh[0, 2], Mh[2, 2]))
+            inp[s + 6: s + 9] = ft.pos
+            inp[s + 9: s + 12] = ft.vel
+            inp[s + 12: s + 15] = ft.acc
+        inp[0:3] = task.hdot_ref
+        lay.pdref[0] = task.torso_pitch_ref
+        if task.q_posture is not None or self._posture_override:
+            self._posture_override = task.q_posture is not None
+            lay.pdref[1:] = self.pd_ref[1:] if task.q_posture is None else task.q_posture
+        p = self.params
+        for j, i in lay.cap_row.items():
+            lay.bnd[i] = p.f_max_N * min(max(feet[SIDES[j]].f_max_scale, 0.0), 1.0)
+
+    def _assemble_numpy(self, q: np.ndarray, v: np.ndarray, lay: _Layout) -> int:
+        """Steps 1–7 of :mod:`pinwalk._wbc_kernel` with NumPy/LAPACK (the reference of the
+        compiled assembly, and its stand-in when the extension is not built): X from (K),
+        ``Q = YᵀY``, the rows D, the unconstrained minimiser and, if it is feasible, xs, ḣ and
+        the contact-frame forces. Returns 1 (feasible), 0 (solve the QP) or −1 (K singular)."""
+        nv, na = self.nv, self.na
+        K, B, Rr, r, inp = lay.K, lay.B, lay.R, lay.r, lay.inp
+        kdc, kp, kd, eps = lay.scal.tolist()
+        # 1. (K): −J_λᵀ = −J_cᵀ; J_c v̇ = −J̇_c v − K_d J_c v (B holds J̇_c v so far)
         if lay.nl:
             Jc = K[nv:, :nv]
             np.negative(Jc.T, out=K[:nv, nv:])
             Jv = np.dot(Jc, v)
-            Jv *= p.kd_contact
+            Jv *= kdc
             b = B[nv:, na]
             b += Jv
             np.negative(b, out=b)
-            _, _, X, info = lapack.dgesv(K, B)
-        else:  # flight: v̇ = M⁻¹ (Sᵀ τ − h)
-            _, X, info = lapack.dposv(K, B)
+        # 2. X = K⁻¹ B
+        _, _, X, info = lapack.dgesv(K, B)
         if info != 0:
-            raise ParameterError(f"contact dynamics singular (LAPACK info {info}) for foot "
-                                 f"modes {lay.modes}: the contact Jacobian lost rank")
-        self._X = X
-        # --- residual offsets: momentum rate, PD rows, swing foot
-        bx, _, bz, _, bp, _ = bias.tolist()
-        self._bias[:] = (bx, bz, bp)
-        hx, hz, hp = task.hdot_ref.tolist()
-        r[0], r[1], r[2] = bx - hx, bz - hz, bp - hp
-        ref = self._pd_ref
-        ref[0] = task.torso_pitch_ref
-        if task.q_posture is not None:
-            ref = np.r_[task.torso_pitch_ref, task.q_posture]
+            return -1
+        lay.X[:] = X
+        # 3. residual offsets: momentum rate, PD rows, swing foot
+        np.subtract(inp[3:6], inp[0:3], out=r[0:3])
         rpd, tmp = r[3: lay.o_swing], self._pd_tmp
-        np.take(q, self._pd_q, out=rpd)
-        rpd -= ref
-        rpd *= self._pd_kp
+        np.take(q, self.pd_q, out=rpd)
+        rpd -= lay.pdref
+        rpd *= lay.pdkp
         np.take(v, self.pd_v, out=tmp)
-        tmp *= self._pd_kd
+        tmp *= lay.pdkd
         rpd += tmp
-        kp, kd = p.kp_swing, p.kd_swing
-        for o, ft, (dx, dz, dp), (px, pz, pp) in swing:
-            vx, vz, vp = np.dot(Rr[o: o + 3, :nv], v).tolist()
-            rx, rz, rp = ft.pos.tolist()
-            ux, uz, up = ft.vel.tolist()
-            ax, az, ap = ft.acc.tolist()
-            r[o] = dx - (ax + kp * (rx - px) + kd * (ux - vx))
-            r[o + 1] = dz - (az + kp * (rz - pz) + kd * (uz - vz))
-            r[o + 2] = dp - (ap + kp * (rp - pp) + kd * (up - vp))
-        # --- cost: Y = (R X + r e_7ᵀ) √w, Q = Yᵀ Y
-        Y = np.dot(Rr, X)
+        for _, _, o, s in lay.swings:
+            dr, pose, pos, vel, acc = inp[s: s + 15].reshape(5, 3)
+            r[o: o + 3] = dr - (acc + kp * (pos - pose) + kd * (vel - np.dot(Rr[o: o + 3, :nv], v)))
+        # 4. Y = (R X + r e_7ᵀ) √w, Q = Yᵀ Y
+        Y = np.dot(Rr, X, out=lay.Y)
         Y[:, na] += r
-        Y *= lay.sw
-        # --- inequalities D (τ, 1) ≤ 0 (the torque rows are constant)
-        for j, i in lay.cap_row.items():
-            lay.bnd[i] = p.f_max_N * min(max(feet[SIDES[j]].f_max_scale, 0.0), 1.0)
-        D = lay.D
-        n2 = 2 * self.n_in
+        Y *= lay.sw_col
+        np.dot(Y.T, Y, out=lay.Q)
+        # 5. inequality rows D (τ, 1) ≤ 0 (the torque rows are constant)
+        D, n2 = lay.D, 2 * self.n_in
         np.dot(lay.SelD, X, out=D[:n2])
         D[:n2, na] -= lay.bnd
-        return np.dot(Y.T, Y)
+        # 6. the unconstrained minimiser and its feasibility
+        Q = lay.Q
+        _, x, info = lapack.dposv(Q[:na, :na], Q[:na, na])
+        if info != 0:
+            return 0
+        tau1 = lay.tau1
+        np.negative(x, out=tau1[:na])
+        if not float(np.dot(D, tau1).max()) <= eps:
+            return 0
+        # 7. outputs, τ clipped to its limits (violated by at most eps)
+        tau = np.clip(tau1[:na], self._neg_tau_max, self._tau_max)
+        self._outputs(lay, tau)
+        return 1
+
+    def _outputs(self, lay: _Layout, tau: np.ndarray) -> None:
+        """xs = X (τ, 1), ḣ = A_G v̇ + Ȧ_G v and the contact-frame forces, for a solution τ."""
+        lay.tau1[: self.na] = tau
+        np.dot(lay.X, lay.tau1, out=lay.xs)
+        np.dot(lay.R[0:3, : self.nv], lay.xs[: self.nv], out=lay.hdot)
+        lay.hdot += lay.inp[3:6]
+        np.dot(lay.F, lay.xs, out=lay.fl)
 
     # ------------------------------------------------------------------ solve
-    def _solve_tau(self, lay: _Layout, Q: np.ndarray) -> tuple[np.ndarray | None, str, int,
-                                                                 bool, str]:
-        """The QP's optimum τ: the unconstrained minimiser if feasible, else ProxSuite (with
-        its fallbacks). Returns ``(τ or None, status, iterations, relaxed, path)``."""
-        p, na, n_in = self.params, self.na, self.n_in
-        tau1 = self._tau1
-        if p.exact_unconstrained:
-            _, x, info = lapack.dposv(Q[:na, :na], Q[:na, na])
-            if info == 0:
-                np.negative(x, out=tau1[:na])
-                if float(np.dot(lay.D, tau1).max()) <= p.eps_abs:  # every inequality holds
-                    return tau1[:na].copy(), "solved", 0, False, "unconstrained"
+    def _proxsuite_solve(self, lay: _Layout) -> tuple[np.ndarray | None, str, int, bool]:
+        """ProxSuite on the reduced QP (warm-started, with the fallbacks of the module
+        docstring). Returns ``(τ or None, status, iterations, relaxed)``."""
+        na, n_in = self.na, self.n_in
+        Q, D = lay.Q, lay.D
+        if not (np.isfinite(Q).all() and np.isfinite(D).all()):
+            return None, "non_finite_input", 0, False
         H, g, C, lo, up = self.H, self.gv, self.C, self.lo, self.up
-        D = lay.D
         H[:] = Q[:na, :na]
         g[:] = Q[:na, na]
         C[:] = D[:n_in, :na]
         np.negative(D[:n_in, na], out=up)  # C τ ≤ uc − c₀
         lo[:] = D[n_in: 2 * n_in, na]  # C τ ≥ lc − c₀
-        if not (np.isfinite(Q).all() and np.isfinite(D).all()):
-            return None, "non_finite_input", 0, False, "none"
         qp = self.qp
         if not self._initialized:
             qp.init(H, g, None, None, C, lo, up, self._neg_tau_max, self._tau_max)
@@ -564,35 +623,47 @@ class WholeBodyController:
                 relaxed = status == "solved"
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         if status != "solved":
-            return None, status, iters, False, "proxsuite"
-        return qp.results.x.copy(), status, iters, relaxed, "proxsuite"
+            return None, status, iters, False
+        return qp.results.x.copy(), status, iters, relaxed
 
     def solve(self, q: np.ndarray, v: np.ndarray, task: WbcTask) -> WbcOutput:
-        """One control tick: build the reduced QP, solve it, recover v̇, λ and ḣ."""
+        """One control tick: write the Pinocchio terms and references, assemble the reduced
+        QP (compiled or NumPy), take the unconstrained minimiser if it is feasible, else
+        solve with ProxSuite; recover v̇, ḣ and the contact forces."""
         pc = time.perf_counter
         t0 = pc()
         lay = self._layout(task.feet)
         self._lay = lay
-        Q = self._build(q, v, task, lay)
+        self._write_inputs(q, v, task, lay)
+        if self.assembly == "compiled":
+            code = _wbc_kernel.tick(lay.ws, lay.meta, q, v)
+        else:
+            code = self._assemble_numpy(q, v, lay)
+        if code < 0:
+            raise ParameterError(f"contact dynamics singular for foot modes {lay.modes}: the "
+                                 "contact Jacobian lost rank")
         t1 = pc()
-        tau, status, iters, relaxed, path = self._solve_tau(lay, Q)
-        self.last_path = path
         self.ticks += 1
-        nv, na = self.nv, self.na
-        if tau is not None and math.isfinite(sum(tau.tolist())):
-            np.minimum(tau, self._tau_max, out=tau)
-            np.maximum(tau, self._neg_tau_max, out=tau)
-            tau1 = self._tau1
-            tau1[:na] = tau
-            xs = np.dot(self._X, tau1)
-            vdot = xs[:nv]
-            hdot = np.dot(lay.R[0:3, :nv], vdot)
-            hdot += self._bias
-            f_local = np.dot(lay.F, xs)
+        relaxed = False
+        if code == 1 and self.params.exact_unconstrained:
+            tau, status, iters, path = lay.tau1, "solved", 0, "unconstrained"
+            self.unconstrained_ticks += 1
+        else:
+            tau, status, iters, relaxed = self._proxsuite_solve(lay)
+            path = "proxsuite"
+            if tau is not None and math.isfinite(sum(tau.tolist())):
+                np.minimum(tau, self._tau_max, out=tau)
+                np.maximum(tau, self._neg_tau_max, out=tau)
+                self._outputs(lay, tau)
+            else:
+                tau = None
+        self.last_path = path
+        nv, k = self.nv, lay.k
+        if tau is not None:
+            o = lay.out.copy()  # (v̇, λ, ḣ, forces, τ)
+            vdot, hdot, f_local, tau = o[:nv], o[k: k + 3], o[k + 3: k + 11], o[k + 11:]
             self._last_tau = tau
             fallback = relaxed
-            if path == "unconstrained":
-                self.unconstrained_ticks += 1
         else:
             fallback = True
             vdot = np.full(nv, math.nan)
@@ -606,8 +677,7 @@ class WholeBodyController:
                          iterations=iters, solve_time_us=(t2 - t1) * 1e6,
                          build_time_us=(t1 - t0) * 1e6, fallback=fallback,
                          pinocchio_time_us=self.last_pinocchio_us, path=path,
-                         contact_frame_forces=f_local.reshape(4, 2),
-                         foot_rotations=tuple(self._rot))
+                         forces=f_local.reshape(4, 2))
 
     def reference_solution(self, eps_abs: float = 1e-11) -> dict[str, np.ndarray | float]:
         """The last tick's problem posed *without* the elimination — variables (v̇, λ, τ), the
@@ -624,7 +694,7 @@ class WholeBodyController:
         k, na, n_in = lay.k, self.na, self.n_in
         n = k + na
         A = np.hstack([lay.K, -lay.B[:, :na]])
-        Rw, rw = lay.R * lay.sw, lay.r * lay.sw[:, 0]
+        Rw, rw = lay.R * lay.sw_col, lay.r * lay.sw
         H = np.zeros((n, n))
         H[:k, :k] = Rw.T @ Rw
         g = np.zeros(n)
@@ -641,7 +711,7 @@ class WholeBodyController:
             e = Rw @ z[:k] + rw
             return 0.5 * float(e @ e)
 
-        xs = np.dot(self._X, self._tau1)
+        xs = np.dot(lay.X, lay.tau1)
         return {"vdot": res.x[: self.nv].copy(), "tau": res.x[k:].copy(),
                 "cost": cost(res.x), "cost_of_solve": cost(xs)}
 
@@ -665,9 +735,3 @@ def _as_index(idx: np.ndarray) -> slice | np.ndarray:
     if len(idx) and bool(np.all(np.diff(idx) == 1)):
         return slice(int(idx[0]), int(idx[-1]) + 1)
     return idx
-
-
-def _planar_pose(M: pin.SE3) -> tuple[float, float, float]:
-    """(x, z, pitch) of a placement, as floats."""
-    h = M.np.tolist()
-    return h[0][3], h[2][3], math.atan2(h[0][2], h[2][2])

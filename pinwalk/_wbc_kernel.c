@@ -1,0 +1,272 @@
+/*
+ * Compiled assembly of the whole-body controller's reduced QP (pinwalk/wbc.py).
+ *
+ * One call does, for one tick, what WholeBodyController._assemble_numpy does with NumPy — the
+ * module docstring of pinwalk/wbc.py derives every step:
+ *
+ *   1. the contact rows of (K): -J_c^T in the upper right block, the right-hand side
+ *      -(J_c-dot v + K_d J_c v);
+ *   2. X = K^-1 B (LU with partial pivoting, k <= 15 unknowns, na + 1 right-hand sides);
+ *   3. the residual offsets r: momentum rate (bias - hdot_ref), the PD rows
+ *      kp (q - q_ref) + kd v, the swing-foot rows J-dot v - (a_ref + kp (p_ref - p) + kd (v_ref - J v));
+ *   4. Y = (R X + r e^T) sqrt(w), Q = Y^T Y (H = Q[:na, :na], g = Q[:na, na]);
+ *   5. the inequality rows D (tau, 1) <= 0: D[:n2] = SelD X, D[:n2, na] -= bnd;
+ *   6. the unconstrained minimiser tau = -H^-1 g (Cholesky) and the check max D (tau, 1) <= eps;
+ *   7. if it holds: tau clipped to its limits (violated by at most eps), xs = X (tau, 1),
+ *      hdot = A_G vdot + bias, the contact-frame point forces F xs.
+ *
+ * Every array lives in one float64 workspace per foot-mode layout, at offsets given by an int64
+ * meta array (see _Layout in wbc.py, which also builds the constant blocks). Plain loops in a
+ * fixed order: the same inputs give bit-identical outputs. The NumPy path computes the same
+ * quantities; tests/test_wbc_kernel.py compares the two.
+ *
+ * Returns 1: the unconstrained minimiser is feasible (tau1, xs, hdot, fl written);
+ *         0: it is not (or H is not positive definite) - Q, D and X are written, the caller
+ *            solves the QP with ProxSuite;
+ *        -1: K is singular (the contact Jacobian lost rank).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+enum {
+    M_NV, M_NA, M_K, M_NR, M_OSW, M_NSW, M_NPD, M_N2, M_ND,
+    O_K, O_B, O_X, O_R, O_r, O_sw, O_Y, O_Q, O_SelD, O_bnd, O_D, O_F, O_xs, O_hdot, O_fl,
+    O_tau1, O_pdref, O_pdkp, O_pdkd, O_inp, O_scal, O_LU,
+    M_PDQ, /* then n_pd indices into q, then n_pd indices into v */
+};
+#define KMAX 64
+
+static int lu_solve(int k, double *A, int nrhs, double *X)
+{
+    for (int c = 0; c < k; c++) {
+        int p = c;
+        double mx = fabs(A[c * k + c]);
+        for (int i = c + 1; i < k; i++) {
+            double a = fabs(A[i * k + c]);
+            if (a > mx) { mx = a; p = i; }
+        }
+        if (!(mx > 0.0)) return -1;
+        if (p != c) {
+            for (int j = 0; j < k; j++) {
+                double t = A[c * k + j]; A[c * k + j] = A[p * k + j]; A[p * k + j] = t;
+            }
+            for (int j = 0; j < nrhs; j++) {
+                double t = X[c * nrhs + j]; X[c * nrhs + j] = X[p * nrhs + j]; X[p * nrhs + j] = t;
+            }
+        }
+        const double piv = A[c * k + c];
+        for (int i = c + 1; i < k; i++) {
+            const double f = A[i * k + c] / piv;
+            if (f == 0.0) continue;
+            for (int j = c + 1; j < k; j++) A[i * k + j] -= f * A[c * k + j];
+            for (int j = 0; j < nrhs; j++) X[i * nrhs + j] -= f * X[c * nrhs + j];
+        }
+    }
+    for (int i = k - 1; i >= 0; i--) {
+        for (int j = 0; j < nrhs; j++) {
+            double s = X[i * nrhs + j];
+            for (int l = i + 1; l < k; l++) s -= A[i * k + l] * X[l * nrhs + j];
+            X[i * nrhs + j] = s / A[i * k + i];
+        }
+    }
+    return 0;
+}
+
+/* tau = -H^-1 g with H = Q[:n, :n], g = Q[:n, n] (Q is (n+1) x (n+1)); 0 if H is not PD. */
+static int cholesky_minimiser(int n, const double *Q, double *tau)
+{
+    double L[KMAX * KMAX];
+    const int s = n + 1;
+    for (int i = 0; i < n; i++) {
+        for (int j = 0; j <= i; j++) {
+            double a = Q[i * s + j];
+            for (int l = 0; l < j; l++) a -= L[i * n + l] * L[j * n + l];
+            if (i == j) {
+                if (!(a > 0.0)) return 0;
+                L[i * n + i] = sqrt(a);
+            } else {
+                L[i * n + j] = a / L[j * n + j];
+            }
+        }
+    }
+    double y[KMAX];
+    for (int i = 0; i < n; i++) {
+        double a = Q[i * s + n];
+        for (int l = 0; l < i; l++) a -= L[i * n + l] * y[l];
+        y[i] = a / L[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double a = y[i];
+        for (int l = i + 1; l < n; l++) a -= L[l * n + i] * tau[l];
+        tau[i] = a / L[i * n + i];
+    }
+    for (int i = 0; i < n; i++) tau[i] = -tau[i];
+    return 1;
+}
+
+static int tick_impl(double *ws, const long long *meta, const double *q, const double *v)
+{
+    const int nv = (int)meta[M_NV], na = (int)meta[M_NA], k = (int)meta[M_K];
+    const int nr = (int)meta[M_NR], osw = (int)meta[M_OSW], nsw = (int)meta[M_NSW];
+    const int npd = (int)meta[M_NPD], n2 = (int)meta[M_N2], nD = (int)meta[M_ND];
+    const int c1 = na + 1;
+    double *K = ws + meta[O_K], *B = ws + meta[O_B], *X = ws + meta[O_X];
+    double *R = ws + meta[O_R], *r = ws + meta[O_r];
+    const double *sw = ws + meta[O_sw];
+    double *Y = ws + meta[O_Y], *Q = ws + meta[O_Q];
+    const double *SelD = ws + meta[O_SelD], *bnd = ws + meta[O_bnd];
+    double *D = ws + meta[O_D];
+    const double *F = ws + meta[O_F];
+    double *xs = ws + meta[O_xs], *hdot = ws + meta[O_hdot], *fl = ws + meta[O_fl];
+    double *tau1 = ws + meta[O_tau1];
+    const double *pdref = ws + meta[O_pdref], *pdkp = ws + meta[O_pdkp];
+    const double *pdkd = ws + meta[O_pdkd], *inp = ws + meta[O_inp], *scal = ws + meta[O_scal];
+    double *LU = ws + meta[O_LU];
+    const long long *pdq = meta + M_PDQ, *pdv = meta + M_PDQ + npd;
+    const double kdc = scal[0], kps = scal[1], kds = scal[2], eps = scal[3];
+    if (k > KMAX || na + 1 > KMAX) return -1;
+
+    /* 1. contact rows: -J_c^T, rhs -(Jdot v + K_d J v) */
+    for (int i = nv; i < k; i++) {
+        double jv = 0.0;
+        for (int j = 0; j < nv; j++) {
+            jv += K[i * k + j] * v[j];
+            K[j * k + i] = -K[i * k + j];
+        }
+        B[i * c1 + na] = -(B[i * c1 + na] + kdc * jv);
+    }
+    /* 2. X = K^-1 B */
+    memcpy(LU, K, sizeof(double) * (size_t)(k * k));
+    memcpy(X, B, sizeof(double) * (size_t)(k * c1));
+    if (lu_solve(k, LU, c1, X) != 0) return -1;
+    /* 3. residual offsets (inp: href[3], bias[3], then per swing foot drift, pose, pos, vel, acc) */
+    for (int c = 0; c < 3; c++) r[c] = inp[3 + c] - inp[c];
+    for (int i = 0; i < npd; i++)
+        r[3 + i] = pdkp[i] * (q[pdq[i]] - pdref[i]) + pdkd[i] * v[pdv[i]];
+    for (int s = 0; s < nsw; s++) {
+        const int o = osw + 3 * s;
+        const double *in = inp + 6 + 15 * s;
+        for (int c = 0; c < 3; c++) {
+            double vel = 0.0;
+            for (int j = 0; j < nv; j++) vel += R[(o + c) * k + j] * v[j];
+            r[o + c] = in[c] - (in[12 + c] + kps * (in[6 + c] - in[3 + c])
+                                + kds * (in[9 + c] - vel));
+        }
+    }
+    /* 4. Y = (R X + r e^T) sqrt(w), Q = Y^T Y */
+    for (int i = 0; i < nr; i++) {
+        const double *Ri = R + i * k;
+        double *Yi = Y + i * c1;
+        for (int c = 0; c < c1; c++) Yi[c] = 0.0;
+        for (int l = 0; l < k; l++) {
+            const double a = Ri[l];
+            if (a == 0.0) continue;
+            const double *Xl = X + l * c1;
+            for (int c = 0; c < c1; c++) Yi[c] += a * Xl[c];
+        }
+        Yi[na] += r[i];
+        for (int c = 0; c < c1; c++) Yi[c] *= sw[i];
+    }
+    for (int a = 0; a < c1; a++)
+        for (int b = a; b < c1; b++) {
+            double s = 0.0;
+            for (int i = 0; i < nr; i++) s += Y[i * c1 + a] * Y[i * c1 + b];
+            Q[a * c1 + b] = Q[b * c1 + a] = s;
+        }
+    /* 5. D[:n2] = SelD X - bnd e^T (the torque rows below n2 are constant) */
+    for (int i = 0; i < n2; i++) {
+        double *Di = D + i * c1;
+        for (int c = 0; c < c1; c++) Di[c] = 0.0;
+        for (int l = nv; l < k; l++) {
+            const double a = SelD[i * k + l];
+            if (a == 0.0) continue;
+            for (int c = 0; c < c1; c++) Di[c] += a * X[l * c1 + c];
+        }
+        Di[na] -= bnd[i];
+    }
+    /* 6. unconstrained minimiser and its feasibility */
+    if (!cholesky_minimiser(na, Q, tau1)) return 0;
+    tau1[na] = 1.0;
+    for (int i = 0; i < nD; i++) {
+        double s = 0.0;
+        for (int c = 0; c < c1; c++) s += D[i * c1 + c] * tau1[c];
+        if (!(s <= eps)) return 0;
+    }
+    /* 7. outputs, with tau clipped to its limits (it violates them by at most eps) */
+    for (int i = 0; i < na; i++) {
+        const double tm = -D[(n2 + i) * c1 + na];
+        if (tau1[i] > tm) tau1[i] = tm;
+        else if (tau1[i] < -tm) tau1[i] = -tm;
+    }
+    for (int l = 0; l < k; l++) {
+        double s = 0.0;
+        for (int c = 0; c < c1; c++) s += X[l * c1 + c] * tau1[c];
+        xs[l] = s;
+    }
+    for (int c = 0; c < 3; c++) {
+        double s = inp[3 + c];
+        for (int j = 0; j < nv; j++) s += R[c * k + j] * xs[j];
+        hdot[c] = s;
+    }
+    for (int i = 0; i < 8; i++) {
+        double s = 0.0;
+        for (int l = nv; l < k; l++) s += F[i * k + l] * xs[l];
+        fl[i] = s;
+    }
+    return 1;
+}
+
+/* a C-contiguous buffer of 8-byte items: fmt "d" (float64) or "q" (int64, numpy says "l") */
+static int get_buf(PyObject *o, Py_buffer *b, int writable, const char *fmt, const char *name)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(o, b, flags) != 0) return -1;
+    const char *f = b->format ? b->format : "?";
+    if (*f == '<' || *f == '=' || *f == '@') f++;
+    int ok = b->itemsize == 8 && (strcmp(f, fmt) == 0
+                                  || (fmt[0] == 'q' && (strcmp(f, "l") == 0)));
+    if (!ok) {
+        PyErr_Format(PyExc_TypeError, "_wbc_kernel.tick: %s must be a contiguous array of "
+                     "format '%s', got '%s'", name, fmt, b->format ? b->format : "?");
+        PyBuffer_Release(b);
+        return -1;
+    }
+    return 0;
+}
+
+static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 4) {
+        PyErr_SetString(PyExc_TypeError, "_wbc_kernel.tick(ws, meta, q, v) takes 4 arguments");
+        return NULL;
+    }
+    Py_buffer bw, bm, bq, bv;
+    if (get_buf(args[0], &bw, 1, "d", "ws") != 0) return NULL;
+    if (get_buf(args[1], &bm, 0, "q", "meta") != 0) { PyBuffer_Release(&bw); return NULL; }
+    if (get_buf(args[2], &bq, 0, "d", "q") != 0) {
+        PyBuffer_Release(&bw); PyBuffer_Release(&bm); return NULL;
+    }
+    if (get_buf(args[3], &bv, 0, "d", "v") != 0) {
+        PyBuffer_Release(&bw); PyBuffer_Release(&bm); PyBuffer_Release(&bq); return NULL;
+    }
+    int res = tick_impl((double *)bw.buf, (const long long *)bm.buf, (const double *)bq.buf,
+                        (const double *)bv.buf);
+    PyBuffer_Release(&bw); PyBuffer_Release(&bm); PyBuffer_Release(&bq); PyBuffer_Release(&bv);
+    return PyLong_FromLong(res);
+}
+
+static PyMethodDef methods[] = {
+    {"tick", (PyCFunction)(void (*)(void))tick, METH_FASTCALL,
+     "tick(ws, meta, q, v) -> 1 (unconstrained minimiser feasible), 0 (solve the QP), "
+     "-1 (K singular). See pinwalk/_wbc_kernel.c."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_wbc_kernel",
+                                    "Compiled assembly of pinwalk.wbc's reduced QP.", -1,
+                                    methods};
+
+PyMODINIT_FUNC PyInit__wbc_kernel(void) { return PyModule_Create(&module); }

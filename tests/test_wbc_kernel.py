@@ -1,0 +1,75 @@
+"""The compiled assembly of the reduced QP (pinwalk/_wbc_kernel.c) equals the NumPy one.
+
+Both compute, from the same workspace, X = K⁻¹ B, Q = YᵀY, the inequality rows D and the
+unconstrained minimiser — the C code with its own LU and Cholesky, NumPy with LAPACK. Over the
+controller inputs of a recorded walk (single support, double-support weight transfer, ticks on
+both solve paths) they must take the same path and give the same solution. Round-off differs
+only through the factorisations: on a tick whose optimum is well conditioned (one foot on the
+ground) 1e-9 relative bounds it (measured 1e-13); with two feet down the split of the load
+between them is conditioned by the 1e-6 force regularisation only, so there the accelerations
+(1e-8) are compared and the torques relative 1e-6 (measured 2e-9).
+"""
+
+import copy
+
+import numpy as np
+import pytest
+
+from pinwalk import wbc as wbc_mod
+from pinwalk.gait import walk
+from pinwalk.plants.robot import RobotPlant
+from pinwalk.scenarios import cycle_initial_state
+from pinwalk.stabilizers import make_stabilizer
+from pinwalk.wbc import WbcParams, WholeBodyController
+
+pytestmark = pytest.mark.skipif(wbc_mod._wbc_kernel is None,
+                                reason="the C extension pinwalk._wbc_kernel is not built")
+
+
+def test_compiled_assembly_equals_numpy_assembly():
+    st = make_stabilizer("s2")
+    plant = RobotPlant()
+    inputs = []
+    solve0 = plant.wbc.solve
+
+    def recording_solve(q, v, task):
+        inputs.append((q.copy(), v.copy(), copy.deepcopy(task)))
+        return solve0(q, v, task)
+
+    plant.wbc.solve = recording_solve
+    res = walk(plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), 3,
+               record_signals=False)
+    assert not res.fell
+    wc = WholeBodyController(plant.robot, WbcParams(assembly="compiled"))
+    wn = WholeBodyController(plant.robot, WbcParams(assembly="numpy"))
+    assert wc.assembly == "compiled" and wn.assembly == "numpy"
+    paths = set()
+    for q, v, task in inputs:
+        a, b = wc.solve(q, v, task), wn.solve(q, v, task)
+        assert a.path == b.path and a.status == b.status == "solved"
+        paths.add(a.path)
+        scale = 1.0 + np.max(np.abs(b.tau))
+        one_foot = sum(ft.mode != "swing" for ft in task.feet.values()) == 1
+        tol = 1e-9 if one_foot else 1e-6
+        assert np.max(np.abs(a.tau - b.tau)) <= tol * scale
+        assert np.max(np.abs(a.vdot - b.vdot)) <= 1e-8 * (1.0 + np.max(np.abs(b.vdot)))
+        assert np.max(np.abs(a.hdot_achieved - b.hdot_achieved)) <= tol * plant.robot.mass * 10
+    assert paths == {"unconstrained", "proxsuite"}
+
+
+def test_kernel_rejects_a_wrong_workspace():
+    """A float32 workspace (or any buffer of the wrong type) is refused with a clear error."""
+    r = RobotPlant().robot
+    w = WholeBodyController(r)
+    q, v = r.q_walking, np.zeros(r.nv)
+    with pytest.raises(TypeError, match="ws must be a contiguous array of format 'd'"):
+        wbc_mod._wbc_kernel.tick(np.zeros(10, dtype=np.float32), np.zeros(40, dtype=np.int64),
+                                 q, v)
+    with pytest.raises(TypeError, match="takes 4 arguments"):
+        wbc_mod._wbc_kernel.tick(q, v)
+    assert w.assembly == "compiled"
+
+
+def test_assembly_choice_is_validated():
+    with pytest.raises(ValueError, match="assembly"):
+        WbcParams(assembly="fortran")
