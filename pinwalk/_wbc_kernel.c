@@ -1,9 +1,12 @@
 /*
  * Compiled assembly of the whole-body controller's reduced QP (pinwalk/wbc.py).
  *
- * One call does, for one tick, what WholeBodyController._assemble_numpy does with NumPy — the
- * module docstring of pinwalk/wbc.py derives every step:
+ * One call does, for one tick, what WholeBodyController._write_numpy + _assemble_numpy do with
+ * NumPy — the module docstring of pinwalk/wbc.py derives every step:
  *
+ *   0. copy the tick's Pinocchio terms (M, h, A_G, the bias, the frame Jacobians and drifts,
+ *      read through their strides: Eigen hands out column-major arrays) and the references
+ *      into the workspace;
  *   1. the contact rows of (K): -J_c^T in the upper right block, the right-hand side
  *      -(J_c-dot v + K_d J_c v);
  *   2. X = K^-1 B (LU with partial pivoting, k <= 15 unknowns, na + 1 right-hand sides);
@@ -34,7 +37,9 @@ enum {
     M_NV, M_NA, M_K, M_NR, M_OSW, M_NSW, M_NPD, M_N2, M_ND,
     O_K, O_B, O_X, O_R, O_r, O_sw, O_Y, O_Q, O_SelD, O_bnd, O_D, O_F, O_xs, O_hdot, O_fl,
     O_tau1, O_pdref, O_pdkp, O_pdkd, O_inp, O_scal, O_LU,
-    M_PDQ, /* then n_pd indices into q, then n_pd indices into v */
+    M_PDQ, /* then n_pd indices into q, n_pd indices into v, the number of contact feet nc,
+              (kind, row) per contact foot (kind 0: stance sole, 1: unloading toe), and
+              (row in R, offset in inp) per swing foot */
 };
 #define KMAX 64
 
@@ -106,7 +111,14 @@ static int cholesky_minimiser(int n, const double *Q, double *tau)
     return 1;
 }
 
-static int tick_impl(double *ws, const long long *meta, const double *q, const double *v)
+/* a strided float64 array (strides in elements) */
+typedef struct { const double *p; Py_ssize_t s0, s1; } mat;
+#define AT(m, i, j) ((m).p[(i) * (m).s0 + (j) * (m).s1])
+
+/* Pinocchio inputs: M, nle, A_G, bias, then per contact (J, drift), per swing (J, drift, oMf);
+   references: hdot_ref, then per swing (pos, vel, acc). */
+static int tick_impl(double *ws, const long long *meta, const double *q, const double *v,
+                     const mat *in)
 {
     const int nv = (int)meta[M_NV], na = (int)meta[M_NA], k = (int)meta[M_K];
     const int nr = (int)meta[M_NR], osw = (int)meta[M_OSW], nsw = (int)meta[M_NSW];
@@ -127,6 +139,47 @@ static int tick_impl(double *ws, const long long *meta, const double *q, const d
     const long long *pdq = meta + M_PDQ, *pdv = meta + M_PDQ + npd;
     const double kdc = scal[0], kps = scal[1], kds = scal[2], eps = scal[3];
     if (k > KMAX || na + 1 > KMAX) return -1;
+    const long long *cdesc = meta + M_PDQ + 2 * npd;
+    const int nc = (int)cdesc[0];
+    const long long *sdesc = cdesc + 1 + 2 * nc;
+    double *inpw = ws + meta[O_inp];
+
+    /* 0. the Pinocchio terms and references into the workspace */
+    const mat M = in[0], nle = in[1], Ag = in[2], bias = in[3];
+    for (int i = 0; i < nv; i++) {
+        for (int j = 0; j < nv; j++) K[i * k + j] = AT(M, i, j);
+        B[i * c1 + na] = -AT(nle, i, 0);
+    }
+    for (int c = 0; c < 3; c++) {
+        for (int j = 0; j < nv; j++) R[c * k + j] = AT(Ag, 2 * c, j);
+        inpw[3 + c] = AT(bias, 2 * c, 0);
+    }
+    int a = 4;
+    for (int ci = 0; ci < nc; ci++, a += 2) {
+        const int row = (int)cdesc[2 + 2 * ci], nrow = cdesc[1 + 2 * ci] == 0 ? 3 : 2;
+        for (int c = 0; c < nrow; c++) {
+            for (int j = 0; j < nv; j++) K[(row + c) * k + j] = AT(in[a], 2 * c, j);
+            B[(row + c) * c1 + na] = AT(in[a + 1], 2 * c, 0);
+        }
+    }
+    for (int si = 0; si < nsw; si++, a += 3) {
+        const int o = (int)sdesc[2 * si], so = (int)sdesc[2 * si + 1];
+        const mat H = in[a + 2];
+        for (int c = 0; c < 3; c++) {
+            for (int j = 0; j < nv; j++) R[(o + c) * k + j] = AT(in[a], 2 * c, j);
+            inpw[so + c] = AT(in[a + 1], 2 * c, 0);
+        }
+        inpw[so + 3] = AT(H, 0, 3);
+        inpw[so + 4] = AT(H, 2, 3);
+        inpw[so + 5] = atan2(AT(H, 0, 2), AT(H, 2, 2));
+    }
+    for (int c = 0; c < 3; c++) inpw[c] = AT(in[a], c, 0);
+    a += 1;
+    for (int si = 0; si < nsw; si++, a += 3) {
+        const int so = (int)sdesc[2 * si + 1];
+        for (int r3 = 0; r3 < 3; r3++)
+            for (int c = 0; c < 3; c++) inpw[so + 6 + 3 * r3 + c] = AT(in[a + r3], c, 0);
+    }
 
     /* 1. contact rows: -J_c^T, rhs -(Jdot v + K_d J v) */
     for (int i = nv; i < k; i++) {
@@ -236,32 +289,97 @@ static int get_buf(PyObject *o, Py_buffer *b, int writable, const char *fmt, con
     return 0;
 }
 
+/* a strided float64 array of at least rows x cols (cols 0: a vector of at least rows) */
+static int get_mat(PyObject *o, Py_buffer *b, mat *m, Py_ssize_t rows, Py_ssize_t cols,
+                   int index)
+{
+    if (PyObject_GetBuffer(o, b, PyBUF_STRIDES | PyBUF_FORMAT) != 0) return -1;
+    const char *f = b->format ? b->format : "?";
+    if (*f == '<' || *f == '=' || *f == '@') f++;
+    int ok = b->itemsize == 8 && strcmp(f, "d") == 0
+             && ((cols == 0 && b->ndim == 1 && b->shape[0] >= rows)
+                 || (cols > 0 && b->ndim == 2 && b->shape[0] >= rows && b->shape[1] >= cols));
+    if (!ok) {
+        PyErr_Format(PyExc_TypeError, "_wbc_kernel.tick: argument %d must be a float64 %s of "
+                     "at least %zd x %zd", index, cols ? "matrix" : "vector", rows,
+                     cols ? cols : 1);
+        PyBuffer_Release(b);
+        return -1;
+    }
+    m->p = (const double *)b->buf;
+    m->s0 = b->strides[0] / 8;
+    m->s1 = b->ndim == 2 ? b->strides[1] / 8 : 0;
+    return 0;
+}
+
+#define NMAX 48
+
 static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)self;
-    if (nargs != 4) {
-        PyErr_SetString(PyExc_TypeError, "_wbc_kernel.tick(ws, meta, q, v) takes 4 arguments");
+    if (nargs < 9) {
+        PyErr_SetString(PyExc_TypeError, "_wbc_kernel.tick(ws, meta, q, v, M, nle, A_G, bias, "
+                        "frames..., hdot_ref, swing refs...) takes at least 9 arguments");
         return NULL;
     }
-    Py_buffer bw, bm, bq, bv;
+    Py_buffer bw, bm, bq, bv, bin[NMAX];
+    mat in[NMAX];
+    int nb = 0, res = -2;
     if (get_buf(args[0], &bw, 1, "d", "ws") != 0) return NULL;
     if (get_buf(args[1], &bm, 0, "q", "meta") != 0) { PyBuffer_Release(&bw); return NULL; }
-    if (get_buf(args[2], &bq, 0, "d", "q") != 0) {
-        PyBuffer_Release(&bw); PyBuffer_Release(&bm); return NULL;
+    if (get_buf(args[2], &bq, 0, "d", "q") != 0) goto rel_m;
+    if (get_buf(args[3], &bv, 0, "d", "v") != 0) goto rel_q;
+    {
+        const long long *meta = (const long long *)bm.buf;
+        const Py_ssize_t nv = meta[M_NV], npd = meta[M_NPD], nsw = meta[M_NSW];
+        const Py_ssize_t nc = meta[M_PDQ + 2 * npd];
+        const long long *cdesc = meta + M_PDQ + 2 * npd;
+        const Py_ssize_t want = 4 + 4 + 2 * nc + 3 * nsw + 1 + 3 * nsw;
+        if (nargs != want || want > NMAX) {
+            PyErr_Format(PyExc_TypeError, "_wbc_kernel.tick: %zd arguments for %zd contact "
+                         "and %zd swing feet, got %zd", want, nc, nsw, nargs);
+            goto rel_all;
+        }
+        Py_ssize_t rows[NMAX], cols[NMAX];
+        int a = 0;
+        rows[a] = nv; cols[a++] = nv;  /* M */
+        rows[a] = nv; cols[a++] = 0;   /* nle */
+        rows[a] = 6; cols[a++] = nv;   /* A_G */
+        rows[a] = 6; cols[a++] = 0;    /* bias */
+        for (Py_ssize_t c = 0; c < nc; c++) {
+            rows[a] = cdesc[1 + 2 * c] == 0 ? 6 : 3; cols[a++] = nv;  /* J */
+            rows[a] = cdesc[1 + 2 * c] == 0 ? 6 : 3; cols[a++] = 0;   /* drift */
+        }
+        for (Py_ssize_t c = 0; c < nsw; c++) {
+            rows[a] = 6; cols[a++] = nv;
+            rows[a] = 6; cols[a++] = 0;
+            rows[a] = 4; cols[a++] = 4;  /* oMf */
+        }
+        rows[a] = 3; cols[a++] = 0;  /* hdot_ref */
+        for (Py_ssize_t c = 0; c < 3 * nsw; c++) { rows[a] = 3; cols[a++] = 0; }
+        for (nb = 0; nb < a; nb++)
+            if (get_mat(args[4 + nb], &bin[nb], &in[nb], rows[nb], cols[nb], 4 + nb) != 0)
+                goto rel_all;
+        res = tick_impl((double *)bw.buf, meta, (const double *)bq.buf,
+                        (const double *)bv.buf, in);
     }
-    if (get_buf(args[3], &bv, 0, "d", "v") != 0) {
-        PyBuffer_Release(&bw); PyBuffer_Release(&bm); PyBuffer_Release(&bq); return NULL;
-    }
-    int res = tick_impl((double *)bw.buf, (const long long *)bm.buf, (const double *)bq.buf,
-                        (const double *)bv.buf);
-    PyBuffer_Release(&bw); PyBuffer_Release(&bm); PyBuffer_Release(&bq); PyBuffer_Release(&bv);
+rel_all:
+    for (int i = 0; i < nb; i++) PyBuffer_Release(&bin[i]);
+    PyBuffer_Release(&bv);
+rel_q:
+    PyBuffer_Release(&bq);
+rel_m:
+    PyBuffer_Release(&bm);
+    PyBuffer_Release(&bw);
+    if (res == -2) return NULL;
     return PyLong_FromLong(res);
 }
 
 static PyMethodDef methods[] = {
     {"tick", (PyCFunction)(void (*)(void))tick, METH_FASTCALL,
-     "tick(ws, meta, q, v) -> 1 (unconstrained minimiser feasible), 0 (solve the QP), "
-     "-1 (K singular). See pinwalk/_wbc_kernel.c."},
+     "tick(ws, meta, q, v, M, nle, A_G, bias, frames..., hdot_ref, swing refs...) -> 1 "
+     "(unconstrained minimiser feasible), 0 (solve the QP), -1 (K singular). "
+     "See pinwalk/_wbc_kernel.c."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -286,8 +286,8 @@ class _Layout:
                                strict=False):
             setattr(self, a, self.ws[off: off + math.prod(shp)].reshape(shp))
         dims = dict(nv=nv, na=na, k=k, nr=nr, o_swing=o, n_swing=n_sw, n_pd=n_pd, n2=n2, nD=nD)
-        self.meta = np.array([dims[d] for d in self._META] + list(offsets[:-1])
-                             + list(ctrl.pd_q) + list(ctrl.pd_v), dtype=np.int64)
+        meta = [dims[d] for d in self._META] + list(offsets[:-1]) + list(ctrl.pd_q) \
+            + list(ctrl.pd_v)
         self.B[ctrl.actuated_v, np.arange(na)] = 1.0
         self.tau1[na] = 1.0
         self.pdref[:] = ctrl.pd_ref
@@ -346,6 +346,13 @@ class _Layout:
         self.bnd[:] = np.r_[uc, -lc]  # (the unload cap, row cap_row, is written per tick)
         self.D[n2:, :na] = np.vstack([np.eye(na), -np.eye(na)])
         ctrl.write_torque_rows(self)
+        # for the kernel: (kind, row) per contact foot, (row in R, offset in inp) per swing foot
+        meta += [len(self.contacts)]
+        for _, md, row in self.contacts:
+            meta += [0 if md == "stance" else 1, row]
+        for _, _, o_r, s_in in self.swings:
+            meta += [o_r, s_in]
+        self.meta = np.array(meta, dtype=np.int64)
         # the outputs xs, hdot, fl, τ are contiguous in ws: one copy per tick hands them out
         o_xs = int(offsets[self._ARRAYS.index("xs")])
         self.out = self.ws[o_xs: o_xs + k + 3 + 8 + na]
@@ -457,59 +464,60 @@ class WholeBodyController:
             lay = self._layouts[key] = _Layout(self, key)
         return lay
 
-    def _write_inputs(self, q: np.ndarray, v: np.ndarray, task: WbcTask, lay: _Layout) -> None:
-        """The tick's Pinocchio calls (one block, timed) and the task references, written into
-        the layout's workspace: M, h, A_G, the contact rows of K with their drifts J̇ v in B,
-        the swing rows of R, ``inp`` and the PD references."""
-        m, d, nv, na = self.model, self.data, self.nv, self.na
-        gfj, gfa, ufp = pin.getFrameJacobian, pin.getFrameClassicalAcceleration, \
-            pin.updateFramePlacement
-        K, B, Rr, inp = lay.K, lay.B, lay.R, lay.inp
-        feet = task.feet
-        # --- the Pinocchio calls (timed alone: the benchmark's "unavoidable" part)
+    def _pinocchio_terms(self, q: np.ndarray, v: np.ndarray, lay: _Layout) -> list:
+        """The tick's Pinocchio calls, timed as one block (the benchmark's "unavoidable" part).
+
+        Returns the raw arrays in the kernel's argument order: M, h, A_G, the bias Ȧ_G v, then
+        per contact foot its Jacobian and drift J̇ v (a stance sole: LOCAL, rows x, z, pitch; an
+        unloading toe: LOCAL_WORLD_ALIGNED, rows x, z), per swing foot its sole's
+        LOCAL_WORLD_ALIGNED Jacobian, drift and placement."""
+        m, d = self.model, self.data
+        gfj, gfa = pin.getFrameJacobian, pin.getFrameClassicalAcceleration
         pc = time.perf_counter
         t0 = pc()
         pin.computeAllTerms(m, d, q, v)  # M, nle, joint Jacobians, A_G
         # Ȧ_G v; its forward pass with v̇ = 0 leaves the frames' drift accelerations J̇ v
-        bias = pin.computeCentroidalMomentumTimeVariation(m, d, q, v, self._zero_v).vector
-        Mm, nle, Ag = d.M, d.nle, d.Ag
-        cont = [(md, row, gfj(m, d, self._sole_ids[j], _LOCAL),
-                 gfa(m, d, self._sole_ids[j], _LOCAL).vector) if md == "stance" else
-                (md, row, gfj(m, d, self._toe_ids[j], _LWA),
-                 gfa(m, d, self._toe_ids[j], _LWA).linear)
-                for j, md, row in lay.contacts]
-        swing = [(o, s, feet[side], gfj(m, d, self._sole_ids[j], _LWA),
-                  gfa(m, d, self._sole_ids[j], _LWA).vector,
-                  ufp(m, d, self._sole_ids[j]).np)
-                 for j, side, o, s in lay.swings]
+        terms = [d.M, d.nle, d.Ag,
+                 pin.computeCentroidalMomentumTimeVariation(m, d, q, v, self._zero_v).vector]
+        for j, md, _ in lay.contacts:
+            if md == "stance":
+                fid = self._sole_ids[j]
+                terms += (gfj(m, d, fid, _LOCAL), gfa(m, d, fid, _LOCAL).vector)
+            else:
+                fid = self._toe_ids[j]
+                terms += (gfj(m, d, fid, _LWA), gfa(m, d, fid, _LWA).linear)
+        for j, _, _, _ in lay.swings:
+            fid = self._sole_ids[j]
+            terms += (gfj(m, d, fid, _LWA), gfa(m, d, fid, _LWA).vector,
+                      pin.updateFramePlacement(m, d, fid).np)
         self.last_pinocchio_us = (pc() - t0) * 1e6
-        # --- written into the workspace
-        inp[3:6] = bias[0:5:2]
+        return terms
+
+    def _write_numpy(self, lay: _Layout, terms: list, refs: list) -> None:
+        """Step 0 of the assembly with NumPy: the Pinocchio terms and the references
+        (ḣ_ref, then position, velocity, acceleration per swing foot) into the workspace."""
+        nv, na = self.nv, self.na
+        K, B, Rr, inp = lay.K, lay.B, lay.R, lay.inp
+        Mm, nle, Ag, bias = terms[:4]
         K[:nv, :nv] = Mm
         np.negative(nle, out=B[:nv, na])
         Rr[0:3, :nv] = Ag[0:5:2]
-        for md, row, J, a0 in cont:
-            if md == "stance":  # sole rows (x, z, pitch), LOCAL
-                K[row: row + 3, :nv] = J[0:5:2]
-                B[row: row + 3, na] = a0[0:5:2]
-            else:  # unload: toe rows (x, z), LOCAL_WORLD_ALIGNED
-                K[row: row + 2, :nv] = J[0:3:2]
-                B[row: row + 2, na] = a0[0:3:2]
-        for o, s, ft, J, a0, Mh in swing:
+        inp[3:6] = bias[0:5:2]
+        a = 4
+        for _, md, row in lay.contacts:
+            J, a0 = terms[a: a + 2]
+            n = 3 if md == "stance" else 2
+            K[row: row + n, :nv] = J[0: 2 * n - 1: 2]
+            B[row: row + n, na] = a0[0: 2 * n - 1: 2]
+            a += 2
+        inp[0:3] = refs[0]
+        for k, (_, _, o, s) in enumerate(lay.swings):
+            J, a0, Mh = terms[a: a + 3]
             Rr[o: o + 3, :nv] = J[0:5:2]
             inp[s: s + 3] = a0[0:5:2]
             inp[s + 3: s + 6] = (Mh[0, 3], Mh[2, 3], math.atan2(Mh[0, 2], Mh[2, 2]))
-            inp[s + 6: s + 9] = ft.pos
-            inp[s + 9: s + 12] = ft.vel
-            inp[s + 12: s + 15] = ft.acc
-        inp[0:3] = task.hdot_ref
-        lay.pdref[0] = task.torso_pitch_ref
-        if task.q_posture is not None or self._posture_override:
-            self._posture_override = task.q_posture is not None
-            lay.pdref[1:] = self.pd_ref[1:] if task.q_posture is None else task.q_posture
-        p = self.params
-        for j, i in lay.cap_row.items():
-            lay.bnd[i] = p.f_max_N * min(max(feet[SIDES[j]].f_max_scale, 0.0), 1.0)
+            inp[s + 6: s + 15] = np.concatenate(refs[1 + 3 * k: 4 + 3 * k])
+            a += 3
 
     def _assemble_numpy(self, q: np.ndarray, v: np.ndarray, lay: _Layout) -> int:
         """Steps 1–7 of :mod:`pinwalk._wbc_kernel` with NumPy/LAPACK (the reference of the
@@ -634,10 +642,27 @@ class WholeBodyController:
         t0 = pc()
         lay = self._layout(task.feet)
         self._lay = lay
-        self._write_inputs(q, v, task, lay)
+        terms = self._pinocchio_terms(q, v, lay)
+        feet = task.feet
+        refs = [task.hdot_ref]
+        for _, side, _, _ in lay.swings:
+            ft = feet[side]
+            refs += (ft.pos, ft.vel, ft.acc)
+        lay.pdref[0] = task.torso_pitch_ref
+        if task.q_posture is not None or self._posture_override:
+            self._posture_override = task.q_posture is not None
+            lay.pdref[1:] = self.pd_ref[1:] if task.q_posture is None else task.q_posture
+        for j, i in lay.cap_row.items():
+            lay.bnd[i] = self.params.f_max_N * min(max(feet[SIDES[j]].f_max_scale, 0.0), 1.0)
         if self.assembly == "compiled":
-            code = _wbc_kernel.tick(lay.ws, lay.meta, q, v)
+            try:
+                code = _wbc_kernel.tick(lay.ws, lay.meta, q, v, *terms, *refs)
+            except TypeError as e:
+                raise ParameterError(f"{e}: q, v, WbcTask.hdot_ref and FootTask.pos/vel/acc "
+                                     "must be float64 numpy arrays (q of nq, v of nv, the "
+                                     "others of 3)") from None
         else:
+            self._write_numpy(lay, terms, refs)
             code = self._assemble_numpy(q, v, lay)
         if code < 0:
             raise ParameterError(f"contact dynamics singular for foot modes {lay.modes}: the "

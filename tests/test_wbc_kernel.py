@@ -20,7 +20,7 @@ from pinwalk.gait import walk
 from pinwalk.plants.robot import RobotPlant
 from pinwalk.scenarios import cycle_initial_state
 from pinwalk.stabilizers import make_stabilizer
-from pinwalk.wbc import WbcParams, WholeBodyController
+from pinwalk.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 
 pytestmark = pytest.mark.skipif(wbc_mod._wbc_kernel is None,
                                 reason="the C extension pinwalk._wbc_kernel is not built")
@@ -57,17 +57,20 @@ def test_compiled_assembly_equals_numpy_assembly():
     assert paths == {"unconstrained", "proxsuite"}
 
 
-def test_kernel_rejects_a_wrong_workspace():
-    """A float32 workspace (or any buffer of the wrong type) is refused with a clear error."""
+def test_kernel_rejects_wrong_inputs():
+    """Wrong buffers reach the kernel as clear errors, never as a crash: a float32
+    workspace, a missing argument, a reference given as a list (named by the controller)."""
     r = RobotPlant().robot
     w = WholeBodyController(r)
     q, v = r.q_walking, np.zeros(r.nv)
     with pytest.raises(TypeError, match="ws must be a contiguous array of format 'd'"):
         wbc_mod._wbc_kernel.tick(np.zeros(10, dtype=np.float32), np.zeros(40, dtype=np.int64),
-                                 q, v)
-    with pytest.raises(TypeError, match="takes 4 arguments"):
+                                 q, v, q, q, q, q, q)
+    with pytest.raises(TypeError, match="at least 9 arguments"):
         wbc_mod._wbc_kernel.tick(q, v)
-    assert w.assembly == "compiled"
+    feet = {"left": FootTask(), "right": FootTask("swing", pos=[0.3, 0.05, 0.0])}
+    with pytest.raises(ValueError, match="FootTask.pos/vel/acc must be float64 numpy arrays"):
+        w.solve(q, v, WbcTask(np.zeros(3), feet))
 
 
 def test_assembly_choice_is_validated():
