@@ -5,8 +5,9 @@ Scheme (one step of length dt, state ``(q, v)`` at time t; MuJoCo/Drake-style ti
 1. One Pinocchio pass: ``aba`` (WORLD convention) gives the free acceleration ``a_free = M^-1
    (S^T tau + tau_ext - h(q, v))`` and the kinematics; ``computeMinverse(model, data)`` reuses
    it for ``M^-1`` (with the default LOCAL convention it silently returns a wrong matrix in
-   pin 4.1); ``computeJointJacobians(model, data)`` + ``updateFramePlacement`` per frame give the
-   heel/toe points and their Jacobians. No other Pinocchio algorithm runs in a step.
+   pin 4.1); ``computeJointJacobians(model, data)`` + one ``updateFramePlacements`` (all frames
+   at once: cheaper than one call per needed frame) give the heel/toe points, their Jacobians
+   and the body points of the fall check. No other Pinocchio algorithm runs in a step.
 2. ``v_free = v + dt a_free`` (semi-implicit / symplectic Euler).
 3. Candidate contact points: heel and toe of both feet (4 points, :data:`CONTACT_POINTS`), each
    with gap ``phi`` = height above the flat ground z = 0. A point is *active* if
@@ -34,7 +35,9 @@ so the exact planar NCP is tiny. We solve it in 2-d directly:
   forward / slide backward), the NCP reduces to one linear system (<= 8 x 8, LAPACK ``dposv`` /
   ``dgesv``), whose solution is accepted only if it satisfies every NCP condition. The mode is
   warm-started from the previous step, so steady standing, rolling and sliding cost one
-  solve per step and give the *exact* NCP solution (to round-off).
+  solve per step and give the *exact* NCP solution (to round-off). The structure of a mode's
+  system (which impulses are free, which velocity rows are equations) depends on the mode
+  only, so it is built once per mode and cached.
 - if the guess fails (impact, lift-off, stick-slip transition): projected block Gauss-Seidel
   with the exact 2-d local solve per point (enumerating separate / stick / slide+ / slide-),
   warm-started, then a mode solve "polishes" the result to the exact solution.
@@ -57,6 +60,7 @@ Sign convention: contact impulses/forces are reported in the world frame as ``(f
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields, replace
@@ -75,10 +79,22 @@ _WORLD = pin.Convention.WORLD
 #: Body points checked for "a non-foot body touches the ground".
 BODY_CHECK_FRAMES = ("left_knee", "right_knee", "pelvis", "shoulder", "head_top")
 
-# contact-row slices of the candidate sets that are contiguous (one foot, or two neighbours)
-_ROW_SLICES = {(0, 1): slice(0, 4), (1, 2): slice(2, 6), (2, 3): slice(4, 8),
-               (0, 1, 2): slice(0, 6), (1, 2, 3): slice(2, 8), (0,): slice(0, 2),
-               (1,): slice(2, 4), (2,): slice(4, 6), (3,): slice(6, 8)}
+
+def _candidate_sets() -> dict[tuple[bool, ...], tuple[tuple[int, ...], slice | list[int]]]:
+    """Per activation pattern (4 bools, :data:`CONTACT_POINTS` order): the active points and
+    their rows (x, z of each point) in the 8-row contact arrays; the rows are a slice when
+    contiguous (one foot, two neighbours: views, no fancy-index copies), else an index list."""
+    sets = {}
+    for act in itertools.product((False, True), repeat=4):
+        idx = tuple(k for k in range(4) if act[k])
+        if idx:
+            rows = [r for k in idx for r in (2 * k, 2 * k + 1)]
+            contiguous = rows == list(range(rows[0], rows[-1] + 1))
+            sets[act] = (idx, slice(rows[0], rows[-1] + 1) if contiguous else rows)
+    return sets
+
+
+_CANDIDATES = _candidate_sets()
 
 # contact modes of one point
 _SEP, _STICK, _SLIDE_POS, _SLIDE_NEG = 0, 1, 2, 3  # slide+: lambda_t = +mu lambda_n (u_t <= 0)
@@ -321,13 +337,19 @@ class Simulator:
         self.data = model.createData()
         self._nv = model.nv
         self._contact_fids = [robot.frame_id(n) for n in CONTACT_POINTS]
-        self._body_fids = []
+        body_fids = []
         for n in BODY_CHECK_FRAMES:
             fid = robot.frame_ids.get(n)
             if fid is None:
                 raise ParameterError(f"robot has no frame {n!r} needed by the fall detector")
-            self._body_fids.append(fid)
-        self._pelvis_fid = robot.frame_id("pelvis")
+            body_fids.append(fid)
+        # live views of the frame positions in self.data (pinocchio returns references into
+        # data.oMf): refreshed by the one updateFramePlacements of each step
+        oMf = self.data.oMf
+        self._contact_pos = [oMf[fid].translation for fid in self._contact_fids]
+        self._body_pos = [oMf[fid].translation for fid in body_fids]
+        self._pelvis_pos = oMf[robot.frame_id("pelvis")].translation
+        self._mode_solver = _ModeSolver(self.params.mu, self.params.tolerance)
         av = robot.actuated_v
         contiguous = bool(np.all(np.diff(av) == 1))
         self._act = slice(int(av[0]), int(av[-1]) + 1) if contiguous else av
@@ -354,8 +376,8 @@ class Simulator:
         self.step_count = 0
         self.fallen = False
         self.fall_reason: str | None = None
-        self._modes = [_SEP] * 4
-        self._lam_prev = [(0.0, 0.0)] * 4
+        self._modes = [_SEP] * 4  # per point: contact mode of the last step (warm start)
+        self._lam_prev: tuple[tuple[int, ...], np.ndarray | None] = ((), None)
 
     def add_push(self, push: Push) -> None:
         """Schedule an external push (its frame must exist)."""
@@ -408,6 +430,7 @@ class Simulator:
         a_free = pin.aba(m, d, q, v, tf, _WORLD)  # WORLD convention: needed by computeMinverse
         Minv = pin.computeMinverse(m, d)
         pin.computeJointJacobians(m, d)
+        pin.updateFramePlacements(m, d)  # refreshes the views self._contact_pos, _body_pos
         v_free = v + dt * a_free
         if self._pushes or f_ext:
             wrenches = self._active_wrenches(f_ext)
@@ -417,11 +440,10 @@ class Simulator:
                     J = pin.getFrameJacobian(m, d, fid, _LWA)
                     gen += J[0] * w[0] + J[2] * w[1] + J[4] * w[2]
                 v_free += dt * (Minv @ gen)
-        # --- contact candidates (frames updated one by one: cheaper than all frames)
-        ufp, gfj = pin.updateFramePlacement, pin.getFrameJacobian
+        # --- contact candidates
+        gfj = pin.getFrameJacobian
         f0, f1, f2, f3 = self._contact_fids
-        P = np.array((ufp(m, d, f0).translation, ufp(m, d, f1).translation,
-                      ufp(m, d, f2).translation, ufp(m, d, f3).translation))
+        P = np.array(self._contact_pos)
         Jc = self._Jc
         Jc[0:2] = gfj(m, d, f0, _LWA)[0:3:2]
         Jc[2:4] = gfj(m, d, f1, _LWA)[0:3:2]
@@ -438,24 +460,16 @@ class Simulator:
             phi[3] < gap or phi[3] + dt * un[3] < 0.0,
         )
         solver, iters = "none", 0
+        lam = np.zeros(8)
         if True in act:
-            idx = [k for k in range(4) if act[k]]
-            lam_a, MJt, solver, iters = self._solve_contacts(idx, Jc, Minv, u_free, phi)
+            idx, rows = _CANDIDATES[act]
+            lam_a, MJt, solver, iters = self._solve_contacts(idx, rows, Jc, Minv, u_free, phi)
             v_new = v_free + MJt @ lam_a
-            if len(idx) == 4:
-                lam = lam_a
-            else:
-                lam = np.zeros(8)
-                sl = _ROW_SLICES.get(tuple(idx))
-                if sl is not None:
-                    lam[sl] = lam_a
-                else:
-                    lam[[r for k in idx for r in (2 * k, 2 * k + 1)]] = lam_a
+            lam[rows] = lam_a
         else:
             self._modes = [_SEP] * 4
-            self._lam_prev = [(0.0, 0.0)] * 4
+            self._lam_prev = ((), None)
             v_new = v_free
-            lam = np.zeros(8)
         q_new = q + dt * v_new
         self.q, self.v = q_new, v_new
         self.t += dt
@@ -500,46 +514,36 @@ class Simulator:
             k = phi.index(dmin)
             return (f"{CONTACT_POINTS[k]} penetrates {-dmin * 1e3:.1f} mm > "
                     f"{p.fall_penetration_m * 1e3:.1f} mm at t = {self.t:.4f} s")
-        m, d, ufp = self.model, self.data, pin.updateFramePlacement
-        zp = ufp(m, d, self._pelvis_fid).np[2, 3]
+        zp = float(self._pelvis_pos[2])
         if zp < p.fall_pelvis_height_m:
             return (f"pelvis height {zp:.3f} m < {p.fall_pelvis_height_m:.3f} m at "
                     f"t = {self.t:.4f} s")
         clearance = p.fall_body_clearance_m
-        for fid in self._body_fids:
-            if ufp(m, d, fid).np[2, 3] < clearance:
+        for pos in self._body_pos:
+            if pos[2] < clearance:
                 break
         else:
             return None
-        for name, fid in zip(BODY_CHECK_FRAMES, self._body_fids, strict=True):
-            z = ufp(m, d, fid).translation[2]
+        for name, pos in zip(BODY_CHECK_FRAMES, self._body_pos, strict=True):
+            z = float(pos[2])
             if z < clearance:
                 return f"{name} touched the ground (z = {z:.3f} m) at t = {self.t:.4f} s"
         return None
 
     # ------------------------------------------------------------------ contact NCP
-    def _solve_contacts(self, idx: list[int], Jc: np.ndarray, Minv: np.ndarray,
-                        u_free: np.ndarray, phi: list[float]
+    def _solve_contacts(self, idx: tuple[int, ...], rows: slice | list[int], Jc: np.ndarray,
+                        Minv: np.ndarray, u_free: np.ndarray, phi: list[float]
                         ) -> tuple[np.ndarray, np.ndarray, str, int]:
-        """Solve the planar Coulomb NCP for the active points ``idx``; see the module docstring.
+        """Solve the planar Coulomb NCP for the active points ``idx`` (contact rows ``rows``);
+        see the module docstring. ``u_free`` is scratch: its active rows become ``b``.
 
         Returns ``(lambda (2n,), M^-1 J^T (nv, 2n), solver path, iterations)``.
         """
         p = self.params
         dt, mu, tol = p.dt_s, p.mu, p.tolerance
         n = len(idx)
-        if n == 4:
-            J = Jc
-            b = u_free.copy()
-        else:
-            sl = _ROW_SLICES.get(tuple(idx))
-            if sl is not None:  # one foot, or two neighbouring points: views, no fancy copy
-                J = Jc[sl]
-                b = u_free[sl].copy()
-            else:
-                rows = [r for k in idx for r in (2 * k, 2 * k + 1)]
-                J = Jc[rows]
-                b = u_free[rows]
+        J = Jc[rows]
+        b = u_free[rows]  # a view for contiguous rows (u_free is not needed afterwards)
         MJt = Minv @ J.T
         W = J @ MJt
         wbar = float(W[1, 1])  # scale of the Delassus matrix [1/kg] (first normal diagonal)
@@ -553,12 +557,16 @@ class Simulator:
         bn = b[1::2].tolist()
         modes = [_STICK if prev[k] == _SEP and bn[j] < 0.0 else prev[k]
                  for j, k in enumerate(idx)]
-        lam, modes, nsolve = _mode_iterate(W, b, modes, mu, tol, utol)
+        ms = self._mode_solver
+        lam, modes, nsolve = ms.iterate(W, b, modes, utol)
         if lam is not None:
             self._store(idx, modes, lam)
             return lam, MJt, "mode", nsolve
         # 2) block Gauss-Seidel with exact local 2-d solves, warm-started
-        lam_gs = [v for k in idx for v in self._lam_prev[k]]
+        prev_idx, prev_lam = self._lam_prev
+        pl = prev_lam.tolist() if prev_lam is not None else []
+        warm = {k: (pl[2 * j], pl[2 * j + 1]) for j, k in enumerate(prev_idx)}
+        lam_gs = [v for k in idx for v in warm.get(k, (0.0, 0.0))]
         Wl = W.tolist()
         bl = b.tolist()
         it = 0
@@ -581,25 +589,20 @@ class Simulator:
         lam_arr = np.array(lam_gs)
         # 3) polish: mode iterations started from the modes of the Gauss-Seidel result
         modes = _modes_of(lam_arr, W @ lam_arr + b, mu, tol)
-        lam, modes2, _ = _mode_iterate(W, b, modes, mu, tol, utol)
+        lam, modes2, _ = ms.iterate(W, b, modes, utol)
         if lam is not None:
             self._store(idx, modes2, lam)
             return lam, MJt, "gs", it
         self._store(idx, modes, lam_arr)
         return lam_arr, MJt, "gs-inexact", it
 
-    def _store(self, idx: list[int], modes: list[int], lam: np.ndarray) -> None:
-        ll = lam.tolist()
-        if len(idx) == 4:
-            self._modes = modes
-            self._lam_prev = [(ll[0], ll[1]), (ll[2], ll[3]), (ll[4], ll[5]), (ll[6], ll[7])]
-            return
+    def _store(self, idx: tuple[int, ...], modes: list[int], lam: np.ndarray) -> None:
+        """Keep the modes and impulses of this step's points ``idx`` as the next step's warm
+        start (the impulses are unpacked per point only when Gauss-Seidel needs them)."""
         new_modes = [_SEP, _SEP, _SEP, _SEP]
-        new_lam = [(0.0, 0.0)] * 4
         for j, k in enumerate(idx):
             new_modes[k] = modes[j]
-            new_lam[k] = (ll[2 * j], ll[2 * j + 1])
-        self._modes, self._lam_prev = new_modes, new_lam
+        self._modes, self._lam_prev = new_modes, (idx, lam)
 
     # ------------------------------------------------------------------ run loop
     def run(self, controller: Controller, T: float, *, stop_on_fall: bool = True) -> SimLog:
@@ -683,82 +686,114 @@ def _local_solve(a: float, c: float, dd: float, bt: float, bn: float,
     return 0.0, max(0.0, -bn / dd) if dd > 0.0 else 0.0
 
 
-def _mode_solve(W: np.ndarray, b: np.ndarray, modes: list[int], mu: float) -> np.ndarray | None:
-    """Impulses for fixed contact modes: one linear solve; None if singular."""
-    n2 = len(b)
-    if _SEP not in modes and _SLIDE_POS not in modes and _SLIDE_NEG not in modes:
-        _, x, info = lapack.dposv(W, -b)
-        return x if info == 0 else None
-    # generator lambda = G x, equations E (W G x + b) = 0
-    eq_rows: list[int] = []
-    gcols: list[tuple[int, float | None]] = []  # (row of lambda_n or lambda_t, friction slope)
-    for j, mk in enumerate(modes):
-        jt, jn = 2 * j, 2 * j + 1
-        if mk == _STICK:
-            gcols.append((jt, None))
-            gcols.append((jn, None))
-            eq_rows += [jt, jn]
-        elif mk in (_SLIDE_POS, _SLIDE_NEG):
-            gcols.append((jn, mu if mk == _SLIDE_POS else -mu))
-            eq_rows.append(jn)
-    lam = np.zeros(n2)
-    if not gcols:
-        return lam
-    G = np.zeros((n2, len(gcols)))
-    for ci, (row, slope) in enumerate(gcols):
-        G[row, ci] = 1.0
-        if slope is not None:
-            G[row - 1, ci] = slope
-    A = (W @ G)[eq_rows]
-    _, _, x, info = lapack.dgesv(A, -b[eq_rows])
-    if info != 0:
-        return None
-    return G @ x
+class _ModeSolver:
+    """Exact NCP impulses for fixed contact modes, and the active-set iterations on the modes.
 
+    For a mode per point, the NCP reduces to linear equations: stick fixes ``u = 0`` with both
+    impulses free, slide fixes ``u_n = 0`` with ``lambda_t = +-mu lambda_n`` (one free impulse),
+    separate fixes ``lambda = 0``. With the generator ``lambda = G x`` of the free impulses and
+    the rows E of the fixed velocities, ``E (W G x + b) = 0``. G and E depend on the modes (and
+    mu) only, so they are built once per mode tuple and cached; when every point sticks, the
+    system is ``W lambda = -b`` itself (W symmetric positive definite: Cholesky).
 
-def _mode_iterate(W: np.ndarray, b: np.ndarray, modes: list[int], mu: float, tol: float,
-                  utol: float, max_solves: int = 8) -> tuple[np.ndarray | None, list[int], int]:
-    """Active-set iterations on the contact modes (primal-dual active-set style).
-
-    Solve for the current modes; if an NCP condition fails, switch the offending points
-    (negative normal impulse -> separate; penetrating separated point -> stick; stick outside
-    the cone -> slide on that edge; slide whose velocity does not oppose the friction -> stick)
-    and repeat. Returns ``(lambda, modes, number of solves)`` or ``(None, modes, n)``.
-
-    The mode solve makes the mode's equalities hold exactly (stick: u = 0; slide: u_n = 0,
-    lambda_t = +-mu lambda_n; separate: lambda = 0), so when no point needs a switch, every
-    remaining NCP inequality has been checked and ``lambda`` solves the NCP.
+    Args:
+        mu: friction coefficient. tol: impulse slack of the NCP checks [N s].
     """
-    modes = list(modes)
-    for ns in range(1, max_solves + 1):
-        lam = _mode_solve(W, b, modes, mu)
-        if lam is None:
-            return None, modes, ns
-        u = (W @ lam + b).tolist()
-        ll = lam.tolist()
-        changed = False
-        for j, mk in enumerate(modes):
-            lt, ln, ut, un = ll[2 * j], ll[2 * j + 1], u[2 * j], u[2 * j + 1]
-            new = mk
-            if mk == _SEP:
-                if un < -utol:
+
+    def __init__(self, mu: float, tol: float) -> None:
+        self.mu, self.tol = mu, tol
+        self._systems: dict[tuple[int, ...], tuple[np.ndarray | None, np.ndarray | None]] = {}
+
+    def _system(self, modes: tuple[int, ...]) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """``(G, E)`` of ``modes``; ``(None, None)`` when every point sticks."""
+        sys_ = self._systems.get(modes)
+        if sys_ is not None:
+            return sys_
+        if all(mk == _STICK for mk in modes):
+            sys_ = (None, None)
+        else:
+            eq_rows: list[int] = []
+            gcols: list[tuple[int, float | None]] = []  # (row of lambda_n or t, friction slope)
+            for j, mk in enumerate(modes):
+                jt, jn = 2 * j, 2 * j + 1
+                if mk == _STICK:
+                    gcols.append((jt, None))
+                    gcols.append((jn, None))
+                    eq_rows += [jt, jn]
+                elif mk in (_SLIDE_POS, _SLIDE_NEG):
+                    gcols.append((jn, self.mu if mk == _SLIDE_POS else -self.mu))
+                    eq_rows.append(jn)
+            G = np.zeros((2 * len(modes), len(gcols)))
+            for ci, (row, slope) in enumerate(gcols):
+                G[row, ci] = 1.0
+                if slope is not None:
+                    G[row - 1, ci] = slope
+            sys_ = (G, np.array(eq_rows, dtype=np.intp))
+        self._systems[modes] = sys_
+        return sys_
+
+    @staticmethod
+    def solve(W: np.ndarray, b: np.ndarray, G: np.ndarray | None, E: np.ndarray | None
+              ) -> np.ndarray | None:
+        """Impulses of the mode system ``(G, E)``: one linear solve; None if singular."""
+        if G is None:
+            _, x, info = lapack.dposv(W, -b)
+            return x if info == 0 else None
+        if not len(E):  # every point separates
+            return np.zeros(len(b))
+        _, _, x, info = lapack.dgesv((W @ G)[E], -b[E])
+        if info != 0:
+            return None
+        return G @ x
+
+    def iterate(self, W: np.ndarray, b: np.ndarray, modes: list[int], utol: float,
+                max_solves: int = 8) -> tuple[np.ndarray | None, list[int], int]:
+        """Active-set iterations on the contact modes (primal-dual active-set style).
+
+        Solve for the current modes; if an NCP condition fails, switch the offending points
+        (negative normal impulse -> separate; penetrating separated point -> stick; stick
+        outside the cone -> slide on that edge; slide whose velocity does not oppose the
+        friction -> stick) and repeat. Returns ``(lambda, modes, number of solves)`` or
+        ``(None, modes, n)``.
+
+        The mode solve makes the mode's equalities hold exactly (stick: u = 0; slide: u_n = 0,
+        lambda_t = +-mu lambda_n; separate: lambda = 0), so when no point needs a switch, every
+        remaining NCP inequality has been checked and ``lambda`` solves the NCP. The
+        velocities ``u`` are needed only by separated and sliding points, so an all-stick
+        solve does not compute them.
+        """
+        mu, tol = self.mu, self.tol
+        modes = list(modes)
+        for ns in range(1, max_solves + 1):
+            G, E = self._system(tuple(modes))
+            lam = self.solve(W, b, G, E)
+            if lam is None:
+                return None, modes, ns
+            u = (W @ lam + b).tolist() if G is not None else None
+            ll = lam.tolist()
+            changed = False
+            for j, mk in enumerate(modes):
+                lt, ln = ll[2 * j], ll[2 * j + 1]
+                new = mk
+                if mk == _SEP:
+                    if u[2 * j + 1] < -utol:
+                        new = _STICK
+                elif ln < -tol:
+                    new = _SEP
+                elif mk == _STICK:
+                    if abs(lt) > mu * ln + tol:
+                        new = _SLIDE_POS if lt > 0.0 else _SLIDE_NEG
+                elif mk == _SLIDE_POS:
+                    if u[2 * j] > utol:
+                        new = _STICK
+                elif u[2 * j] < -utol:
                     new = _STICK
-            elif ln < -tol:
-                new = _SEP
-            elif mk == _STICK:
-                if abs(lt) > mu * ln + tol:
-                    new = _SLIDE_POS if lt > 0.0 else _SLIDE_NEG
-            elif mk == _SLIDE_POS:
-                if ut > utol:
-                    new = _STICK
-            elif ut < -utol:
-                new = _STICK
-            if new != mk:
-                modes[j] = new
-                changed = True
-        if not changed:
-            return lam, modes, ns
-    return None, modes, max_solves
+                if new != mk:
+                    modes[j] = new
+                    changed = True
+            if not changed:
+                return lam, modes, ns
+        return None, modes, max_solves
 
 
 def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float) -> list[int]:

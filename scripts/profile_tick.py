@@ -8,7 +8,8 @@ stabilizer, the benchmark's start), then replays them offline, part by part:
   (with ProxSuite's own internal solve time), the torque recovery / output; plus the whole
   ``WholeBodyController.solve`` as the benchmark sees it;
 * simulator: the whole ``Simulator.step``, its Pinocchio pass (aba + computeMinverse +
-  computeJointJacobians, timed on the same states), the contact solve and the fall check;
+  computeJointJacobians + updateFramePlacements, timed on the same states), the contact solve
+  and the fall check;
 * the walking loop: wall time per tick of the recorded walk minus the controller and the sim.
 
 The replayed simulator must reproduce the walk bit for bit (a determinism check, printed).
@@ -202,9 +203,10 @@ def profile_sim(robot, sims, state0) -> dict:
         pin.aba(m, d, q, v, tf, _WORLD)
         pin.computeMinverse(m, d)
         pin.computeJointJacobians(m, d)
+        pin.updateFramePlacements(m, d)
         t_pin.append((pc() - t0) * 1e6)
     return {"steps": len(sims), "replay_bit_exact": exact, "sim_step": _stats(step_us),
-            "pinocchio_pass (aba+Minv+jacobians)": _stats(t_pin),
+            "pinocchio_pass (aba+Minv+jacobians+frames)": _stats(t_pin),
             "contact_solve": _stats(t_contact) if t_contact else None,
             "fall_check": _stats(t_fall)}
 
