@@ -35,7 +35,8 @@ def quintic(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float,
     return np.array([c0, c1, c2, c3, c4, c5])
 
 
-def _eval(c: np.ndarray, t: float) -> tuple[float, float, float]:
+def _eval(c: list[float], t: float) -> tuple[float, float, float]:
+    """(p, v, a) of the quintic with coefficients ``c`` (a list: float arithmetic) at ``t``."""
     p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
     v = c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
     a = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))
@@ -73,19 +74,19 @@ class SwingTrajectory:
         T = max(t_land - t_now, self.min_segment_s)
         s = self.state
         self._t0 = t_now
-        self._cx = quintic(s[0, 0], s[0, 1], s[0, 2], x_land, 0.0, 0.0, T)
-        self._cp = quintic(s[2, 0], s[2, 1], s[2, 2], 0.0, 0.0, 0.0, T)
+        self._cx = quintic(s[0, 0], s[0, 1], s[0, 2], x_land, 0.0, 0.0, T).tolist()
+        self._cp = quintic(s[2, 0], s[2, 1], s[2, 2], 0.0, 0.0, 0.0, T).tolist()
         t_apex = self.t_lift + 0.5 * (t_land - self.t_lift)
         if t_now < t_apex - self.min_segment_s:
             self._cz_up = quintic(s[1, 0], s[1, 1], s[1, 2], self.clearance_m, 0.0, 0.0,
-                                  t_apex - t_now)
+                                  t_apex - t_now).tolist()
             self._t_apex = t_apex
         else:
             self._cz_up = None
             self._t_apex = t_now
         zs = _eval(self._cz_up, t_apex - t_now) if self._cz_up is not None else s[1]
         self._cz_down = quintic(zs[0], zs[1], zs[2], 0.0, self.v_touchdown, 0.0,
-                                max(t_land - self._t_apex, self.min_segment_s))
+                                max(t_land - self._t_apex, self.min_segment_s)).tolist()
 
     def update(self, t: float, t_land: float, x_land: float) -> np.ndarray:
         """Advance the reference to time ``t`` (re-planning if the target moved) and return it
@@ -98,20 +99,19 @@ class SwingTrajectory:
         return self.state
 
     def _advance(self, t: float) -> None:
-        s = self.state
         tl = t - self._t0
-        T = self.t_land - self._t0
         if t <= self.t_land:
-            s[0] = _eval(self._cx, tl)
-            s[2] = _eval(self._cp, tl)
+            x = _eval(self._cx, tl)
+            pitch = _eval(self._cp, tl)
         else:  # late: hold x and pitch
-            s[0] = (_eval(self._cx, T)[0], 0.0, 0.0)
-            s[2] = (0.0, 0.0, 0.0)
+            x = (_eval(self._cx, self.t_land - self._t0)[0], 0.0, 0.0)
+            pitch = (0.0, 0.0, 0.0)
         if self._cz_up is not None and t < self._t_apex:
-            s[1] = _eval(self._cz_up, t - self._t0)
+            z = _eval(self._cz_up, tl)
         elif t <= self.t_land:
-            s[1] = _eval(self._cz_down, t - self._t_apex)
+            z = _eval(self._cz_down, t - self._t_apex)
         else:  # past the planned landing: keep descending slowly until contact
             z_end = _eval(self._cz_down, self.t_land - self._t_apex)[0]
-            s[1] = (z_end + self.v_touchdown * (t - self.t_land), self.v_touchdown, 0.0)
+            z = (z_end + self.v_touchdown * (t - self.t_land), self.v_touchdown, 0.0)
+        self.state[:] = (x, z, pitch)
         self._t = t

@@ -41,6 +41,8 @@ from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 __all__ = ["RobotPlantParams", "RobotPlant"]
 
 _OTHER = {"left": "right", "right": "left"}
+_NAN3 = np.full(3, math.nan)
+_NAN3.flags.writeable = False  # shared by every measurement without a swing reference
 _STATUS_CODE = {"solved": 0, "max_iter": 1, "primal_infeasible": 2, "dual_infeasible": 3,
                 "closest_primal_feasible": 4, "not_run": 5, "solved_without_torque_limits": 6}
 
@@ -121,12 +123,15 @@ class RobotPlant(Plant):
         self.stance = "right"
         self._t = 0.0
         self._H_int = 0.0
-        self._last = None
         self._landed = False
         self._step_qp_fail = 0
         self._I = 10.0
-        self._com_cache = None
-        self._meas_cache = None
+        self._com_key = self._meas_key = None
+        # the controller's task objects, reused every tick (their fields are overwritten)
+        self._ft_stance = FootTask("stance")
+        self._ft_unload = FootTask("unload")
+        self._ft_swing = FootTask("swing")
+        self._task = WbcTask(np.zeros(3), {"left": self._ft_stance, "right": self._ft_stance})
 
     def __repr__(self) -> str:
         return f"RobotPlant(M={self.M:.2f} kg, dt={self.dt:g} s, params={self.params})"
@@ -161,8 +166,7 @@ class RobotPlant(Plant):
         self._last_res = None
         self._last_out = None
         self._sim_us = 0.0
-        self._com_cache = None
-        self._meas_cache = None
+        self._com_key = self._meas_key = None
         self._hdot_ref = np.zeros(3)
         self.fall_reason = None
         d = self._data
@@ -201,37 +205,38 @@ class RobotPlant(Plant):
         v[cols] = np.linalg.solve(J, np.r_[0.0, 0.0, 0.0, xd0, yd0, 0.0])
         return v
 
-    def _com(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """CoM position, velocity and thesis-sense angular momentum of the current state
+    def _com(self) -> tuple[float, float, float, float, float]:
+        """CoM x, z, velocity ẋ, ż and thesis-sense angular momentum H of the current state
         (computed once per simulator state: measure() and advance() share it)."""
         key = self.sim.step_count
-        if self._com_cache is not None and self._com_cache[0] == key:
-            return self._com_cache[1]
+        if self._com_key == key:
+            return self._com_val
         r, d = self.robot, self._data
-        q, v = self.sim.q, self.sim.v
-        h = pin.computeCentroidalMomentum(r.model, d, q, v)
-        out = (d.com[0].copy(), h.linear / self.M, -float(h.angular[1]))
-        self._com_cache = (key, out)
-        return out
+        h = pin.computeCentroidalMomentum(r.model, d, self.sim.q, self.sim.v)
+        cx, _, cz = d.com[0].tolist()
+        lx, _, lz, _, ay, _ = h.vector.tolist()  # (linear; angular)
+        M = self.M
+        self._com_key, self._com_val = key, (cx, cz, lx / M, lz / M, -ay)
+        return self._com_val
 
     def measure(self) -> Measurement:
         key = (self.sim.step_count, self.stance)
-        if self._meas_cache is not None and self._meas_cache[0] == key:
-            return self._meas_cache[1]
-        m = self._measure()
-        self._meas_cache = (key, m)
-        return m
+        if self._meas_key != key:
+            self._meas_key, self._meas = key, self._measure()
+        return self._meas
 
     def _measure(self) -> Measurement:
-        c, cd, H = self._com()
+        x, y, xd, yd, H = self._com()
         res, out = self._last_res, self._last_out
+        # no copies: the simulator replaces sim.q / sim.v every step, and the step result, the
+        # controller output, _hdot_ref and the swing task's arrays are new every tick
         cop = res.cop_x if res is not None else math.nan
         f = res.forces if res is not None else np.zeros((4, 2))
         extra = {
-            "robot_q": self.sim.q.copy(), "robot_v": self.sim.v.copy(),
+            "robot_q": self.sim.q, "robot_v": self.sim.v,
             "tau": out.tau if out is not None else np.zeros(6),
-            "contact_forces": np.array(f),
-            "hdot_ref": self._hdot_ref.copy(),
+            "contact_forces": f,
+            "hdot_ref": self._hdot_ref,
             "hdot_achieved": out.hdot_achieved if out is not None else np.full(3, math.nan),
             "qp_status": _STATUS_CODE.get(out.status, 9) if out is not None else -1,
             "qp_iterations": out.iterations if out is not None else 0,
@@ -241,43 +246,47 @@ class RobotPlant(Plant):
             "sim_step_us": self._sim_us,
             "qp_fallback": bool(out.fallback) if out is not None else False,
             "stance_left": self.stance == "left",
-            "swing_ref": self.swing.state[:, 0].copy() if self._swinging else np.full(3, np.nan),
+            "swing_ref": self._ft_swing.pos if self._swinging else _NAN3,
         }
-        return Measurement(x=float(c[0]), xd=float(cd[0]), xdd=math.nan, y=float(c[2]),
-                           yd=float(cd[2]), H=H, theta=-float(self.sim.q[2]), cop=cop,
-                           extra=extra)
+        return Measurement(x=x, xd=xd, xdd=math.nan, y=y, yd=yd, H=H,
+                           theta=-float(self.sim.q[2]), cop=cop, extra=extra)
 
     # ------------------------------------------------------------------ control + physics
     def advance(self, z_cop_ref: float, z_i: float, t_i: float, h: float,
                 wrench: Wrench = ZERO_WRENCH, plan=None) -> None:
         p = self.params
-        c, cd, H = self._com()
+        x, y, _, yd, H = self._com()
         T_i = plan.T if plan is not None else 0.4
         L_i = plan.L if plan is not None else 0.0
         # (3-34) with T_z = 0 in part (3): F_x is the LIPM force that puts the CoP at z_des
         # under the SWM's Assumption 3 (Ḣ ≈ 0); the robot's real Ḣ (swing leg, torso) then
         # moves the CoP inside the foot instead of being folded into F_x (spec ch3 §6.2 note).
         # Angular momentum is regulated towards zero separately, in the QP's angular row.
-        fx, fy, _ = momentum_forces(float(c[0]), float(c[2]), float(cd[2]), 0.0, 0.0,
+        fx, fy, _ = momentum_forces(x, y, yd, 0.0, 0.0,
                                     z_cop_ref, t_i, None, self.refs, p.gains, self.M,
                                     self._I, self.walker.h, self.walker.g)
         tz = -p.kd_angular * H
         self._hdot_ref = np.array([fx, fy - self.M * self.walker.g, -tz])
-        feet = {self.stance: FootTask("stance")}
+        task = self._task
+        task.hdot_ref = self._hdot_ref
+        feet = task.feet
+        feet[self.stance] = self._ft_stance
         other = _OTHER[self.stance]
         if plan is not None and math.isinf(plan.T):  # standing (the stop phase): both feet down
-            feet[other] = FootTask("stance")
+            feet[other] = self._ft_stance
         elif t_i < p.ds_s and not self._swinging and not self._skip_ds:
-            feet[other] = FootTask("unload", f_max_scale=1.0 - t_i / p.ds_s if p.ds_s else 0.0)
+            ft = self._ft_unload
+            ft.f_max_scale = 1.0 - t_i / p.ds_s if p.ds_s else 0.0
+            feet[other] = ft
         else:
             x_land = z_i + L_i
             if not self._swinging:
                 self.swing.start(self.robot.sole_pose(self.sim.q, other), t_i, T_i, x_land)
                 self._swinging = True
-            s = self.swing.update(t_i, T_i, x_land)
-            feet[other] = FootTask("swing", pos=s[:, 0].copy(), vel=s[:, 1].copy(),
-                                   acc=s[:, 2].copy())
-        out = self.wbc.solve(self.sim.q, self.sim.v, WbcTask(self._hdot_ref, feet))
+            ft = self._ft_swing
+            ft.pos, ft.vel, ft.acc = self.swing.update(t_i, T_i, x_land).T.copy()  # (x, z, pitch)
+            feet[other] = ft
+        out = self.wbc.solve(self.sim.q, self.sim.v, task)
         if out.fallback:
             self._step_qp_fail += 1
         f_ext = None
@@ -294,7 +303,8 @@ class RobotPlant(Plant):
             return
         if self._swinging:
             k0, k1 = (0, 1) if other == "left" else (2, 3)
-            fz = res.forces[k0, 1] + res.forces[k1, 1]
+            f = res.forces
+            fz = f[k0, 1] + f[k1, 1]
             progress = (t_i - self.swing.t_lift) / max(T_i - self.swing.t_lift, 1e-6)
             if fz > p.touchdown_force_N and progress >= p.min_swing_fraction:
                 self._landed = True
