@@ -37,6 +37,9 @@ DIVERGED_DISTANCE_M = 3.0
 DIVERGED_SPEED_MPS = 10.0
 #: after the stop phase, a CoM speed below this counts as stopped
 STOPPED_SPEED_MPS = 0.05
+#: the signals the loop records every tick (then the plant's ``Measurement.extra`` ones)
+LOOP_SIGNALS = ("t", "step", "t_i", "x", "xd", "xdd", "y", "yd", "H", "theta", "z_i", "dz",
+                "cop", "p", "q", "push")
 
 
 @dataclass
@@ -255,10 +258,11 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     L_prev = init.L_prev
     i, t, t_i = 1, 0.0, 0.0
     steps: list[StepRecord] = []
-    sig: dict[str, list] = {k: [] for k in ("t", "step", "t_i", "x", "xd", "xdd", "y", "yd",
-                                            "H", "theta", "z_i", "dz", "cop", "p", "q",
-                                            "push")}
-    extra_keys: list[str] | None = None
+    # signals: one row per tick (a tuple of the loop's signals, one of the plant's extra ones),
+    # split into arrays per signal at the end
+    rows: list[tuple] = []
+    extra_rows: list[tuple] = []
+    extra_keys: tuple[str, ...] | None = None
     fall_reason = None
 
     def start_step() -> StepRecord:
@@ -271,19 +275,16 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     def log(m, plan_dz: float, wrench: Wrench) -> None:
         nonlocal extra_keys
         s = m.x - z_i
-        for k, v in (("t", t), ("step", i), ("t_i", t_i), ("x", m.x), ("xd", m.xd),
-                     ("xdd", m.xdd), ("y", m.y), ("yd", m.yd), ("H", m.H), ("theta", m.theta),
-                     ("z_i", z_i), ("dz", plan_dz), ("cop", m.cop), ("p", s - m.xd / w),
-                     ("q", s + m.xd / w), ("push", not wrench.is_zero)):
-            sig[k].append(v)
-        if extra_keys is None:
-            extra_keys = list(m.extra)
+        rows.append((t, i, t_i, m.x, m.xd, m.xdd, m.y, m.yd, m.H, m.theta, z_i, plan_dz, m.cop,
+                     s - m.xd / w, s + m.xd / w, not wrench.is_zero))
+        ex = m.extra
+        if extra_keys is None:  # the plant's signals are those of its first measurement
+            extra_keys = tuple(ex)
             for k in extra_keys:
-                if k in sig:
+                if k in LOOP_SIGNALS:
                     raise ValueError(f"plant signal {k!r} clashes with a walking-loop signal")
-                sig[k] = []
-        for k in extra_keys:
-            sig[k].append(m.extra.get(k, math.nan))
+        extra_rows.append(tuple(ex.values()) if tuple(ex) == extra_keys
+                          else tuple(ex.get(k, math.nan) for k in extra_keys))
 
     rec = start_step()
     if record_signals:
@@ -369,7 +370,11 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 fall_reason = plant.fall_reason
                 break
         stop_speed = abs(plant.measure().xd)
-    signals = {k: np.asarray(v) for k, v in sig.items()} if record_signals else {}
+    signals = {}
+    if record_signals:
+        for keys, table in ((LOOP_SIGNALS, rows), (extra_keys, extra_rows)):
+            columns = zip(*table, strict=True)
+            signals.update((k, np.asarray(c)) for k, c in zip(keys, columns, strict=True))
     fell = fall_reason is not None
     return WalkResult(plant=plant.name, stabilizer=stabilizer.name, omega=w,
                       p_c=stabilizer.p_c, q_c=stabilizer.q_c, L_c=stabilizer.L_c,
