@@ -58,60 +58,59 @@ class SwingTrajectory:
                                        unit="m")
         self.v_touchdown = check_range("v_touchdown", v_touchdown, -5.0, 0.0, unit="m/s")
         self.min_segment_s = min_segment_s
-        self.state = np.zeros((3, 3))  # rows x, z, pitch; cols p, v, a
+        # the reference state: (position, velocity, acceleration) of x, z and pitch
+        self._x = self._z = self._pitch = (0.0, 0.0, 0.0)
 
     def start(self, pose: np.ndarray, t_now: float, t_land: float, x_land: float) -> None:
         """Lift-off at ``t_now`` from ``pose`` (x, z, pitch) at rest; land at ``t_land``."""
-        self.state[:] = 0.0
-        self.state[:, 0] = pose
+        x, z, pitch = pose.tolist()
+        self._x, self._z, self._pitch = (x, 0.0, 0.0), (z, 0.0, 0.0), (pitch, 0.0, 0.0)
         self.t_lift = t_now
-        self._t = t_now
         self._plan(t_now, t_land, x_land)
 
     def _plan(self, t_now: float, t_land: float, x_land: float) -> None:
         self.t_land = t_land
         self.x_land = x_land
         T = max(t_land - t_now, self.min_segment_s)
-        s = self.state
         self._t0 = t_now
-        self._cx = quintic(s[0, 0], s[0, 1], s[0, 2], x_land, 0.0, 0.0, T).tolist()
-        self._cp = quintic(s[2, 0], s[2, 1], s[2, 2], 0.0, 0.0, 0.0, T).tolist()
+        self._cx = quintic(*self._x, x_land, 0.0, 0.0, T).tolist()
+        self._cp = quintic(*self._pitch, 0.0, 0.0, 0.0, T).tolist()
         t_apex = self.t_lift + 0.5 * (t_land - self.t_lift)
         if t_now < t_apex - self.min_segment_s:
-            self._cz_up = quintic(s[1, 0], s[1, 1], s[1, 2], self.clearance_m, 0.0, 0.0,
-                                  t_apex - t_now).tolist()
+            self._cz_up = quintic(*self._z, self.clearance_m, 0.0, 0.0, t_apex - t_now).tolist()
             self._t_apex = t_apex
         else:
             self._cz_up = None
             self._t_apex = t_now
-        zs = _eval(self._cz_up, t_apex - t_now) if self._cz_up is not None else s[1]
-        self._cz_down = quintic(zs[0], zs[1], zs[2], 0.0, self.v_touchdown, 0.0,
+        zs = _eval(self._cz_up, t_apex - t_now) if self._cz_up is not None else self._z
+        self._cz_down = quintic(*zs, 0.0, self.v_touchdown, 0.0,
                                 max(t_land - self._t_apex, self.min_segment_s)).tolist()
 
-    def update(self, t: float, t_land: float, x_land: float) -> np.ndarray:
-        """Advance the reference to time ``t`` (re-planning if the target moved) and return it
-        as a (3, 3) array: rows x, z, pitch; columns position, velocity, acceleration."""
+    def update(self, t: float, t_land: float, x_land: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance the reference to time ``t`` (re-planning if the target moved) and return
+        its position, velocity and acceleration, each (3,) (x, z, pitch) [m, rad, rates]."""
         if (abs(t_land - self.t_land) > 1e-9 or abs(x_land - self.x_land) > 1e-9) and \
                 t_land - t > self.min_segment_s:
             self._advance(t)
             self._plan(t, t_land, x_land)
         self._advance(t)
-        return self.state
+        x, z, pitch = self._x, self._z, self._pitch
+        return (np.array((x[0], z[0], pitch[0])), np.array((x[1], z[1], pitch[1])),
+                np.array((x[2], z[2], pitch[2])))
 
     def _advance(self, t: float) -> None:
         tl = t - self._t0
         if t <= self.t_land:
-            x = _eval(self._cx, tl)
-            pitch = _eval(self._cp, tl)
+            self._x = _eval(self._cx, tl)
+            self._pitch = _eval(self._cp, tl)
         else:  # late: hold x and pitch
-            x = (_eval(self._cx, self.t_land - self._t0)[0], 0.0, 0.0)
-            pitch = (0.0, 0.0, 0.0)
+            self._x = (_eval(self._cx, self.t_land - self._t0)[0], 0.0, 0.0)
+            self._pitch = (0.0, 0.0, 0.0)
         if self._cz_up is not None and t < self._t_apex:
-            z = _eval(self._cz_up, tl)
+            self._z = _eval(self._cz_up, tl)
         elif t <= self.t_land:
-            z = _eval(self._cz_down, t - self._t_apex)
+            self._z = _eval(self._cz_down, t - self._t_apex)
         else:  # past the planned landing: keep descending slowly until contact
             z_end = _eval(self._cz_down, self.t_land - self._t_apex)[0]
-            z = (z_end + self.v_touchdown * (t - self.t_land), self.v_touchdown, 0.0)
-        self.state[:] = (x, z, pitch)
-        self._t = t
+            self._z = (z_end + self.v_touchdown * (t - self.t_land), self.v_touchdown, 0.0)

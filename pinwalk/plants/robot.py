@@ -119,6 +119,8 @@ class RobotPlant(Plant):
         self.M = self.robot.mass
         self.refs = MomentumReferences.zero()
         self._data = self.robot.model.createData()
+        # live views into self._data, refreshed by computeCentroidalMomentum
+        self._com_pos, self._hg = self._data.com[0], self._data.hg.vector
         self.swing = SwingTrajectory(self.params.clearance_m, self.params.v_touchdown)
         self.stance = "right"
         self._t = 0.0
@@ -211,10 +213,9 @@ class RobotPlant(Plant):
         key = self.sim.step_count
         if self._com_key == key:
             return self._com_val
-        r, d = self.robot, self._data
-        h = pin.computeCentroidalMomentum(r.model, d, self.sim.q, self.sim.v)
-        cx, _, cz = d.com[0].tolist()
-        lx, _, lz, _, ay, _ = h.vector.tolist()  # (linear; angular)
+        pin.computeCentroidalMomentum(self.robot.model, self._data, self.sim.q, self.sim.v)
+        cx, _, cz = self._com_pos.tolist()
+        lx, _, lz, _, ay, _ = self._hg.tolist()  # (linear; angular)
         M = self.M
         self._com_key, self._com_val = key, (cx, cz, lx / M, lz / M, -ay)
         return self._com_val
@@ -284,7 +285,7 @@ class RobotPlant(Plant):
                 self.swing.start(self.robot.sole_pose(self.sim.q, other), t_i, T_i, x_land)
                 self._swinging = True
             ft = self._ft_swing
-            ft.pos, ft.vel, ft.acc = self.swing.update(t_i, T_i, x_land).T.copy()  # (x, z, pitch)
+            ft.pos, ft.vel, ft.acc = self.swing.update(t_i, T_i, x_land)
             feet[other] = ft
         out = self.wbc.solve(self.sim.q, self.sim.v, task)
         if out.fallback:
