@@ -63,7 +63,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 import pinocchio as pin
@@ -218,11 +218,16 @@ class StepResult:
     tau: np.ndarray
     solver: str = "none"
     iterations: int = 0
+    _forces: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def forces(self) -> np.ndarray:
-        """(4, 2) contact forces (f_x, f_z) [N] = impulses / dt."""
-        return self.impulses / self.dt_s
+        """(4, 2) contact forces (f_x, f_z) [N] = impulses / dt (computed once, read-only)."""
+        f = self._forces
+        if f is None:
+            f = self._forces = self.impulses / self.dt_s
+            f.flags.writeable = False
+        return f
 
     @property
     def points(self) -> np.ndarray:

@@ -168,8 +168,14 @@ class StepStabilizer(ABC):
         In "touchdown" mode the decision is made on the first call of each step (t_i = 0 at
         touchdown) and held; in "continuous" mode it is re-made every call from (2-21).
         """
-        for name in ("x", "xd", "z_i", "t_i", "L_prev"):
-            check_finite(f"state.{name}", getattr(state, name))
+        checked = (state.x, state.xd, state.z_i, state.t_i, state.L_prev)
+        try:
+            finite = all(map(math.isfinite, checked))
+        except TypeError:  # not a number: check_finite says which
+            finite = False
+        if not finite:
+            for name, value in zip(("x", "xd", "z_i", "t_i", "L_prev"), checked, strict=True):
+                check_finite(f"state.{name}", value)
         new_step = self._decision is None or self._decision_step != state.step
         if new_step or self.replan == "continuous":
             p, q = state.pq(self.omega)
