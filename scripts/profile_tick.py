@@ -10,7 +10,10 @@ stabilizer, the benchmark's start), then replays them offline, part by part:
 * simulator: the whole ``Simulator.step``, its Pinocchio pass (aba + computeMinverse +
   computeJointJacobians + updateFramePlacements, timed on the same states), the contact solve
   and the fall check;
-* the walking loop: wall time per tick of the recorded walk minus the controller and the sim.
+* the walking loop: wall time per tick of the recorded walk minus the controller and the sim
+  (as the walk's signals time them, and around the whole ``wbc.solve`` / ``sim.step`` calls),
+  and the loop alone: the walk replayed with the controller and the simulator returning their
+  recorded outputs.
 
 The replayed simulator must reproduce the walk bit for bit (a determinism check, printed).
 
@@ -85,6 +88,55 @@ def record(steps: int):
     loop["loop_overhead_mean_us"] = loop["wall_per_tick_us"] - float(
         np.mean(sig["qp_build_us"] + sig["qp_solve_us"] + sig["sim_step_us"]))
     return plant, ctrl, sims, (q0, v0), loop
+
+
+def profile_loop(steps: int, reps: int = 3) -> dict:
+    """Loop overhead per tick: (1) a walk timed around the whole controller and simulator calls;
+    (2) the loop alone, in walks whose controller and simulator return the outputs recorded in
+    (1) (same ticks, no physics or QP); best of ``reps``."""
+    pc = time.perf_counter
+    st = make_stabilizer("s2")
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    plant = RobotPlant()
+    sim, outputs, spent = plant.sim, [], [0.0]
+    solve0, step0 = plant.wbc.solve, sim.step
+
+    def solve(q, v, task):
+        t0 = pc()
+        out = solve0(q, v, task)
+        spent[0] += pc() - t0
+        outputs.append(out)
+        return out
+
+    def step(tau, f_ext=None):
+        t0 = pc()
+        res = step0(tau, f_ext)
+        spent[0] += pc() - t0
+        outputs.append((res, sim.q, sim.v, sim.t))
+        return res
+
+    plant.wbc.solve, sim.step = solve, step
+    t0 = pc()
+    r = walk(plant, st, init, steps)
+    wall = pc() - t0
+    ticks = len(r.signals["t"]) - 1
+    alone = []
+    for _ in range(reps):
+        p2 = RobotPlant()
+        replay, sim2 = iter(outputs), p2.sim
+
+        def step2(tau, f_ext=None, replay=replay, sim2=sim2):
+            res, sim2.q, sim2.v, sim2.t = next(replay)
+            sim2.step_count += 1
+            return res
+
+        p2.wbc.solve = lambda q, v, task, replay=replay: next(replay)
+        p2.sim.step = step2
+        t0 = pc()
+        walk(p2, make_stabilizer("s2"), init, steps)
+        alone.append((pc() - t0) / ticks * 1e6)
+    return {"loop_overhead_outside_calls_mean_us": (wall - spent[0]) / ticks * 1e6,
+            "loop_alone_per_tick_us": min(alone)}
 
 
 def check_exact(robot, ctrl) -> dict:
@@ -239,6 +291,7 @@ def main() -> None:
                     help="check the exact active-set ticks against ProxSuite at eps 1e-11")
     args = ap.parse_args()
     plant, ctrl, sims, state0, loop = record(args.steps)
+    loop.update(profile_loop(args.steps))
     out = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
            "controller": profile_controller(plant.robot, ctrl),
            "simulator": profile_sim(plant.robot, sims, state0), "walk_loop": loop}
