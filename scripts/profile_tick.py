@@ -4,9 +4,9 @@
 Records the inputs of every controller tick and simulator step of a walk (RobotPlant, the "s2"
 stabilizer, the benchmark's start), then replays them offline, part by part:
 
-* controller: Pinocchio calls, QP assembly (numpy), ProxSuite ``update``, ProxSuite ``solve``
-  (with ProxSuite's own internal solve time), the torque recovery / output; plus the whole
-  ``WholeBodyController.solve`` as the benchmark sees it;
+* controller, for the compiled and the NumPy assembly: the Pinocchio calls, the assembly with
+  the unconstrained minimiser, what follows it on unconstrained and on ProxSuite ticks, and the
+  whole ``WholeBodyController.solve``; for reference, ProxSuite on every tick;
 * simulator: the whole ``Simulator.step``, its Pinocchio pass (aba + computeMinverse +
   computeJointJacobians + updateFramePlacements, timed on the same states), the contact solve
   and the fall check;
@@ -19,9 +19,9 @@ The replayed simulator must reproduce the walk bit for bit (a determinism check,
 
     /tmp/venv/bin/python scripts/profile_tick.py [--steps 6] [--json] [--line] [--check]
 
-``--line`` additionally runs ``line_profiler`` (if installed) over the controller build/solve
-and ``Simulator.step`` and prints the per-line tables. ``--check`` compares every tick the
-controller solved on its exact active-set path with ProxSuite run to eps_abs = 1e-11.
+``--line`` additionally runs ``line_profiler`` (if installed) over the controller's Pinocchio
+block and solve and ``Simulator.step`` and prints the per-line tables. ``--check`` compares every
+tick's reduced QP with the un-eliminated QP over (v̇, λ, τ) solved by ProxSuite to 1e-11.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from pinwalk.plants.robot import RobotPlant
 from pinwalk.scenarios import cycle_initial_state
 from pinwalk.sim import Simulator
 from pinwalk.stabilizers import make_stabilizer
-from pinwalk.wbc import WholeBodyController
+from pinwalk.wbc import WbcParams, WholeBodyController
 
 _WORLD = pin.Convention.WORLD
 
@@ -140,75 +140,65 @@ def profile_loop(steps: int, reps: int = 3) -> dict:
 
 
 def check_exact(robot, ctrl) -> dict:
-    """On every tick solved by the exact active-set path, the same QP solved by ProxSuite to
-    eps_abs = 1e-11 (cold): the largest differences of v̇ and of the torques."""
+    """Every tick's reduced QP against the un-eliminated problem over (v̇, λ, τ) solved by
+    ProxSuite to eps_abs = 1e-11 (cold): the largest cost gap and v̇ / τ differences."""
     w = WholeBodyController(robot)
-    dv, dt, n = 0.0, 0.0, 0
+    dc, dv, dt, n = 0.0, 0.0, 0.0, 0
     for q, v, task in ctrl:
         out = w.solve(q, v, task)
-        if w.last_path != "active_set":
-            continue
-        vdot, tau = w.reference_solution(1e-11)
-        dv = max(dv, float(np.abs(vdot - out.vdot).max()))
-        dt = max(dt, float(np.abs(tau - out.tau).max()))
+        ref = w.reference_solution(1e-11)
+        dc = max(dc, abs(ref["cost_of_solve"] - ref["cost"]) / max(abs(ref["cost"]), 1e-12))
+        dv = max(dv, float(np.abs(ref["vdot"] - out.vdot).max()))
+        dt = max(dt, float(np.abs(ref["tau"] - out.tau).max()))
         n += 1
-    return {"exact_ticks_checked": n, "max_abs_dvdot": dv, "max_abs_dtau_Nm": dt}
+    return {"ticks_checked": n, "max_rel_cost_gap": dc, "max_abs_dvdot": dv,
+            "max_abs_dtau_Nm": dt}
 
 
 def profile_controller(robot, ctrl) -> dict:
+    """The controller tick by part, per assembly ("compiled" C kernel, "numpy" reference),
+    and ProxSuite on every tick for reference."""
     pc = time.perf_counter
-    # pass 1: the public tick, as the benchmark splits it
-    w = WholeBodyController(robot)
-    pin_us, build, solve, total, paths = [], [], [], [], []
+    out_d = {"ticks": len(ctrl)}
+    for assembly in ("compiled", "numpy"):
+        try:
+            w = WholeBodyController(robot, WbcParams(assembly=assembly))
+        except ValueError as e:  # the extension is not built
+            out_d[f"{assembly}: not available"] = str(e)
+            continue
+        pin_us, build, solve, total, paths = [], [], [], [], []
+        for q, v, task in ctrl:
+            t0 = pc()
+            out = w.solve(q, v, task)
+            total.append((pc() - t0) * 1e6)
+            pin_us.append(out.pinocchio_time_us)
+            build.append(out.build_time_us)
+            solve.append(out.solve_time_us)
+            paths.append(out.path)
+        pa, so, pin_a, build_a = (np.array(paths), np.array(solve), np.array(pin_us),
+                                  np.array(build))
+        unc = pa == "unconstrained"
+        parts = {
+            "tick (solve() wall)": _stats(total),
+            "pinocchio calls": _stats(pin_a),
+            "assembly + unconstrained minimiser": _stats(build_a - pin_a),
+            "then, unconstrained ticks (outputs)": _stats(so[unc]) if unc.any() else None,
+            "then, ProxSuite ticks (solve + outputs)": _stats(so[~unc]) if (~unc).any()
+            else None,
+            "unconstrained_fraction": float(unc.mean()),
+            "ratio_tick_to_pinocchio": float(np.median(total) / np.median(pin_a)),
+        }
+        out_d.update({f"{assembly}: {k}": v for k, v in parts.items()})
+    # reference: ProxSuite on every tick (exact_unconstrained=False)
+    w2 = WholeBodyController(robot, WbcParams(exact_unconstrained=False))
+    so, iters = [], []
     for q, v, task in ctrl:
-        t0 = pc()
-        out = w.solve(q, v, task)
-        total.append((pc() - t0) * 1e6)
-        pin_us.append(out.pinocchio_time_us)
-        build.append(out.build_time_us)
-        solve.append(out.solve_time_us)
-        paths.append(w.last_path)
-    paths_a = np.array(paths)
-    solve_a = np.array(solve)
-    exact = paths_a == "active_set"
-    # pass 2 (reference): ProxSuite on every tick, update and solve timed apart
-    w2 = WholeBodyController(robot)
-    qp = w2.qp
-    b2, up, so, internal, iters = [], [], [], [], []
-    for k, (q, v, task) in enumerate(ctrl):
-        t0 = pc()
-        w2._build(q, v, task)
-        t1 = pc()
-        if k == 0:
-            qp.init(w2.H, w2.gv, w2.A, w2.b, w2.C, w2.lo, w2.up, w2.lbox, w2.ubox)
-        else:
-            qp.update(w2.H, w2.gv, w2.A, w2.b, w2.C, w2.lo, w2.up, w2.lbox, w2.ubox,
-                      update_preconditioner=False)
-        t2 = pc()
-        qp.solve()
-        t3 = pc()
-        b2.append((t1 - t0) * 1e6)
-        up.append((t2 - t1) * 1e6)
-        so.append((t3 - t2) * 1e6)
-        internal.append(qp.results.info.solve_time)
-        iters.append(qp.results.info.iter)
-    pin_a, build_a = np.array(pin_us), np.array(build)
-    return {
-        "ticks": len(ctrl),
-        "tick_total (solve() wall)": _stats(total),
-        "pinocchio": _stats(pin_a),
-        "qp_assembly (build - pinocchio)": _stats(build_a - pin_a),
-        "solve + recovery (solve_time_us), all ticks": _stats(solve_a),
-        "  ... on exact active-set ticks": _stats(solve_a[exact]) if exact.any() else None,
-        "  ... on ProxSuite ticks": _stats(solve_a[~exact]) if (~exact).any() else None,
-        "exact_active_set_fraction": float(exact.mean()),
-        "reference, ProxSuite every tick: update": _stats(up[1:]),
-        "reference, ProxSuite every tick: solve": _stats(so),
-        "reference, ProxSuite every tick: internal solve_time": _stats(internal),
-        "reference, ProxSuite every tick: iterations (median)": float(np.median(iters)),
-        "ratio_tick_to_pinocchio": float(np.median(build_a + np.array(solve))
-                                         / np.median(pin_a)),
-    }
+        out = w2.solve(q, v, task)
+        so.append(out.solve_time_us)
+        iters.append(out.iterations)
+    out_d["reference, ProxSuite every tick: update + solve + outputs"] = _stats(so)
+    out_d["reference, ProxSuite every tick: iterations (median)"] = float(np.median(iters))
+    return out_d
 
 
 def profile_sim(robot, sims, state0) -> dict:
@@ -272,8 +262,8 @@ def line_profile(robot, ctrl, sims, state0) -> None:
     w = WholeBodyController(robot)
     sim = Simulator(robot)
     sim.reset(*state0)
-    lp = LineProfiler(WholeBodyController._build, WholeBodyController.solve, Simulator.step,
-                      Simulator._solve_contacts)
+    lp = LineProfiler(WholeBodyController._pinocchio_terms, WholeBodyController.solve,
+                      Simulator.step, Simulator._solve_contacts)
     f, g = lp(w.solve), lp(sim.step)
     for q, v, task in ctrl:
         f(q, v, task)
@@ -288,7 +278,7 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print JSON only")
     ap.add_argument("--line", action="store_true", help="also run line_profiler")
     ap.add_argument("--check", action="store_true",
-                    help="check the exact active-set ticks against ProxSuite at eps 1e-11")
+                    help="check every tick's reduced QP against the full QP (ProxSuite, 1e-11)")
     args = ap.parse_args()
     plant, ctrl, sims, state0, loop = record(args.steps)
     loop.update(profile_loop(args.steps))
@@ -296,7 +286,7 @@ def main() -> None:
            "controller": profile_controller(plant.robot, ctrl),
            "simulator": profile_sim(plant.robot, sims, state0), "walk_loop": loop}
     if args.check:
-        out["exact_path_check"] = check_exact(plant.robot, ctrl)
+        out["reduced_vs_full_qp_check"] = check_exact(plant.robot, ctrl)
     if args.json:
         print(json.dumps(out, indent=2))
     else:
