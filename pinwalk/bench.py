@@ -57,13 +57,14 @@ def run_bench(quick: bool = False) -> dict:
 def bench_control_loop(sim_seconds: float = 10.0) -> dict:
     """One control tick of the robot, split, over a walk of ``sim_seconds`` at 1 kHz.
 
-    Reports median/p99 of: the Pinocchio calls of the controller, the QP assembly (numpy), the
-    ProxSuite update + solve, the controller tick (their sum), and the simulator step; the
-    real-time factor of the whole walk (simulated time / wall time, walking loop included);
-    the ratio of the controller tick to the unavoidable Pinocchio calls timed in the same run.
+    The walk (RobotPlant, the "s2" stabilizer, from the cycle) runs with its controller's
+    ``solve`` wrapped to keep each tick's timings and path. Reports median/p99 of: the Pinocchio
+    calls (the unavoidable part), the QP assembly with the unconstrained minimiser (``build −
+    pinocchio``), the ProxSuite solve on the ticks that need it, the whole controller tick
+    (``WholeBodyController.solve``), the simulator step; the real-time factor of the whole walk
+    (simulated / wall time, walking loop included); the ratio of the controller tick's median
+    to the Pinocchio calls' median, from the same ticks.
     """
-    import time as _time
-
     from .gait import walk
     from .plants.robot import RobotPlant
     from .scenarios import cycle_initial_state
@@ -71,30 +72,42 @@ def bench_control_loop(sim_seconds: float = 10.0) -> dict:
 
     st = make_stabilizer("s2")
     plant = RobotPlant()
+    rows: list[tuple[float, float, float, float, bool]] = []
+    solve0, pc = plant.wbc.solve, time.perf_counter
+
+    def timed_solve(q, v, task):
+        t0 = pc()
+        out = solve0(q, v, task)
+        rows.append(((pc() - t0) * 1e6, out.pinocchio_time_us, out.build_time_us,
+                     out.solve_time_us, out.path == "proxsuite"))
+        return out
+
+    plant.wbc.solve = timed_solve
     n = max(1, int(round(sim_seconds / st.T_c)))
-    t0 = _time.perf_counter()
+    t0 = pc()
     r = walk(plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), n)
-    wall = _time.perf_counter() - t0
+    wall = pc() - t0
     s = r.signals
-    ok = s["qp_status"] >= 0
-    pin_us = s["qp_pinocchio_us"][ok]
-    build = s["qp_build_us"][ok]
-    solve = s["qp_solve_us"][ok]
-    asm = build - pin_us
-    tick = build + solve
+    tick, pin_us, build, solve, prox = (np.array(c) for c in zip(*rows, strict=True))
+    prox = prox.astype(bool)
 
     def stats(a):
+        if not len(a):
+            return None
         return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99))}
 
     return {
         "walk": {"steps": len(r.completed_steps), "fell": r.fell, "sim_s": float(s["t"][-1]),
                  "wall_s": wall, "real_time_factor": float(s["t"][-1]) / wall},
-        "pinocchio": stats(pin_us), "qp_assembly": stats(asm), "proxsuite_solve": stats(solve),
-        "controller_tick": stats(tick), "sim_step": stats(s["sim_step_us"][ok]),
+        "assembly": plant.wbc.assembly,
+        "pinocchio": stats(pin_us),
+        "qp_assembly": stats(build - pin_us),
+        "proxsuite_solve": stats(solve[prox]),
+        "proxsuite_fraction": float(prox.mean()),
+        "controller_tick": stats(tick),
+        "controller_tick_on_proxsuite_ticks": stats(tick[prox]),
+        "sim_step": stats(s["sim_step_us"][1:]),
         "ratio_tick_to_pinocchio": float(np.median(tick) / np.median(pin_us)),
-        "qp_iterations_median": float(np.median(s["qp_iterations"][ok])),
-        "qp_unconstrained_fraction": (plant.wbc.unconstrained_ticks
-                                         / max(plant.wbc.ticks, 1)),
         "goals": {"controller_tick_median_us": 25.0, "real_time_factor": 20.0,
                   "ratio": 3.0},
     }

@@ -54,16 +54,19 @@ Stacking the weighted residual rows as ``Y = R X + r`` gives ``H = Y_τᵀ Y_τ`
 regularised).
 
 Assembly: the Pinocchio calls of a tick (``computeAllTerms``, the centroidal bias, the frame
-Jacobians and drifts) are timed as one block and written into a per-foot-mode workspace; the
-rest of the tick — (K)'s solve, Y, Q, D, the unconstrained minimiser and its check — is a few
-hundred floating-point loops that NumPy would spend ~30 µs of call overhead on. They run in the C
-extension :mod:`pinwalk._wbc_kernel` (``pinwalk/_wbc_kernel.c``, built by ``pip install``;
-about 3 µs), or, if it is not built, in :meth:`WholeBodyController._assemble_numpy` — the
-readable reference of the same steps (``tests/test_wbc_kernel.py`` compares them).
+Jacobians, drifts and the swing sole's placement) are timed as one block. The rest of the tick
+— copying those terms into a per-foot-mode workspace, (K)'s solve, Y, Q, D, the unconstrained
+minimiser and its check — is a few hundred floating-point loops on which NumPy spends ~45 µs of
+call overhead. They run in the C extension :mod:`pinwalk._wbc_kernel`
+(``pinwalk/_wbc_kernel.c``, built by ``pip install``; it reads Pinocchio's arrays through their
+strides; ~5 µs), or, if it is not built, in :meth:`WholeBodyController._write_numpy` and
+:meth:`WholeBodyController._assemble_numpy` — the readable reference of the same steps
+(``tests/test_wbc_kernel.py`` compares the two).
 
-Solving: the unconstrained minimiser ``τ* = −H⁻¹ g`` (LAPACK Cholesky) is taken when it satisfies
-every inequality and torque limit to ``eps_abs`` — it is then the QP's optimum exactly (all KKT
-conditions hold with no active constraint). Otherwise ProxSuite solves the QP, warm-started from
+Solving: the unconstrained minimiser ``τ* = −H⁻¹ g`` (Cholesky) is taken when it satisfies
+every inequality and torque limit to ``eps_abs`` — it is then the QP's optimum (all KKT
+conditions hold with no active constraint; τ is clipped to its limits, which it may exceed by
+at most ``eps_abs``). Otherwise ProxSuite solves the QP, warm-started from
 the previous result. If ProxSuite fails (infeasible, iteration cap) it is re-run from a cold
 start; if that fails, once more without the torque limits (the torques are then clipped, status
 ``solved_without_torque_limits``); if that fails too, or the inputs are not finite, the previous
@@ -395,7 +398,6 @@ class WholeBodyController:
         self._layouts: dict[tuple[str, str], _Layout] = {}
         self._lay: _Layout | None = None
         self._zero_v = np.zeros(nv)
-        self._X = np.zeros((nv, na + 1))
         self._posture_override = False
         # the reduced QP as ProxSuite takes it (contiguous buffers, written on ProxSuite ticks)
         self.H = np.zeros((na, na))
