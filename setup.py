@@ -1,12 +1,15 @@
-"""Build of the optional C extension (everything else is in pyproject.toml).
+"""Build of the optional C extensions (everything else is in pyproject.toml).
 
 ``pinwalk._wbc_kernel`` is the compiled assembly of the whole-body controller's reduced QP
-(:mod:`pinwalk.wbc`). It needs only a C compiler and the Python headers; without them the build
-skips it (``optional=True``) and the controller uses its NumPy assembly, which computes the
-same quantities.
+(:mod:`pinwalk.wbc`); ``pinwalk._sim_kernel`` the compiled numerics of a simulator step after
+its Pinocchio pass (:mod:`pinwalk.sim`). They need only a C compiler and the Python headers;
+without them the build skips them (``optional=True``) and the controller and the simulator use
+their NumPy paths, which compute the same quantities.
 """
 
 from setuptools import Extension, setup
 
 setup(ext_modules=[Extension("pinwalk._wbc_kernel", ["pinwalk/_wbc_kernel.c"],
+                             extra_compile_args=["-O2", "-std=c99"], optional=True),
+                   Extension("pinwalk._sim_kernel", ["pinwalk/_sim_kernel.c"],
                              extra_compile_args=["-O2", "-std=c99"], optional=True)])

@@ -50,6 +50,15 @@ the 3-d ADMM route of Pinocchio 4 (shared notes §10: degenerate lateral rows, 3
 ~20 us per solve), this is exact, branch-for-branch deterministic, and cheaper. Everything is
 plain floating-point arithmetic in a fixed order, so the same inputs give bit-identical outputs.
 
+Numerics: the Pinocchio pass runs in Python; steps 2-5 after it (the contact Jacobians from
+the joint Jacobians, W, the warm-started mode solve, v+, q+ and a screen of the fall
+conditions) are a few hundred floating-point loops that NumPy would spend ~25 us of call
+overhead on. They run in the C extension :mod:`pinwalk._sim_kernel` (``pinwalk/_sim_kernel.c``,
+built by ``pip install``), or, if it is not built or ``SimParams.kernel = "numpy"``, in
+:meth:`Simulator._step_numpy` - the readable reference of the same steps
+(``tests/test_sim_kernel.py`` compares them). The rare Gauss-Seidel fallback is Python on both
+paths (in a walk every step is a mode solve).
+
 Falls (``sim.fallen`` + ``sim.fall_reason``; :meth:`Simulator.step` then refuses to integrate):
 pelvis below a height, a non-foot body point (knee, pelvis, shoulder, head top) near the
 ground, a contact point penetrating beyond a bound, or a non-finite / blown-up state.
@@ -69,8 +78,13 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
-from .errors import ParameterError, check_range
+from .errors import ParameterError, check_choice, check_range
 from .robot import ACTUATED_JOINTS, CONTACT_POINTS, Robot
+
+try:  # the compiled step numerics (setup.py builds them; optional: NumPy does the same)
+    from . import _sim_kernel
+except ImportError:  # pragma: no cover - depends on the build
+    _sim_kernel = None
 
 __all__ = ["Push", "SimLog", "SimParams", "Simulator", "StepResult"]
 
@@ -78,6 +92,7 @@ _LWA = pin.LOCAL_WORLD_ALIGNED
 _WORLD = pin.Convention.WORLD
 #: Body points checked for "a non-foot body touches the ground".
 BODY_CHECK_FRAMES = ("left_knee", "right_knee", "pelvis", "shoulder", "head_top")
+KERNELS = ("auto", "compiled", "numpy")
 
 
 def _candidate_sets() -> dict[tuple[bool, ...], tuple[tuple[int, ...], slice | list[int]]]:
@@ -95,6 +110,12 @@ def _candidate_sets() -> dict[tuple[bool, ...], tuple[tuple[int, ...], slice | l
 
 
 _CANDIDATES = _candidate_sets()
+#: candidate pattern (4 bools) of each bit mask of the compiled kernel (bit k: point k)
+_ACT_MASKS = tuple(tuple(bool(m >> k & 1) for k in range(4)) for m in range(16))
+#: solver path of each kernel status (2: the mode solve failed, finished in Python)
+_STATUS_SOLVER = ("none", "mode", None)
+# meta entries holding workspace offsets (enum M_OVF.. M_OLAM in pinwalk/_sim_kernel.c)
+_M_OVF, _M_OPHI, _M_OUTOL, _M_OB, _M_OW, _M_OMJT, _M_OLAM = range(3, 10)
 
 # contact modes of one point
 _SEP, _STICK, _SLIDE_POS, _SLIDE_NEG = 0, 1, 2, 3  # slide+: lambda_t = +mu lambda_n (u_t <= 0)
@@ -121,6 +142,9 @@ class SimParams:
         fall_penetration_m: fall if a contact point penetrates deeper than this [m].
         fall_max_speed: fall ("blow-up") if any |v_i| exceeds this [m/s or rad/s].
         gravity_mps2: gravity magnitude along -z [m/s^2] (the model's gravity is set to it).
+        kernel: where the numerics of a step after its Pinocchio pass run: "compiled" (the C
+            extension :mod:`pinwalk._sim_kernel`), "numpy" (the same steps with NumPy, the
+            reference), or "auto" (compiled if it is built).
     """
 
     dt_s: float = 1e-3
@@ -136,8 +160,10 @@ class SimParams:
     fall_penetration_m: float = 0.02
     fall_max_speed: float = 100.0
     gravity_mps2: float = 9.8
+    kernel: str = "auto"
 
     def __post_init__(self) -> None:
+        check_choice("kernel", self.kernel, KERNELS)
         check_range("dt_s", self.dt_s, 0.0, 0.01, lo_open=True, unit="s")
         check_range("mu", self.mu, 0.0, 10.0, lo_open=True)
         check_range("contact_gap_m", self.contact_gap_m, 0.0, 0.1, unit="m")
@@ -354,7 +380,22 @@ class Simulator:
         self._contact_pos = [oMf[fid].translation for fid in self._contact_fids]
         self._body_pos = [oMf[fid].translation for fid in body_fids]
         self._pelvis_pos = oMf[robot.frame_id("pelvis")].translation
+        self._frame_pos = (*self._contact_pos, self._pelvis_pos, *self._body_pos)
         self._mode_solver = _ModeSolver(self.params.mu, self.params.tolerance)
+        if self.params.kernel == "compiled" and _sim_kernel is None:
+            raise ParameterError("SimParams.kernel = 'compiled' but the extension "
+                                 "pinwalk._sim_kernel is not built (reinstall with a C "
+                                 "compiler: pip install -e .); allowed: 'auto', 'numpy'")
+        self.kernel = ("numpy" if self.params.kernel == "numpy" or _sim_kernel is None
+                       else "compiled")
+        self._ws, self._meta = _kernel_workspace(self.params, model, self._contact_fids)
+        o = self._meta
+        self._ws_vfree = self._ws[o[_M_OVF]: o[_M_OVF] + self._nv]
+        self._ws_phi = self._ws[o[_M_OPHI]: o[_M_OPHI] + 4]
+        # warm start of the contact solve, shared by both paths: per point the contact mode of
+        # the last step, and its impulses (8,)
+        self._modes = np.zeros(4, dtype=np.int64)
+        self._lam_prev = self._ws[o[_M_OLAM]: o[_M_OLAM] + 8]
         av = robot.actuated_v
         contiguous = bool(np.all(np.diff(av) == 1))
         self._act = slice(int(av[0]), int(av[-1]) + 1) if contiguous else av
@@ -381,8 +422,8 @@ class Simulator:
         self.step_count = 0
         self.fallen = False
         self.fall_reason: str | None = None
-        self._modes = [_SEP] * 4  # per point: contact mode of the last step (warm start)
-        self._lam_prev: tuple[tuple[int, ...], np.ndarray | None] = ((), None)
+        self._modes[:] = _SEP
+        self._lam_prev[:] = 0.0
 
     def add_push(self, push: Push) -> None:
         """Schedule an external push (its frame must exist)."""
@@ -434,17 +475,33 @@ class Simulator:
         # --- one Pinocchio pass: kinematics + free acceleration (ABA), M^-1, joint Jacobians
         a_free = pin.aba(m, d, q, v, tf, _WORLD)  # WORLD convention: needed by computeMinverse
         Minv = pin.computeMinverse(m, d)
-        pin.computeJointJacobians(m, d)
+        J = pin.computeJointJacobians(m, d)
         pin.updateFramePlacements(m, d)  # refreshes the views self._contact_pos, _body_pos
+        gen = self._generalized_wrench(f_ext) if self._pushes or f_ext else None
+        # --- steps 2-5 of the module docstring
+        if self.kernel == "compiled":
+            act, lam, P, phi, solver, iters = self._step_compiled(q, v, a_free, Minv, J, gen)
+        else:
+            act, lam, P, phi, solver, iters = self._step_numpy(q, v, a_free, Minv, gen)
+        self.t += dt
+        self.step_count += 1
+        reason = self._check_fall(self.v, phi)
+        if reason is not None:
+            self.fallen, self.fall_reason = True, reason
+        return StepResult(self.t, dt, self.fallen, self.fall_reason, lam.reshape(4, 2), P, act,
+                          tau, solver, iters)
+
+    def _step_numpy(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray, Minv: np.ndarray,
+                    gen: np.ndarray | None):
+        """Steps 2-5 with NumPy (the reference of :mod:`pinwalk._sim_kernel`, and its stand-in
+        when the extension is not built): sets ``q``, ``v`` and the warm start; returns
+        ``(candidates, lambda (8,), positions (4, 3), phi, solver path, iterations)``."""
+        p = self.params
+        dt = p.dt_s
+        m, d = self.model, self.data
         v_free = v + dt * a_free
-        if self._pushes or f_ext:
-            wrenches = self._active_wrenches(f_ext)
-            if wrenches:
-                gen = np.zeros(self._nv)
-                for fid, w in wrenches:
-                    J = pin.getFrameJacobian(m, d, fid, _LWA)
-                    gen += J[0] * w[0] + J[2] * w[1] + J[4] * w[2]
-                v_free += dt * (Minv @ gen)
+        if gen is not None:
+            v_free += dt * (Minv @ gen)
         # --- contact candidates
         gfj = pin.getFrameJacobian
         f0, f1, f2, f3 = self._contact_fids
@@ -472,18 +529,55 @@ class Simulator:
             v_new = v_free + MJt @ lam_a
             lam[rows] = lam_a
         else:
-            self._modes = [_SEP] * 4
-            self._lam_prev = ((), None)
+            self._modes[:] = _SEP
             v_new = v_free
-        q_new = q + dt * v_new
+        self._lam_prev[:] = lam
+        self.q, self.v = q + dt * v_new, v_new
+        return act, lam, P, phi, solver, iters
+
+    def _step_compiled(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray,
+                       Minv: np.ndarray, J: np.ndarray, gen: np.ndarray | None):
+        """Steps 2-5 in :mod:`pinwalk._sim_kernel`; when its mode solve fails, the step is
+        finished here by the Gauss-Seidel fallback on the kernel's W and b. Same effects and
+        result as :meth:`_step_numpy`; ``phi`` is None when the kernel's fall screen is clear."""
+        nv = self._nv
+        q_new, v_new, lam, P = np.empty(nv), np.empty(nv), np.empty(8), np.empty((4, 3))
+        try:
+            bits, status, iters, suspect = _sim_kernel.step(
+                self._ws, self._meta, q, v, a_free, Minv, J, gen, self._modes, q_new, v_new,
+                lam, P, *self._frame_pos)
+        except TypeError as e:
+            raise ParameterError(f"{e}: Simulator.q and .v must be float64 numpy arrays of "
+                                 f"shape ({nv},)") from None
+        act = _ACT_MASKS[bits]
+        solver = _STATUS_SOLVER[status]
+        if status == 2:  # the mode solve failed: Gauss-Seidel + polish on the kernel's W, b
+            idx, rows = _CANDIDATES[act]
+            n2 = 2 * len(idx)
+            ws, o = self._ws, self._meta
+            W = ws[o[_M_OW]: o[_M_OW] + n2 * n2].reshape(n2, n2)
+            b = ws[o[_M_OB]: o[_M_OB] + n2]
+            MJt = ws[o[_M_OMJT]: o[_M_OMJT] + nv * n2].reshape(nv, n2)
+            lam_a, solver, iters = self._gauss_seidel(idx, W, b, float(ws[o[_M_OUTOL]]))
+            v_new = self._ws_vfree + MJt @ lam_a
+            lam[rows] = lam_a
+            self._lam_prev[:] = lam
+            q_new = q + self.params.dt_s * v_new
+            suspect = True
         self.q, self.v = q_new, v_new
-        self.t += dt
-        self.step_count += 1
-        reason = self._check_fall(v_new, phi)
-        if reason is not None:
-            self.fallen, self.fall_reason = True, reason
-        return StepResult(self.t, dt, self.fallen, self.fall_reason, lam.reshape(4, 2), P, act,
-                          tau, solver, iters)
+        return act, lam, P, (self._ws_phi.tolist() if suspect else None), solver, iters
+
+    def _generalized_wrench(self, f_ext) -> np.ndarray | None:
+        """Generalized force (nv,) of the active pushes and ``f_ext``; None if there is none."""
+        wrenches = self._active_wrenches(f_ext)
+        if not wrenches:
+            return None
+        m, d = self.model, self.data
+        gen = np.zeros(self._nv)
+        for fid, w in wrenches:
+            J = pin.getFrameJacobian(m, d, fid, _LWA)
+            gen += J[0] * w[0] + J[2] * w[1] + J[4] * w[2]
+        return gen
 
     def _active_wrenches(self, f_ext):
         out = []
@@ -503,8 +597,11 @@ class Simulator:
         return StepResult(self.t, self.params.dt_s, True, self.fall_reason, np.zeros((4, 2)),
                           np.zeros((4, 3)), (False,) * 4, tau)
 
-    def _check_fall(self, v: np.ndarray, phi: list[float]) -> str | None:
-        """Fall reasons, evaluated on the new velocity and the step-start kinematics."""
+    def _check_fall(self, v: np.ndarray, phi: list[float] | None) -> str | None:
+        """Fall reasons, evaluated on the new velocity and the step-start kinematics.
+        ``phi`` None: the compiled kernel screened these conditions and none holds."""
+        if phi is None:
+            return None
         p = self.params
         vl = v.tolist()
         vmax = max(max(vl), -min(vl))  # = max |v_i| for finite v (NaN: the sum check below)
@@ -545,7 +642,7 @@ class Simulator:
         Returns ``(lambda (2n,), M^-1 J^T (nv, 2n), solver path, iterations)``.
         """
         p = self.params
-        dt, mu, tol = p.dt_s, p.mu, p.tolerance
+        dt, tol = p.dt_s, p.tolerance
         n = len(idx)
         J = Jc[rows]
         b = u_free[rows]  # a view for contiguous rows (u_free is not needed afterwards)
@@ -558,20 +655,28 @@ class Simulator:
         b[1::2] += cn
         utol = 10.0 * tol * wbar + 1e-12  # velocity slack matching the impulse slack
         # 1) warm-started contact modes, refined by active-set (mode) iterations
-        prev = self._modes
+        prev = self._modes.tolist()
         bn = b[1::2].tolist()
         modes = [_STICK if prev[k] == _SEP and bn[j] < 0.0 else prev[k]
                  for j, k in enumerate(idx)]
-        ms = self._mode_solver
-        lam, modes, nsolve = ms.iterate(W, b, modes, utol)
+        lam, modes, nsolve = self._mode_solver.iterate(W, b, modes, utol)
         if lam is not None:
-            self._store(idx, modes, lam)
+            self._store(idx, modes)
             return lam, MJt, "mode", nsolve
-        # 2) block Gauss-Seidel with exact local 2-d solves, warm-started
-        prev_idx, prev_lam = self._lam_prev
-        pl = prev_lam.tolist() if prev_lam is not None else []
-        warm = {k: (pl[2 * j], pl[2 * j + 1]) for j, k in enumerate(prev_idx)}
-        lam_gs = [v for k in idx for v in warm.get(k, (0.0, 0.0))]
+        lam, solver, iters = self._gauss_seidel(idx, W, b, utol)
+        return lam, MJt, solver, iters
+
+    def _gauss_seidel(self, idx: tuple[int, ...], W: np.ndarray, b: np.ndarray, utol: float
+                      ) -> tuple[np.ndarray, str, int]:
+        """The fallback when the warm-started mode solve fails (both paths): projected block
+        Gauss-Seidel with exact local 2-d solves, warm-started from the previous impulses, then
+        the mode iterations from the modes of its result. Returns ``(lambda (2n,), solver
+        path, sweeps)``."""
+        p = self.params
+        mu, tol = p.mu, p.tolerance
+        n = len(idx)
+        pl = self._lam_prev.tolist()
+        lam_gs = [v for k in idx for v in (pl[2 * k], pl[2 * k + 1])]
         Wl = W.tolist()
         bl = b.tolist()
         it = 0
@@ -592,22 +697,22 @@ class Simulator:
             if delta < tol:
                 break
         lam_arr = np.array(lam_gs)
-        # 3) polish: mode iterations started from the modes of the Gauss-Seidel result
+        # polish: mode iterations started from the modes of the Gauss-Seidel result
         modes = _modes_of(lam_arr, W @ lam_arr + b, mu, tol)
-        lam, modes2, _ = ms.iterate(W, b, modes, utol)
+        lam, modes2, _ = self._mode_solver.iterate(W, b, modes, utol)
         if lam is not None:
-            self._store(idx, modes2, lam)
-            return lam, MJt, "gs", it
-        self._store(idx, modes, lam_arr)
-        return lam_arr, MJt, "gs-inexact", it
+            self._store(idx, modes2)
+            return lam, "gs", it
+        self._store(idx, modes)
+        return lam_arr, "gs-inexact", it
 
-    def _store(self, idx: tuple[int, ...], modes: list[int], lam: np.ndarray) -> None:
-        """Keep the modes and impulses of this step's points ``idx`` as the next step's warm
-        start (the impulses are unpacked per point only when Gauss-Seidel needs them)."""
+    def _store(self, idx: tuple[int, ...], modes: list[int]) -> None:
+        """Keep the modes of this step's points ``idx`` as the next step's warm start (the
+        step keeps its impulses in ``_lam_prev``)."""
         new_modes = [_SEP, _SEP, _SEP, _SEP]
         for j, k in enumerate(idx):
             new_modes[k] = modes[j]
-        self._modes, self._lam_prev = new_modes, (idx, lam)
+        self._modes[:] = new_modes
 
     # ------------------------------------------------------------------ run loop
     def run(self, controller: Controller, T: float, *, stop_on_fall: bool = True) -> SimLog:
@@ -815,3 +920,32 @@ def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float) -> list[int
                          else _SLIDE_NEG)
     return modes
 
+
+
+# ---------------------------------------------------------------------- compiled kernel
+def _kernel_workspace(p: SimParams, model: pin.Model, contact_fids: Sequence[int]
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """The float64 workspace and int64 meta array of :mod:`pinwalk._sim_kernel`.
+
+    The workspace holds the parameters (enum P_* of the kernel), then v_free (nv), phi (4), the
+    velocity slack, b (8), W (8 x 8), M^-1 J^T (nv x 8) - the last three packed for the step's
+    n active points, (2n,), (2n, 2n), (nv, 2n) - and the warm-start impulses (8). Meta holds
+    nv, the workspace size, the offsets, then the support mask (4 x nv): 1 where joint
+    velocity c moves contact point k (the columns of its frame Jacobian).
+    """
+    nv = model.nv
+    par = (p.dt_s, p.mu, p.contact_gap_m, p.baumgarte, p.regularization, p.tolerance,
+           p.fall_max_speed, p.fall_penetration_m, p.fall_pelvis_height_m,
+           p.fall_body_clearance_m)
+    sizes = (len(par), nv, 4, 1, 8, 64, 8 * nv, 8)  # par, v_free, phi, utol, b, W, MJt, lam
+    offsets = np.cumsum((0, *sizes))
+    mask = np.zeros((4, nv), dtype=np.int64)
+    for k, fid in enumerate(contact_fids):
+        for j in model.supports[model.frames[fid].parentJoint]:
+            if j > 0:  # joint 0 is the universe
+                jm = model.joints[j]
+                mask[k, jm.idx_v: jm.idx_v + jm.nv] = 1
+    meta = np.array([nv, offsets[-1], *offsets[:-1], *mask.ravel()], dtype=np.int64)
+    ws = np.zeros(int(offsets[-1]))
+    ws[: len(par)] = par
+    return ws, meta

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from pinwalk import sim as sim_mod
 from pinwalk.errors import ModelError, ParameterError
 from pinwalk.robot import CONTACT_POINTS, load_robot
 from pinwalk.sim import Push, SimParams, Simulator
@@ -16,6 +17,16 @@ G = 9.8  # thesis gravity, load_robot/SimParams default
 @pytest.fixture(scope="module")
 def robot():
     return load_robot()
+
+
+@pytest.fixture(params=[
+    "numpy",
+    pytest.param("compiled", marks=pytest.mark.skipif(
+        sim_mod._sim_kernel is None, reason="the C extension pinwalk._sim_kernel is not built")),
+])
+def kernel(request):
+    """Both paths of the step numerics (tests/test_sim_kernel.py compares them step by step)."""
+    return request.param
 
 
 def posture_controller(robot, qa_ref=None, kp=1500.0, kd=60.0):
@@ -77,7 +88,7 @@ def test_free_flight_com_parabola_and_angular_momentum(robot):
 
 
 # ----------------------------------------------------------------------------- drop / impact
-def test_dropped_robot_lands_inelastically(robot):
+def test_dropped_robot_lands_inelastically(robot, kernel):
     """Passive robot dropped 5 cm: inelastic landing, no penetration, energy never increases.
 
     Energy slack 1e-4 J per step: semi-implicit Euler removes m g^2 dt^2 / 2 = 3.7 mJ per step in
@@ -87,7 +98,7 @@ def test_dropped_robot_lands_inelastically(robot):
     """
     q0 = robot.q_standing.copy()
     q0[robot.idx_q["base_z"]] += 0.05
-    sim = Simulator(robot, q0=q0)
+    sim = Simulator(robot, q0=q0, params=SimParams(kernel=kernel))
     fids = [robot.frame_id(n) for n in CONTACT_POINTS]
     m, d = robot.model, robot.model.createData()
     E = [sim.energy()]
@@ -120,13 +131,13 @@ def test_dropped_robot_lands_inelastically(robot):
     assert E[-1] < E[0]
 
 
-def test_contact_impulses_satisfy_coulomb_ncp(robot):
+def test_contact_impulses_satisfy_coulomb_ncp(robot, kernel):
     """Every step of a landing: lambda_n >= 0, |lambda_t| <= mu lambda_n, and complementarity
     with the post-step point velocity (loaded points: u_n = -phi/dt; sticking: u_t = 0)."""
     q0 = robot.q_standing.copy()
     q0[robot.idx_q["base_z"]] += 0.02
     q0[robot.idx_q["base_pitch"]] += 0.05  # land heel-first with a tilted body
-    sim = Simulator(robot, q0=q0, mu=0.5)
+    sim = Simulator(robot, q0=q0, mu=0.5, params=SimParams(kernel=kernel))
     ctrl = posture_controller(robot, kp=300.0, kd=3.0)
     m, d = robot.model, robot.model.createData()
     fids = [robot.frame_id(n) for n in CONTACT_POINTS]
@@ -262,11 +273,12 @@ def test_run_keeps_log_when_controller_raises(robot):
     assert "boom" in sim.last_log.stop_reason
 
 
-def test_deterministic_bit_identical(robot):
+def test_deterministic_bit_identical(robot, kernel):
     def run():
         q0 = robot.q_standing.copy()
         q0[robot.idx_q["base_z"]] += 0.01
-        sim = Simulator(robot, q0=q0, pushes=[Push("pelvis", 0.05, 0.05, (60.0, 0.0))])
+        sim = Simulator(robot, q0=q0, pushes=[Push("pelvis", 0.05, 0.05, (60.0, 0.0))],
+                        params=SimParams(kernel=kernel))
         return sim.run(posture_controller(robot), 0.3)
 
     a, b = run(), run()

@@ -1,0 +1,414 @@
+/*
+ * Compiled numerics of one contact-simulator step (pinwalk/sim.py), after its Pinocchio pass.
+ *
+ * One call does, for one step, what Simulator._step_numpy does with NumPy — the module
+ * docstring of pinwalk/sim.py states the physics (steps 2-5) and the contact solver:
+ *
+ *   1. v_free = v + dt a_free (+ dt M^-1 f_gen when external wrenches act);
+ *   2. per heel/toe point k: its position, the gap phi_k = z, the rows (x, z) of its
+ *      LOCAL_WORLD_ALIGNED Jacobian from the WORLD joint Jacobians of its supporting joints
+ *      (J_lin - p x J_ang, as pinocchio::getFrameJacobian), u_free = J v_free, and whether it
+ *      is a candidate (phi < gap, or it would cross the ground during the step);
+ *   3. for the candidates: M^-1 J^T, W = J M^-1 J^T + eps I with eps = reg W[1][1] + 1e-300,
+ *      b = u_free + c (c = phi/dt, or beta phi/dt when penetrating), the velocity slack;
+ *   4. the mode solve warm-started from the previous step's modes (the active-set iterations
+ *      of sim._ModeSolver.iterate: all-stick by Cholesky, else the reduced mode system by LU
+ *      with partial pivoting), accepted only if every NCP condition holds;
+ *   5. if accepted: the impulses, the next warm start (modes, impulses), v+ = v_free +
+ *      M^-1 J^T lambda, q+ = q + dt v+, and a screen of the fall conditions.
+ *
+ * If the mode solve fails (impact, lift-off, stick-slip), v_free, phi, b, W, M^-1 J^T and the
+ * slack are left in the workspace and the caller finishes the step with its Gauss-Seidel
+ * fallback (Python). The fall screen only says whether some fall condition holds; the caller
+ * then names it. Parameters and the layout of the float64 workspace come from an int64 meta
+ * array (see Simulator._kernel_workspace in sim.py). Plain loops in a fixed order: the same
+ * inputs give bit-identical outputs. tests/test_sim_kernel.py compares this with the NumPy path.
+ *
+ * Returns (candidate mask (bit k: point k), status, mode solves, fall suspected) with status
+ * 0: no candidate point, 1: mode solve accepted, 2: mode solve failed (the caller finishes).
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+#include <string.h>
+
+/* meta: sizes and workspace offsets, then the support mask (4 x nv: 1 if joint velocity c
+   moves contact point k) */
+enum { M_NV, M_NWS, M_OPAR, M_OVF, M_OPHI, M_OUTOL, M_OB, M_OW, M_OMJT, M_OLAM, M_MASK };
+/* parameters at ws[meta[M_OPAR]] */
+enum { P_DT, P_MU, P_GAP, P_BETA, P_REG, P_TOL, P_VMAX, P_PEN, P_PELVIS, P_CLEAR, N_PAR };
+enum { SEP, STICK, SLIDE_POS, SLIDE_NEG }; /* contact modes, as in sim.py */
+enum { NPT = 4, NBODY = 5, NPOS = NPT + 1 + NBODY, NVMAX = 64, MAX_SOLVES = 8 };
+
+/* a strided float64 array (strides in elements) */
+typedef struct { const double *p; Py_ssize_t s0, s1; } mat;
+#define AT(m, i, j) ((m).p[(i) * (m).s0 + (j) * (m).s1])
+
+/* x = -W^-1 b for symmetric positive definite W (n x n, upper triangle read); 0 if not PD */
+static int cholesky_solve(int n, const double *W, const double *b, double *x)
+{
+    double L[64];
+    for (int i = 0; i < n; i++) {
+        for (int j = 0; j <= i; j++) {
+            double a = W[j * n + i];
+            for (int l = 0; l < j; l++) a -= L[i * n + l] * L[j * n + l];
+            if (i == j) {
+                if (!(a > 0.0)) return 0;
+                L[i * n + i] = sqrt(a);
+            } else {
+                L[i * n + j] = a / L[j * n + j];
+            }
+        }
+    }
+    for (int i = 0; i < n; i++) {
+        double a = -b[i];
+        for (int l = 0; l < i; l++) a -= L[i * n + l] * x[l];
+        x[i] = a / L[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double a = x[i];
+        for (int l = i + 1; l < n; l++) a -= L[l * n + i] * x[l];
+        x[i] = a / L[i * n + i];
+    }
+    return 1;
+}
+
+/* A x = r in place (A k x k, r -> x), LU with partial pivoting; 0 if singular */
+static int lu_solve(int k, double *A, double *r)
+{
+    for (int c = 0; c < k; c++) {
+        int p = c;
+        double mx = fabs(A[c * k + c]);
+        for (int i = c + 1; i < k; i++) {
+            const double a = fabs(A[i * k + c]);
+            if (a > mx) { mx = a; p = i; }
+        }
+        if (!(mx > 0.0)) return 0;
+        if (p != c) {
+            for (int j = 0; j < k; j++) {
+                const double t = A[c * k + j]; A[c * k + j] = A[p * k + j]; A[p * k + j] = t;
+            }
+            const double t = r[c]; r[c] = r[p]; r[p] = t;
+        }
+        for (int i = c + 1; i < k; i++) {
+            const double f = A[i * k + c] / A[c * k + c];
+            if (f == 0.0) continue;
+            for (int j = c + 1; j < k; j++) A[i * k + j] -= f * A[c * k + j];
+            r[i] -= f * r[c];
+        }
+    }
+    for (int i = k - 1; i >= 0; i--) {
+        double s = r[i];
+        for (int l = i + 1; l < k; l++) s -= A[i * k + l] * r[l];
+        r[i] = s / A[i * k + i];
+    }
+    return 1;
+}
+
+/* impulses lam (2n) of the contact modes: the linear system of sim._ModeSolver.solve; 0 if
+   singular. *all_stick tells whether it was W lam = -b itself. */
+static int mode_solve(int n, const double *W, const double *b, const int *modes, double mu,
+                      double *lam, int *all_stick)
+{
+    const int m = 2 * n;
+    int stick = 1;
+    for (int j = 0; j < n; j++) stick &= modes[j] == STICK;
+    *all_stick = stick;
+    if (stick) return cholesky_solve(m, W, b, lam);
+    int gr[8], er[8], ng = 0, ne = 0; /* generator: row of each free impulse, and its slope */
+    double gs[8];
+    for (int j = 0; j < n; j++) {
+        const int jt = 2 * j, jn = 2 * j + 1;
+        if (modes[j] == STICK) {
+            gr[ng] = jt; gs[ng++] = 0.0;
+            gr[ng] = jn; gs[ng++] = 0.0;
+            er[ne++] = jt; er[ne++] = jn;
+        } else if (modes[j] != SEP) {
+            gr[ng] = jn; gs[ng++] = modes[j] == SLIDE_POS ? mu : -mu;
+            er[ne++] = jn;
+        }
+    }
+    for (int i = 0; i < m; i++) lam[i] = 0.0;
+    if (ne == 0) return 1;
+    double A[64], x[8];
+    for (int r = 0; r < ne; r++) {
+        const double *Wr = W + er[r] * m;
+        for (int c = 0; c < ng; c++)
+            A[r * ng + c] = gs[c] != 0.0 ? Wr[gr[c] - 1] * gs[c] + Wr[gr[c]] : Wr[gr[c]];
+        x[r] = -b[er[r]];
+    }
+    if (!lu_solve(ne, A, x)) return 0;
+    for (int c = 0; c < ng; c++) {
+        lam[gr[c]] = x[c];
+        if (gs[c] != 0.0) lam[gr[c] - 1] = gs[c] * x[c];
+    }
+    return 1;
+}
+
+/* the active-set iterations of sim._ModeSolver.iterate; returns 1 (lam solves the NCP) or 0 */
+static int mode_iterate(int n, const double *W, const double *b, int *modes, double mu,
+                        double tol, double utol, double *lam, int *nsolve)
+{
+    const int m = 2 * n;
+    double u[8];
+    for (int ns = 1; ns <= MAX_SOLVES; ns++) {
+        int all_stick;
+        *nsolve = ns;
+        if (!mode_solve(n, W, b, modes, mu, lam, &all_stick)) return 0;
+        if (!all_stick)
+            for (int i = 0; i < m; i++) {
+                double s = 0.0;
+                for (int l = 0; l < m; l++) s += W[i * m + l] * lam[l];
+                u[i] = s + b[i];
+            }
+        int changed = 0;
+        for (int j = 0; j < n; j++) {
+            const double lt = lam[2 * j], ln = lam[2 * j + 1];
+            const int mk = modes[j];
+            int nw = mk;
+            if (mk == SEP) {
+                if (u[2 * j + 1] < -utol) nw = STICK;
+            } else if (ln < -tol) {
+                nw = SEP;
+            } else if (mk == STICK) {
+                if (fabs(lt) > mu * ln + tol) nw = lt > 0.0 ? SLIDE_POS : SLIDE_NEG;
+            } else if (mk == SLIDE_POS) {
+                if (u[2 * j] > utol) nw = STICK;
+            } else if (u[2 * j] < -utol) {
+                nw = STICK;
+            }
+            if (nw != mk) { modes[j] = nw; changed = 1; }
+        }
+        if (!changed) return 1;
+    }
+    return 0;
+}
+
+/* inputs: q, v, a_free (vectors), M^-1, the WORLD joint Jacobians J (6 x nv), f_gen (NULL: no
+   wrench); pos: the frame positions (4 contact points, pelvis, 5 body points) */
+static int step_impl(double *ws, const long long *meta, const mat *in, const mat *gen,
+                     const mat *pos, long long *modes_io, double *qn, double *vn, double *lam,
+                     double *P, int *act_bits, int *nsolve, int *suspect)
+{
+    const int nv = (int)meta[M_NV];
+    const double *par = ws + meta[M_OPAR];
+    const long long *mask = meta + M_MASK;
+    double *vf = ws + meta[M_OVF], *phi = ws + meta[M_OPHI], *b = ws + meta[M_OB];
+    double *W = ws + meta[M_OW], *MJt = ws + meta[M_OMJT], *lam_prev = ws + meta[M_OLAM];
+    const double dt = par[P_DT], mu = par[P_MU], tol = par[P_TOL];
+    const mat q = in[0], v = in[1], a = in[2], Minv = in[3], J = in[4];
+
+    /* 1. free velocity */
+    for (int i = 0; i < nv; i++) vf[i] = AT(v, i, 0) + dt * AT(a, i, 0);
+    if (gen)
+        for (int i = 0; i < nv; i++) {
+            double s = 0.0;
+            for (int l = 0; l < nv; l++) s += AT(Minv, i, l) * AT(*gen, l, 0);
+            vf[i] += dt * s;
+        }
+    /* 2. candidate points */
+    double Jc[2 * NPT * NVMAX], uf[2 * NPT];
+    int idx[NPT], n = 0;
+    *act_bits = 0;
+    for (int k = 0; k < NPT; k++) {
+        const double px = AT(pos[k], 0, 0), py = AT(pos[k], 1, 0), pz = AT(pos[k], 2, 0);
+        P[3 * k] = px; P[3 * k + 1] = py; P[3 * k + 2] = pz;
+        phi[k] = pz;
+        double *jx = Jc + 2 * k * nv, *jz = jx + nv, ux = 0.0, uz = 0.0;
+        for (int c = 0; c < nv; c++) {
+            if (mask[k * nv + c]) {
+                const double wx = AT(J, 3, c), wy = AT(J, 4, c), wz = AT(J, 5, c);
+                jx[c] = AT(J, 0, c) - (py * wz - pz * wy);
+                jz[c] = AT(J, 2, c) - (px * wy - py * wx);
+            } else {
+                jx[c] = jz[c] = 0.0;
+            }
+            ux += jx[c] * vf[c];
+            uz += jz[c] * vf[c];
+        }
+        uf[2 * k] = ux; uf[2 * k + 1] = uz;
+        if (pz < par[P_GAP] || pz + dt * uz < 0.0) { idx[n++] = k; *act_bits |= 1 << k; }
+    }
+    int status = 0;
+    *nsolve = 0;
+    for (int i = 0; i < 2 * NPT; i++) lam[i] = 0.0;
+    if (n == 0) {
+        for (int k = 0; k < NPT; k++) modes_io[k] = SEP;
+        for (int i = 0; i < 2 * NPT; i++) lam_prev[i] = 0.0;
+        for (int i = 0; i < nv; i++) vn[i] = vf[i];
+    } else {
+        /* 3. Delassus matrix and right-hand side of the candidates */
+        const int m = 2 * n;
+        int rows[2 * NPT];
+        for (int j = 0; j < n; j++) { rows[2 * j] = 2 * idx[j]; rows[2 * j + 1] = 2 * idx[j] + 1; }
+        for (int i = 0; i < nv; i++)
+            for (int c = 0; c < m; c++) {
+                const double *Jr = Jc + rows[c] * nv;
+                double s = 0.0;
+                for (int l = 0; l < nv; l++) s += AT(Minv, i, l) * Jr[l];
+                MJt[i * m + c] = s;
+            }
+        for (int r = 0; r < m; r++) {
+            const double *Jr = Jc + rows[r] * nv;
+            for (int c = 0; c < m; c++) {
+                double s = 0.0;
+                for (int l = 0; l < nv; l++) s += Jr[l] * MJt[l * m + c];
+                W[r * m + c] = s;
+            }
+        }
+        const double wbar = W[1 * m + 1];
+        for (int r = 0; r < m; r++) W[r * m + r] += par[P_REG] * wbar + 1e-300;
+        const double beta = par[P_BETA];
+        for (int j = 0; j < n; j++) {
+            const double ph = phi[idx[j]];
+            b[2 * j] = uf[rows[2 * j]];
+            b[2 * j + 1] = uf[rows[2 * j + 1]] + (ph >= 0.0 ? ph / dt : beta * ph / dt);
+        }
+        const double utol = 10.0 * tol * wbar + 1e-12;
+        ws[meta[M_OUTOL]] = utol;
+        /* 4. mode solve warm-started from the previous modes */
+        int modes[NPT];
+        double la[2 * NPT];
+        for (int j = 0; j < n; j++) {
+            const int pm = (int)modes_io[idx[j]];
+            modes[j] = pm == SEP && b[2 * j + 1] < 0.0 ? STICK : pm;
+        }
+        if (!mode_iterate(n, W, b, modes, mu, tol, utol, la, nsolve)) return 2;
+        /* 5. impulses, warm start, v+ */
+        status = 1;
+        for (int k = 0; k < NPT; k++) modes_io[k] = SEP;
+        for (int j = 0; j < n; j++) modes_io[idx[j]] = modes[j];
+        for (int c = 0; c < m; c++) lam[rows[c]] = la[c];
+        for (int i = 0; i < 2 * NPT; i++) lam_prev[i] = lam[i];
+        for (int i = 0; i < nv; i++) {
+            double s = 0.0;
+            for (int c = 0; c < m; c++) s += MJt[i * m + c] * la[c];
+            vn[i] = vf[i] + s;
+        }
+    }
+    for (int i = 0; i < nv; i++) qn[i] = AT(q, i, 0) + dt * vn[i];
+    /* the fall screen: the conditions of Simulator._check_fall (NaN counts as a fall) */
+    int s = 0;
+    for (int i = 0; i < nv; i++) s |= !(fabs(vn[i]) <= par[P_VMAX]);
+    for (int k = 0; k < NPT; k++) s |= phi[k] < -par[P_PEN];
+    s |= AT(pos[NPT], 2, 0) < par[P_PELVIS];
+    for (int k = 0; k < NBODY; k++) s |= AT(pos[NPT + 1 + k], 2, 0) < par[P_CLEAR];
+    *suspect = s;
+    return status;
+}
+
+/* a C-contiguous buffer of at least n 8-byte items: fmt "d" (float64) or "q" (int64) */
+static int get_buf(PyObject *o, Py_buffer *b, int writable, const char *fmt, Py_ssize_t n,
+                   const char *name)
+{
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    if (PyObject_GetBuffer(o, b, flags) == 0) {
+        const char *f = b->format ? b->format : "?";
+        if (*f == '<' || *f == '=' || *f == '@') f++;
+        if (b->itemsize == 8 && b->len / 8 >= n
+            && (strcmp(f, fmt) == 0 || (fmt[0] == 'q' && strcmp(f, "l") == 0)))
+            return 0;
+        PyBuffer_Release(b);
+    } else {
+        PyErr_Clear();
+    }
+    PyErr_Format(PyExc_TypeError, "_sim_kernel.step: %s must be a contiguous%s array of format "
+                 "'%s' and at least %zd items, got a %.100s", name, writable ? " writable" : "",
+                 fmt, n, Py_TYPE(o)->tp_name);
+    return -1;
+}
+
+/* a strided float64 array of at least rows x cols (cols 0: a vector of at least rows) */
+static int get_mat(PyObject *o, Py_buffer *b, mat *m, Py_ssize_t rows, Py_ssize_t cols,
+                   const char *name)
+{
+    if (PyObject_GetBuffer(o, b, PyBUF_STRIDES | PyBUF_FORMAT) == 0) {
+        const char *f = b->format ? b->format : "?";
+        if (*f == '<' || *f == '=' || *f == '@') f++;
+        if (b->itemsize == 8 && strcmp(f, "d") == 0
+            && ((cols == 0 && b->ndim == 1 && b->shape[0] >= rows)
+                || (cols > 0 && b->ndim == 2 && b->shape[0] >= rows && b->shape[1] >= cols))) {
+            m->p = (const double *)b->buf;
+            m->s0 = b->strides[0] / 8;
+            m->s1 = b->ndim == 2 ? b->strides[1] / 8 : 0;
+            return 0;
+        }
+        PyBuffer_Release(b);
+    } else {
+        PyErr_Clear();
+    }
+    PyErr_Format(PyExc_TypeError, "_sim_kernel.step: %s must be a float64 %s of at least "
+                 "%zd x %zd, got a %.100s", name, cols ? "matrix" : "vector", rows,
+                 cols ? cols : 1, Py_TYPE(o)->tp_name);
+    return -1;
+}
+
+enum { A_WS, A_META, A_Q, A_V, A_AFREE, A_MINV, A_J, A_GEN, A_MODES, A_QN, A_VN, A_LAM, A_P,
+       A_POS, NARGS = A_POS + NPOS };
+
+static PyObject *step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    static const char *in_names[] = {"q", "v", "a_free", "Minv", "J"};
+    static const char *out_names[] = {"modes", "q_new", "v_new", "lam", "P"};
+    if (nargs != NARGS) {
+        PyErr_Format(PyExc_TypeError, "_sim_kernel.step(ws, meta, q, v, a_free, Minv, J, gen, "
+                     "modes, q_new, v_new, lam, P, 10 frame positions) takes %d arguments, "
+                     "got %zd", (int)NARGS, nargs);
+        return NULL;
+    }
+    Py_buffer bws, bmeta, bin[5], bgen, bout[5], bpos[NPOS];
+    mat in[5], gen, pos[NPOS];
+    int nin = 0, nout = 0, npos = 0, has_ws = 0, has_gen = 0, code = -1, act = 0, nsolve = 0;
+    int suspect = 0;
+    if (get_buf(args[A_META], &bmeta, 0, "q", M_MASK, "meta") != 0) return NULL;
+    const long long *meta = (const long long *)bmeta.buf;
+    const Py_ssize_t nv = meta[M_NV];
+    if (nv < 1 || nv > NVMAX || bmeta.len / 8 < M_MASK + NPT * nv) {
+        PyErr_Format(PyExc_ValueError, "_sim_kernel.step: meta holds nv = %zd (allowed 1..%d) "
+                     "and needs %zd items", nv, (int)NVMAX, (Py_ssize_t)(M_MASK + NPT * nv));
+        PyBuffer_Release(&bmeta);
+        return NULL;
+    }
+    if (get_buf(args[A_WS], &bws, 1, "d", meta[M_NWS], "ws") != 0) goto rel;
+    has_ws = 1;
+    const Py_ssize_t in_rows[5] = {nv, nv, nv, nv, 6}, in_cols[5] = {0, 0, 0, nv, nv};
+    for (; nin < 5; nin++)
+        if (get_mat(args[A_Q + nin], &bin[nin], &in[nin], in_rows[nin], in_cols[nin],
+                    in_names[nin]) != 0) goto rel;
+    if (args[A_GEN] != Py_None) {
+        if (get_mat(args[A_GEN], &bgen, &gen, nv, 0, "gen") != 0) goto rel;
+        has_gen = 1;
+    }
+    const Py_ssize_t out_n[5] = {NPT, nv, nv, 2 * NPT, 3 * NPT};
+    for (; nout < 5; nout++)
+        if (get_buf(args[A_MODES + nout], &bout[nout], 1, nout ? "d" : "q", out_n[nout],
+                    out_names[nout]) != 0) goto rel;
+    for (; npos < NPOS; npos++)
+        if (get_mat(args[A_POS + npos], &bpos[npos], &pos[npos], 3, 0, "a frame position")
+            != 0) goto rel;
+    code = step_impl((double *)bws.buf, meta, in, has_gen ? &gen : NULL, pos,
+                     (long long *)bout[0].buf, (double *)bout[1].buf, (double *)bout[2].buf,
+                     (double *)bout[3].buf, (double *)bout[4].buf, &act, &nsolve, &suspect);
+rel:
+    for (int i = 0; i < npos; i++) PyBuffer_Release(&bpos[i]);
+    for (int i = 0; i < nout; i++) PyBuffer_Release(&bout[i]);
+    if (has_gen) PyBuffer_Release(&bgen);
+    for (int i = 0; i < nin; i++) PyBuffer_Release(&bin[i]);
+    if (has_ws) PyBuffer_Release(&bws);
+    PyBuffer_Release(&bmeta);
+    if (code < 0) return NULL;
+    return Py_BuildValue("(iiii)", act, code, nsolve, suspect);
+}
+
+static PyMethodDef methods[] = {
+    {"step", (PyCFunction)(void (*)(void))step, METH_FASTCALL,
+     "step(ws, meta, q, v, a_free, Minv, J, gen, modes, q_new, v_new, lam, P, *frame_positions)"
+     " -> (candidate mask, status, mode solves, fall suspected). See pinwalk/_sim_kernel.c."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_sim_kernel",
+                                    "Compiled numerics of one pinwalk.sim step.", -1, methods};
+
+PyMODINIT_FUNC PyInit__sim_kernel(void) { return PyModule_Create(&module); }

@@ -1,0 +1,146 @@
+"""The compiled step numerics (pinwalk/_sim_kernel.c) equal the NumPy ones (pinwalk/sim.py).
+
+Both paths solve the same NCP from the same Pinocchio pass: the kernel builds the contact
+Jacobians from the joint Jacobians and factorises with its own Cholesky / LU, NumPy takes
+``getFrameJacobian`` and LAPACK. Stepped in lock-step from the same state (and warm start), over
+a recorded robot walk and a tilted landing with pushes (impacts, the Gauss-Seidel fallback,
+steps with no contact), they must pick the same candidate points, contact modes, solver path
+and iterations, and give the same state: q, v to 1e-12 relative (measured 2e-15), the normal
+impulses and each foot's total impulse to 1e-12 of the largest impulse (measured 1e-14).
+Not the tangential split between the heel and the toe of a flat foot: their two tangential rows
+are identical, so the split is fixed by the 1e-9 regularisation only (module docstring of
+sim.py) and round-off of 1e-16 becomes ~1e-16 / 1e-9 there (measured 6e-7 of the largest
+impulse); it is compared to 1e-5, and it moves neither the robot nor the foot's total.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+
+from pinwalk import sim as sim_mod
+from pinwalk.errors import ParameterError
+from pinwalk.gait import walk
+from pinwalk.plants.robot import RobotPlant
+from pinwalk.robot import load_robot
+from pinwalk.scenarios import cycle_initial_state
+from pinwalk.sim import Push, SimParams, Simulator
+from pinwalk.stabilizers import make_stabilizer
+
+needs_kernel = pytest.mark.skipif(sim_mod._sim_kernel is None,
+                                  reason="the C extension pinwalk._sim_kernel is not built")
+
+
+def _lockstep(robot, params, q0, v0, steps, pushes=()):
+    """Step a compiled and a NumPy simulator on the same inputs ``steps`` [(tau, f_ext)],
+    the compiled one reset to the NumPy state before every step; returns the solver paths."""
+    sims = [Simulator(robot, params=SimParams(**{**params.__dict__, "kernel": k}), q0=q0,
+                      v0=v0, pushes=pushes) for k in ("compiled", "numpy")]
+    c, n = sims
+    assert (c.kernel, n.kernel) == ("compiled", "numpy")
+    paths = set()
+    for tau, f_ext in steps:
+        c.q, c.v, c.t = n.q.copy(), n.v.copy(), n.t
+        c._modes[:] = n._modes
+        c._lam_prev[:] = n._lam_prev
+        a, b = c.step(tau, f_ext), n.step(tau, f_ext)
+        assert (a.active_mask, a.solver, a.iterations) == (b.active_mask, b.solver, b.iterations)
+        assert np.array_equal(c._modes, n._modes)
+        assert np.array_equal(a.positions, b.positions)
+        assert (a.fallen, a.fall_reason) == (b.fallen, b.fall_reason)
+        for x, y in ((c.q, n.q), (c.v, n.v)):
+            assert np.max(np.abs(x - y)) <= 1e-12 * (1.0 + np.max(np.abs(y)))
+        scale = 1e-300 + np.max(np.abs(b.impulses))
+        la, lb = a.impulses, b.impulses
+        assert np.max(np.abs(la[:, 1] - lb[:, 1])) <= 1e-12 * scale
+        feet_a, feet_b = la[0::2] + la[1::2], lb[0::2] + lb[1::2]  # CONTACT_POINTS: heel, toe
+        assert np.max(np.abs(feet_a - feet_b)) <= 1e-12 * scale
+        assert np.max(np.abs(la[:, 0] - lb[:, 0])) <= 1e-5 * scale
+        paths.add(a.solver)
+    return paths
+
+
+@needs_kernel
+def test_compiled_step_equals_numpy_step_on_a_robot_walk():
+    st = make_stabilizer("s2")
+    plant = RobotPlant()
+    steps = []
+    step0 = plant.sim.step
+
+    def recording_step(tau, f_ext=None):
+        steps.append((np.array(tau, dtype=float), copy.deepcopy(f_ext)))
+        return step0(tau, f_ext)
+
+    plant.sim.step = recording_step
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    plant.reset(init)
+    q0, v0 = plant.sim.q.copy(), plant.sim.v.copy()
+    res = walk(plant, st, init, 4, record_signals=False)
+    assert not res.fell and len(steps) > 1000
+    assert _lockstep(plant.robot, plant.sim.params, q0, v0, steps) == {"mode"}
+
+
+@needs_kernel
+def test_compiled_step_equals_numpy_step_through_impacts_and_pushes():
+    """A tilted landing (heel-first impact: the Gauss-Seidel fallback, steps with no contact),
+    a scheduled push and a per-step external wrench (the generalized-force path)."""
+    robot = load_robot()
+    q0 = robot.q_standing.copy()
+    q0[robot.idx_q["base_z"]] += 0.02
+    q0[robot.idx_q["base_pitch"]] += 0.05
+    qa0 = robot.joint_angles(robot.q_standing)
+    pushes = [Push("pelvis", 0.15, 0.05, (150.0, 0.0))]
+    steps = []
+    sim = Simulator(robot, q0=q0, mu=0.5, params=SimParams(kernel="numpy"), pushes=pushes)
+    for k in range(400):  # the inputs of a posture-controlled landing
+        tau = (robot.contact_gravity_torques(sim.q) + 300.0 * (qa0 - sim.q[robot.actuated_q])
+               - 3.0 * sim.v[robot.actuated_v])
+        steps.append((tau, {"torso": (0.0, 0.0, 5.0)} if 200 < k < 220 else None))
+        sim.step(*steps[-1])
+    paths = _lockstep(robot, SimParams(mu=0.5), q0, np.zeros(robot.nv), steps, pushes)
+    assert paths == {"none", "mode", "gs"}
+
+
+@needs_kernel
+def test_kernel_rejects_wrong_inputs():
+    """Wrong buffers reach the kernel as clear errors, never as a crash."""
+    robot = load_robot()
+    sim = Simulator(robot, params=SimParams(kernel="compiled"))
+    sim.q = sim.q.astype(np.float32)
+    with pytest.raises(ParameterError, match="q must be a float64 vector.*Simulator.q and .v"):
+        sim.step(np.zeros(6))
+    k = sim_mod._sim_kernel
+    with pytest.raises(TypeError, match="takes 23 arguments, got 2"):
+        k.step(sim._ws, sim._meta)
+    args = [sim._ws, sim._meta, *[np.zeros(9)] * 3, np.eye(9), np.zeros((6, 9)), None,
+            np.zeros(4, dtype=np.int64), np.zeros(9), np.zeros(9), np.zeros(8),
+            np.zeros((4, 3)), *[np.zeros(3)] * 10]
+    assert k.step(*args) == (15, 1, 1, 1)  # all points on the ground, v = 0: sticking
+    bad = list(args)
+    bad[1] = sim._meta[:5]
+    with pytest.raises(TypeError, match="meta must be a contiguous array of format 'q' and at "
+                                        "least 10 items"):
+        k.step(*bad)
+    bad = list(args)
+    bad[10] = np.zeros(9)[::2]
+    with pytest.raises(TypeError, match="v_new must be a contiguous writable array"):
+        k.step(*bad)
+    bad = list(args)
+    bad[8] = np.zeros(4)
+    with pytest.raises(TypeError, match="modes must be a contiguous writable array of format "
+                                        "'q'"):
+        k.step(*bad)
+    bad = list(args)
+    bad[6] = np.zeros((3, 9))
+    with pytest.raises(TypeError, match="J must be a float64 matrix of at least 6 x 9"):
+        k.step(*bad)
+
+
+def test_kernel_choice_is_validated(monkeypatch):
+    with pytest.raises(ParameterError, match="kernel = 'fortran' is not a known kernel"):
+        SimParams(kernel="fortran")
+    monkeypatch.setattr(sim_mod, "_sim_kernel", None)
+    robot = load_robot()
+    with pytest.raises(ParameterError, match="is not built"):
+        Simulator(robot, params=SimParams(kernel="compiled"))
+    assert Simulator(robot).kernel == "numpy"
