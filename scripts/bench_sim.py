@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
 """Benchmark one simulator step in steady double-support standing (4 candidate contact points).
 
-Prints JSON: median and p99 of one ``Simulator.step`` [us], the same for one
-``pinocchio.computeAllTerms`` call measured in the same run, and their ratio.
+Prints JSON: per path of the step numerics ("compiled": the C kernel pinwalk._sim_kernel,
+"numpy": the reference; see pinwalk/sim.py) the median and p99 of one ``Simulator.step``
+[us], the same for one ``pinocchio.computeAllTerms`` call measured in the same run, and their
+ratio.
 
     /tmp/venv/bin/python scripts/bench_sim.py [--steps 2000]
 
@@ -21,8 +23,9 @@ import time
 import numpy as np
 import pinocchio as pin
 
+from pinwalk.errors import ParameterError
 from pinwalk.robot import load_robot
-from pinwalk.sim import Simulator
+from pinwalk.sim import SimParams, Simulator
 
 KP, KD = 1500.0, 60.0
 
@@ -44,12 +47,9 @@ def _stats(ns: np.ndarray) -> dict[str, float]:
             "mean_us": float(us.mean())}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=2000, help="timed steps (default 2000)")
-    args = ap.parse_args()
-    robot = load_robot()
-    sim = Simulator(robot)
+def bench_path(robot, kernel: str, steps: int) -> dict:
+    """Timings of ``steps`` steady standing steps with the step numerics ``kernel``."""
+    sim = Simulator(robot, params=SimParams(kernel=kernel))
     tau_g = _settle(robot, sim)
     qa0 = robot.joint_angles(robot.q_standing)
     iq, iv = robot.actuated_q, robot.actuated_v
@@ -60,10 +60,10 @@ def main() -> None:
     clock = time.perf_counter_ns
     for _ in range(200):  # warm-up
         sim.step(pd())
-    step_ns = np.empty(args.steps)
+    step_ns = np.empty(steps)
     solvers: dict[str, int] = {}
     n_contact = 0
-    for k in range(args.steps):
+    for k in range(steps):
         tau = pd()
         t0 = clock()
         res = sim.step(tau)
@@ -72,29 +72,34 @@ def main() -> None:
         n_contact += int(res.in_contact.sum())
     m, d = robot.model, robot.model.createData()
     q, v = sim.q.copy(), sim.v.copy()
-    cat_ns = np.empty(args.steps)
-    for k in range(args.steps):
+    cat_ns = np.empty(steps)
+    for k in range(steps):
         t0 = clock()
         pin.computeAllTerms(m, d, q, v)
         cat_ns[k] = clock() - t0
     s, c = _stats(step_ns), _stats(cat_ns)
-    out = {
-        "benchmark": "Simulator.step, steady double-support standing, 4 candidate points",
-        "steps": args.steps,
-        "dt_s": sim.params.dt_s,
-        "sim_step": s,
-        "computeAllTerms": c,
-        "ratio_median": s["median_us"] / c["median_us"],
-        "ratio_p99": s["p99_us"] / c["p99_us"],
-        "goal_median_us": 30.0,
-        "goal_met": s["median_us"] < 30.0,
-        "mean_points_in_contact": n_contact / args.steps,
-        "solver_paths": solvers,
-        "fallen": sim.fallen,
-        "python": platform.python_version(),
-        "pinocchio": pin.__version__,
-        "numpy": np.__version__,
-    }
+    return {"sim_step": s, "computeAllTerms": c, "ratio_median": s["median_us"] / c["median_us"],
+            "ratio_p99": s["p99_us"] / c["p99_us"], "mean_points_in_contact": n_contact / steps,
+            "solver_paths": solvers, "fallen": sim.fallen}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2000, help="timed steps (default 2000)")
+    args = ap.parse_args()
+    robot = load_robot()
+    out = {"benchmark": "Simulator.step, steady double-support standing, 4 candidate points",
+           "steps": args.steps, "dt_s": SimParams().dt_s}
+    for kernel in ("compiled", "numpy"):
+        try:
+            out[kernel] = bench_path(robot, kernel, args.steps)
+        except ParameterError as e:  # the extension is not built
+            out[kernel] = f"not available: {e}"
+    goal = 12.0
+    med = out["compiled"]["sim_step"]["median_us"] if isinstance(out["compiled"], dict) else None
+    out.update({"goal_median_us_compiled": goal, "goal_met": med is not None and med <= goal,
+                "versions": {"python": platform.python_version(), "pinocchio": pin.__version__,
+                             "numpy": np.__version__}})
     print(json.dumps(out, indent=2))
 
 
