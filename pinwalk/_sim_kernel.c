@@ -20,8 +20,8 @@
  * If the mode solve fails (impact, lift-off, stick-slip), v_free, phi, b, W, M^-1 J^T and the
  * slack are left in the workspace and the caller finishes the step with its Gauss-Seidel
  * fallback (Python). The fall screen only says whether some fall condition holds; the caller
- * then names it. Parameters and the layout of the float64 workspace come from an int64 meta
- * array (see Simulator._kernel_workspace in sim.py). Plain loops in a fixed order: the same
+ * then names it. The parameters sit in a float64 workspace whose layout an int64 meta array
+ * gives (see _kernel_workspace in sim.py). Plain loops in a fixed order: the same
  * inputs give bit-identical outputs. tests/test_sim_kernel.py compares this with the NumPy path.
  *
  * Returns (candidate mask (bit k: point k), status, mode solves, fall suspected) with status

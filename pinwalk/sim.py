@@ -921,7 +921,6 @@ def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float) -> list[int
     return modes
 
 
-
 # ---------------------------------------------------------------------- compiled kernel
 def _kernel_workspace(p: SimParams, model: pin.Model, contact_fids: Sequence[int]
                       ) -> tuple[np.ndarray, np.ndarray]:

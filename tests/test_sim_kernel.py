@@ -2,15 +2,16 @@
 
 Both paths solve the same NCP from the same Pinocchio pass: the kernel builds the contact
 Jacobians from the joint Jacobians and factorises with its own Cholesky / LU, NumPy takes
-``getFrameJacobian`` and LAPACK. Stepped in lock-step from the same state (and warm start), over
-a recorded robot walk and a tilted landing with pushes (impacts, the Gauss-Seidel fallback,
-steps with no contact), they must pick the same candidate points, contact modes, solver path
-and iterations, and give the same state: q, v to 1e-12 relative (measured 2e-15), the normal
-impulses and each foot's total impulse to 1e-12 of the largest impulse (measured 1e-14).
-Not the tangential split between the heel and the toe of a flat foot: their two tangential rows
-are identical, so the split is fixed by the 1e-9 regularisation only (module docstring of
-sim.py) and round-off of 1e-16 becomes ~1e-16 / 1e-9 there (measured 6e-7 of the largest
-impulse); it is compared to 1e-5, and it moves neither the robot nor the foot's total.
+``getFrameJacobian`` and LAPACK. Stepped in lock-step from the same state (and warm start) over
+a recorded robot walk, a tilted landing with pushes (impacts, the Gauss-Seidel fallback, steps
+with no contact) and a push that topples the robot, they must pick the same candidate points,
+contact modes, solver path and iterations, flag the same falls, and give the same state:
+q, v to 1e-12 relative (measured 1e-14), the normal impulses and each foot's total impulse to
+1e-12 of the largest impulse (measured 2e-14). Not the tangential split between the heel and
+the toe of a flat foot: their two tangential rows are identical, so the split is fixed by the
+1e-9 regularisation only (module docstring of sim.py) and round-off of 1e-16 becomes ~1e-7
+there (measured 6e-7 of the largest impulse); it is compared to 1e-5, and it moves neither the
+robot nor the foot's total.
 """
 
 import copy
@@ -80,6 +81,20 @@ def test_compiled_step_equals_numpy_step_on_a_robot_walk():
     assert _lockstep(plant.robot, plant.sim.params, q0, v0, steps) == {"mode"}
 
 
+def _posture_inputs(robot, sim, n, kp, kd, f_ext=lambda k: None):
+    """The inputs [(tau, f_ext)] of ``n`` steps of ``sim`` under a joint PD about the standing
+    posture + gravity compensation (until a fall)."""
+    qa0 = robot.joint_angles(robot.q_standing)
+    steps = []
+    for k in range(n):
+        tau = (robot.contact_gravity_torques(sim.q) + kp * (qa0 - sim.q[robot.actuated_q])
+               - kd * sim.v[robot.actuated_v])
+        steps.append((tau, f_ext(k)))
+        if sim.step(*steps[-1]).fallen:
+            break
+    return steps
+
+
 @needs_kernel
 def test_compiled_step_equals_numpy_step_through_impacts_and_pushes():
     """A tilted landing (heel-first impact: the Gauss-Seidel fallback, steps with no contact),
@@ -88,17 +103,25 @@ def test_compiled_step_equals_numpy_step_through_impacts_and_pushes():
     q0 = robot.q_standing.copy()
     q0[robot.idx_q["base_z"]] += 0.02
     q0[robot.idx_q["base_pitch"]] += 0.05
-    qa0 = robot.joint_angles(robot.q_standing)
     pushes = [Push("pelvis", 0.15, 0.05, (150.0, 0.0))]
-    steps = []
     sim = Simulator(robot, q0=q0, mu=0.5, params=SimParams(kernel="numpy"), pushes=pushes)
-    for k in range(400):  # the inputs of a posture-controlled landing
-        tau = (robot.contact_gravity_torques(sim.q) + 300.0 * (qa0 - sim.q[robot.actuated_q])
-               - 3.0 * sim.v[robot.actuated_v])
-        steps.append((tau, {"torso": (0.0, 0.0, 5.0)} if 200 < k < 220 else None))
-        sim.step(*steps[-1])
+    steps = _posture_inputs(robot, sim, 400, 300.0, 3.0,
+                            lambda k: {"torso": (0.0, 0.0, 5.0)} if 200 < k < 220 else None)
+    assert not sim.fallen
     paths = _lockstep(robot, SimParams(mu=0.5), q0, np.zeros(robot.nv), steps, pushes)
     assert paths == {"none", "mode", "gs"}
+
+
+@needs_kernel
+def test_compiled_step_equals_numpy_step_until_a_fall():
+    """A push topples the robot: the kernel's fall screen flags the same step, with the same
+    reason, as the NumPy fall check."""
+    robot = load_robot()
+    pushes = [Push("shoulder", 0.1, 0.2, (400.0, 0.0))]
+    sim = Simulator(robot, params=SimParams(kernel="numpy"), pushes=pushes)
+    steps = _posture_inputs(robot, sim, 3000, 800.0, 40.0)
+    assert sim.fallen
+    _lockstep(robot, SimParams(), robot.q_standing, np.zeros(robot.nv), steps, pushes)
 
 
 @needs_kernel
