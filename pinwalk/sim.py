@@ -335,6 +335,9 @@ class Simulator:
         params: :class:`SimParams`; defaults documented there.
         pushes: scheduled external :class:`Push` wrenches.
         q0, v0: initial state (default: ``robot.q_standing`` at rest).
+
+    ``kernel`` is the path of the step numerics in use: "compiled" or "numpy"
+    (:attr:`SimParams.kernel` resolved).
     """
 
     def __init__(
