@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from ..errors import ParameterError, check_finite
 from ..lipm.cycles import simple_cycle
@@ -34,9 +35,10 @@ __all__ = ["StepState", "StepDecision", "StepPlan", "StepStabilizer", "REPLAN_MO
 REPLAN_MODES = ("touchdown", "continuous")
 
 
-@dataclass(frozen=True)
-class StepState:
+class StepState(NamedTuple):
     """What a stabilizer may measure, in thesis quantities (horizontal = x, height = y).
+
+    Immutable (a named tuple: the walking loop builds one every tick).
 
     Attributes:
         x: horizontal CoM position [m].
@@ -138,6 +140,9 @@ class StepStabilizer(ABC):
         self.E_c = math.exp(self.omega * self.T_c)
         self._decision: StepDecision | None = None
         self._decision_step: int | None = None
+        self._plan: StepPlan | None = None
+        # a stepping stabilizer's CoP offset is identically zero: one StepPlan per decision
+        self._constant_cop = type(self).cop_offset is StepStabilizer.cop_offset
 
     def __repr__(self) -> str:
         return (f"{type(self).__name__}(L_c={self.L_c:g} m, T_c={self.T_c:g} s, "
@@ -161,12 +166,15 @@ class StepStabilizer(ABC):
         """Forget the current step's decision (and any warm start)."""
         self._decision = None
         self._decision_step = None
+        self._plan = None
 
     def plan(self, state: StepState) -> StepPlan:
         """The plan to execute at this instant.
 
         In "touchdown" mode the decision is made on the first call of each step (t_i = 0 at
-        touchdown) and held; in "continuous" mode it is re-made every call from (2-21).
+        touchdown) and held; in "continuous" mode it is re-made every call from (2-21). A
+        stabilizer without CoP modulation returns the same (immutable) plan while its decision
+        is held.
         """
         checked = (state.x, state.xd, state.z_i, state.t_i, state.L_prev)
         try:
@@ -183,5 +191,10 @@ class StepStabilizer(ABC):
                 p, q = (float(v) for v in estimated_initial(p, q, state.t_i, self.omega))
             self._decision = self.decide(p, q, state.L_prev)
             self._decision_step = state.step
-        assert self._decision is not None
-        return StepPlan(self._decision, self.cop_offset(state, self._decision))
+        decision = self._decision
+        assert decision is not None
+        if not self._constant_cop:
+            return StepPlan(decision, self.cop_offset(state, decision))
+        if self._plan is None or self._plan.decision is not decision:
+            self._plan = StepPlan(decision)
+        return self._plan
