@@ -265,8 +265,7 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     extra_keys: tuple[str, ...] | None = None
     fall_reason = None
 
-    def start_step() -> StepRecord:
-        m = plant.measure()
+    def start_step(m) -> StepRecord:
         s = m.x - z_i
         rec = StepRecord(i=i, z_i=z_i, t_start_s=t, p0=s - m.xd / w, q0=s + m.xd / w, x0=m.x)
         steps.append(rec)
@@ -286,13 +285,15 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         extra_rows.append(tuple(ex.values()) if tuple(ex) == extra_keys
                           else tuple(ex.get(k, math.nan) for k in extra_keys))
 
-    rec = start_step()
+    # m is always the measurement of the plant's current state: taken after every change of
+    # state (reset, advance, touchdown) and used until the next one
+    m = plant.measure()
+    rec = start_step(m)
     if record_signals:
-        log(plant.measure(), 0.0, ZERO_WRENCH)
+        log(m, 0.0, ZERO_WRENCH)
     bar_total = n_steps
     with Progress(bar_total, f"walk {plant.name}/{stabilizer.name}", enabled=progress) as bar:
         while True:
-            m = plant.measure()
             plan = stabilizer.plan(StepState(m.x, m.xd, z_i, t_i, i, L_prev, m.y, m.H))
             d = plan.decision
             if plant.time_triggered:
@@ -332,7 +333,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                     stabilizer = StandStill(stab0.cycle, stab0.walker, stab0.limits, stop_gain)
                 i += 1
                 t_i = 0.0
-                rec = start_step()
+                m = plant.measure()
+                rec = start_step(m)
                 continue
             if t_i > max_step_s:
                 fall_reason = f"stalled: step {i} lasted more than {max_step_s:g} s"
@@ -356,8 +358,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     if stopping and fall_reason is None:
         stand = StepDecision(L=0.0, T=math.inf, p0=math.nan, q0=math.nan)
         t_i = 0.0
+        m = plant.measure()
         while t_i < stop_s - 1e-12:
-            m = plant.measure()
             dz = stabilizer.cop_offset(StepState(m.x, m.xd, z_i, t_i, i + 1, L_prev), stand)
             h = min(plant.dt, stop_s - t_i) if plant.variable_dt else plant.dt
             plant.advance(z_i + dz, z_i, t_i, h, ZERO_WRENCH, StepPlan(stand, dz))
@@ -369,7 +371,7 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
             if plant.fallen:
                 fall_reason = plant.fall_reason
                 break
-        stop_speed = abs(plant.measure().xd)
+        stop_speed = abs(m.xd)
     signals = {}
     if record_signals:
         for keys, table in ((LOOP_SIGNALS, rows), (extra_keys, extra_rows)):
