@@ -123,8 +123,6 @@ class RobotPlant(Plant):
         self._com_pos, self._hg = self._data.com[0], self._data.hg.vector
         self.swing = SwingTrajectory(self.params.clearance_m, self.params.v_touchdown)
         self.stance = "right"
-        self._t = 0.0
-        self._H_int = 0.0
         self._landed = False
         self._step_qp_fail = 0
         self._I = 10.0
@@ -159,8 +157,6 @@ class RobotPlant(Plant):
             q = self._lift_foot(q, _OTHER[self.stance], self.params.start_lift_m)
         v = self._initial_velocity(q, init.xd0, init.yd0)
         self.sim.reset(q, v)
-        self._t = 0.0
-        self._H_int = 0.0
         self._landed = False
         self._swinging = False
         self._skip_ds = moving
@@ -229,36 +225,39 @@ class RobotPlant(Plant):
     def _measure(self) -> Measurement:
         x, y, xd, yd, H = self._com()
         res, out = self._last_res, self._last_out
-        # no copies: the simulator replaces sim.q / sim.v every step, and the step result, the
-        # controller output, _hdot_ref and the swing task's arrays are new every tick
-        cop = res.cop_x if res is not None else math.nan
-        f = res.forces if res is not None else np.zeros((4, 2))
+        if out is None:  # no tick yet: no controller output, no contact forces
+            cop, f, tau = math.nan, np.zeros((4, 2)), np.zeros(6)
+            hdot_achieved = np.full(3, math.nan)
+            status, iterations, solve_us, build_us, pin_us, fallback = -1, 0, 0.0, 0.0, 0.0, False
+        else:
+            # no copies: the simulator replaces sim.q / sim.v every step, and the step result,
+            # the controller output, _hdot_ref and the swing task's arrays are new every tick
+            cop, f, tau, hdot_achieved = res.cop_x, res.forces, out.tau, out.hdot_achieved
+            status, iterations = _STATUS_CODE.get(out.status, 9), out.iterations
+            solve_us, build_us, pin_us = (out.solve_time_us, out.build_time_us,
+                                          out.pinocchio_time_us)
+            fallback = bool(out.fallback)
+        q = self.sim.q
         extra = {
-            "robot_q": self.sim.q, "robot_v": self.sim.v,
-            "tau": out.tau if out is not None else np.zeros(6),
-            "contact_forces": f,
-            "hdot_ref": self._hdot_ref,
-            "hdot_achieved": out.hdot_achieved if out is not None else np.full(3, math.nan),
-            "qp_status": _STATUS_CODE.get(out.status, 9) if out is not None else -1,
-            "qp_iterations": out.iterations if out is not None else 0,
-            "qp_solve_us": out.solve_time_us if out is not None else 0.0,
-            "qp_build_us": out.build_time_us if out is not None else 0.0,
-            "qp_pinocchio_us": out.pinocchio_time_us if out is not None else 0.0,
-            "sim_step_us": self._sim_us,
-            "qp_fallback": bool(out.fallback) if out is not None else False,
-            "stance_left": self.stance == "left",
+            "robot_q": q, "robot_v": self.sim.v, "tau": tau, "contact_forces": f,
+            "hdot_ref": self._hdot_ref, "hdot_achieved": hdot_achieved,
+            "qp_status": status, "qp_iterations": iterations, "qp_solve_us": solve_us,
+            "qp_build_us": build_us, "qp_pinocchio_us": pin_us, "sim_step_us": self._sim_us,
+            "qp_fallback": fallback, "stance_left": self.stance == "left",
             "swing_ref": self._ft_swing.pos if self._swinging else _NAN3,
         }
-        return Measurement(x=x, xd=xd, xdd=math.nan, y=y, yd=yd, H=H,
-                           theta=-float(self.sim.q[2]), cop=cop, extra=extra)
+        return Measurement(x, xd, math.nan, y, yd, H, -float(q[2]), cop, extra)
 
     # ------------------------------------------------------------------ control + physics
     def advance(self, z_cop_ref: float, z_i: float, t_i: float, h: float,
                 wrench: Wrench = ZERO_WRENCH, plan=None) -> None:
         p = self.params
         x, y, _, yd, H = self._com()
-        T_i = plan.T if plan is not None else 0.4
-        L_i = plan.L if plan is not None else 0.0
+        if plan is None:
+            T_i, L_i = 0.4, 0.0
+        else:
+            d = plan.decision
+            T_i, L_i = d.T, d.L
         # (3-34) with T_z = 0 in part (3): F_x is the LIPM force that puts the CoP at z_des
         # under the SWM's Assumption 3 (Ḣ ≈ 0); the robot's real Ḣ (swing leg, torso) then
         # moves the CoP inside the foot instead of being folded into F_x (spec ch3 §6.2 note).
@@ -273,7 +272,7 @@ class RobotPlant(Plant):
         feet = task.feet
         feet[self.stance] = self._ft_stance
         other = _OTHER[self.stance]
-        if plan is not None and math.isinf(plan.T):  # standing (the stop phase): both feet down
+        if math.isinf(T_i):  # standing (the stop phase): both feet down
             feet[other] = self._ft_stance
         elif t_i < p.ds_s and not self._swinging and not self._skip_ds:
             ft = self._ft_unload
@@ -297,18 +296,16 @@ class RobotPlant(Plant):
         res = self.sim.step(out.tau, f_ext)
         self._sim_us = (time.perf_counter() - ts) * 1e6
         self._last_res, self._last_out = res, out
-        self._H_int += H * h
-        self._t += h
         if res.fallen:
             self.fall_reason = res.fall_reason
             return
         if self._swinging:
-            k0, k1 = (0, 1) if other == "left" else (2, 3)
-            f = res.forces
-            fz = f[k0, 1] + f[k1, 1]
-            progress = (t_i - self.swing.t_lift) / max(T_i - self.swing.t_lift, 1e-6)
-            if fz > p.touchdown_force_N and progress >= p.min_swing_fraction:
-                self._landed = True
+            t_lift = self.swing.t_lift
+            if (t_i - t_lift) / max(T_i - t_lift, 1e-6) >= p.min_swing_fraction:
+                k0, k1 = (0, 1) if other == "left" else (2, 3)
+                f = res.forces
+                if f[k0, 1] + f[k1, 1] > p.touchdown_force_N:
+                    self._landed = True
 
     def touchdown_detected(self) -> bool:
         return self._landed
