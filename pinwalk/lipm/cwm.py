@@ -77,6 +77,13 @@ class MomentumReferences:
         """Constant height h and zero angular momentum: the SWM assumptions (2-4)–(2-6)."""
         return cls(A_y=0.0, A_H_ratio=0.0, T_ref=T_ref, V_c=V_c)
 
+    def vanishes(self, T_i: float | None = None) -> bool:
+        """True when every reference term is ±0 at any finite phase time: both amplitudes are
+        zero and the period ratio is finite (the "stretch" clock with T_i = ∞ gives NaN)."""
+        if self.A_y != 0.0 or self.A_H_ratio != 0.0:
+            return False
+        return self.clock != "stretch" or T_i is None or math.isfinite(T_i)
+
     def _period(self, T_i: float | None) -> tuple[float, float]:
         """(period, T_i/T_ref) used at this instant."""
         if self.clock == "stretch" and T_i is not None and T_i > 0.0:
