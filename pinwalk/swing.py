@@ -37,10 +37,10 @@ def quintic(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float,
 
 def _eval(c: list[float], t: float) -> tuple[float, float, float]:
     """(p, v, a) of the quintic with coefficients ``c`` (a list: float arithmetic) at ``t``."""
-    p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
-    v = c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
-    a = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))
-    return p, v, a
+    c0, c1, c2, c3, c4, c5 = c
+    return (c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5)))),
+            c1 + t * (2 * c2 + t * (3 * c3 + t * (4 * c4 + t * 5 * c5))),
+            2 * c2 + t * (6 * c3 + t * (12 * c4 + t * 20 * c5)))
 
 
 class SwingTrajectory:
@@ -94,23 +94,25 @@ class SwingTrajectory:
                 t_land - t > self.min_segment_s:
             self._advance(t)
             self._plan(t, t_land, x_land)
-        self._advance(t)
-        x, z, pitch = self._x, self._z, self._pitch
-        return (np.array((x[0], z[0], pitch[0])), np.array((x[1], z[1], pitch[1])),
-                np.array((x[2], z[2], pitch[2])))
+        (x, xd, xdd), (z, zd, zdd), (pitch, pitchd, pitchdd) = self._advance(t)
+        return (np.array((x, z, pitch)), np.array((xd, zd, pitchd)),
+                np.array((xdd, zdd, pitchdd)))
 
-    def _advance(self, t: float) -> None:
+    def _advance(self, t: float) -> tuple[tuple[float, float, float], ...]:
+        """Move the reference state to time ``t``; returns it, (x, z, pitch) each (p, v, a)."""
         tl = t - self._t0
-        if t <= self.t_land:
+        t_land = self.t_land
+        if t <= t_land:
             self._x = _eval(self._cx, tl)
             self._pitch = _eval(self._cp, tl)
         else:  # late: hold x and pitch
-            self._x = (_eval(self._cx, self.t_land - self._t0)[0], 0.0, 0.0)
+            self._x = (_eval(self._cx, t_land - self._t0)[0], 0.0, 0.0)
             self._pitch = (0.0, 0.0, 0.0)
         if self._cz_up is not None and t < self._t_apex:
             self._z = _eval(self._cz_up, tl)
-        elif t <= self.t_land:
+        elif t <= t_land:
             self._z = _eval(self._cz_down, t - self._t_apex)
         else:  # past the planned landing: keep descending slowly until contact
-            z_end = _eval(self._cz_down, self.t_land - self._t_apex)[0]
-            self._z = (z_end + self.v_touchdown * (t - self.t_land), self.v_touchdown, 0.0)
+            z_end = _eval(self._cz_down, t_land - self._t_apex)[0]
+            self._z = (z_end + self.v_touchdown * (t - t_land), self.v_touchdown, 0.0)
+        return self._x, self._z, self._pitch
