@@ -258,10 +258,9 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     L_prev = init.L_prev
     i, t, t_i = 1, 0.0, 0.0
     steps: list[StepRecord] = []
-    # signals: one row per tick (a tuple of the loop's signals, one of the plant's extra ones),
-    # split into arrays per signal at the end
+    # signals: one row per tick (the loop's signals, then the plant's extra ones), split into
+    # arrays per signal at the end
     rows: list[tuple] = []
-    extra_rows: list[tuple] = []
     extra_keys: tuple[str, ...] | None = None
     fall_reason = None
 
@@ -273,17 +272,18 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
 
     def log(m, plan_dz: float, wrench: Wrench) -> None:
         nonlocal extra_keys
-        s = m.x - z_i
-        rows.append((t, i, t_i, m.x, m.xd, m.xdd, m.y, m.yd, m.H, m.theta, z_i, plan_dz, m.cop,
-                     s - m.xd / w, s + m.xd / w, not wrench.is_zero))
         ex = m.extra
         if extra_keys is None:  # the plant's signals are those of its first measurement
             extra_keys = tuple(ex)
             for k in extra_keys:
                 if k in LOOP_SIGNALS:
                     raise ValueError(f"plant signal {k!r} clashes with a walking-loop signal")
-        extra_rows.append(tuple(ex.values()) if tuple(ex) == extra_keys
-                          else tuple(ex.get(k, math.nan) for k in extra_keys))
+        x, xd = m.x, m.xd
+        s = x - z_i
+        rows.append((t, i, t_i, x, xd, m.xdd, m.y, m.yd, m.H, m.theta, z_i, plan_dz, m.cop,
+                     s - xd / w, s + xd / w, not wrench.is_zero,
+                     *(ex.values() if tuple(ex) == extra_keys
+                       else (ex.get(k, math.nan) for k in extra_keys))))
 
     # m is always the measurement of the plant's current state: taken after every change of
     # state (reset, advance, touchdown) and used until the next one
@@ -374,9 +374,9 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         stop_speed = abs(m.xd)
     signals = {}
     if record_signals:
-        for keys, table in ((LOOP_SIGNALS, rows), (extra_keys, extra_rows)):
-            columns = zip(*table, strict=True)
-            signals.update((k, np.asarray(c)) for k, c in zip(keys, columns, strict=True))
+        columns = zip(*rows, strict=True)
+        signals.update((k, np.asarray(c))
+                       for k, c in zip(LOOP_SIGNALS + extra_keys, columns, strict=True))
     fell = fall_reason is not None
     return WalkResult(plant=plant.name, stabilizer=stabilizer.name, omega=w,
                       p_c=stabilizer.p_c, q_c=stabilizer.q_c, L_c=stabilizer.L_c,
