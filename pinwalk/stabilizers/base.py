@@ -176,13 +176,16 @@ class StepStabilizer(ABC):
         stabilizer without CoP modulation returns the same (immutable) plan while its decision
         is held.
         """
-        checked = (state.x, state.xd, state.z_i, state.t_i, state.L_prev)
+        x, xd, z_i, t_i, L_prev = state.x, state.xd, state.z_i, state.t_i, state.L_prev
+        # one test for the five: a NaN or an infinity makes the sum non-finite (an overflow of
+        # finite values only costs the detailed check)
         try:
-            finite = all(map(math.isfinite, checked))
+            finite = math.isfinite(x + xd + z_i + t_i + L_prev)
         except TypeError:  # not a number: check_finite says which
             finite = False
         if not finite:
-            for name, value in zip(("x", "xd", "z_i", "t_i", "L_prev"), checked, strict=True):
+            for name, value in zip(("x", "xd", "z_i", "t_i", "L_prev"), (x, xd, z_i, t_i, L_prev),
+                                   strict=True):
                 check_finite(f"state.{name}", value)
         new_step = self._decision is None or self._decision_step != state.step
         if new_step or self.replan == "continuous":
