@@ -1,0 +1,47 @@
+"""The momentum controller (3-34): the zero-reference shortcut changes no bit."""
+
+from __future__ import annotations
+
+import math
+import random
+import struct
+
+from pinwalk.lipm.cwm import MomentumReferences
+from pinwalk.momentum import MomentumGains, momentum_forces
+
+
+def _evaluated(x, y, yd, H, H_int, z_des, t, T_i, refs, k, M, I, h, g, theta0):
+    """(3-34) with every reference evaluated (no shortcut)."""
+    y_des, yd_des, ydd_des = refs.height(t, h, T_i)
+    th_des, thd_des, thdd_des = refs.pitch(t, M, I, h, T_i)
+    fy = M * (g + ydd_des + k.kv_y * (yd_des - yd) + k.kp_y * (y_des - y))
+    tz = I * (thdd_des + k.kv_theta * (thd_des - H / I)
+              + k.kp_theta * (th_des - (theta0 + H_int / I)))
+    return (tz + (x - z_des) * fy) / y, fy, tz
+
+
+def test_vanishes():
+    assert MomentumReferences.zero().vanishes()
+    assert not MomentumReferences().vanishes()
+    stretch = MomentumReferences(A_y=0.0, A_H_ratio=0.0, clock="stretch")
+    assert stretch.vanishes(0.4) and not stretch.vanishes(math.inf)
+
+
+def test_zero_references_bit_identical():
+    """Signed zeros included: the shortcut must reproduce even the sign of a zero T_z."""
+    rng = random.Random(3)
+    zeros = (0.0, -0.0)
+
+    def pick(lo, hi):
+        return rng.choice(zeros) if rng.random() < 0.4 else rng.uniform(lo, hi)
+
+    for _ in range(5000):
+        refs = MomentumReferences(A_y=0.0, A_H_ratio=0.0, phi_y=rng.uniform(-3, 3),
+                                  phi_H=rng.choice((0.0, math.pi, rng.uniform(-3, 3))),
+                                  clock=rng.choice(("step", "global", "stretch")))
+        gains = MomentumGains(*(rng.choice((0.0, rng.uniform(0, 900))) for _ in range(4)))
+        args = (pick(-1, 1), rng.uniform(0.6, 1.1), pick(-1, 1), pick(-5, 5), pick(-1, 1),
+                pick(-1, 1), rng.uniform(0, 2), rng.choice((None, 0.3, 0.4)), refs, gains,
+                30.0, rng.uniform(1, 10), 0.9, 9.8, pick(-0.3, 0.3))
+        got, want = momentum_forces(*args), _evaluated(*args)
+        assert [struct.pack("<d", v) for v in got] == [struct.pack("<d", v) for v in want], args
