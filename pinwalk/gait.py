@@ -258,15 +258,13 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     L_prev = init.L_prev
     i, t, t_i = 1, 0.0, 0.0
     steps: list[StepRecord] = []
-    # signals: one row per tick (a tuple of the loop's signals, one of the plant's extra ones),
-    # split into arrays per signal at the end
+    # signals: one row per tick (the loop's signals, then the plant's extra ones), split into
+    # arrays per signal at the end
     rows: list[tuple] = []
-    extra_rows: list[tuple] = []
     extra_keys: tuple[str, ...] | None = None
     fall_reason = None
 
-    def start_step() -> StepRecord:
-        m = plant.measure()
+    def start_step(m) -> StepRecord:
         s = m.x - z_i
         rec = StepRecord(i=i, z_i=z_i, t_start_s=t, p0=s - m.xd / w, q0=s + m.xd / w, x0=m.x)
         steps.append(rec)
@@ -274,25 +272,28 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
 
     def log(m, plan_dz: float, wrench: Wrench) -> None:
         nonlocal extra_keys
-        s = m.x - z_i
-        rows.append((t, i, t_i, m.x, m.xd, m.xdd, m.y, m.yd, m.H, m.theta, z_i, plan_dz, m.cop,
-                     s - m.xd / w, s + m.xd / w, not wrench.is_zero))
         ex = m.extra
         if extra_keys is None:  # the plant's signals are those of its first measurement
             extra_keys = tuple(ex)
             for k in extra_keys:
                 if k in LOOP_SIGNALS:
                     raise ValueError(f"plant signal {k!r} clashes with a walking-loop signal")
-        extra_rows.append(tuple(ex.values()) if tuple(ex) == extra_keys
-                          else tuple(ex.get(k, math.nan) for k in extra_keys))
+        x, xd = m.x, m.xd
+        s = x - z_i
+        rows.append((t, i, t_i, x, xd, m.xdd, m.y, m.yd, m.H, m.theta, z_i, plan_dz, m.cop,
+                     s - xd / w, s + xd / w, not wrench.is_zero,
+                     *(ex.values() if tuple(ex) == extra_keys
+                       else (ex.get(k, math.nan) for k in extra_keys))))
 
-    rec = start_step()
+    # m is always the measurement of the plant's current state: taken after every change of
+    # state (reset, advance, touchdown) and used until the next one
+    m = plant.measure()
+    rec = start_step(m)
     if record_signals:
-        log(plant.measure(), 0.0, ZERO_WRENCH)
+        log(m, 0.0, ZERO_WRENCH)
     bar_total = n_steps
     with Progress(bar_total, f"walk {plant.name}/{stabilizer.name}", enabled=progress) as bar:
         while True:
-            m = plant.measure()
             plan = stabilizer.plan(StepState(m.x, m.xd, z_i, t_i, i, L_prev, m.y, m.H))
             d = plan.decision
             if plant.time_triggered:
@@ -332,7 +333,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                     stabilizer = StandStill(stab0.cycle, stab0.walker, stab0.limits, stop_gain)
                 i += 1
                 t_i = 0.0
-                rec = start_step()
+                m = plant.measure()
+                rec = start_step(m)
                 continue
             if t_i > max_step_s:
                 fall_reason = f"stalled: step {i} lasted more than {max_step_s:g} s"
@@ -356,8 +358,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     if stopping and fall_reason is None:
         stand = StepDecision(L=0.0, T=math.inf, p0=math.nan, q0=math.nan)
         t_i = 0.0
+        m = plant.measure()
         while t_i < stop_s - 1e-12:
-            m = plant.measure()
             dz = stabilizer.cop_offset(StepState(m.x, m.xd, z_i, t_i, i + 1, L_prev), stand)
             h = min(plant.dt, stop_s - t_i) if plant.variable_dt else plant.dt
             plant.advance(z_i + dz, z_i, t_i, h, ZERO_WRENCH, StepPlan(stand, dz))
@@ -369,12 +371,12 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
             if plant.fallen:
                 fall_reason = plant.fall_reason
                 break
-        stop_speed = abs(plant.measure().xd)
+        stop_speed = abs(m.xd)
     signals = {}
     if record_signals:
-        for keys, table in ((LOOP_SIGNALS, rows), (extra_keys, extra_rows)):
-            columns = zip(*table, strict=True)
-            signals.update((k, np.asarray(c)) for k, c in zip(keys, columns, strict=True))
+        columns = zip(*rows, strict=True)
+        signals.update((k, np.asarray(c))
+                       for k, c in zip(LOOP_SIGNALS + extra_keys, columns, strict=True))
     fell = fall_reason is not None
     return WalkResult(plant=plant.name, stabilizer=stabilizer.name, omega=w,
                       p_c=stabilizer.p_c, q_c=stabilizer.q_c, L_c=stabilizer.L_c,
