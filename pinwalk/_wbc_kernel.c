@@ -24,9 +24,11 @@
  * quantities; tests/test_wbc_kernel.py compares the two.
  *
  * Returns 1: the unconstrained minimiser is feasible (tau1, xs, hdot, fl written);
- *         0: it is not (or H is not positive definite) - Q, D and X are written, the caller
- *            solves the QP with ProxSuite;
- *        -1: K is singular (the contact Jacobian lost rank).
+ *         0: it is not (or H is not positive definite) - the QP as ProxSuite takes it (H, g,
+ *            C, lo, up: contiguous blocks of the workspace) and X are written, the caller
+ *            solves it with ProxSuite;
+ *        -1: K is singular (the contact Jacobian lost rank);
+ *        -2: Q or D is not finite (a non-finite input).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -36,7 +38,7 @@
 enum {
     M_NV, M_NA, M_K, M_NR, M_OSW, M_NSW, M_NPD, M_N2, M_ND,
     O_K, O_B, O_X, O_R, O_r, O_sw, O_Y, O_Q, O_SelD, O_bnd, O_D, O_F, O_xs, O_hdot, O_fl,
-    O_tau1, O_pdref, O_pdkp, O_pdkd, O_inp, O_scal, O_LU,
+    O_tau1, O_pdref, O_pdkp, O_pdkd, O_inp, O_scal, O_LU, O_H, O_g, O_C, O_lo, O_up,
     M_PDQ, /* then n_pd indices into q, n_pd indices into v, the number of contact feet nc,
               (kind, row) per contact foot (kind 0: stance sole, 1: unloading toe), and
               (row in R, offset in inp) per swing foot */
@@ -240,12 +242,31 @@ static int tick_impl(double *ws, const long long *meta, const double *q, const d
         Di[na] -= bnd[i];
     }
     /* 6. unconstrained minimiser and its feasibility */
-    if (!cholesky_minimiser(na, Q, tau1)) return 0;
+    double chk = 0.0;
+    for (int i = 0; i < c1 * c1; i++) chk += Q[i];
+    for (int i = 0; i < n2 * c1; i++) chk += D[i];
+    if (!isfinite(chk)) return -2;
+    int feasible = cholesky_minimiser(na, Q, tau1);
     tau1[na] = 1.0;
-    for (int i = 0; i < nD; i++) {
+    for (int i = 0; feasible && i < nD; i++) {
         double s = 0.0;
         for (int c = 0; c < c1; c++) s += D[i * c1 + c] * tau1[c];
-        if (!(s <= eps)) return 0;
+        if (!(s <= eps)) feasible = 0;
+    }
+    if (!feasible) {  /* the QP for ProxSuite: H, g, C tau in [lo, up] (contiguous blocks) */
+        double *H = ws + meta[O_H], *g = ws + meta[O_g], *C = ws + meta[O_C];
+        double *lo = ws + meta[O_lo], *up = ws + meta[O_up];
+        const int nin = n2 / 2;
+        for (int a = 0; a < na; a++) {
+            for (int b = 0; b < na; b++) H[a * na + b] = Q[a * c1 + b];
+            g[a] = Q[a * c1 + na];
+        }
+        for (int i = 0; i < nin; i++) {
+            for (int c = 0; c < na; c++) C[i * na + c] = D[i * c1 + c];
+            up[i] = -D[i * c1 + na];          /* C tau <= uc - c0 */
+            lo[i] = D[(nin + i) * c1 + na];   /* C tau >= lc - c0 */
+        }
+        return 0;
     }
     /* 7. outputs, with tau clipped to its limits (it violates them by at most eps) */
     for (int i = 0; i < na; i++) {
@@ -324,7 +345,7 @@ static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     }
     Py_buffer bw, bm, bq, bv, bin[NMAX];
     mat in[NMAX];
-    int nb = 0, res = -2;
+    int nb = 0, res = 0, ok = 0;
     if (get_buf(args[0], &bw, 1, "d", "ws") != 0) return NULL;
     if (get_buf(args[1], &bm, 0, "q", "meta") != 0) { PyBuffer_Release(&bw); return NULL; }
     if (get_buf(args[2], &bq, 0, "d", "q") != 0) goto rel_m;
@@ -362,6 +383,7 @@ static PyObject *tick(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
                 goto rel_all;
         res = tick_impl((double *)bw.buf, meta, (const double *)bq.buf,
                         (const double *)bv.buf, in);
+        ok = 1;
     }
 rel_all:
     for (int i = 0; i < nb; i++) PyBuffer_Release(&bin[i]);
@@ -371,7 +393,7 @@ rel_q:
 rel_m:
     PyBuffer_Release(&bm);
     PyBuffer_Release(&bw);
-    if (res == -2) return NULL;
+    if (!ok) return NULL;
     return PyLong_FromLong(res);
 }
 

@@ -54,40 +54,57 @@ def run_bench(quick: bool = False) -> dict:
             "control_loop": bench_control_loop(2.0 if quick else 10.0)}
 
 
-def bench_control_loop(sim_seconds: float = 10.0) -> dict:
-    """One control tick of the robot, split, over a walk of ``sim_seconds`` at 1 kHz.
+def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3) -> dict:
+    """One control tick of the robot, split, over walks of ``sim_seconds`` at 1 kHz.
 
-    The walk (RobotPlant, the "s2" stabilizer, from the cycle) runs with its controller's
-    ``solve`` wrapped to keep each tick's timings and path. Reports median/p99 of: the Pinocchio
-    calls (the unavoidable part), the QP assembly with the unconstrained minimiser (``build −
-    pinocchio``), the ProxSuite solve on the ticks that need it, the whole controller tick
-    (``WholeBodyController.solve``), the simulator step; the real-time factor of the whole walk
-    (simulated / wall time, walking loop included); the ratio of the controller tick's median
-    to the Pinocchio calls' median, from the same ticks.
+    Walks (RobotPlant, the "s2" stabilizer, from the cycle) run with the controller's ``solve``
+    and the simulator's ``step`` wrapped to keep every tick's timings and the solve path.
+    Reports median/p99 of: the Pinocchio calls (the unavoidable part), the QP assembly with the
+    unconstrained minimiser (``build − pinocchio``), the ProxSuite solve on the ticks that need
+    it, the whole controller tick (``WholeBodyController.solve``), the simulator step; the
+    ratio of the controller tick's median to the Pinocchio calls' median; and the real-time
+    factor (simulated / wall time, walking loop included) as the median of ``reps`` walks,
+    with every signal recorded (as ``pinwalk walk``) and without (as a sweep runs).
     """
     from .gait import walk
     from .plants.robot import RobotPlant
     from .scenarios import cycle_initial_state
     from .stabilizers import make_stabilizer
 
+    pc = time.perf_counter
     st = make_stabilizer("s2")
-    plant = RobotPlant()
-    rows: list[tuple[float, float, float, float, bool]] = []
-    solve0, pc = plant.wbc.solve, time.perf_counter
-
-    def timed_solve(q, v, task):
-        t0 = pc()
-        out = solve0(q, v, task)
-        rows.append(((pc() - t0) * 1e6, out.pinocchio_time_us, out.build_time_us,
-                     out.solve_time_us, out.path == "proxsuite"))
-        return out
-
-    plant.wbc.solve = timed_solve
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
     n = max(1, int(round(sim_seconds / st.T_c)))
-    t0 = pc()
-    r = walk(plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), n)
-    wall = pc() - t0
-    s = r.signals
+
+    def one_walk(record: bool, timed: bool) -> tuple[float, float, list, list, RobotPlant]:
+        plant = RobotPlant()
+        rows: list[tuple[float, float, float, float, bool]] = []
+        sim_us: list[float] = []
+        if timed:
+            solve0, step0 = plant.wbc.solve, plant.sim.step
+
+            def solve(q, v, task):
+                t0 = pc()
+                out = solve0(q, v, task)
+                rows.append(((pc() - t0) * 1e6, out.pinocchio_time_us, out.build_time_us,
+                             out.solve_time_us, out.path == "proxsuite"))
+                return out
+
+            def step(tau, f_ext=None):
+                t0 = pc()
+                res = step0(tau, f_ext)
+                sim_us.append((pc() - t0) * 1e6)
+                return res
+
+            plant.wbc.solve, plant.sim.step = solve, step
+        t0 = pc()
+        r = walk(plant, st, init, n, record_signals=record)
+        wall = pc() - t0
+        if r.fell:
+            raise RuntimeError(f"the benchmark walk fell: {r.fall_reason}")
+        return sum(s.T for s in r.completed_steps), wall, rows, sim_us, plant
+
+    sim_s, _, rows, sim_us, plant = one_walk(True, True)
     tick, pin_us, build, solve, prox = (np.array(c) for c in zip(*rows, strict=True))
     prox = prox.astype(bool)
 
@@ -96,17 +113,25 @@ def bench_control_loop(sim_seconds: float = 10.0) -> dict:
             return None
         return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99))}
 
+    def rtf(record: bool) -> dict:
+        f = [s / w for s, w, *_ in (one_walk(record, False) for _ in range(reps))]
+        return {"median": float(np.median(f)), "runs": f}
+
+    with_signals, without = rtf(True), rtf(False)
     return {
-        "walk": {"steps": len(r.completed_steps), "fell": r.fell, "sim_s": float(s["t"][-1]),
-                 "wall_s": wall, "real_time_factor": float(s["t"][-1]) / wall},
+        "walk": {"steps": n, "sim_s": sim_s, "real_time_factor": with_signals["median"],
+                 "real_time_factor_runs": with_signals["runs"],
+                 "real_time_factor_without_signals": without["median"],
+                 "real_time_factor_without_signals_runs": without["runs"]},
         "assembly": plant.wbc.assembly,
+        "sim_kernel": plant.sim.kernel,
         "pinocchio": stats(pin_us),
         "qp_assembly": stats(build - pin_us),
         "proxsuite_solve": stats(solve[prox]),
         "proxsuite_fraction": float(prox.mean()),
         "controller_tick": stats(tick),
         "controller_tick_on_proxsuite_ticks": stats(tick[prox]),
-        "sim_step": stats(s["sim_step_us"][1:]),
+        "sim_step": stats(np.array(sim_us)),
         "ratio_tick_to_pinocchio": float(np.median(tick) / np.median(pin_us)),
         "goals": {"controller_tick_median_us": 25.0, "real_time_factor": 20.0,
                   "ratio": 3.0},

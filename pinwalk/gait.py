@@ -252,6 +252,7 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     w = stabilizer.omega
     stab0 = stabilizer
     stopping = False
+    plant.record_signals = record_signals
     plant.reset(init)
     stabilizer.reset()
     z_i = init.z_stance

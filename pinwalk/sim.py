@@ -281,12 +281,14 @@ class StepResult:
     @property
     def cop_x(self) -> float:
         """CoP on the ground z = 0 [m]: ``sum(x_i f_zi - z_i f_xi) / sum(f_zi)``; NaN if no load."""
-        f = self.forces
-        fz = f[:, 1].sum()
+        num = fz = 0.0
+        for (fx, fzi), (px, _, pz) in zip(self.forces.tolist(), self.positions.tolist(),
+                                          strict=True):
+            num += px * fzi - pz * fx
+            fz += fzi
         if fz <= 0.0:
             return math.nan
-        p = self.points
-        return float((p[:, 0] @ f[:, 1] - p[:, 1] @ f[:, 0]) / fz)
+        return num / fz
 
 
 @dataclass

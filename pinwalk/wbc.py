@@ -263,7 +263,8 @@ class _Layout:
 
     _META = ("nv", "na", "k", "nr", "o_swing", "n_swing", "n_pd", "n2", "nD")
     _ARRAYS = ("K", "B", "X", "R", "r", "sw", "Y", "Q", "SelD", "bnd", "D", "F", "xs", "hdot",
-               "fl", "tau1", "pdref", "pdkp", "pdkd", "inp", "scal", "LU")
+               "fl", "tau1", "pdref", "pdkp", "pdkd", "inp", "scal", "LU", "H", "g", "C", "lo",
+               "up")
 
     def __init__(self, ctrl: WholeBodyController, modes: tuple[str, str]) -> None:
         p, nv, na, n_in = ctrl.params, ctrl.nv, ctrl.na, ctrl.n_in
@@ -281,7 +282,8 @@ class _Layout:
                   "sw": (nr,), "Y": (nr, c1), "Q": (c1, c1), "SelD": (n2, k), "bnd": (n2,),
                   "D": (nD, c1), "F": (8, k), "xs": (k,), "hdot": (3,), "fl": (8,),
                   "tau1": (c1,), "pdref": (n_pd,), "pdkp": (n_pd,), "pdkd": (n_pd,),
-                  "inp": (6 + 15 * n_sw,), "scal": (4,), "LU": (k, k)}
+                  "inp": (6 + 15 * n_sw,), "scal": (4,), "LU": (k, k), "H": (na, na),
+                  "g": (na,), "C": (n_in, na), "lo": (n_in,), "up": (n_in,)}
         sizes = [math.prod(shapes[a]) for a in self._ARRAYS]
         offsets = np.cumsum([0] + sizes)
         self.ws = np.zeros(int(offsets[-1]))
@@ -296,7 +298,9 @@ class _Layout:
         self.pdref[:] = ctrl.pd_ref
         self.pdkp[:] = np.r_[p.kp_torso, np.full(na, p.kp_posture)]
         self.pdkd[:] = np.r_[p.kd_torso, np.full(na, p.kd_posture)]
-        self.scal[:] = (p.kd_contact, p.kp_swing, p.kd_swing, p.eps_abs)
+        # (with exact_unconstrained off no minimiser passes: every tick goes to ProxSuite)
+        self.scal[:] = (p.kd_contact, p.kp_swing, p.kd_swing,
+                        p.eps_abs if p.exact_unconstrained else -INF)
         # per contact foot: (side index, mode, first λ row in K); per swing foot: (side, row
         # in R, offset in inp)
         self.contacts: list[tuple[int, str, int]] = []
@@ -399,12 +403,6 @@ class WholeBodyController:
         self._lay: _Layout | None = None
         self._zero_v = np.zeros(nv)
         self._posture_override = False
-        # the reduced QP as ProxSuite takes it (contiguous buffers, written on ProxSuite ticks)
-        self.H = np.zeros((na, na))
-        self.gv = np.zeros(na)
-        self.C = np.zeros((self.n_in, na))
-        self.lo = np.zeros(self.n_in)
-        self.up = np.zeros(self.n_in)
         self.tau_max = robot.tau_max.copy()  # (a property: keeps the QP's bounds in step)
         self.qp = proxqp.dense.QP(na, 0, self.n_in, True)
         s = self.qp.settings
@@ -564,14 +562,21 @@ class WholeBodyController:
         D, n2 = lay.D, 2 * self.n_in
         np.dot(lay.SelD, X, out=D[:n2])
         D[:n2, na] -= lay.bnd
-        # 6. the unconstrained minimiser and its feasibility
+        # 6. the unconstrained minimiser and its feasibility; else the QP for ProxSuite
         Q = lay.Q
+        if not math.isfinite(float(Q.sum()) + float(D[:n2].sum())):
+            return -2
         _, x, info = lapack.dposv(Q[:na, :na], Q[:na, na])
-        if info != 0:
-            return 0
         tau1 = lay.tau1
-        np.negative(x, out=tau1[:na])
-        if not float(np.dot(D, tau1).max()) <= eps:
+        if info == 0:
+            np.negative(x, out=tau1[:na])
+        if info != 0 or not float(np.dot(D, tau1).max()) <= eps:
+            n_in = self.n_in
+            lay.H[:] = Q[:na, :na]
+            lay.g[:] = Q[:na, na]
+            lay.C[:] = D[:n_in, :na]
+            np.negative(D[:n_in, na], out=lay.up)  # C τ ≤ uc − c₀
+            lay.lo[:] = D[n_in: n2, na]  # C τ ≥ lc − c₀
             return 0
         # 7. outputs, τ clipped to its limits (violated by at most eps)
         tau = np.clip(tau1[:na], self._neg_tau_max, self._tau_max)
@@ -590,16 +595,8 @@ class WholeBodyController:
     def _proxsuite_solve(self, lay: _Layout) -> tuple[np.ndarray | None, str, int, bool]:
         """ProxSuite on the reduced QP (warm-started, with the fallbacks of the module
         docstring). Returns ``(τ or None, status, iterations, relaxed)``."""
-        na, n_in = self.na, self.n_in
-        Q, D = lay.Q, lay.D
-        if not (np.isfinite(Q).all() and np.isfinite(D).all()):
-            return None, "non_finite_input", 0, False
-        H, g, C, lo, up = self.H, self.gv, self.C, self.lo, self.up
-        H[:] = Q[:na, :na]
-        g[:] = Q[:na, na]
-        C[:] = D[:n_in, :na]
-        np.negative(D[:n_in, na], out=up)  # C τ ≤ uc − c₀
-        lo[:] = D[n_in: 2 * n_in, na]  # C τ ≥ lc − c₀
+        na = self.na
+        H, g, C, lo, up = lay.H, lay.g, lay.C, lay.lo, lay.up
         qp = self.qp
         if not self._initialized:
             qp.init(H, g, None, None, C, lo, up, self._neg_tau_max, self._tau_max)
@@ -666,15 +663,17 @@ class WholeBodyController:
         else:
             self._write_numpy(lay, terms, refs)
             code = self._assemble_numpy(q, v, lay)
-        if code < 0:
+        if code == -1:
             raise ParameterError(f"contact dynamics singular for foot modes {lay.modes}: the "
                                  "contact Jacobian lost rank")
         t1 = pc()
         self.ticks += 1
         relaxed = False
-        if code == 1 and self.params.exact_unconstrained:
+        if code == 1:
             tau, status, iters, path = lay.tau1, "solved", 0, "unconstrained"
             self.unconstrained_ticks += 1
+        elif code == -2:
+            tau, status, iters, path = None, "non_finite_input", 0, "none"
         else:
             tau, status, iters, relaxed = self._proxsuite_solve(lay)
             path = "proxsuite"

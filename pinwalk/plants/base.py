@@ -96,11 +96,15 @@ class Plant(ABC):
             then ends each step exactly at T_i (point-mass plants). Otherwise it runs fixed ticks.
         time_triggered: True if touchdown happens when t_i reaches T_i (thesis setting); False if
             the plant detects touchdown itself (multibody robot).
+        record_signals: set by the walking loop: whether it logs each tick's
+            ``Measurement.cop`` and ``Measurement.extra``; a plant whose signals are costly may
+            leave them out (NaN, empty) when False.
     """
 
     name: str = "plant"
     variable_dt: bool = True
     time_triggered: bool = True
+    record_signals: bool = True
 
     def __init__(self, dt: float = 1e-3) -> None:
         self.dt = check_range("dt", dt, 0.0, 0.1, lo_open=True, unit="s")

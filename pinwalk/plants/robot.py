@@ -224,6 +224,8 @@ class RobotPlant(Plant):
 
     def _measure(self) -> Measurement:
         x, y, xd, yd, H = self._com()
+        if not self.record_signals:  # (the loop logs neither the CoP nor the extra signals)
+            return Measurement(x, xd, math.nan, y, yd, H, -float(self.sim.q[2]), math.nan, {})
         res, out = self._last_res, self._last_out
         if out is None:  # no tick yet: no controller output, no contact forces
             cop, f, tau = math.nan, np.zeros((4, 2)), np.zeros(6)
