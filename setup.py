@@ -9,7 +9,7 @@ their NumPy paths, which compute the same quantities.
 
 from setuptools import Extension, setup
 
-setup(ext_modules=[Extension("pinwalk._wbc_kernel", ["pinwalk/_wbc_kernel.c"],
-                             extra_compile_args=["-O2", "-std=c99"], optional=True),
-                   Extension("pinwalk._sim_kernel", ["pinwalk/_sim_kernel.c"],
-                             extra_compile_args=["-O2", "-std=c99"], optional=True)])
+setup(ext_modules=[Extension(f"pinwalk._{name}_kernel", [f"pinwalk/_{name}_kernel.c"],
+                             depends=["pinwalk/_dense.h"], extra_compile_args=["-O2", "-std=c99"],
+                             optional=True)
+                   for name in ("wbc", "sim")])

@@ -32,6 +32,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "_dense.h"
+
 /* meta: sizes and workspace offsets, then the support mask (4 x nv: 1 if joint velocity c
    moves contact point k) */
 enum { M_NV, M_NWS, M_OPAR, M_OVF, M_OPHI, M_OUTOL, M_OB, M_OW, M_OMJT, M_OLAM, M_MASK };
@@ -47,61 +49,10 @@ typedef struct { const double *p; Py_ssize_t s0, s1; } mat;
 /* x = -W^-1 b for symmetric positive definite W (n x n, upper triangle read); 0 if not PD */
 static int cholesky_solve(int n, const double *W, const double *b, double *x)
 {
-    double L[64];
-    for (int i = 0; i < n; i++) {
-        for (int j = 0; j <= i; j++) {
-            double a = W[j * n + i];
-            for (int l = 0; l < j; l++) a -= L[i * n + l] * L[j * n + l];
-            if (i == j) {
-                if (!(a > 0.0)) return 0;
-                L[i * n + i] = sqrt(a);
-            } else {
-                L[i * n + j] = a / L[j * n + j];
-            }
-        }
-    }
-    for (int i = 0; i < n; i++) {
-        double a = -b[i];
-        for (int l = 0; l < i; l++) a -= L[i * n + l] * x[l];
-        x[i] = a / L[i * n + i];
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double a = x[i];
-        for (int l = i + 1; l < n; l++) a -= L[l * n + i] * x[l];
-        x[i] = a / L[i * n + i];
-    }
-    return 1;
-}
-
-/* A x = r in place (A k x k, r -> x), LU with partial pivoting; 0 if singular */
-static int lu_solve(int k, double *A, double *r)
-{
-    for (int c = 0; c < k; c++) {
-        int p = c;
-        double mx = fabs(A[c * k + c]);
-        for (int i = c + 1; i < k; i++) {
-            const double a = fabs(A[i * k + c]);
-            if (a > mx) { mx = a; p = i; }
-        }
-        if (!(mx > 0.0)) return 0;
-        if (p != c) {
-            for (int j = 0; j < k; j++) {
-                const double t = A[c * k + j]; A[c * k + j] = A[p * k + j]; A[p * k + j] = t;
-            }
-            const double t = r[c]; r[c] = r[p]; r[p] = t;
-        }
-        for (int i = c + 1; i < k; i++) {
-            const double f = A[i * k + c] / A[c * k + c];
-            if (f == 0.0) continue;
-            for (int j = c + 1; j < k; j++) A[i * k + j] -= f * A[c * k + j];
-            r[i] -= f * r[c];
-        }
-    }
-    for (int i = k - 1; i >= 0; i--) {
-        double s = r[i];
-        for (int l = i + 1; l < k; l++) s -= A[i * k + l] * r[l];
-        r[i] = s / A[i * k + i];
-    }
+    double L[64], nb[8];
+    if (!dense_cholesky(n, W, n, L)) return 0;
+    for (int i = 0; i < n; i++) nb[i] = -b[i];
+    dense_cholesky_solve(n, L, nb, x);
     return 1;
 }
 
@@ -137,7 +88,7 @@ static int mode_solve(int n, const double *W, const double *b, const int *modes,
             A[r * ng + c] = gs[c] != 0.0 ? Wr[gr[c] - 1] * gs[c] + Wr[gr[c]] : Wr[gr[c]];
         x[r] = -b[er[r]];
     }
-    if (!lu_solve(ne, A, x)) return 0;
+    if (!dense_lu_solve(ne, A, 1, x)) return 0;
     for (int c = 0; c < ng; c++) {
         lam[gr[c]] = x[c];
         if (gs[c] != 0.0) lam[gr[c] - 1] = gs[c] * x[c];

@@ -35,6 +35,8 @@
 #include <math.h>
 #include <string.h>
 
+#include "_dense.h"
+
 enum {
     M_NV, M_NA, M_K, M_NR, M_OSW, M_NSW, M_NPD, M_N2, M_ND,
     O_K, O_B, O_X, O_R, O_r, O_sw, O_Y, O_Q, O_SelD, O_bnd, O_D, O_F, O_xs, O_hdot, O_fl,
@@ -45,70 +47,13 @@ enum {
 };
 #define KMAX 64
 
-static int lu_solve(int k, double *A, int nrhs, double *X)
-{
-    for (int c = 0; c < k; c++) {
-        int p = c;
-        double mx = fabs(A[c * k + c]);
-        for (int i = c + 1; i < k; i++) {
-            double a = fabs(A[i * k + c]);
-            if (a > mx) { mx = a; p = i; }
-        }
-        if (!(mx > 0.0)) return -1;
-        if (p != c) {
-            for (int j = 0; j < k; j++) {
-                double t = A[c * k + j]; A[c * k + j] = A[p * k + j]; A[p * k + j] = t;
-            }
-            for (int j = 0; j < nrhs; j++) {
-                double t = X[c * nrhs + j]; X[c * nrhs + j] = X[p * nrhs + j]; X[p * nrhs + j] = t;
-            }
-        }
-        const double piv = A[c * k + c];
-        for (int i = c + 1; i < k; i++) {
-            const double f = A[i * k + c] / piv;
-            if (f == 0.0) continue;
-            for (int j = c + 1; j < k; j++) A[i * k + j] -= f * A[c * k + j];
-            for (int j = 0; j < nrhs; j++) X[i * nrhs + j] -= f * X[c * nrhs + j];
-        }
-    }
-    for (int i = k - 1; i >= 0; i--) {
-        for (int j = 0; j < nrhs; j++) {
-            double s = X[i * nrhs + j];
-            for (int l = i + 1; l < k; l++) s -= A[i * k + l] * X[l * nrhs + j];
-            X[i * nrhs + j] = s / A[i * k + i];
-        }
-    }
-    return 0;
-}
-
 /* tau = -H^-1 g with H = Q[:n, :n], g = Q[:n, n] (Q is (n+1) x (n+1)); 0 if H is not PD. */
 static int cholesky_minimiser(int n, const double *Q, double *tau)
 {
-    double L[KMAX * KMAX];
-    const int s = n + 1;
-    for (int i = 0; i < n; i++) {
-        for (int j = 0; j <= i; j++) {
-            double a = Q[i * s + j];
-            for (int l = 0; l < j; l++) a -= L[i * n + l] * L[j * n + l];
-            if (i == j) {
-                if (!(a > 0.0)) return 0;
-                L[i * n + i] = sqrt(a);
-            } else {
-                L[i * n + j] = a / L[j * n + j];
-            }
-        }
-    }
-    double y[KMAX];
-    for (int i = 0; i < n; i++) {
-        double a = Q[i * s + n];
-        for (int l = 0; l < i; l++) a -= L[i * n + l] * y[l];
-        y[i] = a / L[i * n + i];
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double a = y[i];
-        for (int l = i + 1; l < n; l++) a -= L[l * n + i] * tau[l];
-        tau[i] = a / L[i * n + i];
-    }
+    double L[KMAX * KMAX], g[KMAX];
+    if (!dense_cholesky(n, Q, n + 1, L)) return 0;
+    for (int i = 0; i < n; i++) g[i] = Q[i * (n + 1) + n];
+    dense_cholesky_solve(n, L, g, tau);
     for (int i = 0; i < n; i++) tau[i] = -tau[i];
     return 1;
 }
@@ -195,7 +140,7 @@ static int tick_impl(double *ws, const long long *meta, const double *q, const d
     /* 2. X = K^-1 B */
     memcpy(LU, K, sizeof(double) * (size_t)(k * k));
     memcpy(X, B, sizeof(double) * (size_t)(k * c1));
-    if (lu_solve(k, LU, c1, X) != 0) return -1;
+    if (!dense_lu_solve(k, LU, c1, X)) return -1;
     /* 3. residual offsets (inp: href[3], bias[3], then per swing foot drift, pose, pos, vel, acc) */
     for (int c = 0; c < 3; c++) r[c] = inp[3 + c] - inp[c];
     for (int i = 0; i < npd; i++)

@@ -27,7 +27,6 @@ tick's reduced QP with the un-eliminated QP over (v̇, λ, τ) solved by ProxSui
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import os
 import time
@@ -37,6 +36,7 @@ import pinocchio as pin
 
 from pinwalk.gait import walk
 from pinwalk.plants.robot import RobotPlant
+from pinwalk.recording import record_robot_walk
 from pinwalk.scenarios import cycle_initial_state
 from pinwalk.sim import Simulator
 from pinwalk.stabilizers import make_stabilizer
@@ -52,33 +52,19 @@ def _stats(a_us) -> dict[str, float]:
 
 
 def record(steps: int):
-    """Walk ``steps`` steps; returns (plant, controller inputs, sim inputs, wall per tick)."""
+    """Walk ``steps`` steps; returns (plant-like record, controller inputs, sim inputs with
+    the states after each step, the initial state, the loop's wall time per tick)."""
+    rec = record_robot_walk(steps, record_signals=True)
+    sims = [(tau, f_ext, q, v) for (tau, f_ext), (q, v) in
+            zip(rec.sim_inputs, rec.sim_states, strict=True)]
     st = make_stabilizer("s2")
-    plant = RobotPlant()
-    ctrl, sims = [], []
-    solve0, step0 = plant.wbc.solve, plant.sim.step
-
-    def solve(q, v, task):
-        ctrl.append((q.copy(), v.copy(), copy.deepcopy(task)))
-        return solve0(q, v, task)
-
-    def step(tau, f_ext=None):
-        sims.append((np.array(tau, dtype=float), copy.deepcopy(f_ext)))
-        res = step0(tau, f_ext)
-        sims[-1] += (plant.sim.q.copy(), plant.sim.v.copy())
-        return res
-
-    plant.wbc.solve, plant.sim.step = solve, step
     init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
-    plant.reset(init)
-    q0, v0 = plant.sim.q.copy(), plant.sim.v.copy()
     # a second, uninstrumented walk for the loop's wall time
     plant2 = RobotPlant()
     t0 = time.perf_counter()
     r2 = walk(plant2, make_stabilizer("s2"), init, steps)
     wall = time.perf_counter() - t0
     ticks = len(r2.signals["t"])
-    walk(plant, st, init, steps)
     sig = r2.signals
     loop = {"ticks": ticks, "sim_s": float(sig["t"][-1]), "wall_s": wall,
             "real_time_factor": float(sig["t"][-1]) / wall,
@@ -87,7 +73,7 @@ def record(steps: int):
             "sim_in_walk_median_us": float(np.median(sig["sim_step_us"]))}
     loop["loop_overhead_mean_us"] = loop["wall_per_tick_us"] - float(
         np.mean(sig["qp_build_us"] + sig["qp_solve_us"] + sig["sim_step_us"]))
-    return plant, ctrl, sims, (q0, v0), loop
+    return rec, rec.controller_inputs, sims, (rec.q0, rec.v0), loop
 
 
 def profile_loop(steps: int, reps: int = 3) -> dict:
@@ -280,13 +266,13 @@ def main() -> None:
     ap.add_argument("--check", action="store_true",
                     help="check every tick's reduced QP against the full QP (ProxSuite, 1e-11)")
     args = ap.parse_args()
-    plant, ctrl, sims, state0, loop = record(args.steps)
+    rec, ctrl, sims, state0, loop = record(args.steps)
     loop.update(profile_loop(args.steps))
     out = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
-           "controller": profile_controller(plant.robot, ctrl),
-           "simulator": profile_sim(plant.robot, sims, state0), "walk_loop": loop}
+           "controller": profile_controller(rec.robot, ctrl),
+           "simulator": profile_sim(rec.robot, sims, state0), "walk_loop": loop}
     if args.check:
-        out["reduced_vs_full_qp_check"] = check_exact(plant.robot, ctrl)
+        out["reduced_vs_full_qp_check"] = check_exact(rec.robot, ctrl)
     if args.json:
         print(json.dumps(out, indent=2))
     else:
@@ -301,7 +287,7 @@ def main() -> None:
                 else:
                     print(f"   {k:52s} {v}")
     if args.line:
-        line_profile(plant.robot, ctrl, sims, state0)
+        line_profile(rec.robot, ctrl, sims, state0)
 
 
 if __name__ == "__main__":

@@ -14,19 +14,14 @@ there (measured 6e-7 of the largest impulse); it is compared to 1e-5, and it mov
 robot nor the foot's total.
 """
 
-import copy
 
 import numpy as np
 import pytest
 
 from pinwalk import sim as sim_mod
 from pinwalk.errors import ParameterError
-from pinwalk.gait import walk
-from pinwalk.plants.robot import RobotPlant
 from pinwalk.robot import load_robot
-from pinwalk.scenarios import cycle_initial_state
 from pinwalk.sim import Push, SimParams, Simulator
-from pinwalk.stabilizers import make_stabilizer
 
 needs_kernel = pytest.mark.skipif(sim_mod._sim_kernel is None,
                                   reason="the C extension pinwalk._sim_kernel is not built")
@@ -62,23 +57,9 @@ def _lockstep(robot, params, q0, v0, steps, pushes=()):
 
 
 @needs_kernel
-def test_compiled_step_equals_numpy_step_on_a_robot_walk():
-    st = make_stabilizer("s2")
-    plant = RobotPlant()
-    steps = []
-    step0 = plant.sim.step
-
-    def recording_step(tau, f_ext=None):
-        steps.append((np.array(tau, dtype=float), copy.deepcopy(f_ext)))
-        return step0(tau, f_ext)
-
-    plant.sim.step = recording_step
-    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
-    plant.reset(init)
-    q0, v0 = plant.sim.q.copy(), plant.sim.v.copy()
-    res = walk(plant, st, init, 4, record_signals=False)
-    assert not res.fell and len(steps) > 1000
-    assert _lockstep(plant.robot, plant.sim.params, q0, v0, steps) == {"mode"}
+def test_compiled_step_equals_numpy_step_on_a_robot_walk(recorded_walk):
+    w = recorded_walk
+    assert _lockstep(w.robot, w.sim_params, w.q0, w.v0, w.sim_inputs) == {"mode"}
 
 
 def _posture_inputs(robot, sim, n, kp, kd, f_ext=lambda k: None):

@@ -18,38 +18,14 @@ weight transfer, ticks on both paths) and re-solves every tick as the full probl
   equal to 1e-9, so there only the accelerations and the cost are compared.
 """
 
-import copy
-
 import numpy as np
 import pytest
 
-from pinwalk.gait import walk
-from pinwalk.plants.robot import RobotPlant
-from pinwalk.scenarios import cycle_initial_state
-from pinwalk.stabilizers import make_stabilizer
 from pinwalk.wbc import WholeBodyController
 
 
-@pytest.fixture(scope="module")
-def recorded():
-    st = make_stabilizer("s2")
-    plant = RobotPlant()
-    inputs = []
-    solve0 = plant.wbc.solve
-
-    def recording_solve(q, v, task):
-        inputs.append((q.copy(), v.copy(), copy.deepcopy(task)))
-        return solve0(q, v, task)
-
-    plant.wbc.solve = recording_solve
-    res = walk(plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), 3,
-               record_signals=False)
-    assert not res.fell
-    return plant.robot, inputs
-
-
-def test_reduced_qp_equals_the_full_qp(recorded):
-    robot, inputs = recorded
+def test_reduced_qp_equals_the_full_qp(recorded_walk):
+    robot, inputs = recorded_walk.robot, recorded_walk.controller_inputs
     w = WholeBodyController(robot)
     paths = {"unconstrained": 0, "proxsuite": 0}
     single = 0

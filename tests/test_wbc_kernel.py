@@ -10,38 +10,20 @@ between them is conditioned by the 1e-6 force regularisation only, so there the 
 (1e-8) are compared and the torques relative 1e-6 (measured 2e-9).
 """
 
-import copy
-
 import numpy as np
 import pytest
 
 from pinwalk import wbc as wbc_mod
-from pinwalk.gait import walk
-from pinwalk.plants.robot import RobotPlant
-from pinwalk.scenarios import cycle_initial_state
-from pinwalk.stabilizers import make_stabilizer
 from pinwalk.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 
 pytestmark = pytest.mark.skipif(wbc_mod._wbc_kernel is None,
                                 reason="the C extension pinwalk._wbc_kernel is not built")
 
 
-def test_compiled_assembly_equals_numpy_assembly():
-    st = make_stabilizer("s2")
-    plant = RobotPlant()
-    inputs = []
-    solve0 = plant.wbc.solve
-
-    def recording_solve(q, v, task):
-        inputs.append((q.copy(), v.copy(), copy.deepcopy(task)))
-        return solve0(q, v, task)
-
-    plant.wbc.solve = recording_solve
-    res = walk(plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), 3,
-               record_signals=False)
-    assert not res.fell
-    wc = WholeBodyController(plant.robot, WbcParams(assembly="compiled"))
-    wn = WholeBodyController(plant.robot, WbcParams(assembly="numpy"))
+def test_compiled_assembly_equals_numpy_assembly(recorded_walk):
+    robot, inputs = recorded_walk.robot, recorded_walk.controller_inputs
+    wc = WholeBodyController(robot, WbcParams(assembly="compiled"))
+    wn = WholeBodyController(robot, WbcParams(assembly="numpy"))
     assert wc.assembly == "compiled" and wn.assembly == "numpy"
     paths = set()
     for q, v, task in inputs:
@@ -53,14 +35,14 @@ def test_compiled_assembly_equals_numpy_assembly():
         tol = 1e-9 if one_foot else 1e-6
         assert np.max(np.abs(a.tau - b.tau)) <= tol * scale
         assert np.max(np.abs(a.vdot - b.vdot)) <= 1e-8 * (1.0 + np.max(np.abs(b.vdot)))
-        assert np.max(np.abs(a.hdot_achieved - b.hdot_achieved)) <= tol * plant.robot.mass * 10
+        assert np.max(np.abs(a.hdot_achieved - b.hdot_achieved)) <= tol * robot.mass * 10
     assert paths == {"unconstrained", "proxsuite"}
 
 
-def test_kernel_rejects_wrong_inputs():
+def test_kernel_rejects_wrong_inputs(recorded_walk):
     """Wrong buffers reach the kernel as clear errors, never as a crash: a float32
     workspace, a missing argument, a reference given as a list (named by the controller)."""
-    r = RobotPlant().robot
+    r = recorded_walk.robot
     w = WholeBodyController(r)
     q, v = r.q_walking, np.zeros(r.nv)
     with pytest.raises(TypeError, match="ws must be a contiguous array of format 'd'"):
