@@ -16,10 +16,11 @@ import pytest
 from pinwalk import wbc as wbc_mod
 from pinwalk.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 
-pytestmark = pytest.mark.skipif(wbc_mod._wbc_kernel is None,
-                                reason="the C extension pinwalk._wbc_kernel is not built")
+needs_kernel = pytest.mark.skipif(wbc_mod._wbc_kernel is None,
+                                  reason="the C extension pinwalk._wbc_kernel is not built")
 
 
+@needs_kernel
 def test_compiled_assembly_equals_numpy_assembly(recorded_walk):
     robot, inputs = recorded_walk.robot, recorded_walk.controller_inputs
     wc = WholeBodyController(robot, WbcParams(assembly="compiled"))
@@ -39,6 +40,7 @@ def test_compiled_assembly_equals_numpy_assembly(recorded_walk):
     assert paths == {"unconstrained", "proxsuite"}
 
 
+@needs_kernel
 def test_kernel_rejects_wrong_inputs(recorded_walk):
     """Wrong buffers reach the kernel as clear errors, never as a crash: a float32
     workspace, a missing argument, a reference given as a list (named by the controller)."""
@@ -55,6 +57,9 @@ def test_kernel_rejects_wrong_inputs(recorded_walk):
         w.solve(q, v, WbcTask(np.zeros(3), feet))
 
 
-def test_assembly_choice_is_validated():
+def test_assembly_choice_is_validated(recorded_walk):
     with pytest.raises(ValueError, match="assembly"):
         WbcParams(assembly="fortran")
+    if wbc_mod._wbc_kernel is None:  # asking for what is not built is a clear error
+        with pytest.raises(ValueError, match="not built"):
+            WholeBodyController(recorded_walk.robot, WbcParams(assembly="compiled"))
