@@ -24,7 +24,17 @@ def test_vanishes():
     assert MomentumReferences.zero().vanishes()
     assert not MomentumReferences().vanishes()
     stretch = MomentumReferences(A_y=0.0, A_H_ratio=0.0, clock="stretch")
-    assert stretch.vanishes(0.4) and not stretch.vanishes(math.inf)
+    assert stretch.vanishes(0.4) and stretch.vanishes(math.inf)
+
+
+def test_stretch_clock_while_standing_keeps_the_reference_period():
+    """Standing (T_i = ∞, the stop phase) has no step to stretch to: the "stretch" clock then
+    runs the references at T_ref, like the "step" clock (it used to divide by zero)."""
+    kw = dict(A_y=0.02, A_H_ratio=0.2, phi_H=0.3, T_ref=0.4)
+    st, sp = MomentumReferences(clock="stretch", **kw), MomentumReferences(clock="step", **kw)
+    for t in (0.0, 0.13, 1.7):
+        assert st.height(t, 0.9, math.inf) == sp.height(t, 0.9)
+        assert st.pitch(t, 30.0, 5.0, 0.9, math.inf) == sp.pitch(t, 30.0, 5.0, 0.9)
 
 
 def test_zero_references_bit_identical():
@@ -41,7 +51,21 @@ def test_zero_references_bit_identical():
                                   clock=rng.choice(("step", "global", "stretch")))
         gains = MomentumGains(*(rng.choice((0.0, rng.uniform(0, 900))) for _ in range(4)))
         args = (pick(-1, 1), rng.uniform(0.6, 1.1), pick(-1, 1), pick(-5, 5), pick(-1, 1),
-                pick(-1, 1), rng.uniform(0, 2), rng.choice((None, 0.3, 0.4)), refs, gains,
+                pick(-1, 1), rng.uniform(0, 2), rng.choice((None, 0.3, 0.4, math.inf)), refs, gains,
                 30.0, rng.uniform(1, 10), 0.9, 9.8, pick(-0.3, 0.3))
         got, want = momentum_forces(*args), _evaluated(*args)
         assert [struct.pack("<d", v) for v in got] == [struct.pack("<d", v) for v in want], args
+
+
+def test_stop_phase_with_the_stretch_clock_walks():
+    """A CWM walk that comes to a stop under the "stretch" clock stands still at the end."""
+    from pinwalk.gait import walk
+    from pinwalk.plants import make_plant
+    from pinwalk.scenarios import cycle_initial_state
+    from pinwalk.stabilizers import make_stabilizer
+
+    st = make_stabilizer("s2")
+    plant = make_plant("cwm")
+    plant.refs = MomentumReferences(clock="stretch")
+    r = walk(plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), 5, stop_s=1.0)
+    assert not r.fell and r.stop_speed_mps < 0.05  # gait.STOPPED_SPEED_MPS

@@ -79,14 +79,13 @@ class MomentumReferences:
 
     def vanishes(self, T_i: float | None = None) -> bool:
         """True when every reference term is ±0 at any finite phase time: both amplitudes are
-        zero and the period ratio is finite (the "stretch" clock with T_i = ∞ gives NaN)."""
-        if self.A_y != 0.0 or self.A_H_ratio != 0.0:
-            return False
-        return self.clock != "stretch" or T_i is None or math.isfinite(T_i)
+        zero (the period ratio is always finite, see :meth:`_period`)."""
+        return self.A_y == 0.0 and self.A_H_ratio == 0.0
 
     def _period(self, T_i: float | None) -> tuple[float, float]:
-        """(period, T_i/T_ref) used at this instant."""
-        if self.clock == "stretch" and T_i is not None and T_i > 0.0:
+        """(period, T_i/T_ref) used at this instant. The "stretch" clock needs a step of finite
+        duration; standing (T_i = ∞, the stop phase) keeps the reference period T_ref."""
+        if self.clock == "stretch" and T_i is not None and 0.0 < T_i < math.inf:
             return T_i, T_i / self.T_ref
         return self.T_ref, 1.0
 
