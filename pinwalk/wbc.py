@@ -459,8 +459,7 @@ class WholeBodyController:
         lay = self._layouts.get(key)
         if lay is None:
             for md in key:
-                if md not in FOOT_MODES:
-                    raise ParameterError(f"foot mode = {md!r}; allowed: {', '.join(FOOT_MODES)}")
+                check_choice("foot mode", md, FOOT_MODES)
             lay = self._layouts[key] = _Layout(self, key)
         return lay
 
@@ -753,11 +752,3 @@ def _foot_geometry(robot: Robot, side: str) -> tuple[float, float, float]:
         raise ParameterError(f"{robot.name}: {side} heel x = {xh:.4f} m must lie behind the toe "
                              f"x = {xt:.4f} m in the sole frame")
     return xh, xt, 0.5 * float(pts[0][2] + pts[1][2])
-
-
-def _as_index(idx: np.ndarray) -> slice | np.ndarray:
-    """A slice for contiguous indices (views instead of fancy-index copies), else the array."""
-    idx = np.asarray(idx)
-    if len(idx) and bool(np.all(np.diff(idx) == 1)):
-        return slice(int(idx[0]), int(idx[-1]) + 1)
-    return idx

@@ -5,17 +5,10 @@ import json
 import math
 
 import pytest
+from markers import needs_erd
 
-from pinwalk import robots
 from pinwalk.compare import CompareConfig, add_cli, compare
-from pinwalk.errors import ModelError, ParameterError
-
-try:
-    robots.erd_share_dir()
-    HAVE_ERD = True
-except ModelError:  # pragma: no cover - the project's venv has example-robot-data 6
-    HAVE_ERD = False
-needs_erd = pytest.mark.skipif(not HAVE_ERD, reason="example-robot-data is not installed")
+from pinwalk.errors import ParameterError
 
 
 @pytest.mark.slow

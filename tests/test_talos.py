@@ -9,17 +9,11 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from markers import needs_erd
 
 from pinwalk import robots
 from pinwalk.errors import ModelError
 from pinwalk.robot import ACTUATED_JOINTS, BASE_JOINTS, CONTACT_POINTS, load_robot
-
-try:
-    robots.erd_share_dir()
-    HAVE_ERD = True
-except ModelError:  # pragma: no cover - the project's venv has example-robot-data 6
-    HAVE_ERD = False
-needs_erd = pytest.mark.skipif(not HAVE_ERD, reason="example-robot-data is not installed")
 
 
 @pytest.fixture(scope="module")

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ParameterError, check_range
+from ..errors import ParameterError, check_choice, check_range
 
 CLOCKS = ("step", "global", "stretch")
 
@@ -64,8 +64,7 @@ class MomentumReferences:
     clock: str = "step"
 
     def __post_init__(self) -> None:
-        if self.clock not in CLOCKS:
-            raise ParameterError(f"clock = {self.clock!r}; allowed: {', '.join(CLOCKS)}")
+        check_choice("clock", self.clock, CLOCKS)
         check_range("A_y", self.A_y, 0.0, 0.5, unit="m")
         check_range("A_H_ratio", self.A_H_ratio, 0.0, 10.0)
         check_range("T_ref", self.T_ref, 0.0, 100.0, lo_open=True, unit="s")
