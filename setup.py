@@ -1,15 +1,17 @@
 """Build of the optional C extensions (everything else is in pyproject.toml).
 
-``pinwalk._wbc_kernel`` is the compiled assembly of the whole-body controller's reduced QP
-(:mod:`pinwalk.wbc`); ``pinwalk._sim_kernel`` the compiled numerics of a simulator step after
-its Pinocchio pass (:mod:`pinwalk.sim`). They need only a C compiler and the Python headers;
-without them the build skips them (``optional=True``) and the controller and the simulator use
-their NumPy paths, which compute the same quantities.
+``pinwalk.multibody._wbc_kernel`` is the compiled assembly of the whole-body controller's
+reduced QP (:mod:`pinwalk.multibody.wbc`); ``pinwalk.multibody._sim_kernel`` the compiled
+numerics of a simulator step after its Pinocchio pass (:mod:`pinwalk.multibody.simulator`).
+They need only a C compiler and the Python headers; without them the build skips them
+(``optional=True``) and the controller and the simulator use their NumPy paths, which compute
+the same quantities.
 """
 
 from setuptools import Extension, setup
 
-setup(ext_modules=[Extension(f"pinwalk._{name}_kernel", [f"pinwalk/_{name}_kernel.c"],
-                             depends=["pinwalk/_dense.h"], extra_compile_args=["-O2", "-std=c99"],
-                             optional=True)
+setup(ext_modules=[Extension(f"pinwalk.multibody._{name}_kernel",
+                             [f"pinwalk/multibody/_{name}_kernel.c"],
+                             depends=["pinwalk/multibody/_dense.h"],
+                             extra_compile_args=["-O2", "-std=c99"], optional=True)
                    for name in ("wbc", "sim")])

@@ -8,82 +8,24 @@ and exit status 2 — never a traceback.
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 
-from .errors import ModelError, ParameterError
+from pinwalk.arguments import USER_ERRORS, Parser, add_walker_args, walker_limits
+from pinwalk.errors import CliError
+from pinwalk.lipm.cycles import describe_cycle
+from pinwalk.multibody.catalogue import robot_names
+from pinwalk.output.files import ensure_out_dir, print_json
+from pinwalk.plants import PLANTS
+from pinwalk.stabilizers import STABILIZERS
+from pinwalk.studies.sweep import Grid
 
 __all__ = ["main", "build_parser"]
 
 
-class CliError(Exception):
-    """A user error detected by the CLI itself (e.g. an existing output directory)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line usage errors (exit status 2), like pinwalk's own errors."""
-
-    def error(self, message: str):  # noqa: D401 - argparse API
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
-
-
-def _json_default(o):
-    try:
-        import numpy as np
-
-        if isinstance(o, np.generic):
-            return o.item()
-        if isinstance(o, np.ndarray):
-            return o.tolist()
-    except ImportError:  # pragma: no cover
-        pass
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _clean(o):
-    """Replace non-finite floats (not valid JSON) by None, recursively."""
-    if isinstance(o, float):
-        return o if math.isfinite(o) else None
-    if isinstance(o, dict):
-        return {k: _clean(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_clean(v) for v in o]
-    return o
-
-
-def print_json(obj) -> None:
-    json.dump(_clean(json.loads(json.dumps(obj, default=_json_default))), sys.stdout, indent=2,
-              allow_nan=False)
-    sys.stdout.write("\n")
-
-
-def _walker_limits(args):
-    from .params import Limits, WalkerParams
-
-    return WalkerParams(g=args.g, h=args.h), Limits(L_max=args.L_max, V_max=args.V_max,
-                                                     T_0=args.T_0)
-
-
-def _add_walker_args(p: argparse.ArgumentParser) -> None:
-    g = p.add_argument_group("walker (thesis Table 3-1 defaults)")
-    g.add_argument("--h", type=float, default=1.0, help="nominal CoM height h [m] (default 1.0)")
-    g.add_argument("--g", type=float, default=9.8, help="gravity g [m/s^2] (default 9.8)")
-    g.add_argument("--L-max", dest="L_max", type=float, default=0.75,
-                   help="maximum step length L_max [m] (default 0.75)")
-    g.add_argument("--V-max", dest="V_max", type=float, default=3.0,
-                   help="maximum mean swing-foot speed V_max [m/s] (default 3)")
-    g.add_argument("--T0", dest="T_0", type=float, default=0.05,
-                   help="swing lift-off + touch-down time T_0 [s] (default 0.05)")
-
-
 # -- commands ---------------------------------------------------------------------------------
 def cmd_cycles(args) -> int:
-    from .lipm.cycles import describe_cycle
-
-    walker, limits = _walker_limits(args)
+    walker, limits = walker_limits(args)
     rep = describe_cycle(args.L, args.T, walker, limits)
     if args.json:
         print_json(rep.as_dict())
@@ -103,18 +45,15 @@ def cmd_cycles(args) -> int:
 
 
 def cmd_phase_plane(args) -> int:
-    from . import plots
+    from pinwalk.output import plots  # lazy: matplotlib only for the commands that draw
 
-    walker, limits = _walker_limits(args)
+    walker, limits = walker_limits(args)
     cycles = [(L, T) for L, T in zip(args.L, args.T, strict=False)] if args.L else None
     if args.L and len(args.L) != len(args.T):
         raise CliError(f"--L given {len(args.L)} times but --T {len(args.T)} times; give one "
                        "--T per --L")
-    if cycles:
-        from .lipm.cycles import describe_cycle
-
-        for L, T in cycles:
-            describe_cycle(L, T, walker, limits)
+    for L, T in cycles or ():
+        describe_cycle(L, T, walker, limits)
     out = plots.save(plots.phase_plane(cycles, walker, limits), args.out)
     if args.json:
         print_json({"figure": str(out)})
@@ -124,22 +63,21 @@ def cmd_phase_plane(args) -> int:
 
 
 def cmd_walk(args) -> int:
-    from .runner import run_walk
+    from pinwalk.studies.runner import run_walk  # lazy: Pinocchio, matplotlib only for walk
 
     return run_walk(args)
 
 
 def cmd_reproduce(args) -> int:
-    from .reproduce import ReproduceConfig, reproduce
+    # lazy: the study and matplotlib load only for its command
+    from pinwalk.studies.reproduce import ReproduceConfig, markdown, reproduce
 
-    out = _ensure_out_dir(args.out, args.force)
+    out = ensure_out_dir(args.out, args.force)
     rep = reproduce(ReproduceConfig(replan=args.replan, optimal_replan=args.optimal_replan),
                     out=out, progress=not args.json)
     if args.json:
         print_json(rep)
         return 0
-    from .reproduce import markdown
-
     print(markdown(rep))
     if out is not None:
         print(f"report written to {out / 'report.md'} (JSON: {out / 'report.json'})",
@@ -148,7 +86,7 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from .bench import run_bench
+    from pinwalk.studies.bench import run_bench  # lazy: Pinocchio only for bench
 
     res = run_bench(quick=args.quick)
     if args.json:
@@ -159,9 +97,84 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from pinwalk.studies.sweep import cmd_sweep  # lazy: matplotlib only for sweep
+
+    return cmd_sweep(args)
+
+
+def cmd_compare(args) -> int:
+    from pinwalk.studies.compare import cmd_compare  # lazy: keeps Pinocchio off light commands
+
+    return cmd_compare(args)
+
+
+def _add_compare(sub) -> None:
+    """Register ``pinwalk compare``."""
+    p = sub.add_parser(
+        "compare", help="multibody robot vs point-mass models, step by step",
+        description="Same stabilizer, same start on the SWM, the torso walker and a multibody "
+                    "robot (--robot, default the seven-link one): step-to-step error vs (2-19) "
+                    "[m], convergence steps, push tolerance (--push), the Principal Equation "
+                    "(2-2) residual [m] and the momentum-rate tracking RMS [N]. A fall is "
+                    "reported, not an error.")
+    p.add_argument("--robot", default="seven_link",
+                   help="robot of the registry: " + " | ".join(robot_names())
+                        + " (default seven_link); its gait is the thesis's Froude-scaled to "
+                          "its CoM height, pushes are scaled by its mass / 50 kg")
+    p.add_argument("--stabilizer", default="s2,s4,optimal",
+                   help="comma list of stabilizers for the convergence/push comparisons "
+                        f"({', '.join(STABILIZERS)}; default s2,s4,optimal)")
+    p.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
+    p.add_argument("--perturb-xd", dest="perturb_xd", type=float, default=0.10,
+                   help="perturbed start: cycle start + this CoM velocity [m/s] (default 0.1)")
+    p.add_argument("--push", action="store_true",
+                   help="also bisect the max tolerated push ratio (slow: minutes)")
+    p.add_argument("--out", default=None, help="directory for compare.json and the figure")
+    p.add_argument("--force", action="store_true", help="write into an existing --out")
+    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
+    p.set_defaults(func=cmd_compare)
+
+
+def _add_sweep(subparsers) -> None:
+    """Register ``pinwalk sweep``."""
+
+    p = subparsers.add_parser(
+        "sweep", help="push-recovery maps (impulse x push time)",
+        description="Push-recovery maps: for each stabilizer, a grid of horizontal push "
+                    "impulses [N s] x push start times in the push step [s]; each case is a "
+                    "walk judged recovered or not. Point-mass SWM sweeps are vectorised; other "
+                    "plants run in a process pool. Results are resumable (JSONL per "
+                    "plant/stabilizer in --out); heat maps (PNG) and summary.json are written.")
+    p.add_argument("--plant", default="swm",
+                   help=f"plant: {' | '.join(PLANTS)} (default swm)")
+    p.add_argument("--stabilizer", default="s1,s2,s3,s4",
+                   help=f"comma list of {', '.join(STABILIZERS)}, or all (default s1,s2,s3,s4)")
+    p.add_argument("--grid", default=str(Grid()),
+                   help="IMPULSE_MIN:IMPULSE_MAX:N,T_MIN:T_MAX:M — impulses [N s] (signed, "
+                        "> 0 forward) and push start times in the step [s], both inclusive "
+                        f"(default {Grid()}; write --grid=... when IMPULSE_MIN is negative)")
+    p.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
+    p.add_argument("--push-step", dest="push_step", type=int, default=7,
+                   help="step index of the push, < --steps (default 7, thesis)")
+    p.add_argument("--duration", type=float, default=0.05,
+                   help="push pulse duration [s] (default 0.05, thesis)")
+    p.add_argument("--init", default="cycle", help="start state: cycle (on the desired cycle, "
+                   "default) | benchmark (Table 3-1/3-2 start)")
+    p.add_argument("--replan", default="touchdown", help="touchdown (default) | continuous")
+    p.add_argument("--engine", default="auto", help="auto (default) | vector | walk")
+    p.add_argument("--workers", type=int, default=2,
+                   help="processes for the walk engine (default 2)")
+    p.add_argument("--out", default="runs/sweep", help="output directory (default runs/sweep)")
+    p.add_argument("--force", action="store_true",
+                   help="discard stored results whose parameters differ (default: refuse)")
+    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
+    p.set_defaults(func=cmd_sweep)
+
+
 # -- parser -----------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    ap = _Parser(
+    ap = Parser(
         prog="pinwalk",
         description="Momentum-based stability control of walking bipeds "
                     "(Ghobadi Shahreza 2012) on point-mass models and a multibody robot.")
@@ -172,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "duration T, thesis (2-23), and check (2-25)-(2-27).")
     p.add_argument("--L", type=float, default=0.5, help="step length L_c [m] (default 0.5)")
     p.add_argument("--T", type=float, default=0.4, help="step duration T_c [s] (default 0.4)")
-    _add_walker_args(p)
+    add_walker_args(p)
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_cycles)
 
@@ -182,12 +195,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="phase_plane.png", help="output PNG file")
     p.add_argument("--L", type=float, action="append", help="cycle step length [m] (repeat)")
     p.add_argument("--T", type=float, action="append", help="cycle step duration [s] (repeat)")
-    _add_walker_args(p)
+    add_walker_args(p)
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_phase_plane)
-
-    from .plants import PLANTS
-    from .stabilizers import STABILIZERS
 
     p = sub.add_parser(
         "walk", help="walk a plant under a stabilizer; writes a run directory with a replay",
@@ -239,7 +249,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "(e.g. tcp://127.0.0.1:6000) instead of starting one")
     p.add_argument("--json", action="store_true",
                    help="print only JSON on stdout (file locations go to stderr)")
-    _add_walker_args(p)
+    add_walker_args(p)
     p.set_defaults(func=cmd_walk)
 
     p = sub.add_parser("reproduce", help="the thesis push benchmark beside the thesis's numbers",
@@ -257,13 +267,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_reproduce)
 
-    from .sweep import add_cli as add_sweep_cli
-
-    add_sweep_cli(sub)
-
-    from .compare import add_cli as add_compare_cli
-
-    add_compare_cli(sub)
+    _add_sweep(sub)
+    _add_compare(sub)
 
     p = sub.add_parser("bench", help="benchmarks (JSON)",
                        description="Time the hot paths: the vectorised step-to-step map over "
@@ -280,23 +285,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (ParameterError, ModelError, CliError) as e:
+    except USER_ERRORS as e:
         print(f"pinwalk {args.command}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("pinwalk: interrupted", file=sys.stderr)
         return 130
-
-
-def _ensure_out_dir(path: str | None, force: bool) -> Path | None:
-    if path is None:
-        return None
-    p = Path(path)
-    if p.exists() and any(p.iterdir()) and not force:
-        raise CliError(f"output directory {p} exists and is not empty; use --force to "
-                       "overwrite it")
-    p.mkdir(parents=True, exist_ok=True)
-    return p
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -15,6 +15,7 @@ __all__ = [
     "ParameterError",
     "CycleInfeasibleError",
     "ModelError",
+    "CliError",
     "check_finite",
     "check_range",
 ]
@@ -30,6 +31,10 @@ class CycleInfeasibleError(ParameterError):
 
 class ModelError(ValueError):
     """A robot description (URDF, frames, limits) is missing or malformed."""
+
+
+class CliError(Exception):
+    """A user error found by the command line itself (e.g. an unusable output directory)."""
 
 
 def _fmt(x: Any) -> str:

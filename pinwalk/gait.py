@@ -23,12 +23,14 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from .errors import ParameterError, check_range
-from .lipm.step import index_p_star
-from .params import Limits, PushSpec
-from .plants.base import ZERO_WRENCH, InitialState, Plant, Wrench
-from .progress import Progress
-from .stabilizers.base import StepDecision, StepPlan, StepStabilizer, StepState
+from pinwalk.errors import ParameterError, check_range
+from pinwalk.lipm.step import index_p_star
+from pinwalk.params import Limits, PushSpec
+from pinwalk.plants.base import ZERO_WRENCH, InitialState, Plant, Wrench
+from pinwalk.progress import Progress
+from pinwalk.stabilizers.base import StepDecision, StepPlan, StepStabilizer, StepState
+from pinwalk.stabilizers.capture_point import CapturePointStepping
+from pinwalk.stabilizers.stop import StandStill
 
 __all__ = ["StepRecord", "WalkResult", "walk", "push_wrench"]
 
@@ -324,13 +326,9 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                     stopping = stop_s > 0
                     break
                 if i == n_steps:  # stop step 1: onto the capture point
-                    from .stabilizers.capture_point import CapturePointStepping
-
                     stabilizer = CapturePointStepping(stab0.cycle, stab0.walker, stab0.limits,
                                                       offset=0.0)
                 elif i == n_steps + 1:  # stop step 2: feet together
-                    from .stabilizers.stop import StandStill
-
                     stabilizer = StandStill(stab0.cycle, stab0.walker, stab0.limits, stop_gain)
                 i += 1
                 t_i = 0.0

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import CycleInfeasibleError, ParameterError, check_range
+from pinwalk.errors import CycleInfeasibleError, ParameterError, check_range
 
 __all__ = ["WalkerParams", "Limits", "Cycle", "PushSpec"]
 

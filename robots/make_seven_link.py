@@ -19,7 +19,7 @@ the end of every stance; at 1.80 m it still fell within 6 steps, at 1.82 m and 1
 the thesis cycle (L = 0.5 m, T = 0.4 s) for 20 steps (see robots/README.md for the numbers).
 
 Axes: x forward, z up, every joint pitches about +y. The URDF has no floating base; the code
-(`pinwalk.robot.load_robot`) prepends a planar base x -> z -> pitch.
+(`pinwalk.multibody.model.load_robot`) prepends a planar base x -> z -> pitch.
 """
 
 from __future__ import annotations

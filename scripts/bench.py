@@ -4,8 +4,8 @@
 import argparse
 import sys
 
-from pinwalk.bench import run_bench
-from pinwalk.cli import print_json
+from pinwalk.output.files import print_json
+from pinwalk.studies.bench import run_bench
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Benchmark one simulator step in steady double-support standing (4 candidate contact points).
 
-Prints JSON: per path of the step numerics ("compiled": the C kernel pinwalk._sim_kernel,
-"numpy": the reference; see pinwalk/sim.py) the median and p99 of one ``Simulator.step``
+Prints JSON: per path of the step numerics ("compiled": the C kernel pinwalk.multibody._sim_kernel,
+"numpy": the reference; see pinwalk/multibody/simulator.py) the median and p99 of one ``Simulator.step``
 [us], the same for one ``pinocchio.computeAllTerms`` call measured in the same run, and their
 ratio.
 
@@ -24,8 +24,8 @@ import numpy as np
 import pinocchio as pin
 
 from pinwalk.errors import ParameterError
-from pinwalk.robot import load_robot
-from pinwalk.sim import SimParams, Simulator
+from pinwalk.multibody.model import load_robot
+from pinwalk.multibody.simulator import SimParams, Simulator
 
 KP, KD = 1500.0, 60.0
 

@@ -1,10 +1,10 @@
 #!/usr/bin/env python
 """Benchmark of the push-recovery sweep engines (not a test).
 
-* vectorised SWM engine: cases per second of :func:`pinwalk.sweep.simulate_swm_batch` for S1–S4
+* vectorised SWM engine: cases per second of :func:`pinwalk.studies.sweep.simulate_swm_batch` for S1–S4
   and the baselines on a grid of ``--cases`` cases (default ≈ 10^5: 201 impulses in ±80 N·s ×
   500 push times in [0, 0.35] s; 20 steps, push in step 7). Goal ≥ 10^5 cases/s.
-* generic engine: cases per second of :func:`pinwalk.sweep.run_sweep` with ``gait.walk`` per case
+* generic engine: cases per second of :func:`pinwalk.studies.sweep.run_sweep` with ``gait.walk`` per case
   in a process pool (``--workers``, default 2) on the torso walker (S4, 20 steps), resumable
   JSONL output in a temporary directory.
 
@@ -19,7 +19,13 @@ import math
 import tempfile
 import time
 
-from pinwalk.sweep import VECTOR_STABILIZERS, Grid, SweepConfig, run_sweep, simulate_swm_batch
+from pinwalk.studies.sweep import (
+    VECTOR_STABILIZERS,
+    Grid,
+    SweepConfig,
+    run_sweep,
+    simulate_swm_batch,
+)
 
 
 def bench_vector(n_cases: int, repeats: int = 2) -> dict:

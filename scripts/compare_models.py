@@ -15,9 +15,11 @@ import argparse
 import json
 import sys
 
-from pinwalk import plots
+from pinwalk.arguments import script_entry
 from pinwalk.gait import walk
-from pinwalk.runner import WalkSpec, ensure_out_dir, prepare, script_entry
+from pinwalk.output import plots
+from pinwalk.output.files import ensure_out_dir
+from pinwalk.studies.runner import WalkSpec, prepare
 
 
 def main(argv=None) -> int:

@@ -35,12 +35,12 @@ import numpy as np
 import pinocchio as pin
 
 from pinwalk.gait import walk
+from pinwalk.multibody.simulator import Simulator
+from pinwalk.multibody.wbc import WbcParams, WholeBodyController
 from pinwalk.plants.robot import RobotPlant
-from pinwalk.recording import record_robot_walk
-from pinwalk.scenarios import cycle_initial_state
-from pinwalk.sim import Simulator
 from pinwalk.stabilizers import make_stabilizer
-from pinwalk.wbc import WbcParams, WholeBodyController
+from pinwalk.studies.recording import record_robot_walk
+from pinwalk.studies.scenarios import cycle_initial_state
 
 _WORLD = pin.Convention.WORLD
 

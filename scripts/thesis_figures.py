@@ -21,14 +21,16 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pinwalk import plots
+from pinwalk.arguments import script_entry
 from pinwalk.gait import walk
+from pinwalk.output import plots
+from pinwalk.output.files import ensure_out_dir
 from pinwalk.params import PushSpec
 from pinwalk.plants.torso import TorsoWalker
 from pinwalk.progress import Progress
-from pinwalk.runner import WalkSpec, ensure_out_dir, run, script_entry
-from pinwalk.scenarios import backward_initial_state, benchmark_initial_state
 from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.runner import WalkSpec, run
+from pinwalk.studies.scenarios import backward_initial_state, benchmark_initial_state
 
 FIG_2_11 = [(0.4, 0.8), (0.6, 0.6), (0.7, 0.45), (-0.4, 0.8), (-0.6, 0.6), (-0.7, 0.45)]
 

@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from pinwalk.robot import load_robot
-from pinwalk.viz import LiveViewer, ReplayFrames, ViewerUnavailable, write_replay_html
+from pinwalk.multibody.model import load_robot
+from pinwalk.output.viewer import LiveViewer, ReplayFrames, ViewerUnavailable, write_replay_html
 
 
 def posture_blend(duration_s: float, dt_s: float = 1e-3, drift_mps: float = 0.3):

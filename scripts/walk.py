@@ -15,8 +15,10 @@ from __future__ import annotations
 import argparse
 import sys
 
+from pinwalk.arguments import script_entry
 from pinwalk.errors import ParameterError
-from pinwalk.runner import WalkSpec, ensure_out_dir, run, script_entry, write_run
+from pinwalk.output.files import ensure_out_dir
+from pinwalk.studies.runner import WalkSpec, run, write_run
 
 
 def main(argv=None) -> int:

@@ -2,7 +2,7 @@
 
 import pytest
 
-from pinwalk.recording import RecordedWalk, record_robot_walk
+from pinwalk.studies.recording import RecordedWalk, record_robot_walk
 
 
 @pytest.fixture(scope="session")

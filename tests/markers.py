@@ -2,8 +2,8 @@
 
 import pytest
 
-from pinwalk import robots
 from pinwalk.errors import ModelError
+from pinwalk.multibody import catalogue as robots
 
 try:
     robots.erd_share_dir()

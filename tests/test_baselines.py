@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from pinwalk.capturability import (
+from pinwalk.gait import walk
+from pinwalk.lipm.capturability import (
     capturable_impulse_range,
     capturable_offset_range,
     capture_offset_inf,
@@ -15,9 +16,8 @@ from pinwalk.capturability import (
     capture_offsets_koolen,
     impulse_gain,
 )
-from pinwalk.gait import walk
 from pinwalk.stabilizers import STABILIZERS, make_stabilizer
-from pinwalk.sweep import Grid, SweepConfig, simulate_swm_batch
+from pinwalk.studies.sweep import Grid, SweepConfig, simulate_swm_batch
 
 W = math.sqrt(9.8)
 RNG = np.random.default_rng(12)

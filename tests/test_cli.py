@@ -92,7 +92,7 @@ def test_walk_defaults_to_the_full_body_robot():
 
 
 def test_live_viewer_unavailable_falls_back_to_html(tmp_path, monkeypatch, capsys):
-    import pinwalk.viz as viz
+    import pinwalk.output.viewer as viz
 
     def unavailable(*a, **k):
         raise viz.ViewerUnavailable("no server (test)")

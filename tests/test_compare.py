@@ -1,14 +1,14 @@
 """`pinwalk compare`: the multibody robot against the SWM on the same stabilizer and start."""
 
-import argparse
 import json
 import math
 
 import pytest
 from markers import needs_erd
 
-from pinwalk.compare import CompareConfig, add_cli, compare
+from pinwalk.cli import build_parser
 from pinwalk.errors import ParameterError
+from pinwalk.studies.compare import CompareConfig, compare
 
 
 @pytest.mark.slow
@@ -42,8 +42,7 @@ def test_compare_rejects_unknown_robot_listing_the_available_ones():
 
 
 def test_compare_cli_has_a_robot_option():
-    ap = argparse.ArgumentParser()
-    add_cli(ap.add_subparsers(dest="command"))
+    ap = build_parser()
     assert ap.parse_args(["compare"]).robot == "seven_link"
     assert ap.parse_args(["compare", "--robot", "talos"]).robot == "talos"
 

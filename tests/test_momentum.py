@@ -7,7 +7,7 @@ import random
 import struct
 
 from pinwalk.lipm.cwm import MomentumReferences
-from pinwalk.momentum import MomentumGains, momentum_forces
+from pinwalk.lipm.momentum import MomentumGains, momentum_forces
 
 
 def _evaluated(x, y, yd, H, H_int, z_des, t, T_i, refs, k, M, I, h, g, theta0):
@@ -61,8 +61,8 @@ def test_stop_phase_with_the_stretch_clock_walks():
     """A CWM walk that comes to a stop under the "stretch" clock stands still at the end."""
     from pinwalk.gait import walk
     from pinwalk.plants import make_plant
-    from pinwalk.scenarios import cycle_initial_state
     from pinwalk.stabilizers import make_stabilizer
+    from pinwalk.studies.scenarios import cycle_initial_state
 
     st = make_stabilizer("s2")
     plant = make_plant("cwm")

@@ -11,7 +11,7 @@ import pytest
 from pinwalk.errors import CycleInfeasibleError, ParameterError, check_finite, check_range
 from pinwalk.lipm.cwm import MomentumReferences
 from pinwalk.lipm.cycles import describe_cycle
-from pinwalk.momentum import MomentumGains
+from pinwalk.lipm.momentum import MomentumGains
 from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.cwm import CwmPlant

@@ -8,8 +8,8 @@ import pytest
 
 from pinwalk.cli import main
 from pinwalk.params import PushSpec
-from pinwalk.reproduce import KINEMATIC, ReproduceConfig, _run, max_push_ratio, reproduce
-from pinwalk.scenarios import backward_initial_state, benchmark_initial_state
+from pinwalk.studies.reproduce import KINEMATIC, ReproduceConfig, _run, max_push_ratio, reproduce
+from pinwalk.studies.scenarios import backward_initial_state, benchmark_initial_state
 
 
 def test_scenario_A_optimal_respects_every_constraint():
@@ -35,7 +35,7 @@ def test_scenario_B_optimal_backward_start_without_violations():
 
 def test_max_push_bisection_brackets_the_answer():
     """The bisection result r is tolerated and r + resolution is not (monotone bracket)."""
-    from pinwalk.reproduce import tolerated
+    from pinwalk.studies.reproduce import tolerated
 
     cfg = ReproduceConfig()
     r = max_push_ratio("s2", cfg)

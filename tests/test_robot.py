@@ -1,4 +1,4 @@
-"""Properties of the seven-link robot model (pinwalk.robot, robots/seven_link.urdf)."""
+"""Properties of the seven-link robot model (pinwalk.multibody.model, robots/seven_link.urdf)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from pinwalk.errors import ModelError, ParameterError
-from pinwalk.robot import (
+from pinwalk.multibody.model import (
     ACTUATED_JOINTS,
     BASE_JOINTS,
     CONTACT_POINTS,

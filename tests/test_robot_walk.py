@@ -11,8 +11,8 @@ from pinwalk.lipm.step import step_map
 from pinwalk.params import PushSpec
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.robot import RobotPlant
-from pinwalk.scenarios import cycle_initial_state
 from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.scenarios import cycle_initial_state
 
 STANDING = InitialState(x0=0.0, xd0=0.0, z_swing=0.15, z_stance=-0.15)
 

@@ -1,4 +1,4 @@
-"""Physical properties of the contact simulator (pinwalk.sim)."""
+"""Physical properties of the contact simulator (pinwalk.multibody.simulator)."""
 
 from __future__ import annotations
 
@@ -6,10 +6,10 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from pinwalk import sim as sim_mod
 from pinwalk.errors import ModelError, ParameterError
-from pinwalk.robot import CONTACT_POINTS, load_robot
-from pinwalk.sim import Push, SimParams, Simulator
+from pinwalk.multibody import simulator as sim_mod
+from pinwalk.multibody.model import CONTACT_POINTS, load_robot
+from pinwalk.multibody.simulator import Push, SimParams, Simulator
 
 G = 9.8  # thesis gravity, load_robot/SimParams default
 
@@ -22,7 +22,7 @@ def robot():
 @pytest.fixture(params=[
     "numpy",
     pytest.param("compiled", marks=pytest.mark.skipif(
-        sim_mod._sim_kernel is None, reason="the C extension pinwalk._sim_kernel is not built")),
+        sim_mod._sim_kernel is None, reason="the C extension pinwalk.multibody._sim_kernel is not built")),
 ])
 def kernel(request):
     """Both paths of the step numerics (tests/test_sim_kernel.py compares them step by step)."""

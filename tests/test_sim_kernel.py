@@ -1,4 +1,4 @@
-"""The compiled step numerics (pinwalk/_sim_kernel.c) equal the NumPy ones (pinwalk/sim.py).
+"""The compiled step numerics (pinwalk/multibody/_sim_kernel.c) equal the NumPy ones (pinwalk/multibody/simulator.py).
 
 Both paths solve the same NCP from the same Pinocchio pass: the kernel builds the contact
 Jacobians from the joint Jacobians and factorises with its own Cholesky / LU, NumPy takes
@@ -18,13 +18,13 @@ robot nor the foot's total.
 import numpy as np
 import pytest
 
-from pinwalk import sim as sim_mod
 from pinwalk.errors import ParameterError
-from pinwalk.robot import load_robot
-from pinwalk.sim import Push, SimParams, Simulator
+from pinwalk.multibody import simulator as sim_mod
+from pinwalk.multibody.model import load_robot
+from pinwalk.multibody.simulator import Push, SimParams, Simulator
 
 needs_kernel = pytest.mark.skipif(sim_mod._sim_kernel is None,
-                                  reason="the C extension pinwalk._sim_kernel is not built")
+                                  reason="the C extension pinwalk.multibody._sim_kernel is not built")
 
 
 def _lockstep(robot, params, q0, v0, steps, pushes=()):

@@ -60,7 +60,27 @@ def s1_step_ode(stab: CopModulation, p0: float, q0: float, rtol: float = 1e-12):
         dz = stab.cop_offset(s, d)
         return [-W * p + W * dz, W * e - W * dz]
 
-    sol = solve_ivp(rhs, (0.0, d.T), [p0, q0 - qc], method="DOP853", rtol=rtol, atol=1e-16)
+    # The clamp of (3-8) makes the right-hand side kink where k e crosses a CoP bound; an
+    # embedded Runge-Kutta error estimate assumes smoothness, so a step across the kink can be
+    # off by far more than rtol (1e-9 here, at rtol 1e-12). Integrate the smooth pieces
+    # separately: stop at each crossing (terminal event) and restart from it.
+    k = d.gains["k"]
+    bounds = [stab.dz_min, stab.dz_max]
+    t0, y0 = 0.0, [p0, q0 - qc]
+    while True:
+        events = [lambda t, y, b=b: k * y[1] - b for b in bounds]
+        for ev in events:
+            ev.terminal = True
+        # max_step: the state at an event comes from the dense-output interpolant, less
+        # accurate than the steps; short steps keep it at the steps' accuracy
+        sol = solve_ivp(rhs, (t0, d.T), y0, method="DOP853", rtol=rtol, atol=1e-16,
+                        events=events, max_step=d.T / 100)
+        if sol.status != 1:  # reached d.T
+            break
+        # restart at the kink, without the bound just crossed (it would fire again at once)
+        hit = next(n for n, te in enumerate(sol.t_events) if len(te))
+        bounds.pop(hit)
+        t0, y0 = float(sol.t[-1]), sol.y[:, -1]
     pT, eT = sol.y[:, -1]
     qT = eT + qc * math.exp(W * d.T)
     return pT - d.L, qT - d.L, d
@@ -103,7 +123,10 @@ def test_s1_contraction_ode(e0):
 
 @pytest.mark.parametrize("e0", [0.1, -0.1, 0.05, 0.109])
 def test_s1_saturated_prediction_matches_ode(e0):
-    """The saturated-law ratio ``alpha`` (piecewise exact solution) matches the ODE to 1e-8."""
+    """The saturated-law ratio ``alpha`` (piecewise exact solution) matches the ODE.
+
+    The ODE is integrated piecewise between the clamp's kinks at rtol 1e-12 (global error
+    ~1e-12 relative over one step); 1e-8 leaves four orders of margin for the restarts."""
     s = CopModulation(k=5.0)
     _, q1, d = s1_step_ode(s, s.p_c, s.q_c + e0)
     assert d.saturated

@@ -3,22 +3,21 @@ physically possible (capturability), resumable results, input validation."""
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 
 import numpy as np
 import pytest
 
-from pinwalk.capturability import capturable_impulse_range
+from pinwalk.cli import build_parser
 from pinwalk.errors import ParameterError
 from pinwalk.gait import walk
+from pinwalk.lipm.capturability import capturable_impulse_range
 from pinwalk.stabilizers import make_stabilizer
-from pinwalk.sweep import (
+from pinwalk.studies.sweep import (
     VECTOR_STABILIZERS,
     Grid,
     SweepConfig,
-    add_cli,
     decide_batch,
     prepush_icp,
     run_sweep,
@@ -197,10 +196,7 @@ def test_bad_config_raises():
 
 
 def _cli(argv):
-    ap = argparse.ArgumentParser()
-    sub = ap.add_subparsers(dest="command")
-    add_cli(sub)
-    args = ap.parse_args(["sweep", *argv])
+    args = build_parser().parse_args(["sweep", *argv])
     return args.func(args)
 
 

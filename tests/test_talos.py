@@ -1,4 +1,4 @@
-"""Talos (example-robot-data, offline) as planar robots of the registry (pinwalk.robots):
+"""Talos (example-robot-data, offline) as planar robots of the registry (pinwalk.multibody.catalogue):
 ``talos_legs`` (legs + pelvis) and ``talos`` (the whole robot, upper body locked)."""
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 from markers import needs_erd
 
-from pinwalk import robots
 from pinwalk.errors import ModelError
-from pinwalk.robot import ACTUATED_JOINTS, BASE_JOINTS, CONTACT_POINTS, load_robot
+from pinwalk.multibody import catalogue as robots
+from pinwalk.multibody.model import ACTUATED_JOINTS, BASE_JOINTS, CONTACT_POINTS, load_robot
 
 
 @pytest.fixture(scope="module")
@@ -240,8 +240,8 @@ def _walk_talos(name, stab, start, n_steps, push_ratio=None, stop_s=0.0):
     from pinwalk.params import PushSpec
     from pinwalk.plants.base import InitialState
     from pinwalk.plants.robot import RobotPlant
-    from pinwalk.scenarios import cycle_initial_state
     from pinwalk.stabilizers import make_stabilizer
+    from pinwalk.studies.scenarios import cycle_initial_state
 
     r = load_robot(name)
     w, lim, cyc = robots.walker_for(r), robots.limits_for(r), robots.cycle_for(r)
@@ -274,7 +274,7 @@ def test_full_talos_walks_20_steps_from_standing(stab):
 def test_full_talos_steady_walk_matches_the_swm():
     """S2 from the cycle: the step-to-step error against (2-19) is below the seven-link's
     (measured q error mean 0.34 cm, max 0.78 cm)."""
-    from pinwalk.compare import step_to_step_errors
+    from pinwalk.studies.compare import step_to_step_errors
 
     res = _walk_talos("talos", "s2", "cycle", 20)
     assert not res.fell, res.fall_reason

@@ -12,8 +12,8 @@ from pinwalk.params import PushSpec
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.swm import SwmPlant
 from pinwalk.plants.torso import TorsoWalker, joint_torques, stance_leg_ik
-from pinwalk.scenarios import backward_initial_state, benchmark_initial_state
 from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.scenarios import backward_initial_state, benchmark_initial_state
 
 
 def test_leg_length_from_L_max_3_37():

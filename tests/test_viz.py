@@ -19,12 +19,12 @@ import pytest
 import umsgpack
 
 from pinwalk.gait import walk
+from pinwalk.multibody.model import load_robot
+from pinwalk.output.viewer import LiveViewer, ReplayFrames, ViewerUnavailable, write_replay_html
 from pinwalk.params import PushSpec
 from pinwalk.plants.torso import TorsoWalker
-from pinwalk.robot import load_robot
-from pinwalk.scenarios import benchmark_initial_state
 from pinwalk.stabilizers import make_stabilizer
-from pinwalk.viz import LiveViewer, ReplayFrames, ViewerUnavailable, write_replay_html
+from pinwalk.studies.scenarios import benchmark_initial_state
 
 CHROMIUM_FLAGS = (
     "--headless", "--no-sandbox", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
+from pinwalk.multibody.model import load_robot
+from pinwalk.multibody.simulator import Simulator
+from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 from pinwalk.plants.base import InitialState, Wrench
 from pinwalk.plants.robot import RobotPlant
-from pinwalk.robot import load_robot
-from pinwalk.sim import Simulator
 from pinwalk.stabilizers.base import StepDecision, StepPlan
-from pinwalk.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 
 STAND = StepPlan(StepDecision(L=0.0, T=math.inf, p0=math.nan, q0=math.nan))
 

@@ -21,7 +21,7 @@ weight transfer, ticks on both paths) and re-solves every tick as the full probl
 import numpy as np
 import pytest
 
-from pinwalk.wbc import WholeBodyController
+from pinwalk.multibody.wbc import WholeBodyController
 
 
 def test_reduced_qp_equals_the_full_qp(recorded_walk):

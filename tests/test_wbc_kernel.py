@@ -1,4 +1,4 @@
-"""The compiled assembly of the reduced QP (pinwalk/_wbc_kernel.c) equals the NumPy one.
+"""The compiled assembly of the reduced QP (pinwalk/multibody/_wbc_kernel.c) equals the NumPy one.
 
 Both compute, from the same workspace, X = K⁻¹ B, Q = YᵀY, the inequality rows D and the
 unconstrained minimiser — the C code with its own LU and Cholesky, NumPy with LAPACK. Over the
@@ -13,11 +13,11 @@ between them is conditioned by the 1e-6 force regularisation only, so there the 
 import numpy as np
 import pytest
 
-from pinwalk import wbc as wbc_mod
-from pinwalk.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
+from pinwalk.multibody import wbc as wbc_mod
+from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 
 needs_kernel = pytest.mark.skipif(wbc_mod._wbc_kernel is None,
-                                  reason="the C extension pinwalk._wbc_kernel is not built")
+                                  reason="the C extension pinwalk.multibody._wbc_kernel is not built")
 
 
 @needs_kernel

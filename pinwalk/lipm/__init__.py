@@ -8,9 +8,14 @@
 * :mod:`.cwm` — the Complete Walking Model flow (2-34)–(2-38), (2-40) and Table 2-4.
 """
 
-from .components import from_pq, principal_equation_cop, principal_equation_cop_momentum, to_pq
-from .cycles import describe_cycle, idle_cycle, simple_cycle, two_step_cycle
-from .step import estimated_initial, flow, predict_next, step_map, touchdown
+from pinwalk.lipm.components import (
+    from_pq,
+    principal_equation_cop,
+    principal_equation_cop_momentum,
+    to_pq,
+)
+from pinwalk.lipm.cycles import describe_cycle, idle_cycle, simple_cycle, two_step_cycle
+from pinwalk.lipm.step import estimated_initial, flow, predict_next, step_map, touchdown
 
 __all__ = [
     "describe_cycle", "estimated_initial", "flow", "from_pq", "idle_cycle", "predict_next",

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ParameterError, check_choice, check_range
+from pinwalk.errors import ParameterError, check_choice, check_range
 
 CLOCKS = ("step", "global", "stretch")
 

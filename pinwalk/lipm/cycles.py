@@ -12,8 +12,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.special import lambertw
 
-from ..errors import CycleInfeasibleError, check_finite, check_range
-from ..params import Limits, WalkerParams
+from pinwalk.errors import CycleInfeasibleError, check_finite, check_range
+from pinwalk.params import Limits, WalkerParams
 
 __all__ = [
     "simple_cycle",

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from ..errors import ParameterError, check_choice
-from .base import InitialState, Measurement, Plant, Wrench
+import importlib
+
+from pinwalk.errors import ParameterError, check_choice
+from pinwalk.plants.base import InitialState, Measurement, Plant, Wrench
 
 __all__ = ["InitialState", "Measurement", "Plant", "Wrench", "PLANTS", "make_plant"]
 
@@ -18,8 +20,6 @@ PLANTS = {
 
 def make_plant(name: str, **kwargs) -> Plant:
     """Instantiate a plant by its command-line name; unknown names list the available ones."""
-    import importlib
-
     check_choice("plant", name, PLANTS)
     mod, cls = PLANTS[name].split(":")
     try:

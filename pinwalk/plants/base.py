@@ -16,7 +16,7 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
-from ..errors import check_finite, check_range
+from pinwalk.errors import check_finite, check_range
 
 __all__ = ["InitialState", "Measurement", "Wrench", "Plant"]
 

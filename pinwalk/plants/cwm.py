@@ -31,11 +31,11 @@ import math
 
 import numpy as np
 
-from ..errors import check_range
-from ..lipm.cwm import MomentumReferences, physical_rates, rk4_step
-from ..momentum import MomentumGains, momentum_forces
-from ..params import WalkerParams
-from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
+from pinwalk.errors import check_range
+from pinwalk.lipm.cwm import MomentumReferences, physical_rates, rk4_step
+from pinwalk.lipm.momentum import MomentumGains, momentum_forces
+from pinwalk.params import WalkerParams
+from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 
 __all__ = ["MomentumGains", "CwmPlant"]
 

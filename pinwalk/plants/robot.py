@@ -4,13 +4,13 @@ Each tick (1 kHz):
 
 1. measure the robot in thesis quantities: CoM x, ẋ, height y, ẏ, angular momentum H about
    the CoM (``H = −h_G,pitch``: Pinocchio's pitch about +y is clockwise in the thesis plane);
-2. the momentum controller (3-34) (:func:`pinwalk.momentum.momentum_forces`, the *same*
+2. the momentum controller (3-34) (:func:`pinwalk.lipm.momentum.momentum_forces`, the *same*
    function the CWM and the torso walker integrate) turns the stabilizer's CoP reference
    z_i + Δz into resultant forces, i.e. the momentum-rate reference
    ``ḣ_ref = (F_x, F_y − M g, −T_z)``;
-3. the whole-body QP (:mod:`pinwalk.wbc`) realises ḣ_ref with the stance foot (or feet) fixed,
-   the swing foot on its trajectory (:mod:`pinwalk.swing`) towards ``z_i + L_i`` at ``T_i``;
-4. the contact simulator (:mod:`pinwalk.sim`) integrates one step with the QP's torques.
+3. the whole-body QP (:mod:`pinwalk.multibody.wbc`) realises ḣ_ref with the stance foot (or feet) fixed,
+   the swing foot on its trajectory (:mod:`pinwalk.multibody.swing`) towards ``z_i + L_i`` at ``T_i``;
+4. the contact simulator (:mod:`pinwalk.multibody.simulator`) integrates one step with the QP's torques.
 
 Phases of a step (support switching on *detected* touchdown, not on the clock): a short double
 support of ``ds_s`` after touchdown during which the trailing foot is unloaded (its normal-force
@@ -23,20 +23,20 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
 
-from ..errors import ParameterError, check_range
-from ..lipm.cwm import MomentumReferences
-from ..momentum import MomentumGains, momentum_forces
-from ..params import WalkerParams
-from ..robot import PostureTargets, Robot, load_robot
-from ..sim import SimParams, Simulator
-from ..swing import SwingTrajectory
-from ..wbc import FootTask, WbcParams, WbcTask, WholeBodyController
-from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
+from pinwalk.errors import ParameterError, check_range
+from pinwalk.lipm.cwm import MomentumReferences
+from pinwalk.lipm.momentum import MomentumGains, momentum_forces
+from pinwalk.multibody.model import PostureTargets, Robot, load_robot
+from pinwalk.multibody.simulator import SimParams, Simulator
+from pinwalk.multibody.swing import SwingTrajectory
+from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
+from pinwalk.params import WalkerParams
+from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 
 __all__ = ["RobotPlantParams", "RobotPlant"]
 
@@ -86,10 +86,10 @@ class RobotPlant(Plant):
     Args:
         walker: g (must equal the robot model's gravity) and the nominal CoM height h used by
             the stabilizers and the height reference.
-        robot: a loaded :class:`~pinwalk.robot.Robot` (default: the seven-link robot).
+        robot: a loaded :class:`~pinwalk.multibody.model.Robot` (default: the seven-link robot).
         wbc: QP parameters. sim: simulator parameters. params: gait-execution parameters.
             ``wbc`` and ``params`` default to the robot description's (``robot.description``,
-            :mod:`pinwalk.robots`), else to the :class:`WbcParams` / :class:`RobotPlantParams`
+            :mod:`pinwalk.multibody.catalogue`), else to the :class:`WbcParams` / :class:`RobotPlantParams`
             defaults.
         dt: control/simulation tick [s].
     """
@@ -108,10 +108,10 @@ class RobotPlant(Plant):
             raise ParameterError(f"walker g = {self.walker.g} m/s^2 differs from the robot "
                                  f"model's gravity {self.robot.gravity} m/s^2")
         desc = getattr(self.robot, "description", None)
-        # robot-specific defaults come from its description (pinwalk.robots), never from here
-        self.params = params or getattr(desc, "plant", None) or RobotPlantParams()
+        # robot-specific defaults come from its catalogue description, never from here
+        self.params = params or replace(RobotPlantParams(), **getattr(desc, "plant", {}))
         if wbc is None:
-            wbc = getattr(desc, "wbc", None)
+            wbc = replace(WbcParams(), **getattr(desc, "wbc", {}))
         sp = sim or SimParams()
         self.sim = Simulator(self.robot, params=SimParams(**{**sp.__dict__, "dt_s": dt,
                                                              "gravity_mps2": self.walker.g}))

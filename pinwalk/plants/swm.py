@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import math
 
-from ..errors import check_range
-from ..params import WalkerParams
-from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
+from pinwalk.errors import check_range
+from pinwalk.params import WalkerParams
+from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 
 __all__ = ["SwmPlant"]
 

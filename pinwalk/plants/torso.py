@@ -24,12 +24,12 @@ from __future__ import annotations
 
 import math
 
-from ..errors import check_range
-from ..lipm.cwm import MomentumReferences
-from ..momentum import MomentumGains
-from ..params import Cycle, Limits, WalkerParams
-from .base import ZERO_WRENCH, InitialState, Measurement, Wrench
-from .cwm import CwmPlant
+from pinwalk.errors import check_range
+from pinwalk.lipm.cwm import MomentumReferences
+from pinwalk.lipm.momentum import MomentumGains
+from pinwalk.params import Cycle, Limits, WalkerParams
+from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Wrench
+from pinwalk.plants.cwm import CwmPlant
 
 __all__ = ["TorsoWalker", "stance_leg_ik", "joint_torques"]
 

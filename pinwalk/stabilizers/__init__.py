@@ -13,15 +13,15 @@ Use :func:`make_stabilizer` to build one by name.
 
 from __future__ import annotations
 
-from ..errors import ParameterError, check_choice
-from .base import REPLAN_MODES, StepDecision, StepPlan, StepStabilizer, StepState
-from .capture_point import CapturePointStepping
-from .cop import CopModulation
-from .dcm_qp import DcmStepTimingQP
-from .optimal import OptimalStabilityController
-from .step_length import StepLength
-from .step_length_time import StepLengthTime
-from .step_time import StepTime
+from pinwalk.errors import ParameterError, check_choice
+from pinwalk.stabilizers.base import REPLAN_MODES, StepDecision, StepPlan, StepStabilizer, StepState
+from pinwalk.stabilizers.capture_point import CapturePointStepping
+from pinwalk.stabilizers.cop import CopModulation
+from pinwalk.stabilizers.dcm_qp import DcmStepTimingQP
+from pinwalk.stabilizers.optimal import OptimalStabilityController
+from pinwalk.stabilizers.step_length import StepLength
+from pinwalk.stabilizers.step_length_time import StepLengthTime
+from pinwalk.stabilizers.step_time import StepTime
 
 __all__ = [
     "STABILIZERS", "make_stabilizer", "StepStabilizer", "StepState", "StepDecision", "StepPlan",

@@ -25,10 +25,10 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from ..errors import ParameterError, check_finite
-from ..lipm.cycles import simple_cycle
-from ..lipm.step import estimated_initial
-from ..params import Cycle, Limits, WalkerParams
+from pinwalk.errors import ParameterError, check_finite
+from pinwalk.lipm.cycles import simple_cycle
+from pinwalk.lipm.step import estimated_initial
+from pinwalk.params import Cycle, Limits, WalkerParams
 
 __all__ = ["StepState", "StepDecision", "StepPlan", "StepStabilizer", "REPLAN_MODES"]
 

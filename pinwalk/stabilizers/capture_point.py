@@ -37,9 +37,9 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import check_finite, check_range
-from ..params import Cycle, Limits, WalkerParams
-from .base import StepDecision, StepStabilizer
+from pinwalk.errors import check_finite, check_range
+from pinwalk.params import Cycle, Limits, WalkerParams
+from pinwalk.stabilizers.base import StepDecision, StepStabilizer
 
 __all__ = ["CapturePointStepping"]
 

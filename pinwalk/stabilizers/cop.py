@@ -32,9 +32,9 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import ParameterError, check_finite, check_range
-from ..params import Cycle, Limits, WalkerParams
-from .base import StepDecision, StepStabilizer, StepState
+from pinwalk.errors import ParameterError, check_finite, check_range
+from pinwalk.params import Cycle, Limits, WalkerParams
+from pinwalk.stabilizers.base import StepDecision, StepStabilizer, StepState
 
 __all__ = ["CopModulation", "GAIN_MODES"]
 

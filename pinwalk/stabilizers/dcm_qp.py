@@ -49,9 +49,9 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import check_finite, check_range
-from ..params import Cycle, Limits, WalkerParams
-from .base import StepDecision, StepStabilizer
+from pinwalk.errors import check_finite, check_range
+from pinwalk.params import Cycle, Limits, WalkerParams
+from pinwalk.stabilizers.base import StepDecision, StepStabilizer
 
 __all__ = ["DcmStepTimingQP"]
 
@@ -107,7 +107,7 @@ class DcmStepTimingQP(StepStabilizer):
 
     # -- solver ---------------------------------------------------------------------------
     def _solver(self, A: np.ndarray):
-        from proxsuite import proxqp
+        from proxsuite import proxqp  # lazy: only this baseline needs ProxSuite
 
         if self._qp is None:
             qp = proxqp.dense.QP(3, 1, 0, True)
@@ -125,7 +125,7 @@ class DcmStepTimingQP(StepStabilizer):
 
     def solve(self, q0: float) -> tuple[np.ndarray, str, int]:
         """Solve the QP for q_{i,0} = q0: returns (x = (L, τ, b), status name, iterations)."""
-        from proxsuite import proxqp
+        from proxsuite import proxqp  # lazy: only this baseline needs ProxSuite
 
         A = np.array([[-1.0, q0, -1.0]])
         qp = self._solver(A)

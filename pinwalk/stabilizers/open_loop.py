@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from .base import StepDecision, StepStabilizer
+from pinwalk.stabilizers.base import StepDecision, StepStabilizer
 
 __all__ = ["OpenLoop"]
 

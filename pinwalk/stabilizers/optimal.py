@@ -88,9 +88,9 @@ from __future__ import annotations
 
 import math
 
-from ..errors import ParameterError, check_finite, check_range
-from ..params import Cycle, Limits, WalkerParams
-from .base import StepDecision, StepStabilizer
+from pinwalk.errors import ParameterError, check_finite, check_range
+from pinwalk.params import Cycle, Limits, WalkerParams
+from pinwalk.stabilizers.base import StepDecision, StepStabilizer
 
 __all__ = ["OptimalStabilityController", "closed_form_step", "goal_function",
            "penalty_function", "DEFAULTS", "EIG_MODES"]

@@ -24,9 +24,9 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import ParameterError, check_finite
-from ..params import Cycle, Limits, WalkerParams
-from .base import StepDecision, StepStabilizer
+from pinwalk.errors import ParameterError, check_finite
+from pinwalk.params import Cycle, Limits, WalkerParams
+from pinwalk.stabilizers.base import StepDecision, StepStabilizer
 
 __all__ = ["StepLength", "convergence_interval", "length_gain_limits", "length_gain_bounds",
            "check_gain", "clamp_array"]

@@ -28,11 +28,20 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import ParameterError, check_finite, check_range
-from ..params import Cycle, Limits, WalkerParams
-from .base import StepDecision, StepStabilizer
-from .step_length import check_gain, clamp_array, length_gain_bounds, length_gain_limits
-from .step_time import step_duration_array, time_gain_bounds_array, time_gain_limits
+from pinwalk.errors import ParameterError, check_finite, check_range
+from pinwalk.params import Cycle, Limits, WalkerParams
+from pinwalk.stabilizers.base import StepDecision, StepStabilizer
+from pinwalk.stabilizers.step_length import (
+    check_gain,
+    clamp_array,
+    length_gain_bounds,
+    length_gain_limits,
+)
+from pinwalk.stabilizers.step_time import (
+    step_duration_array,
+    time_gain_bounds_array,
+    time_gain_limits,
+)
 
 __all__ = ["StepLengthTime", "SPLITS"]
 

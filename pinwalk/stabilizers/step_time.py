@@ -28,10 +28,10 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..errors import check_finite
-from ..params import Cycle, Limits, WalkerParams
-from .base import StepDecision, StepStabilizer
-from .step_length import check_gain, clamp_array
+from pinwalk.errors import check_finite
+from pinwalk.params import Cycle, Limits, WalkerParams
+from pinwalk.stabilizers.base import StepDecision, StepStabilizer
+from pinwalk.stabilizers.step_length import check_gain, clamp_array
 
 __all__ = ["StepTime", "time_gain_limits", "time_gain_bounds_array", "step_duration_array"]
 

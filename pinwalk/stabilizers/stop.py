@@ -11,9 +11,9 @@ stance foot) and standing. Throughout, the CoP is driven by divergent-component 
 
 from __future__ import annotations
 
-from ..errors import check_range
-from ..params import Cycle, Limits, WalkerParams
-from .base import StepDecision, StepStabilizer, StepState
+from pinwalk.errors import check_range
+from pinwalk.params import Cycle, Limits, WalkerParams
+from pinwalk.stabilizers.base import StepDecision, StepStabilizer, StepState
 
 __all__ = ["StandStill"]
 

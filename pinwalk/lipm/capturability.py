@@ -61,7 +61,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import check_range
+from pinwalk.errors import check_range
 
 __all__ = ["capture_offsets_koolen", "capture_offsets", "capture_offset_inf",
            "capturable_offset_range", "impulse_gain", "capturable_impulse_range"]

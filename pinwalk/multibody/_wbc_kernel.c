@@ -1,8 +1,8 @@
 /*
- * Compiled assembly of the whole-body controller's reduced QP (pinwalk/wbc.py).
+ * Compiled assembly of the whole-body controller's reduced QP (pinwalk/multibody/wbc.py).
  *
  * One call does, for one tick, what WholeBodyController._write_numpy + _assemble_numpy do with
- * NumPy — the module docstring of pinwalk/wbc.py derives every step:
+ * NumPy — the module docstring of pinwalk/multibody/wbc.py derives every step:
  *
  *   0. copy the tick's Pinocchio terms (M, h, A_G, the bias, the frame Jacobians and drifts,
  *      read through their strides: Eigen hands out column-major arrays) and the references
@@ -346,12 +346,12 @@ static PyMethodDef methods[] = {
     {"tick", (PyCFunction)(void (*)(void))tick, METH_FASTCALL,
      "tick(ws, meta, q, v, M, nle, A_G, bias, frames..., hdot_ref, swing refs...) -> 1 "
      "(unconstrained minimiser feasible), 0 (solve the QP), -1 (K singular). "
-     "See pinwalk/_wbc_kernel.c."},
+     "See pinwalk/multibody/_wbc_kernel.c."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_wbc_kernel",
-                                    "Compiled assembly of pinwalk.wbc's reduced QP.", -1,
+                                    "Compiled assembly of pinwalk.multibody.wbc's reduced QP.", -1,
                                     methods};
 
 PyMODINIT_FUNC PyInit__wbc_kernel(void) { return PyModule_Create(&module); }

@@ -24,9 +24,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .lipm.cycles import admissible_q_range, simple_cycle  # noqa: E402
-from .lipm.step import flow  # noqa: E402
-from .params import Limits, WalkerParams  # noqa: E402
+from pinwalk.lipm.cycles import admissible_q_range, simple_cycle  # noqa: E402
+from pinwalk.lipm.step import flow  # noqa: E402
+from pinwalk.params import Limits, WalkerParams  # noqa: E402
 
 __all__ = ["phase_plane", "walk_phase_plane", "walk_discrete", "walk_continuous",
            "robot_torques", "robot_contact_forces", "robot_momentum", "compare_phase_plane",

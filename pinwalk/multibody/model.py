@@ -1,7 +1,7 @@
 """Planar bipeds (the seven-link robot, Talos legs, ...) as Pinocchio models with a planar base.
 
 :func:`load_robot` parses a robot's URDF as a fixed-base model (default ``robots/seven_link.urdf``,
-6 revolute pitch joints; other robots come from :mod:`pinwalk.robots`, which says which subtrees
+6 revolute pitch joints; other robots come from :mod:`pinwalk.multibody.catalogue`, which says which subtrees
 to drop, which lateral joints to lock with ``pin.buildReducedModel`` and which frames to alias to
 the canonical names ``left_sole``, ``torso``, ...) and prepends a planar floating base made of
 **three separate one-dof joints** ``base_x`` (PX) -> ``base_z`` (PZ) -> ``base_pitch`` (RY) with
@@ -29,7 +29,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .errors import ModelError, check_range
+from pinwalk.errors import ModelError, check_range
+from pinwalk.multibody.catalogue import cycle_for, describe
 
 __all__ = [
     "ACTUATED_JOINTS",
@@ -45,7 +46,7 @@ __all__ = [
 ]
 
 #: Default URDF shipped with the repository.
-DEFAULT_URDF = pathlib.Path(__file__).resolve().parent.parent / "robots" / "seven_link.urdf"
+DEFAULT_URDF = pathlib.Path(__file__).resolve().parents[2] / "robots" / "seven_link.urdf"
 #: Planar rows (x, z, pitch) of a Pinocchio 6-d [linear; angular] vector.
 PLANAR_ROWS = (0, 2, 4)
 SIDES = ("left", "right")
@@ -152,7 +153,7 @@ class Robot:
         tau_max: actuated torque limits [N m] (6,), from the URDF ``effort``.
         q_min, q_max: actuated position limits [rad] (6,); v_max: velocity limits [rad/s] (6,).
         q_standing, q_walking: nominal postures (nq,) found by :meth:`solve_posture` at load.
-        description: the :class:`~pinwalk.robots.RobotDescription` it was built from
+        description: the :class:`~pinwalk.multibody.catalogue.RobotDescription` it was built from
             (default: the seven-link robot's).
         name: the description's name.
         joint_names: canonical joint name (``left_hip`` ...) -> model joint name.
@@ -185,8 +186,6 @@ class Robot:
     q_walking: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        from .robots import cycle_for, describe
-
         if self.description is None:
             self.description = describe("seven_link")
         desc = self.description
@@ -578,7 +577,7 @@ def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str 
     """Load a planar biped with a planar floating base x -> z -> pitch.
 
     Args:
-        name_or_path: a registered robot name (:data:`pinwalk.robots.ROBOTS`:
+        name_or_path: a registered robot name (:data:`pinwalk.multibody.catalogue.ROBOTS`:
             ``"seven_link"``, ``"talos_legs"``), or a URDF file following the seven-link
             naming contract (a :class:`pathlib.Path`, or a string with a ``/`` or ending in
             ``.urdf``); default ``"seven_link"`` (``robots/seven_link.urdf``).
@@ -586,7 +585,7 @@ def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str 
             None).
         gravity_mps2: gravity along −z [m/s²]; default the thesis's 9.8 (Pinocchio's own
             default is 9.81), so the robot and the point-mass models share one g.
-        description: a :class:`~pinwalk.robots.RobotDescription` to build instead of a
+        description: a :class:`~pinwalk.multibody.catalogue.RobotDescription` to build instead of a
             registered one.
 
     Returns:
@@ -600,8 +599,6 @@ def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str 
             missing, the XML is malformed, or a required joint/frame is missing or of the wrong
             type; the message names the file and what is missing.
     """
-    from .robots import describe
-
     if urdf_xml is not None and (name_or_path is not None or description is not None):
         raise ModelError("give either a robot name/path, a description or urdf_xml, not several")
     if description is not None and name_or_path is not None:

@@ -18,7 +18,6 @@ the same velocity change of the CoM (:data:`PUSH_REFERENCE_MASS_KG`).
 from __future__ import annotations
 
 import io
-import json
 import math
 import sys
 import time
@@ -27,16 +26,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ParameterError, check_choice, check_range
-from .gait import WalkResult, walk
-from .params import Cycle, Limits, PushSpec, WalkerParams
-from .plants.base import InitialState, Plant
-from .scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
+from pinwalk.arguments import walker_limits
+from pinwalk.errors import ParameterError, check_choice, check_range
+from pinwalk.gait import WalkResult, walk
+from pinwalk.multibody.catalogue import ROBOTS, cycle_for, limits_for, walker_for
+from pinwalk.multibody.model import ACTUATED_JOINTS, CONTACT_POINTS, load_robot
+from pinwalk.output.files import atomic_bytes, ensure_out_dir, print_json, write_json
+from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
+from pinwalk.plants import PLANTS, make_plant
+from pinwalk.plants.base import InitialState, Plant
+from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, make_stabilizer
+from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
 
 __all__ = ["PUSH_REFERENCE_MASS_KG", "ROBOT_STANDING", "VIZ_MODES", "WalkSpec", "WalkRun",
            "prepare", "run",
-           "write_run", "replay_frames", "default_out_dir", "run_walk", "play_live",
-           "ensure_out_dir", "script_entry"]
+           "write_run", "replay_frames", "default_out_dir", "run_walk", "play_live"]
 
 #: the robot's default start: standing in double support, feet ±0.15 m about the CoM, at rest
 #: (the thesis's walking starts (Table 3-1) are for point masses; the robot starts from rest)
@@ -63,9 +67,9 @@ class WalkSpec:
         dt: tick [s], 1e-4…1e-2.
         walker, limits: thesis Table 3-1 parameters (point-mass plants; the seven-link robot
             uses them too).
-        robot: for ``plant="robot"``, a :data:`pinwalk.robots.ROBOTS` name. Robots other than
+        robot: for ``plant="robot"``, a :data:`pinwalk.multibody.catalogue.ROBOTS` name. Robots other than
             the seven-link one walk their own Froude-scaled cycle, CoM height and limits
-            (:func:`pinwalk.robots.walker_for`, ``cycle_for``, ``limits_for``).
+            (:func:`pinwalk.multibody.catalogue.walker_for`, ``cycle_for``, ``limits_for``).
     """
 
     plant: str = "swm"
@@ -83,10 +87,6 @@ class WalkSpec:
 
     def validate(self) -> None:
         """Check names and numbers without building anything (cheap, before any output)."""
-        from .plants import PLANTS
-        from .robots import ROBOTS
-        from .stabilizers import REPLAN_MODES, STABILIZERS
-
         check_choice("robot", self.robot, ROBOTS)
         check_choice("plant", self.plant, PLANTS)
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
@@ -158,16 +158,10 @@ def _push(spec: WalkSpec, plant: Plant) -> PushSpec | None:
 
 def prepare(spec: WalkSpec):
     """(plant, stabilizer, initial state, push) of ``spec``; raises ParameterError."""
-    from .plants import make_plant
-    from .stabilizers import make_stabilizer
-
     spec.validate()
     walker, limits, cycle = spec.walker, spec.limits, Cycle()
     plant_kw = {}
     if spec.plant == "robot" and spec.robot != "seven_link":
-        from .robot import load_robot
-        from .robots import cycle_for, limits_for, walker_for
-
         robot = load_robot(spec.robot)
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
         plant_kw["robot"] = robot
@@ -195,26 +189,10 @@ def run(spec: WalkSpec, *, progress: bool = True) -> WalkRun:
 
 
 # ---------------------------------------------------------------------------------- writing
-def _jsonable(o):
-    from .cli import _clean, _json_default
-
-    return _clean(json.loads(json.dumps(o, default=_json_default)))
-
-
-def _atomic_bytes(path: Path, data: bytes) -> Path:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
-    return path
-
-
-def _write_json(path: Path, obj) -> Path:
-    return _atomic_bytes(path, (json.dumps(_jsonable(obj), indent=2) + "\n").encode())
-
-
 def replay_frames(wr: WalkRun):
-    """The :class:`~pinwalk.viz.ReplayFrames` of a run (point mass or robot)."""
-    from .viz import ReplayFrames
+    """The :class:`~pinwalk.output.viewer.ReplayFrames` of a run (point mass or robot)."""
+    # lazy: matplotlib / meshcat only when outputs are written
+    from pinwalk.output.viewer import ReplayFrames
 
     res = wr.result
     if wr.spec.plant != "robot":
@@ -248,18 +226,19 @@ def replay_frames(wr: WalkRun):
 
 def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str, str]:
     """Write the run directory ``out`` (created if missing); returns {kind: path}."""
-    from . import plots
+    # lazy: matplotlib / meshcat only when outputs are written
+    from pinwalk.output import plots
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     res, lim = wr.result, wr.spec.limits
     files: dict[str, str] = {}
     steps = [dict(row, info=r.info) for row, r in zip(res.step_table(), res.steps, strict=True)]
-    files["steps"] = str(_write_json(out / "steps.json", steps))
+    files["steps"] = str(write_json(out / "steps.json", steps))
     if res.signals:
         buf = io.BytesIO()
         np.savez_compressed(buf, **res.signals)
-        files["log"] = str(_atomic_bytes(out / "log.npz", buf.getvalue()))
+        files["log"] = str(atomic_bytes(out / "log.npz", buf.getvalue()))
     title = f"{res.plant} / {res.stabilizer}"
     files["phase_plane"] = str(plots.save(plots.walk_phase_plane(res, title),
                                           out / "phase_plane.png"))
@@ -269,8 +248,6 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
         files["continuous"] = str(plots.save(plots.walk_continuous(res),
                                              out / "continuous.png"))
     if wr.spec.plant == "robot" and res.signals:
-        from .robot import ACTUATED_JOINTS, CONTACT_POINTS
-
         robot = wr.plant.robot
         files["torques"] = str(plots.save(
             plots.robot_torques(res, ACTUATED_JOINTS, getattr(robot, "tau_max", None)),
@@ -279,12 +256,13 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
                                                  out / "contact_forces.png"))
         files["momentum"] = str(plots.save(plots.robot_momentum(res), out / "momentum.png"))
     if replay and res.signals:
-        from .viz import write_replay_html
+        # lazy: matplotlib / meshcat only when outputs are written
+        from pinwalk.output.viewer import write_replay_html
 
         files["replay"] = str(write_replay_html(out / "replay.html", replay_frames(wr)))
     summary = wr.summary
     summary["files"] = dict(files, summary=str(out / "summary.json"))
-    files["summary"] = str(_write_json(out / "summary.json", summary))
+    files["summary"] = str(write_json(out / "summary.json", summary))
     return files
 
 
@@ -294,7 +272,8 @@ def play_live(frames, zmq_url: str | None = None, *, wait: bool = True,
 
     Returns False, after one line on ``out``, if no viewer is available.
     """
-    from .viz import DEFAULT_FPS, LiveViewer, ViewerUnavailable
+    # lazy: matplotlib / meshcat only when outputs are written
+    from pinwalk.output.viewer import DEFAULT_FPS, LiveViewer, ViewerUnavailable
 
     try:
         viewer = LiveViewer(zmq_url)
@@ -343,9 +322,7 @@ def _table(wr: WalkRun) -> None:
 
 def run_walk(args) -> int:
     """``pinwalk walk``: see ``pinwalk walk --help``."""
-    from .cli import _ensure_out_dir, _walker_limits, print_json
-
-    walker, limits = _walker_limits(args)
+    walker, limits = walker_limits(args)
     if args.viz not in VIZ_MODES:
         raise ParameterError(f"unknown --viz {args.viz!r}; available: {', '.join(VIZ_MODES)}")
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
@@ -361,9 +338,9 @@ def run_walk(args) -> int:
                 out, n = base.with_name(f"{base.name}-{n}"), n + 1
             print(f"{base} is taken (use --force to overwrite it); writing to {out}",
                   file=sys.stderr)
-        out = _ensure_out_dir(str(out), True)
+        out = ensure_out_dir(str(out), True)
     else:
-        out = _ensure_out_dir(args.out, args.force)
+        out = ensure_out_dir(args.out, args.force)
     wr = run(spec, progress=True)
     t0 = time.perf_counter()
     files = write_run(wr, out, replay=args.viz != "none")
@@ -387,27 +364,3 @@ def run_walk(args) -> int:
     if args.viz == "live" and wr.result.signals:
         play_live(replay_frames(wr), args.zmq_url, out=info)
     return 0
-
-
-# ---------------------------------------------------------------------------------- scripts
-def ensure_out_dir(path: str | Path, force: bool = False) -> Path:
-    """Create ``path``; refuse (CliError, exit 2) an existing non-empty one unless ``force``."""
-    from .cli import _ensure_out_dir
-
-    return _ensure_out_dir(str(path), force)
-
-
-def script_entry(main, argv=None, prog: str | None = None) -> int:
-    """Run a script's ``main(argv)``: bad input is one line on stderr and exit status 2."""
-    from .cli import CliError
-    from .errors import ModelError
-
-    prog = prog or Path(sys.argv[0]).name
-    try:
-        return int(main(argv) or 0)
-    except (ParameterError, ModelError, CliError) as e:
-        print(f"{prog}: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130

@@ -20,11 +20,13 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .gait import WalkResult, walk
-from .params import Cycle, Limits, PushSpec, WalkerParams
-from .plants.torso import TorsoWalker
-from .progress import Progress
-from .scenarios import backward_initial_state, benchmark_initial_state
+from pinwalk.gait import WalkResult, walk
+from pinwalk.output.files import jsonable
+from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
+from pinwalk.plants.torso import TorsoWalker
+from pinwalk.progress import Progress
+from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.scenarios import backward_initial_state, benchmark_initial_state
 
 __all__ = ["THESIS", "ReproduceConfig", "reproduce", "max_push_ratio"]
 
@@ -82,8 +84,6 @@ class ReproduceConfig:
 
 
 def _stab(name: str, replan: str, **kw):
-    from .stabilizers import make_stabilizer
-
     return make_stabilizer(name, cycle=Cycle(), walker=WalkerParams(), limits=Limits(),
                            replan=replan, **kw)
 
@@ -235,20 +235,14 @@ def reproduce(cfg: ReproduceConfig = ReproduceConfig(), out: Path | None = None,
         report["runtime_s"] = time.perf_counter() - t0
         if out is not None:
             report["figures"] = _figures(runs, out)
-            (out / "report.json").write_text(json.dumps(_jsonable(report), indent=2))
+            (out / "report.json").write_text(json.dumps(jsonable(report), indent=2))
             (out / "report.md").write_text(markdown(report))
         bar.update(len(names) + 2)
     return report
 
 
-def _jsonable(o):
-    from .cli import _clean, _json_default
-
-    return _clean(json.loads(json.dumps(o, default=_json_default)))
-
-
 def _figures(runs: dict[str, WalkResult], out: Path) -> dict:
-    from . import plots
+    from pinwalk.output import plots  # lazy: matplotlib only when figures are written
 
     figs = {}
     for key, res in runs.items():

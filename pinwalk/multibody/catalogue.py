@@ -1,7 +1,7 @@
 """Registry of planar robot descriptions: which URDF, which joints, which frames, which gait.
 
 A :class:`RobotDescription` says how to turn a robot's URDF into the planar model every other
-module of pinwalk expects (:class:`pinwalk.robot.Robot`):
+module of pinwalk expects (:class:`pinwalk.multibody.model.Robot`):
 
 * where the URDF is (a repository file, or a file of the installed ``example-robot-data``
   package, found offline under ``<site-packages>/cmeel.prefix/share``) and its package dirs;
@@ -35,15 +35,21 @@ import sys
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from types import MappingProxyType
+from typing import Protocol
 
-from .errors import ModelError, ParameterError
-from .params import Cycle, Limits, WalkerParams
+from pinwalk.errors import ModelError, ParameterError
+from pinwalk.params import Cycle, Limits, WalkerParams
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .plants.robot import RobotPlantParams
-    from .robot import Robot
-    from .wbc import WbcParams
+
+class GaitScale(Protocol):
+    """What the gait functions below read of a robot model (:class:`~pinwalk.multibody.model.
+    Robot` has it; the model module imports this one, so it is not imported here)."""
+
+    com_height: float
+    gravity: float
+    foot_offsets: Mapping[str, tuple[float, float]]
+    step_reach_m: float
 
 __all__ = [
     "ROBOTS",
@@ -65,7 +71,7 @@ THESIS_H_M = 1.0
 THESIS_CYCLE = Cycle(L_c=0.5, T_c=0.4)
 THESIS_LIMITS = Limits()
 
-_REPO = pathlib.Path(__file__).resolve().parent.parent
+_REPO = pathlib.Path(__file__).resolve().parents[2]
 _SIDES = ("left", "right")
 _CANONICAL_JOINTS = tuple(f"{s}_{j}" for s in _SIDES for j in ("hip", "knee", "ankle"))
 
@@ -131,9 +137,11 @@ class RobotDescription:
         ik_seed: posture-IK seed angles for hip, knee, ankle [rad].
         ik_seed_base_below_com_m: the IK seed puts the base this far below the CoM target;
             None = shift the base so that the seed's CoM is at the target height.
-        wbc: whole-body QP parameters for this robot (None = :class:`~pinwalk.wbc.WbcParams`
-            defaults, tuned on the seven-link robot).
-        plant: gait-execution parameters (None = the :class:`RobotPlantParams` defaults).
+        wbc: whole-body QP parameters of this robot that differ from the
+            :class:`~pinwalk.multibody.wbc.WbcParams` defaults (tuned on the seven-link robot),
+            as ``{field: value}``; applied by :class:`~pinwalk.plants.robot.RobotPlant`.
+        plant: gait-execution parameters that differ from the
+            :class:`~pinwalk.plants.robot.RobotPlantParams` defaults, as ``{field: value}``.
         notes: provenance of the numbers (foot size source, ...).
     """
 
@@ -156,8 +164,8 @@ class RobotDescription:
     walking_step_m: float | None = None
     ik_seed: tuple[float, float, float] = (-0.3, 0.6, -0.3)
     ik_seed_base_below_com_m: float | None = None
-    wbc: WbcParams | None = None
-    plant: RobotPlantParams | None = None
+    wbc: Mapping[str, float] = field(default_factory=dict)
+    plant: Mapping[str, float] = field(default_factory=dict)
     notes: str = ""
 
     def __post_init__(self) -> None:
@@ -226,7 +234,7 @@ def erd_share_dir() -> pathlib.Path:
     ``<site-packages>/cmeel.prefix/share`` (shared notes §4); it is looked for next to the
     installed ``pinocchio`` package, then under ``sys.prefix``.
     """
-    import pinocchio as pin
+    import pinocchio as pin  # lazy: the catalogue's names and cycles need no Pinocchio
 
     cands = [pathlib.Path(os.path.normpath(os.path.join(os.path.dirname(pin.__file__),
                                                         "../../../../share"))),
@@ -283,9 +291,6 @@ def _talos_legs() -> RobotDescription:
         aliases[f"{s}_thigh"] = (f"leg_{s}_3_link", (0.0, 0.0, 0.0))
         aliases[f"{s}_shank"] = (f"leg_{s}_4_link", (0.0, 0.0, 0.0))
         aliases[f"{s}_foot"] = (f"leg_{s}_6_link", (0.0, 0.0, 0.0))
-    from .plants.robot import RobotPlantParams
-    from .wbc import WbcParams
-
     return RobotDescription(
         name="talos_legs",
         urdf="example-robot-data/robots/talos_data/robots/talos_reduced.urdf",
@@ -301,8 +306,8 @@ def _talos_legs() -> RobotDescription:
         # tuned here (tests/test_talos.py, robots/README.md): the legs are 72 % of the mass, so
         # the swing leg's angular momentum is large; a strong angular-momentum task (the
         # seven-link's w_ang = 600) tilts the light pelvis, none lets the CoP saturate at the heel
-        wbc=WbcParams(w_ang=60.0, w_torso=1.0),
-        plant=RobotPlantParams(kd_angular=5.0),
+        wbc=MappingProxyType({"w_ang": 60.0, "w_torso": 1.0}),
+        plant=MappingProxyType({"kd_angular": 5.0}),
         notes=("PAL Talos legs + pelvis (example-robot-data talos_reduced.urdf pruned below "
                "torso_1_joint, like example-robot-data's talos_legs); lateral joints locked at "
                "0; foot 0.21 m from the collision box of leg_*_6_link in "
@@ -330,9 +335,6 @@ def _talos() -> RobotDescription:
     """Full Talos (example-robot-data's ``talos``: talos_reduced.urdf, 90.3 kg) with the upper
     body kept as one rigid body with the pelvis: torso, head and arm joints locked at the SRDF
     half_sitting, grippers at 0, the lateral leg joints at 0 as for ``talos_legs``."""
-    from .plants.robot import RobotPlantParams
-    from .wbc import WbcParams
-
     legs = _talos_legs()
     locked = {**legs.locked_joints, **TALOS_HALF_SITTING_UPPER,
               **{n: 0.0 for n in TALOS_GRIPPERS}}
@@ -353,8 +355,9 @@ def _talos() -> RobotDescription:
         # (the first steps from standing and the push are pitch-limited without it) and the
         # swing apex and landing speed Froude-scaled from the seven-link's 0.06 m / -0.25 m/s
         # (x h, x sqrt(h), h = 0.877 m)
-        wbc=WbcParams(),
-        plant=RobotPlantParams(kd_angular=5.0, clearance_m=0.053, v_touchdown=-0.234),
+        wbc=MappingProxyType({}),
+        plant=MappingProxyType({"kd_angular": 5.0, "clearance_m": 0.053,
+                                "v_touchdown": -0.234}),
         notes=("PAL Talos, whole model (example-robot-data talos_reduced.urdf, the file of its "
                "talos loader): torso, head and arms locked at the SRDF half_sitting (grippers "
                "0), lateral leg joints locked at 0; the upper-body mass stays in the "
@@ -385,18 +388,18 @@ def froude_scale(h_m: float) -> float:
     return math.sqrt(h_m / THESIS_H_M)
 
 
-def walker_for(robot: Robot) -> WalkerParams:
+def walker_for(robot: GaitScale) -> WalkerParams:
     """:class:`WalkerParams` of a robot: its gravity and nominal CoM height h."""
     return WalkerParams(g=robot.gravity, h=robot.com_height)
 
 
-def cycle_for(robot: Robot) -> Cycle:
+def cycle_for(robot: GaitScale) -> Cycle:
     """Thesis cycle (0.5 m, 0.4 s) Froude-scaled to the robot's h: (0.5 h, 0.4 √h)."""
     h = robot.com_height
     return Cycle(L_c=THESIS_CYCLE.L_c * h / THESIS_H_M, T_c=THESIS_CYCLE.T_c * froude_scale(h))
 
 
-def limits_for(robot: Robot) -> Limits:
+def limits_for(robot: GaitScale) -> Limits:
     """Step limits of a robot: Froude-scaled thesis limits, the CoP range from its foot.
 
     ``L_max = min(0.75 m · h, straight-leg reach)`` (reach: :attr:`Robot.step_reach_m`),

@@ -32,7 +32,7 @@ first line a header with every parameter that determines the results, then one l
 finished case. A rerun with the same parameters computes only missing cases; with different
 parameters it raises :class:`~pinwalk.errors.ParameterError` and leaves the file untouched
 (``force=True`` discards it). Also written: a heat map PNG per (plant, stabilizer) with the
-analytic capturability bounds (N = 1, 2, ∞; :mod:`pinwalk.capturability`) on point-mass maps,
+analytic capturability bounds (N = 1, 2, ∞; :mod:`pinwalk.lipm.capturability`) on point-mass maps,
 and ``summary.json`` (max tolerated impulse forward/backward, cases per second).
 """
 
@@ -48,14 +48,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ParameterError, check_choice, check_range
-from .gait import DIVERGED_DISTANCE_M, DIVERGED_SPEED_MPS
-from .params import PushSpec
-from .plants.base import InitialState
-from .progress import Progress
+from pinwalk.errors import ParameterError, check_choice, check_range
+from pinwalk.gait import DIVERGED_DISTANCE_M, DIVERGED_SPEED_MPS, walk
+from pinwalk.lipm.capturability import capturable_impulse_range
+from pinwalk.output.files import print_json
+from pinwalk.params import PushSpec
+from pinwalk.plants import PLANTS, make_plant
+from pinwalk.plants.base import InitialState
+from pinwalk.plants.swm import SwmPlant
+from pinwalk.progress import Progress
+from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, make_stabilizer
+from pinwalk.stabilizers.cop import CopModulation
+from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
 
 __all__ = ["Grid", "SweepConfig", "decide_batch", "simulate_swm_batch", "run_sweep",
-           "sweep", "summarize", "add_cli", "VECTOR_STABILIZERS", "FORMAT_VERSION"]
+           "sweep", "summarize", "VECTOR_STABILIZERS", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 #: stabilizers with a vectorised law (the optimal controller is scalar only)
@@ -161,9 +168,6 @@ class SweepConfig:
     engine: str = "auto"
 
     def __post_init__(self) -> None:
-        from .plants import PLANTS
-        from .stabilizers import REPLAN_MODES, STABILIZERS
-
         check_choice("plant", self.plant, PLANTS)
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
         for name, lo in (("n_steps", 2), ("push_step", 1)):
@@ -198,24 +202,16 @@ class SweepConfig:
         return self.engine
 
     def initial_state(self) -> InitialState:
-        from .scenarios import benchmark_initial_state, cycle_initial_state
-
         if self.init == "benchmark":
-            from .scenarios import BENCHMARK_XD0
-
             name = self.stabilizer if self.stabilizer in BENCHMARK_XD0 else "s4"
             return benchmark_initial_state(name, physical=self.plant in ("torso", "robot"))
         s = self.make_stabilizer()
         return cycle_initial_state(s.p_c, s.q_c, s.L_c, s.omega)
 
     def make_stabilizer(self):
-        from .stabilizers import make_stabilizer
-
         return make_stabilizer(self.stabilizer, replan=self.replan)
 
     def make_plant(self):
-        from .plants import make_plant
-
         return make_plant(self.plant, dt=self.dt)
 
     def push(self, J: float, t0: float) -> PushSpec:
@@ -306,8 +302,6 @@ def simulate_swm_batch(cfg: SweepConfig, J, t0) -> dict[str, np.ndarray]:
     Returns a dict of arrays: ``recovered``, ``fell``, ``applied`` (fraction of the pulse
     inside the push step).
     """
-    from .stabilizers.cop import CopModulation
-
     J = np.atleast_1d(np.asarray(J, dtype=float))
     t0 = np.atleast_1d(np.asarray(t0, dtype=float))
     J, t0 = np.broadcast_arrays(J, t0)
@@ -426,8 +420,6 @@ def _walk_objects(cfg: SweepConfig):
 
 def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[dict]:
     """Run :func:`pinwalk.gait.walk` for each (index, J, t0); one result row per case."""
-    from .gait import walk
-
     plant, stab, init = _walk_objects(cfg)
     out = []
     for i, J, t0 in cases:
@@ -626,9 +618,6 @@ def summarize(run: dict, grid: Grid) -> dict:
 def prepush_icp(cfg: SweepConfig, t0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """ICP offset q = ξ − z_i [m] of the unpushed SWM walk at the effective push start (the
     first tick :meth:`PushSpec.active` covers) in the push step, and that start time [s]."""
-    from .gait import walk
-    from .plants.swm import SwmPlant
-
     stab = cfg.make_stabilizer()
     res = walk(SwmPlant(dt=cfg.dt), stab, cfg.initial_state(), cfg.push_step, None,
                record_signals=True, max_step_s=MAX_STEP_S)
@@ -644,9 +633,7 @@ def prepush_icp(cfg: SweepConfig, t0: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def capture_bounds(cfg: SweepConfig, n_steps=(1, 2, math.inf)) -> dict:
     """Analytic N-step capturable impulse range per push time of the grid (SWM), see
-    :mod:`pinwalk.capturability`; the stabilizer's own CoP reach (0 for stepping laws)."""
-    from .capturability import capturable_impulse_range
-
+    :mod:`pinwalk.lipm.capturability`; the stabilizer's own CoP reach (0 for stepping laws)."""
     stab = cfg.make_stabilizer()
     plant = cfg.make_plant()
     times = cfg.grid.times
@@ -664,9 +651,11 @@ def capture_bounds(cfg: SweepConfig, n_steps=(1, 2, math.inf)) -> dict:
 def plot_map(run: dict, cfg: SweepConfig, path: Path, bounds: dict | None = None) -> Path:
     """Heat map: x push time in the step [s], y impulse [N·s]; recovered / not recovered /
     fell / push not applied; the capturability bounds as lines when given."""
+    # lazy: matplotlib only when a map is drawn
     import matplotlib
 
     matplotlib.use("Agg")
+    # lazy: matplotlib only when a map is drawn
     import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
@@ -697,6 +686,7 @@ def plot_map(run: dict, cfg: SweepConfig, path: Path, bounds: dict | None = None
                 ax.plot(bounds["t0_s"], b["backward_Ns"], "k" + ls, lw=1.2)
         ax.set_ylim(g.J_min - 1e-9, g.J_max + 1e-9)
         ax.legend(loc="lower right", fontsize=7)
+    # lazy: matplotlib only when a map is drawn
     from matplotlib.patches import Patch
 
     handles = [Patch(color=c, label=t) for c, t in zip(cmap.colors, (
@@ -765,8 +755,6 @@ def _nan_none(o):  # pragma: no cover - numpy scalars
 
 # -- command line ---------------------------------------------------------------------------
 def _parse_stabilizers(text: str) -> list[str]:
-    from .stabilizers import STABILIZERS
-
     if text.strip() == "all":
         return list(STABILIZERS)
     names = [s.strip() for s in text.split(",") if s.strip()]
@@ -789,8 +777,6 @@ def cmd_sweep(args) -> int:
                   push_step=args.push_step, duration_s=args.duration, init=args.init,
                   replan=args.replan, engine=args.engine)
     if args.json:
-        from .cli import print_json
-
         print_json(table)
         return 0
 
@@ -807,41 +793,3 @@ def cmd_sweep(args) -> int:
               f"{f'{cps:.3g}' if cps else 'resumed':>10}")
     print(f"(max tolerated impulse at the worst / best push time; results in {args.out})")
     return 0
-
-
-def add_cli(subparsers) -> None:
-    """Add the ``sweep`` subcommand to an argparse ``subparsers`` object."""
-    from .plants import PLANTS
-    from .stabilizers import STABILIZERS
-
-    p = subparsers.add_parser(
-        "sweep", help="push-recovery maps (impulse x push time)",
-        description="Push-recovery maps: for each stabilizer, a grid of horizontal push "
-                    "impulses [N s] x push start times in the push step [s]; each case is a "
-                    "walk judged recovered or not. Point-mass SWM sweeps are vectorised; other "
-                    "plants run in a process pool. Results are resumable (JSONL per "
-                    "plant/stabilizer in --out); heat maps (PNG) and summary.json are written.")
-    p.add_argument("--plant", default="swm",
-                   help=f"plant: {' | '.join(PLANTS)} (default swm)")
-    p.add_argument("--stabilizer", default="s1,s2,s3,s4",
-                   help=f"comma list of {', '.join(STABILIZERS)}, or all (default s1,s2,s3,s4)")
-    p.add_argument("--grid", default=str(Grid()),
-                   help="IMPULSE_MIN:IMPULSE_MAX:N,T_MIN:T_MAX:M — impulses [N s] (signed, "
-                        "> 0 forward) and push start times in the step [s], both inclusive "
-                        f"(default {Grid()}; write --grid=... when IMPULSE_MIN is negative)")
-    p.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
-    p.add_argument("--push-step", dest="push_step", type=int, default=7,
-                   help="step index of the push, < --steps (default 7, thesis)")
-    p.add_argument("--duration", type=float, default=0.05,
-                   help="push pulse duration [s] (default 0.05, thesis)")
-    p.add_argument("--init", default="cycle", help="start state: cycle (on the desired cycle, "
-                   "default) | benchmark (Table 3-1/3-2 start)")
-    p.add_argument("--replan", default="touchdown", help="touchdown (default) | continuous")
-    p.add_argument("--engine", default="auto", help="auto (default) | vector | walk")
-    p.add_argument("--workers", type=int, default=2,
-                   help="processes for the walk engine (default 2)")
-    p.add_argument("--out", default="runs/sweep", help="output directory (default runs/sweep)")
-    p.add_argument("--force", action="store_true",
-                   help="discard stored results whose parameters differ (default: refuse)")
-    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
-    p.set_defaults(func=cmd_sweep)

@@ -1,7 +1,7 @@
 """Multibody versus point mass: how far the thesis's point-mass stabilizers carry onto the robot.
 
 ``pinwalk compare`` runs the same stabilizer from the same initial state on the SWM, the torso
-walker and a multibody robot of the registry (:mod:`pinwalk.robots`; default the seven-link
+walker and a multibody robot of the registry (:mod:`pinwalk.multibody.catalogue`; default the seven-link
 robot, ``--robot talos`` / ``talos_legs``) and reports, with plainly named figures:
 
 * ``step_to_step``: at each touchdown the robot's measured (p_{i,0}, q_{i,0}) against the SWM
@@ -17,7 +17,7 @@ robot, ``--robot talos`` / ``talos_legs``) and reports, with plainly named figur
   on the ticks where no constraint is active (QP solved, CoP at least 1 cm inside the foot).
 
 Every robot runs its own gait: the stabilizers, the SWM and the perturbed start use
-``robots.walker_for/cycle_for/limits_for(robot)`` (the thesis values Froude-scaled to the robot's
+``catalogue.walker_for/cycle_for/limits_for(robot)`` (the thesis values Froude-scaled to the robot's
 CoM height; for the seven-link robot exactly the thesis's), pushes are scaled by robot mass /
 50 kg, and the JSON names the robot (``robot``). A walk that falls is a result (``fell``, the
 figures of the steps it took), never an error.
@@ -25,24 +25,27 @@ figures of the steps it took), never an error.
 
 from __future__ import annotations
 
+import json
 import math
+import sys
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import robots
-from .errors import ParameterError, check_choice
-from .gait import WalkResult, walk
-from .lipm.step import step_map
-from .params import PushSpec
-from .plants.base import InitialState
-from .plants.robot import RobotPlant
-from .plants.swm import SwmPlant
-from .plants.torso import TorsoWalker
-from .robot import load_robot
-from .scenarios import cycle_initial_state
-from .stabilizers import STABILIZERS, make_stabilizer
+from pinwalk.errors import ParameterError, check_choice
+from pinwalk.gait import WalkResult, walk
+from pinwalk.lipm.step import step_map
+from pinwalk.multibody import catalogue
+from pinwalk.multibody.model import load_robot
+from pinwalk.output.files import ensure_out_dir, jsonable, print_json
+from pinwalk.params import PushSpec
+from pinwalk.plants.base import InitialState
+from pinwalk.plants.robot import RobotPlant
+from pinwalk.plants.swm import SwmPlant
+from pinwalk.plants.torso import TorsoWalker
+from pinwalk.stabilizers import STABILIZERS, make_stabilizer
+from pinwalk.studies.scenarios import cycle_initial_state
 
 __all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking_rms",
            "principal_equation_residual"]
@@ -63,8 +66,8 @@ class CompareConfig:
         push: also bisect the maximum tolerated push ratio (expensive on the robot).
         resolution, max_ratio: of the push bisection.
         optimal_replan: replanning of the optimal controller (continuous: its U(T, L, t)).
-        robot: registered robot name (:data:`pinwalk.robots.ROBOTS`); its gait comes from
-            ``robots.walker_for/cycle_for/limits_for``.
+        robot: registered robot name (:data:`pinwalk.multibody.catalogue.ROBOTS`); its gait comes from
+            ``catalogue.walker_for/cycle_for/limits_for``.
     """
 
     stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
@@ -77,7 +80,7 @@ class CompareConfig:
     robot: str = "seven_link"
 
     def __post_init__(self) -> None:
-        check_choice("robot", self.robot, robots.robot_names())
+        check_choice("robot", self.robot, catalogue.robot_names())
         for s in self.stabilizers:
             check_choice("stabilizer", s, STABILIZERS)
 
@@ -165,9 +168,9 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
     out: dict = {"config": {k: (list(v) if isinstance(v, tuple) else v)
                             for k, v in cfg.__dict__.items()}}
     robot = load_robot(cfg.robot)
-    walker = robots.walker_for(robot)
-    gait = {"cycle": robots.cycle_for(robot), "walker": walker,
-            "limits": robots.limits_for(robot)}
+    walker = catalogue.walker_for(robot)
+    gait = {"cycle": catalogue.cycle_for(robot), "walker": walker,
+            "limits": catalogue.limits_for(robot)}
 
     def make_robot_plant() -> RobotPlant:
         return RobotPlant(walker, robot=robot)
@@ -227,7 +230,7 @@ def phase_plane_figure(res: dict):
     """The robot's and the SWM's (p, q) per step on one phase plane (the README figure):
     left the whole walk with the in-step paths, right a zoom on the step starts, where each
     robot touchdown (dot) sits next to the SWM's prediction from the previous one (cross)."""
-    from . import plots
+    from pinwalk.output import plots  # lazy: matplotlib only when the figure is drawn
 
     steady: WalkResult = res["_steady_walk"]
     fig = plots.walk_phase_plane(steady, "robot, S2: measured paths")
@@ -254,40 +257,9 @@ def phase_plane_figure(res: dict):
     return fig
 
 
-def add_cli(sub) -> None:
-    """Register ``pinwalk compare``."""
-    p = sub.add_parser(
-        "compare", help="multibody robot vs point-mass models, step by step",
-        description="Same stabilizer, same start on the SWM, the torso walker and a multibody "
-                    "robot (--robot, default the seven-link one): step-to-step error vs (2-19) "
-                    "[m], convergence steps, push tolerance (--push), the Principal Equation "
-                    "(2-2) residual [m] and the momentum-rate tracking RMS [N]. A fall is "
-                    "reported, not an error.")
-    p.add_argument("--robot", default="seven_link",
-                   help="robot of the registry: " + " | ".join(robots.robot_names())
-                        + " (default seven_link); its gait is the thesis's Froude-scaled to "
-                          "its CoM height, pushes are scaled by its mass / 50 kg")
-    p.add_argument("--stabilizer", default="s2,s4,optimal",
-                   help="comma list of stabilizers for the convergence/push comparisons "
-                        f"({', '.join(STABILIZERS)}; default s2,s4,optimal)")
-    p.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
-    p.add_argument("--perturb-xd", dest="perturb_xd", type=float, default=0.10,
-                   help="perturbed start: cycle start + this CoM velocity [m/s] (default 0.1)")
-    p.add_argument("--push", action="store_true",
-                   help="also bisect the max tolerated push ratio (slow: minutes)")
-    p.add_argument("--out", default=None, help="directory for compare.json and the figure")
-    p.add_argument("--force", action="store_true", help="write into an existing --out")
-    p.add_argument("--json", action="store_true", help="print only JSON on stdout")
-    p.set_defaults(func=cmd_compare)
-
-
 def cmd_compare(args) -> int:
-    import json
-    import sys
-
-    from .cli import _clean, _ensure_out_dir, _json_default, print_json
-
-    out = _ensure_out_dir(args.out, args.force)
+    """``pinwalk compare``: see ``pinwalk compare --help``."""
+    out = ensure_out_dir(args.out, args.force)
     names = tuple(s.strip() for s in args.stabilizer.split(",") if s.strip())
     if not names:
         raise ParameterError("--stabilizer is empty; give a comma list of stabilizer names")
@@ -295,13 +267,12 @@ def cmd_compare(args) -> int:
                         push=args.push, robot=args.robot)
     res = compare(cfg, progress=not args.json)
     if out is not None:
-        from . import plots
+        from pinwalk.output import plots  # lazy: matplotlib only when the figure is drawn
 
         res["figure"] = str(plots.save(phase_plane_figure(res), out / "compare_phase_plane.png"))
     res.pop("_steady_walk")
     if out is not None:
-        (out / "compare.json").write_text(json.dumps(
-            _clean(json.loads(json.dumps(res, default=_json_default))), indent=2))
+        (out / "compare.json").write_text(json.dumps(jsonable(res), indent=2))
     if args.json:
         print_json(res)
         return 0

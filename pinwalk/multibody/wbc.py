@@ -1,7 +1,7 @@
 """Whole-body controller: a centroidal-momentum QP over the joint torques, solved with ProxSuite.
 
 Maps the momentum-rate reference of the step-level layer (thesis (3-34) through
-:func:`pinwalk.momentum.momentum_forces`) to joint torques of the planar multibody robot — the
+:func:`pinwalk.lipm.momentum.momentum_forces`) to joint torques of the planar multibody robot — the
 "mapping from momentum rates to joint accelerations" the thesis leaves as future work (Ch. 5,
 suggestion 2), written with the centroidal momentum matrix A_G (Orin & Goswami 2008; Lee &
 Goswami 2012 for the linear-over-angular priority).
@@ -57,8 +57,8 @@ Assembly: the Pinocchio calls of a tick (``computeAllTerms``, the centroidal bia
 Jacobians, drifts and the swing sole's placement) are timed as one block. The rest of the tick
 — copying those terms into a per-foot-mode workspace, (K)'s solve, Y, Q, D, the unconstrained
 minimiser and its check — is a few hundred floating-point loops on which NumPy spends ~45 µs of
-call overhead. They run in the C extension :mod:`pinwalk._wbc_kernel`
-(``pinwalk/_wbc_kernel.c``, built by ``pip install``; it reads Pinocchio's arrays through their
+call overhead. They run in the C extension :mod:`pinwalk.multibody._wbc_kernel`
+(``pinwalk/multibody/_wbc_kernel.c``, built by ``pip install``; it reads Pinocchio's arrays through their
 strides; ~5 µs), or, if it is not built, in :meth:`WholeBodyController._write_numpy` and
 :meth:`WholeBodyController._assemble_numpy` — the readable reference of the same steps
 (``tests/test_wbc_kernel.py`` compares the two).
@@ -85,11 +85,11 @@ import pinocchio as pin
 from proxsuite import proxqp
 from scipy.linalg import lapack
 
-from .errors import ParameterError, check_choice, check_range
-from .robot import SIDES, Robot
+from pinwalk.errors import ParameterError, check_choice, check_range
+from pinwalk.multibody.model import SIDES, Robot
 
 try:  # the compiled assembly (setup.py builds it; optional: NumPy does the same otherwise)
-    from . import _wbc_kernel
+    from pinwalk.multibody import _wbc_kernel
 except ImportError:  # pragma: no cover - depends on the build
     _wbc_kernel = None
 
@@ -127,7 +127,7 @@ class WbcParams:
             minimiser must satisfy the inequalities to be accepted. max_iter: ProxSuite cap.
         exact_unconstrained: accept the unconstrained minimiser when it is feasible (the exact
             optimum); False: ProxSuite every tick.
-        assembly: "compiled" (the C kernel :mod:`pinwalk._wbc_kernel`), "numpy" (the same
+        assembly: "compiled" (the C kernel :mod:`pinwalk.multibody._wbc_kernel`), "numpy" (the same
             steps with NumPy/LAPACK), or "auto" (compiled if it is built).
     """
 
@@ -211,7 +211,7 @@ class WbcTask:
 class WbcOutput:
     """Result of one tick: torques, the QP's accelerations and forces, and diagnostics.
 
-    ``forces``: the QP's (f_x, f_z) at the points of :data:`~pinwalk.robot.CONTACT_POINTS`
+    ``forces``: the QP's (f_x, f_z) at the points of :data:`~pinwalk.multibody.model.CONTACT_POINTS`
     [N] in their contact frames — a stance foot's in its sole frame (the tangential force split
     equally between heel and toe; the contact holds the sole flat, so these are world axes up
     to the sole's pitch), an unloading toe's in world axes. ``path``: "unconstrained" (the
@@ -245,7 +245,7 @@ class _Layout:
     """The structure of the reduced QP for one pair of foot modes (built once per pair).
 
     All arrays are views into one float64 workspace ``ws`` (offsets in the int64 ``meta``), so
-    the compiled assembly (:mod:`pinwalk._wbc_kernel`) and the NumPy one work on the same data:
+    the compiled assembly (:mod:`pinwalk.multibody._wbc_kernel`) and the NumPy one work on the same data:
 
     * ``K``, ``B``: (K) with its constant blocks (zeros, Sᵀ); ``X``: its solution;
     * ``R``, ``sw``: the stacked residual rows over (v̇, λ) — 0:3 momentum rate (A_G, per tick),
@@ -366,7 +366,7 @@ class _Layout:
 
 
 class WholeBodyController:
-    """Centroidal-momentum QP over the joint torques of a planar :class:`~pinwalk.robot.Robot`
+    """Centroidal-momentum QP over the joint torques of a planar :class:`~pinwalk.multibody.model.Robot`
     (see the module docstring).
 
     Args:
@@ -379,7 +379,7 @@ class WholeBodyController:
         self.params = p = params or WbcParams()
         if p.assembly == "compiled" and _wbc_kernel is None:
             raise ParameterError("WbcParams.assembly = 'compiled' but the extension "
-                                 "pinwalk._wbc_kernel is not built (reinstall with a C "
+                                 "pinwalk.multibody._wbc_kernel is not built (reinstall with a C "
                                  "compiler: pip install -e .); allowed: 'auto', 'numpy'")
         self.assembly = "numpy" if p.assembly == "numpy" or _wbc_kernel is None else "compiled"
         m = robot.model
@@ -519,7 +519,7 @@ class WholeBodyController:
             a += 3
 
     def _assemble_numpy(self, q: np.ndarray, v: np.ndarray, lay: _Layout) -> int:
-        """Steps 1–7 of :mod:`pinwalk._wbc_kernel` with NumPy/LAPACK (the reference of the
+        """Steps 1–7 of :mod:`pinwalk.multibody._wbc_kernel` with NumPy/LAPACK (the reference of the
         compiled assembly, and its stand-in when the extension is not built): X from (K),
         ``Q = YᵀY``, the rows D, the unconstrained minimiser and, if it is feasible, xs, ḣ and
         the contact-frame forces. Returns 1 (feasible), 0 (solve the QP) or −1 (K singular)."""

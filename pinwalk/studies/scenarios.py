@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import math
 
-from .errors import ParameterError
-from .plants.base import InitialState
+from pinwalk.errors import ParameterError
+from pinwalk.plants.base import InitialState
 
 __all__ = ["BENCHMARK_XD0", "benchmark_initial_state", "backward_initial_state",
            "cycle_initial_state"]

@@ -1,8 +1,8 @@
 /*
- * Compiled numerics of one contact-simulator step (pinwalk/sim.py), after its Pinocchio pass.
+ * Compiled numerics of one contact-simulator step (pinwalk/multibody/simulator.py), after its Pinocchio pass.
  *
  * One call does, for one step, what Simulator._step_numpy does with NumPy — the module
- * docstring of pinwalk/sim.py states the physics (steps 2-5) and the contact solver:
+ * docstring of pinwalk/multibody/simulator.py states the physics (steps 2-5) and the contact solver:
  *
  *   1. v_free = v + dt a_free (+ dt M^-1 f_gen when external wrenches act);
  *   2. per heel/toe point k: its position, the gap phi_k = z, the rows (x, z) of its
@@ -355,11 +355,11 @@ rel:
 static PyMethodDef methods[] = {
     {"step", (PyCFunction)(void (*)(void))step, METH_FASTCALL,
      "step(ws, meta, q, v, a_free, Minv, J, gen, modes, q_new, v_new, lam, P, *frame_positions)"
-     " -> (candidate mask, status, mode solves, fall suspected). See pinwalk/_sim_kernel.c."},
+     " -> (candidate mask, status, mode solves, fall suspected). See pinwalk/multibody/_sim_kernel.c."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {PyModuleDef_HEAD_INIT, "_sim_kernel",
-                                    "Compiled numerics of one pinwalk.sim step.", -1, methods};
+                                    "Compiled numerics of one pinwalk.multibody.simulator step.", -1, methods};
 
 PyMODINIT_FUNC PyInit__sim_kernel(void) { return PyModule_Create(&module); }

@@ -11,6 +11,13 @@ import time
 
 import numpy as np
 
+from pinwalk.gait import walk
+from pinwalk.lipm.step import step_map
+from pinwalk.params import WalkerParams
+from pinwalk.plants.robot import RobotPlant
+from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.scenarios import cycle_initial_state
+
 __all__ = ["run_bench", "time_it"]
 
 
@@ -29,9 +36,6 @@ def time_it(fn, reps: int, warmup: int = 3) -> dict:
 
 def bench_step_map(n: int = 1_000_000, reps: int = 20) -> dict:
     """The step-to-step map (2-19) vectorised over n states (goal: n = 10^6 in < 50 ms)."""
-    from .lipm.step import step_map
-    from .params import WalkerParams
-
     rng = np.random.default_rng(0)
     p = rng.uniform(-1, 0, n)
     q = rng.uniform(0, 0.5, n)
@@ -66,11 +70,6 @@ def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3) -> dict:
     factor (simulated / wall time, walking loop included) as the median of ``reps`` walks,
     with every signal recorded (as ``pinwalk walk``) and without (as a sweep runs).
     """
-    from .gait import walk
-    from .plants.robot import RobotPlant
-    from .scenarios import cycle_initial_state
-    from .stabilizers import make_stabilizer
-
     pc = time.perf_counter
     st = make_stabilizer("s2")
     init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)

@@ -56,8 +56,8 @@ from meshcat.commands import SetAnimation
 from meshcat.servers.tree import SceneTree, find_node, walk
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .gait import WalkResult
-    from .robot import Robot
+    from pinwalk.gait import WalkResult
+    from pinwalk.multibody.model import Robot
 
 __all__ = [
     "MARKER_Y_M",
@@ -105,7 +105,7 @@ class ReplayFrames:
     Attributes:
         t: sample times [s], (N,), non-decreasing.
         q: robot configurations (N, nq); requires ``robot``.
-        robot: the :class:`~pinwalk.robot.Robot` whose visual geometry is drawn.
+        robot: the :class:`~pinwalk.multibody.model.Robot` whose visual geometry is drawn.
         body: point-mass body pose (N, 3) = (x, z, pitch) [m, m, rad]; the hip is at (x, z).
         feet: point-mass feet (N, 2, 2): per leg (0 = left/blue, 1 = right/orange) the foot
             (x, z) [m]; each leg is drawn as a line from the hip to its foot.
@@ -437,6 +437,7 @@ class _Scene:
             p.set_transform(_translation(x, 0.0, 0.0))
 
     def _build_robot(self, vis: meshcat.Visualizer) -> None:
+        # lazy: a point-mass replay needs no Pinocchio
         import pinocchio as pin
         from pinocchio.visualize import MeshcatVisualizer
 
@@ -685,7 +686,7 @@ def _apply_live(vis: meshcat.Visualizer, poses: dict[str, _Pose]) -> None:
 
 def _probe_server(zmq_url: str, timeout_s: float) -> str:
     """Ask a Meshcat zmq server for its web URL; ViewerUnavailable if it does not answer."""
-    import zmq
+    import zmq  # lazy: only the live viewer talks to a server
 
     ctx = zmq.Context.instance()
     sock = ctx.socket(zmq.REQ)
@@ -697,7 +698,7 @@ def _probe_server(zmq_url: str, timeout_s: float) -> str:
             raise ViewerUnavailable(
                 f"no Meshcat server answered at {zmq_url} within {timeout_s:g} s; start one with "
                 f"`meshcat-server --zmq-url {zmq_url}` or use the HTML replay "
-                "(pinwalk.viz.write_replay_html)")
+                "(pinwalk.output.viewer.write_replay_html)")
         return sock.recv().decode("utf-8")
     except zmq.ZMQError as exc:
         raise ViewerUnavailable(f"cannot connect to a Meshcat server at {zmq_url}: {exc}; "
@@ -724,6 +725,7 @@ class LiveViewer:
 
     def __init__(self, zmq_url: str | None = None, *, timeout_s: float = 5.0,
                  push_hold_s: float = 0.2) -> None:
+        # lazy: only the live viewer starts or talks to a server
         from meshcat.servers.zmqserver import start_zmq_server_as_subprocess
         from meshcat.visualizer import ViewerWindow
 
@@ -747,12 +749,12 @@ class LiveViewer:
             if "res" not in box:
                 why = box.get("err", f"it did not report its URL within {timeout_s:g} s")
                 raise ViewerUnavailable(f"could not start a Meshcat server: {why}; use the "
-                                        "HTML replay (pinwalk.viz.write_replay_html)")
+                                        "HTML replay (pinwalk.output.viewer.write_replay_html)")
             self._proc, zmq_url, _ = box["res"]
         self.url = _probe_server(zmq_url, timeout_s)
         self.zmq_url = zmq_url
         window = ViewerWindow(zmq_url=zmq_url, start_server=False, server_args=[])
-        import zmq
+        import zmq  # lazy: only the live viewer talks to a server
 
         window.zmq_socket.setsockopt(zmq.RCVTIMEO, int(timeout_s * 1000))
         window.zmq_socket.setsockopt(zmq.LINGER, 0)
@@ -765,7 +767,7 @@ class LiveViewer:
         The scene objects are (re)built when ``frames`` is a new object, and the footstep
         markers when their number changed.
         """
-        import zmq
+        import zmq  # lazy: only the live viewer talks to a server
 
         try:
             if self._scene is None or self._frames_id != id(frames):

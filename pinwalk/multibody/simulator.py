@@ -53,7 +53,7 @@ plain floating-point arithmetic in a fixed order, so the same inputs give bit-id
 Numerics: the Pinocchio pass runs in Python; steps 2-5 after it (the contact Jacobians from
 the joint Jacobians, W, the warm-started mode solve, v+, q+ and a screen of the fall
 conditions) are a few hundred floating-point loops that NumPy would spend ~25 us of call
-overhead on. They run in the C extension :mod:`pinwalk._sim_kernel` (``pinwalk/_sim_kernel.c``,
+overhead on. They run in the C extension :mod:`pinwalk.multibody._sim_kernel` (``pinwalk/multibody/_sim_kernel.c``,
 built by ``pip install``), or, if it is not built or ``SimParams.kernel = "numpy"``, in
 :meth:`Simulator._step_numpy` - the readable reference of the same steps
 (``tests/test_sim_kernel.py`` compares them). The rare Gauss-Seidel fallback is Python on both
@@ -78,11 +78,11 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
-from .errors import ParameterError, check_choice, check_range
-from .robot import ACTUATED_JOINTS, CONTACT_POINTS, Robot
+from pinwalk.errors import ParameterError, check_choice, check_range
+from pinwalk.multibody.model import ACTUATED_JOINTS, CONTACT_POINTS, Robot
 
 try:  # the compiled step numerics (setup.py builds them; optional: NumPy does the same)
-    from . import _sim_kernel
+    from pinwalk.multibody import _sim_kernel
 except ImportError:  # pragma: no cover - depends on the build
     _sim_kernel = None
 
@@ -114,7 +114,7 @@ _CANDIDATES = _candidate_sets()
 _ACT_MASKS = tuple(tuple(bool(m >> k & 1) for k in range(4)) for m in range(16))
 #: solver path of each kernel status (2: the mode solve failed, finished in Python)
 _STATUS_SOLVER = ("none", "mode", None)
-# meta entries holding workspace offsets (enum M_OVF.. M_OLAM in pinwalk/_sim_kernel.c)
+# meta entries holding workspace offsets (enum M_OVF.. M_OLAM in pinwalk/multibody/_sim_kernel.c)
 _M_OVF, _M_OPHI, _M_OUTOL, _M_OB, _M_OW, _M_OMJT, _M_OLAM = range(3, 10)
 
 # contact modes of one point
@@ -143,7 +143,7 @@ class SimParams:
         fall_max_speed: fall ("blow-up") if any |v_i| exceeds this [m/s or rad/s].
         gravity_mps2: gravity magnitude along -z [m/s^2] (the model's gravity is set to it).
         kernel: where the numerics of a step after its Pinocchio pass run: "compiled" (the C
-            extension :mod:`pinwalk._sim_kernel`), "numpy" (the same steps with NumPy, the
+            extension :mod:`pinwalk.multibody._sim_kernel`), "numpy" (the same steps with NumPy, the
             reference), or "auto" (compiled if it is built).
     """
 
@@ -328,7 +328,7 @@ Controller = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 
 
 class Simulator:
-    """Fixed-step contact simulator of a :class:`~pinwalk.robot.Robot` on flat ground z = 0.
+    """Fixed-step contact simulator of a :class:`~pinwalk.multibody.model.Robot` on flat ground z = 0.
 
     Args:
         robot: the robot (its ``model`` is used read-only; the simulator has its own ``Data``).
@@ -389,7 +389,7 @@ class Simulator:
         self._mode_solver = _ModeSolver(self.params.mu, self.params.tolerance)
         if self.params.kernel == "compiled" and _sim_kernel is None:
             raise ParameterError("SimParams.kernel = 'compiled' but the extension "
-                                 "pinwalk._sim_kernel is not built (reinstall with a C "
+                                 "pinwalk.multibody._sim_kernel is not built (reinstall with a C "
                                  "compiler: pip install -e .); allowed: 'auto', 'numpy'")
         self.kernel = ("numpy" if self.params.kernel == "numpy" or _sim_kernel is None
                        else "compiled")
@@ -498,7 +498,7 @@ class Simulator:
 
     def _step_numpy(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray, Minv: np.ndarray,
                     gen: np.ndarray | None):
-        """Steps 2-5 with NumPy (the reference of :mod:`pinwalk._sim_kernel`, and its stand-in
+        """Steps 2-5 with NumPy (the reference of :mod:`pinwalk.multibody._sim_kernel`, and its stand-in
         when the extension is not built): sets ``q``, ``v`` and the warm start; returns
         ``(candidates, lambda (8,), positions (4, 3), phi, solver path, iterations)``."""
         p = self.params
@@ -542,7 +542,7 @@ class Simulator:
 
     def _step_compiled(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray,
                        Minv: np.ndarray, J: np.ndarray, gen: np.ndarray | None):
-        """Steps 2-5 in :mod:`pinwalk._sim_kernel`; when its mode solve fails, the step is
+        """Steps 2-5 in :mod:`pinwalk.multibody._sim_kernel`; when its mode solve fails, the step is
         finished here by the Gauss-Seidel fallback on the kernel's W and b. Same effects and
         result as :meth:`_step_numpy`; ``phi`` is None when the kernel's fall screen is clear."""
         nv = self._nv
@@ -929,7 +929,7 @@ def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float) -> list[int
 # ---------------------------------------------------------------------- compiled kernel
 def _kernel_workspace(p: SimParams, model: pin.Model, contact_fids: Sequence[int]
                       ) -> tuple[np.ndarray, np.ndarray]:
-    """The float64 workspace and int64 meta array of :mod:`pinwalk._sim_kernel`.
+    """The float64 workspace and int64 meta array of :mod:`pinwalk.multibody._sim_kernel`.
 
     The workspace holds the parameters (enum P_* of the kernel), then v_free (nv), phi (4), the
     velocity slack, b (8), W (8 x 8), M^-1 J^T (nv x 8) - the last three packed for the step's

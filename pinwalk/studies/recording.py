@@ -13,6 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pinwalk.gait import walk
+from pinwalk.plants.robot import RobotPlant
+from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.scenarios import cycle_initial_state
+
 __all__ = ["RecordedWalk", "record_robot_walk"]
 
 
@@ -21,7 +26,7 @@ class RecordedWalk:
     """A recorded robot walk.
 
     Attributes:
-        robot: the :class:`~pinwalk.robot.Robot`; sim_params: its simulator's parameters.
+        robot: the :class:`~pinwalk.multibody.model.Robot`; sim_params: its simulator's parameters.
         q0, v0: the state the walk started from.
         controller_inputs: ``(q, v, task)`` of every controller tick.
         sim_inputs: ``(tau, f_ext)`` of every simulator step.
@@ -43,11 +48,6 @@ def record_robot_walk(n_steps: int = 4, stabilizer: str = "s2",
                       record_signals: bool = False) -> RecordedWalk:
     """Walk the seven-link robot ``n_steps`` steps under ``stabilizer`` from the cycle (the
     benchmark's walk) and record it (see :class:`RecordedWalk`)."""
-    from .gait import walk
-    from .plants.robot import RobotPlant
-    from .scenarios import cycle_initial_state
-    from .stabilizers import make_stabilizer
-
     st = make_stabilizer(stabilizer)
     plant = RobotPlant()
     init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import check_range
+from pinwalk.errors import check_range
 
 __all__ = ["quintic", "SwingTrajectory"]
 

@@ -20,8 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import check_range
-from .lipm.cwm import MomentumReferences
+from pinwalk.errors import check_range
+from pinwalk.lipm.cwm import MomentumReferences
 
 __all__ = ["MomentumGains", "momentum_forces"]
 
