@@ -100,8 +100,8 @@ def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3) -> dict:
         t0 = pc()
         r = walk(plant, st, init, n, record_signals=record)
         wall = pc() - t0
-        if r.fell:
-            raise RuntimeError(f"the benchmark walk fell: {r.fall_reason}")
+        if r.ended_early:
+            raise RuntimeError(f"the benchmark walk ended early: {r.fall_reason}")
         return sum(s.T for s in r.completed_steps), wall, rows, sim_us, plant
 
     sim_s, _, rows, sim_us, plant = one_walk(True, True)

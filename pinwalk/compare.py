@@ -185,7 +185,7 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
                   cfg.n_steps, progress=progress)
     e = np.abs(step_to_step_errors(steady))
     out["step_to_step"] = {
-        "stabilizer": "s2", "steps": len(e), "fell": steady.fell,
+        "stabilizer": "s2", "steps": len(e), "fell": steady.ended_early,
         "fall_reason": steady.fall_reason, "steps_walked": len(steady.completed_steps),
         "mean_m": float(e[:, 1].mean()) if len(e) else math.nan,
         "max_m": float(e[:, 1].max()) if len(e) else math.nan,
@@ -207,7 +207,7 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
         rs = walk(SwmPlant(walker, mass_kg=M), _stab(name, cfg, gait), init, cfg.n_steps,
                   record_signals=False)
         conv[name] = {"robot": rr.steps_to_converge, "swm": rs.steps_to_converge,
-                      "robot_fell": rr.fell, "within_one_step": (
+                      "robot_fell": rr.ended_early, "within_one_step": (
                           rr.steps_to_converge is not None and rs.steps_to_converge is not None
                           and abs(rr.steps_to_converge - rs.steps_to_converge) <= 1)}
     out["convergence"] = conv

@@ -13,7 +13,10 @@
 Per step it records the thesis's discrete quantities (p_{i,0}, q_{i,0}, L_i, T_i, p*_i (3-2),
 V_avg (3-17), D_{i,1}, D_{i,2} (3-38)/(3-39), V̄_swing (3-40)), all *measured* on the plant, and
 the constraint violations. A run that diverges or falls is a result (``fell``, ``fall_reason``,
-``fall_step``), never an exception.
+``fall_step``), never an exception. A run that the plant stops for a numerical failure (its
+``fall_reason`` starts with one of :data:`NUMERICAL_FAILURE_PREFIXES`: a non-finite or blown-up
+state, a contact the simulator did not hold) is one too, but not a fall:
+``numerical_failure`` is True and ``fell`` False.
 """
 
 from __future__ import annotations
@@ -30,13 +33,16 @@ from .plants.base import ZERO_WRENCH, InitialState, Plant, Wrench
 from .progress import Progress
 from .stabilizers.base import StepDecision, StepPlan, StepStabilizer, StepState
 
-__all__ = ["StepRecord", "WalkResult", "walk", "push_wrench"]
+__all__ = ["NUMERICAL_FAILURE_PREFIXES", "StepRecord", "WalkResult", "walk", "push_wrench"]
 
 #: a point-mass CoM farther than this from its stance foot, or faster than this, has diverged
 DIVERGED_DISTANCE_M = 3.0
 DIVERGED_SPEED_MPS = 10.0
 #: after the stop phase, a CoM speed below this counts as stopped
 STOPPED_SPEED_MPS = 0.05
+#: a plant's ``fall_reason`` starting with one of these is a numerical failure, not a fall (the
+#: reasons of ``pinwalk.sim.NUMERICAL_FAILURE_KINDS``; this module does not import the simulator)
+NUMERICAL_FAILURE_PREFIXES = ("numerical_failure", "penetration")
 #: the signals the loop records every tick (then the plant's ``Measurement.extra`` ones)
 LOOP_SIGNALS = ("t", "step", "t_i", "x", "xd", "xdd", "y", "yd", "H", "theta", "z_i", "dz",
                 "cop", "p", "q", "push")
@@ -71,7 +77,11 @@ class StepRecord:
 
 @dataclass
 class WalkResult:
-    """Outcome of :func:`walk`: per-step records, continuous signals and the verdict."""
+    """Outcome of :func:`walk`: per-step records, continuous signals and the verdict.
+
+    ``fall_reason`` and ``fall_step`` say why and in which step the walk ended early, for a fall
+    (``fell``) or a numerical failure (``numerical_failure``; not a fall).
+    """
 
     plant: str
     stabilizer: str
@@ -90,6 +100,12 @@ class WalkResult:
     tol_cycle_m: float = 0.05
     stop_speed_mps: float = math.nan
     n_steps: int | None = None  # stabilizer steps (the stop steps, if any, come after)
+    numerical_failure: bool = False
+
+    @property
+    def ended_early(self) -> bool:
+        """The walk stopped before its end: a fall or a numerical failure."""
+        return self.fell or self.numerical_failure
 
     @property
     def completed_steps(self) -> list[StepRecord]:
@@ -135,7 +151,7 @@ class WalkResult:
     def steps_to_converge(self) -> int | None:
         """Steps taken from the start until the walk is steady near the cycle (judged up to the
         push step, see :meth:`_converged_from`); None if it never is or the walk fell."""
-        if self.fell or not self.steps:
+        if self.ended_early or not self.steps:
             return None
         last = (self.push.step if self.push and self.push.ratio > 0 else self._last_walk_step)
         k = self._converged_from(1, min(last, self.steps[-1].i))
@@ -144,7 +160,7 @@ class WalkResult:
     @property
     def steps_to_recover(self) -> int | None:
         """Steps after the push step until the walk is steady near the cycle to the end."""
-        if self.fell or not self.push or self.push.ratio <= 0 or not self.steps:
+        if self.ended_early or not self.push or self.push.ratio <= 0 or not self.steps:
             return None
         last = min(self.steps[-1].i, self._last_walk_step)
         if last <= self.push.step:
@@ -155,7 +171,7 @@ class WalkResult:
     @property
     def recovered(self) -> bool:
         """Did not fall and ends steady near the cycle (after the push, if any)."""
-        if self.fell or not self.steps:
+        if self.ended_early or not self.steps:
             return False
         if self.push and self.push.ratio > 0:
             return self.steps_to_recover is not None
@@ -173,8 +189,8 @@ class WalkResult:
         mx = (lambda key: max((abs(getattr(s, key)) for s in c), default=math.nan))
         return {
             "plant": self.plant, "stabilizer": self.stabilizer,
-            "steps": len(c), "fell": self.fell, "fall_reason": self.fall_reason,
-            "fall_step": self.fall_step,
+            "steps": len(c), "fell": self.fell, "numerical_failure": self.numerical_failure,
+            "fall_reason": self.fall_reason, "fall_step": self.fall_step,
             "steps_to_converge": self.steps_to_converge,
             "steps_to_recover": self.steps_to_recover, "recovered": self.recovered,
             "violations": self.violation_counts(),
@@ -378,10 +394,12 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         columns = zip(*rows, strict=True)
         signals.update((k, np.asarray(c))
                        for k, c in zip(LOOP_SIGNALS + extra_keys, columns, strict=True))
-    fell = fall_reason is not None
+    failed = fall_reason is not None and fall_reason.startswith(NUMERICAL_FAILURE_PREFIXES)
+    fell = fall_reason is not None and not failed
     return WalkResult(plant=plant.name, stabilizer=stabilizer.name, omega=w,
                       p_c=stabilizer.p_c, q_c=stabilizer.q_c, L_c=stabilizer.L_c,
                       T_c=stabilizer.T_c, steps=steps, signals=signals, fell=fell,
-                      fall_reason=fall_reason, fall_step=i if fell else None, push=push,
+                      fall_reason=fall_reason,
+                      fall_step=i if fall_reason is not None else None, push=push,
                       tol_m=tol_m, tol_cycle_m=tol_cycle_m, stop_speed_mps=stop_speed,
-                      n_steps=n_steps)
+                      n_steps=n_steps, numerical_failure=failed)

@@ -318,7 +318,9 @@ def compare_phase_plane(results: dict, title: str | None = None):
     markers = "osD^v<>"
     for k, (name, r) in enumerate(results.items()):
         pq = r.initial_states()
-        lab = name + (f" (fell at step {r.fall_step})" if r.fell else "")
+        lab = name + (f" (fell at step {r.fall_step})" if r.fell else
+                      f" (numerical failure at step {r.fall_step})" if r.numerical_failure
+                      else "")
         ax.plot(pq[:, 0], pq[:, 1], marker=markers[k % len(markers)], ms=max(8 - 2 * k, 3),
                 lw=1.6 - 0.3 * k, ls=("-", "--", ":", "-.")[k % 4], label=lab)
     _pq_axes(ax, lim, title or f"per-step (p, q) under {first.stabilizer}")

@@ -118,7 +118,7 @@ def tolerated(name: str, ratio: float, cfg: ReproduceConfig, replan: str | None 
         return res.recovered
     if criterion == "bounded":
         tail = res.completed_steps[-cfg.bounded_last_steps:]
-        return (not res.fell and len(tail) == cfg.bounded_last_steps
+        return (not res.ended_early and len(tail) == cfg.bounded_last_steps
                 and all(abs(st.q0 - res.q_c) < cfg.bounded_band_m for st in tail))
     raise ValueError(f"criterion = {criterion!r}; allowed: {', '.join(CRITERIA)}")
 

@@ -333,10 +333,12 @@ def _table(wr: WalkRun) -> None:
         print(f"{s.i:>3} {s.p0:+8.4f} {s.q0:+8.4f} {s.L:+7.3f} {s.T:6.3f} {s.V_avg:6.3f} "
               f"{s.D1:+6.3f} {s.D2:+6.3f} {s.V_swing:6.3f}  {','.join(s.violations)}")
     verdict = (f"FELL at step {res.fall_step}: {res.fall_reason}" if res.fell else
+               f"NUMERICAL FAILURE at step {res.fall_step}: {res.fall_reason}"
+               if res.numerical_failure else
                f"converged after {summary['steps_to_converge']} steps"
                if summary["steps_to_converge"] is not None else "did not converge")
     print(verdict)
-    if wr.push is not None and not res.fell:
+    if wr.push is not None and not res.ended_early:
         print(f"recovered {summary['steps_to_recover']} steps after the push"
               if summary["steps_to_recover"] is not None else "did not recover from the push")
 

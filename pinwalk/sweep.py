@@ -442,6 +442,7 @@ def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[
             applied = math.nan
         out.append({"i": int(i), "J": float(J), "t0": float(t0),
                     "recovered": bool(res.recovered), "fell": bool(res.fell),
+                    "numerical_failure": bool(res.numerical_failure),
                     "applied": applied, "fall_reason": res.fall_reason,
                     "steps_to_recover": res.steps_to_recover})
     return out

@@ -56,8 +56,9 @@ def main(argv=None) -> int:
         rows.append(row)
         print(f"{i:>3} " + " ".join(cells))
     for m, r in results.items():
-        if r.fell:
-            print(f"{m}: fell at step {r.fall_step}: {r.fall_reason}")
+        if r.ended_early:
+            print(f"{m}: {'fell' if r.fell else 'numerical failure'} at step {r.fall_step}: "
+                  f"{r.fall_reason}")
     (out / "compare.json").write_text(json.dumps(rows, indent=2, allow_nan=True))
     print(f"figure: {fig}\ntable:  {out / 'compare.json'}")
     return 0

@@ -49,8 +49,9 @@ def main(argv=None) -> int:
     res = wr.result
     print(f"{res.plant} / {res.stabilizer}: {len(res.completed_steps)} of {a.steps} steps, "
           f"{res.signals['t'][-1]:.2f} s simulated in {wr.walk_s:.1f} s")
-    if res.fell:
-        print(f"fell at step {res.fall_step}: {res.fall_reason}")
+    if res.ended_early:
+        print(f"{'fell' if res.fell else 'numerical failure'} at step {res.fall_step}: "
+              f"{res.fall_reason}")
     else:
         print("recovered" if res.recovered else "walked without falling, not settled")
     print(f"replay: {files['replay']}")

@@ -154,7 +154,7 @@ class CwmPlant(Plant):
         self._acc = self._accelerations(self.s, self._forces, wrench)
         self._fy_min = min(self._fy_min, self._forces[1])
         if not np.all(np.isfinite(self.s)):
-            self.fall_reason = "numerical blow-up (non-finite state)"
+            self.fall_reason = "numerical_failure: non-finite state"
         elif self._forces[1] <= 0.0 and self.unilateral:
             self.fall_reason = (f"contact lost: stance-leg vertical force F_y = "
                                 f"{self._forces[1]:.3g} N <= 0")
