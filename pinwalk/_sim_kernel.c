@@ -2,30 +2,41 @@
  * Compiled numerics of one contact-simulator step (pinwalk/sim.py), after its Pinocchio pass.
  *
  * One call does, for one step, what Simulator._step_numpy does with NumPy — the module
- * docstring of pinwalk/sim.py states the physics (steps 2-5) and the contact solver:
+ * docstring of pinwalk/sim.py states the physics (steps 2-5, the joint-limit rows) and the
+ * solver:
  *
  *   1. v_free = v + dt a_free (+ dt M^-1 f_gen when external wrenches act);
  *   2. per heel/toe point k: its position, the gap phi_k = z, the rows (x, z) of its
  *      LOCAL_WORLD_ALIGNED Jacobian from the WORLD joint Jacobians of its supporting joints
  *      (J_lin - p x J_ang, as pinocchio::getFrameJacobian), u_free = J v_free, and whether it
  *      is a candidate (phi < gap, or it would cross the ground during the step);
- *   3. for the candidates: M^-1 J^T, W = J M^-1 J^T + eps I with eps = reg W[1][1] + 1e-300,
- *      b = u_free + c (c = phi/dt, or beta phi/dt when penetrating), the velocity slack;
- *   4. the mode solve warm-started from the previous step's modes (the active-set iterations
- *      of sim._ModeSolver.iterate: all-stick by Cholesky, else the reduced mode system by LU
- *      with partial pivoting), accepted only if every NCP condition holds;
- *   5. if accepted: the impulses, the next warm start (modes, impulses), v+ = v_free +
- *      M^-1 J^T lambda, q+ = q + dt v+, and a screen of the fall conditions.
+ *   3. per limited joint j and side (row r = 2 j + side, side 0: lower, 1: upper; sign s = +1,
+ *      -1): the bias c_r = min(c_pos, v_max) with c_pos = phi/dt (beta phi/dt when phi < 0),
+ *      phi = q - q_min or q_max - q, and whether the row is a candidate (s v_free + c_r < 0);
+ *   4. for the candidate rows (contact rows first, then limit rows; a limit row's Jacobian is
+ *      s e_c): M^-1 J^T, W = J M^-1 J^T + eps (contact rows: eps = reg W[1][1] + 1e-300; limit
+ *      row r: reg W[r][r] + 1e-300), b = J v_free + c, the per-row velocity slack;
+ *   5. the mode solve warm-started from the previous step's contact modes (limit rows start
+ *      active): the active-set iterations of sim._ModeSolver.iterate (all-stick by Cholesky,
+ *      else the reduced mode system by LU with partial pivoting), accepted only if every NCP
+ *      condition holds; then v+ = v_free + M^-1 J^T lambda;
+ *   6. the post-check: a row left out that v+ violates by more than VIOLATION (a contact
+ *      point with phi/dt + u_n < -VIOLATION, a limit row with s v+ + c < -VIOLATION: another
+ *      row's impulse drove it there) joins the candidates and steps 4-6 run again (at most
+ *      once per row); then the impulses, the next warm start, q+ = q + dt v+, and a screen of
+ *      the fall conditions.
  *
- * If the mode solve fails (impact, lift-off, stick-slip), v_free, phi, b, W, M^-1 J^T and the
- * slack are left in the workspace and the caller finishes the step with its Gauss-Seidel
- * fallback (Python). The fall screen only says whether some fall condition holds; the caller
- * then names it. The parameters sit in a float64 workspace whose layout an int64 meta array
- * gives (see _kernel_workspace in sim.py). Plain loops in a fixed order: the same
- * inputs give bit-identical outputs. tests/test_sim_kernel.py compares this with the NumPy path.
+ * If a mode solve fails (impact, lift-off, stick-slip), v_free, phi, the limit biases, the
+ * contact Jacobian rows and that pass's b, W, M^-1 J^T and slack are left in the workspace and
+ * the caller finishes the step (its Gauss-Seidel fallback, then step 6) in Python. The fall
+ * screen only says whether some fall condition holds; the caller then names it. The parameters
+ * sit in a float64 workspace whose layout an int64 meta array gives (see _kernel_workspace in
+ * sim.py). Plain loops in a fixed order: the same inputs give bit-identical outputs.
+ * tests/test_sim_kernel.py compares this with the NumPy path.
  *
- * Returns (candidate mask (bit k: point k), status, mode solves, fall suspected) with status
- * 0: no candidate point, 1: mode solve accepted, 2: mode solve failed (the caller finishes).
+ * Returns (contact candidate mask (bit k: point k), limit candidate mask (bit r: limit row r),
+ * status, solves, fall suspected) with status 0: no candidate row, 1: every pass's mode solve
+ * accepted, 2: a mode solve failed (the caller finishes).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -34,13 +45,20 @@
 
 #include "_dense.h"
 
-/* meta: sizes and workspace offsets, then the support mask (4 x nv: 1 if joint velocity c
-   moves contact point k) */
-enum { M_NV, M_NWS, M_OPAR, M_OVF, M_OPHI, M_OUTOL, M_OB, M_OW, M_OMJT, M_OLAM, M_MASK };
+/* meta: sizes and workspace offsets, the velocity index of each limited joint (NLMAX slots),
+   then the support mask (4 x nv: 1 if joint velocity c moves contact point k) */
+enum { M_NV, M_NWS, M_NL, M_OPAR, M_OVF, M_OPHI, M_OCL, M_OUTOL, M_OB, M_OW, M_OMJT, M_OLAM,
+       M_OJC, M_OLIM, M_LIDX };
 /* parameters at ws[meta[M_OPAR]] */
-enum { P_DT, P_MU, P_GAP, P_BETA, P_REG, P_TOL, P_VMAX, P_PEN, P_PELVIS, P_CLEAR, N_PAR };
-enum { SEP, STICK, SLIDE_POS, SLIDE_NEG }; /* contact modes, as in sim.py */
-enum { NPT = 4, NBODY = 5, NPOS = NPT + 1 + NBODY, NVMAX = 64, MAX_SOLVES = 8 };
+enum { P_DT, P_MU, P_GAP, P_BETA, P_REG, P_TOL, P_VMAX, P_PEN, P_PELVIS, P_CLEAR, P_MAXSOLVE,
+       N_PAR };
+/* contact modes and limit-row modes, as in sim.py */
+enum { SEP, STICK, SLIDE_POS, SLIDE_NEG, LSEP, LACT };
+enum { NPT = 4, NBODY = 5, NPOS = NPT + 1 + NBODY, NVMAX = 64, MAX_SOLVES = 32, NLMAX = 6,
+       NLR = 2 * NLMAX, NROW = 2 * NPT + NLR, M_MASK = M_LIDX + NLMAX,
+       MAX_PASSES = NPT + NLR + 1 };
+/* a row left out of the solve and violated by more than this [m/s or rad/s] joins it */
+#define VIOLATION 1e-9
 
 /* a strided float64 array (strides in elements) */
 typedef struct { const double *p; Py_ssize_t s0, s1; } mat;
@@ -49,25 +67,26 @@ typedef struct { const double *p; Py_ssize_t s0, s1; } mat;
 /* x = -W^-1 b for symmetric positive definite W (n x n, upper triangle read); 0 if not PD */
 static int cholesky_solve(int n, const double *W, const double *b, double *x)
 {
-    double L[64], nb[8];
+    double L[NROW * NROW], nb[NROW];
     if (!dense_cholesky(n, W, n, L)) return 0;
     for (int i = 0; i < n; i++) nb[i] = -b[i];
     dense_cholesky_solve(n, L, nb, x);
     return 1;
 }
 
-/* impulses lam (2n) of the contact modes: the linear system of sim._ModeSolver.solve; 0 if
-   singular. *all_stick tells whether it was W lam = -b itself. */
-static int mode_solve(int n, const double *W, const double *b, const int *modes, double mu,
-                      double *lam, int *all_stick)
+/* impulses lam (2n + nl) of the modes (n contact points, then nl limit rows): the linear system
+   of sim._ModeSolver.solve; 0 if singular. *all_stick tells whether it was W lam = -b itself. */
+static int mode_solve(int n, int nl, const double *W, const double *b, const int *modes,
+                      double mu, double *lam, int *all_stick)
 {
-    const int m = 2 * n;
+    const int m = 2 * n + nl;
     int stick = 1;
     for (int j = 0; j < n; j++) stick &= modes[j] == STICK;
+    for (int i = 0; i < nl; i++) stick &= modes[n + i] == LACT;
     *all_stick = stick;
     if (stick) return cholesky_solve(m, W, b, lam);
-    int gr[8], er[8], ng = 0, ne = 0; /* generator: row of each free impulse, and its slope */
-    double gs[8];
+    int gr[NROW], er[NROW], ng = 0, ne = 0; /* generator: row of each free impulse, its slope */
+    double gs[NROW];
     for (int j = 0; j < n; j++) {
         const int jt = 2 * j, jn = 2 * j + 1;
         if (modes[j] == STICK) {
@@ -79,9 +98,14 @@ static int mode_solve(int n, const double *W, const double *b, const int *modes,
             er[ne++] = jn;
         }
     }
+    for (int i = 0; i < nl; i++)
+        if (modes[n + i] == LACT) {
+            gr[ng] = 2 * n + i; gs[ng++] = 0.0;
+            er[ne++] = 2 * n + i;
+        }
     for (int i = 0; i < m; i++) lam[i] = 0.0;
     if (ne == 0) return 1;
-    double A[64], x[8];
+    double A[NROW * NROW], x[NROW];
     for (int r = 0; r < ne; r++) {
         const double *Wr = W + er[r] * m;
         for (int c = 0; c < ng; c++)
@@ -96,57 +120,111 @@ static int mode_solve(int n, const double *W, const double *b, const int *modes,
     return 1;
 }
 
-/* the active-set iterations of sim._ModeSolver.iterate; returns 1 (lam solves the NCP) or 0 */
-static int mode_iterate(int n, const double *W, const double *b, int *modes, double mu,
-                        double tol, double utol, double *lam, int *nsolve)
+/* whether modes with entry j set to val were visited (the first ne entries of seen[h]) */
+static int visited(int (*seen)[NPT + NLR], int nseen, const int *modes, int ne, int j, int val)
 {
-    const int m = 2 * n;
-    double u[8];
-    for (int ns = 1; ns <= MAX_SOLVES; ns++) {
+    int trial[NPT + NLR];
+    memcpy(trial, modes, sizeof(int) * ne);
+    trial[j] = val;
+    for (int h = 0; h < nseen; h++)
+        if (memcmp(seen[h], trial, sizeof(int) * ne) == 0) return 1;
+    return 0;
+}
+
+/* the active-set iterations of sim._ModeSolver.iterate (all offending entries switch at once
+   until that revisits modes, then only the first: Murty's least-index rule); returns 1 (lam
+   solves the NCP) or 0 */
+static int mode_iterate(int n, int nl, const double *W, const double *b, int *modes, double mu,
+                        double tol, const double *utol, int max_solves, double *lam,
+                        int *nsolve)
+{
+    const int m = 2 * n + nl, ne = n + nl;
+    double u[NROW];
+    int seen[MAX_SOLVES + 1][NPT + NLR], nseen = 1, single = 0;
+    memcpy(seen[0], modes, sizeof(int) * ne);
+    if (max_solves > MAX_SOLVES) max_solves = MAX_SOLVES; /* SimParams allows 1..32 */
+    for (int ns = 1; ns <= max_solves; ns++) {
         int all_stick;
         *nsolve = ns;
-        if (!mode_solve(n, W, b, modes, mu, lam, &all_stick)) return 0;
+        if (!mode_solve(n, nl, W, b, modes, mu, lam, &all_stick)) return 0;
         if (!all_stick)
             for (int i = 0; i < m; i++) {
                 double s = 0.0;
                 for (int l = 0; l < m; l++) s += W[i * m + l] * lam[l];
                 u[i] = s + b[i];
             }
-        int changed = 0;
+        int nsw = 0, sw_j[NPT + NLR], sw_m[NPT + NLR];
         for (int j = 0; j < n; j++) {
-            const double lt = lam[2 * j], ln = lam[2 * j + 1];
+            const int jt = 2 * j, jn = 2 * j + 1;
+            const double lt = lam[jt], ln = lam[jn];
             const int mk = modes[j];
             int nw = mk;
             if (mk == SEP) {
-                if (u[2 * j + 1] < -utol) nw = STICK;
+                if (u[jn] < -utol[jn]) nw = STICK;
             } else if (ln < -tol) {
                 nw = SEP;
             } else if (mk == STICK) {
                 if (fabs(lt) > mu * ln + tol) nw = lt > 0.0 ? SLIDE_POS : SLIDE_NEG;
             } else if (mk == SLIDE_POS) {
-                if (u[2 * j] > utol) nw = STICK;
-            } else if (u[2 * j] < -utol) {
+                if (u[jt] > utol[jt]) nw = STICK;
+            } else if (u[jt] < -utol[jt]) {
                 nw = STICK;
             }
-            if (nw != mk) { modes[j] = nw; changed = 1; }
+            if (nw != mk) { sw_j[nsw] = j; sw_m[nsw++] = nw; }
         }
-        if (!changed) return 1;
+        for (int i = 0; i < nl; i++) {
+            const int ri = 2 * n + i, mk = modes[n + i];
+            int nw = mk;
+            if (mk == LSEP) {
+                if (u[ri] < -utol[ri]) nw = LACT;
+            } else if (lam[ri] < -tol) {
+                nw = LSEP;
+            }
+            if (nw != mk) { sw_j[nsw] = n + i; sw_m[nsw++] = nw; }
+        }
+        if (nsw == 0) return 1;
+        if (!single) {
+            int trial[NPT + NLR];
+            memcpy(trial, modes, sizeof(int) * ne);
+            for (int s = 0; s < nsw; s++) trial[sw_j[s]] = sw_m[s];
+            for (int h = 0; h < nseen && !single; h++)
+                single = memcmp(seen[h], trial, sizeof(int) * ne) == 0;
+            if (!single) memcpy(modes, trial, sizeof(int) * ne);
+        }
+        if (single) { /* sim._single_switch */
+            int done = 0;
+            for (int s = 0; s < nsw && !done; s++) {
+                const int j = sw_j[s];
+                if (!visited(seen, nseen, modes, ne, j, sw_m[s])) {
+                    modes[j] = sw_m[s]; done = 1;
+                } else if (modes[j] == STICK && sw_m[s] == SEP) {
+                    const int sl = lam[2 * j] > 0.0 ? SLIDE_POS : SLIDE_NEG;
+                    if (!visited(seen, nseen, modes, ne, j, sl)) { modes[j] = sl; done = 1; }
+                }
+            }
+            if (!done) modes[sw_j[0]] = sw_m[0];
+        }
+        memcpy(seen[nseen++], modes, sizeof(int) * ne);
     }
     return 0;
 }
 
 /* inputs: q, v, a_free (vectors), M^-1, the WORLD joint Jacobians J (6 x nv), f_gen (NULL: no
-   wrench); pos: the frame positions (4 contact points, pelvis, 5 body points) */
+   wrench); pos: the frame positions (4 contact points, pelvis, 5 body points).
+   modes_io: 4 contact modes, then 2 NLMAX limit-row modes; lam: 8 contact impulses, then 2
+   NLMAX limit impulses. */
 static int step_impl(double *ws, const long long *meta, const mat *in, const mat *gen,
                      const mat *pos, long long *modes_io, double *qn, double *vn, double *lam,
-                     double *P, int *act_bits, int *nsolve, int *suspect)
+                     double *P, int *act_bits, int *lim_bits, int *nsolve, int *suspect)
 {
-    const int nv = (int)meta[M_NV];
+    const int nv = (int)meta[M_NV], nlj = (int)meta[M_NL];
     const double *par = ws + meta[M_OPAR];
-    const long long *mask = meta + M_MASK;
-    double *vf = ws + meta[M_OVF], *phi = ws + meta[M_OPHI], *b = ws + meta[M_OB];
-    double *W = ws + meta[M_OW], *MJt = ws + meta[M_OMJT], *lam_prev = ws + meta[M_OLAM];
-    const double dt = par[P_DT], mu = par[P_MU], tol = par[P_TOL];
+    const long long *mask = meta + M_MASK, *lidx = meta + M_LIDX;
+    double *vf = ws + meta[M_OVF], *phi = ws + meta[M_OPHI], *cl = ws + meta[M_OCL];
+    double *utol = ws + meta[M_OUTOL], *b = ws + meta[M_OB], *W = ws + meta[M_OW];
+    double *MJt = ws + meta[M_OMJT], *lam_prev = ws + meta[M_OLAM], *Jc = ws + meta[M_OJC];
+    const double *lim = ws + meta[M_OLIM]; /* q_min, q_max, v_max (NLMAX each) */
+    const double dt = par[P_DT], mu = par[P_MU], tol = par[P_TOL], beta = par[P_BETA];
     const mat q = in[0], v = in[1], a = in[2], Minv = in[3], J = in[4];
 
     /* 1. free velocity */
@@ -157,9 +235,8 @@ static int step_impl(double *ws, const long long *meta, const mat *in, const mat
             for (int l = 0; l < nv; l++) s += AT(Minv, i, l) * AT(*gen, l, 0);
             vf[i] += dt * s;
         }
-    /* 2. candidate points */
-    double Jc[2 * NPT * NVMAX], uf[2 * NPT];
-    int idx[NPT], n = 0;
+    /* 2. candidate contact points */
+    double uf[2 * NPT];
     *act_bits = 0;
     for (int k = 0; k < NPT; k++) {
         const double px = AT(pos[k], 0, 0), py = AT(pos[k], 1, 0), pz = AT(pos[k], 2, 0);
@@ -178,65 +255,137 @@ static int step_impl(double *ws, const long long *meta, const mat *in, const mat
             uz += jz[c] * vf[c];
         }
         uf[2 * k] = ux; uf[2 * k + 1] = uz;
-        if (pz < par[P_GAP] || pz + dt * uz < 0.0) { idx[n++] = k; *act_bits |= 1 << k; }
+        if (pz < par[P_GAP] || pz + dt * uz < 0.0) *act_bits |= 1 << k;
     }
-    int status = 0;
+    /* 3. candidate limit rows */
+    *lim_bits = 0;
+    for (int j = 0; j < nlj; j++) {
+        const double qc = AT(q, lidx[j], 0), vc = vf[lidx[j]], vmax = lim[2 * NLMAX + j];
+        for (int side = 0; side < 2; side++) {
+            const int r = 2 * j + side;
+            const double ph = side ? lim[NLMAX + j] - qc : qc - lim[j];
+            double cp = ph / dt;
+            if (!(ph >= 0.0)) { /* beyond the stop: push back, at most at the speed limit */
+                cp = beta * ph / dt;
+                cp = cp > -vmax ? cp : -vmax;
+            }
+            const double c = cp < vmax ? cp : vmax;
+            cl[r] = c;
+            if ((side ? -vc : vc) + c < 0.0) *lim_bits |= 1 << r;
+        }
+    }
+    int status = 0, total = 0;
     *nsolve = 0;
-    for (int i = 0; i < 2 * NPT; i++) lam[i] = 0.0;
-    if (n == 0) {
-        for (int k = 0; k < NPT; k++) modes_io[k] = SEP;
-        for (int i = 0; i < 2 * NPT; i++) lam_prev[i] = 0.0;
-        for (int i = 0; i < nv; i++) vn[i] = vf[i];
-    } else {
-        /* 3. Delassus matrix and right-hand side of the candidates */
-        const int m = 2 * n;
+    for (int i = 0; i < 2 * NPT + NLR; i++) lam[i] = 0.0;
+    for (int i = 0; i < nv; i++) vn[i] = vf[i];
+    for (int pass = 0; pass < MAX_PASSES; pass++) {
+        int idx[NPT], lr[NLR], n = 0, nl = 0;
+        for (int k = 0; k < NPT; k++)
+            if (*act_bits >> k & 1) idx[n++] = k;
+        for (int r = 0; r < 2 * nlj; r++)
+            if (*lim_bits >> r & 1) lr[nl++] = r;
+        if (n + nl == 0) {
+            for (int k = 0; k < NPT; k++) modes_io[k] = SEP;
+            for (int r = 0; r < NLR; r++) modes_io[NPT + r] = LSEP;
+            break;
+        }
+        /* 4. Delassus matrix and right-hand side of the candidate rows */
+        const int m = 2 * n + nl;
         int rows[2 * NPT];
-        for (int j = 0; j < n; j++) { rows[2 * j] = 2 * idx[j]; rows[2 * j + 1] = 2 * idx[j] + 1; }
+        const double *Jr[NROW];
+        double Ju[NLR * NVMAX];
+        for (int j = 0; j < n; j++) {
+            rows[2 * j] = 2 * idx[j]; rows[2 * j + 1] = 2 * idx[j] + 1;
+            Jr[2 * j] = Jc + rows[2 * j] * nv; Jr[2 * j + 1] = Jc + rows[2 * j + 1] * nv;
+        }
+        for (int i = 0; i < nl; i++) {
+            double *u = Ju + i * nv;
+            for (int c = 0; c < nv; c++) u[c] = 0.0;
+            u[lidx[lr[i] >> 1]] = lr[i] & 1 ? -1.0 : 1.0;
+            Jr[2 * n + i] = u;
+        }
         for (int i = 0; i < nv; i++)
             for (int c = 0; c < m; c++) {
-                const double *Jr = Jc + rows[c] * nv;
+                const double *Jrc = Jr[c];
                 double s = 0.0;
-                for (int l = 0; l < nv; l++) s += AT(Minv, i, l) * Jr[l];
+                for (int l = 0; l < nv; l++) s += AT(Minv, i, l) * Jrc[l];
                 MJt[i * m + c] = s;
             }
         for (int r = 0; r < m; r++) {
-            const double *Jr = Jc + rows[r] * nv;
+            const double *Jrr = Jr[r];
             for (int c = 0; c < m; c++) {
                 double s = 0.0;
-                for (int l = 0; l < nv; l++) s += Jr[l] * MJt[l * m + c];
+                for (int l = 0; l < nv; l++) s += Jrr[l] * MJt[l * m + c];
                 W[r * m + c] = s;
             }
         }
-        const double wbar = W[1 * m + 1];
-        for (int r = 0; r < m; r++) W[r * m + r] += par[P_REG] * wbar + 1e-300;
-        const double beta = par[P_BETA];
+        if (n) {
+            const double wbar = W[1 * m + 1], uc = 10.0 * tol * wbar + 1e-12;
+            for (int r = 0; r < 2 * n; r++) {
+                W[r * m + r] += par[P_REG] * wbar + 1e-300;
+                utol[r] = uc;
+            }
+        }
+        for (int i = 0; i < nl; i++) {
+            const int ri = 2 * n + i;
+            const double wr = W[ri * m + ri];
+            W[ri * m + ri] = wr + (par[P_REG] * wr + 1e-300);
+            utol[ri] = 10.0 * tol * wr + 1e-12;
+        }
         for (int j = 0; j < n; j++) {
             const double ph = phi[idx[j]];
             b[2 * j] = uf[rows[2 * j]];
             b[2 * j + 1] = uf[rows[2 * j + 1]] + (ph >= 0.0 ? ph / dt : beta * ph / dt);
         }
-        const double utol = 10.0 * tol * wbar + 1e-12;
-        ws[meta[M_OUTOL]] = utol;
-        /* 4. mode solve warm-started from the previous modes */
-        int modes[NPT];
-        double la[2 * NPT];
+        for (int i = 0; i < nl; i++) {
+            const int r = lr[i];
+            const double vc = vf[lidx[r >> 1]];
+            b[2 * n + i] = (r & 1 ? -vc : vc) + cl[r];
+        }
+        /* 5. mode solve: contact modes warm-started from the previous ones, limit rows active */
+        int modes[NPT + NLR], ns = 0;
+        double la[NROW];
         for (int j = 0; j < n; j++) {
             const int pm = (int)modes_io[idx[j]];
             modes[j] = pm == SEP && b[2 * j + 1] < 0.0 ? STICK : pm;
         }
-        if (!mode_iterate(n, W, b, modes, mu, tol, utol, la, nsolve)) return 2;
-        /* 5. impulses, warm start, v+ */
+        for (int i = 0; i < nl; i++) modes[n + i] = LACT;
+        if (!mode_iterate(n, nl, W, b, modes, mu, tol, utol, (int)par[P_MAXSOLVE], la, &ns)) {
+            *nsolve = total;
+            return 2;
+        }
+        total += ns;
         status = 1;
         for (int k = 0; k < NPT; k++) modes_io[k] = SEP;
+        for (int r = 0; r < NLR; r++) modes_io[NPT + r] = LSEP;
         for (int j = 0; j < n; j++) modes_io[idx[j]] = modes[j];
-        for (int c = 0; c < m; c++) lam[rows[c]] = la[c];
-        for (int i = 0; i < 2 * NPT; i++) lam_prev[i] = lam[i];
+        for (int i = 0; i < nl; i++) modes_io[NPT + lr[i]] = modes[n + i];
+        for (int i = 0; i < 2 * NPT + NLR; i++) lam[i] = 0.0;
+        for (int c = 0; c < 2 * n; c++) lam[rows[c]] = la[c];
+        for (int i = 0; i < nl; i++) lam[2 * NPT + lr[i]] = la[2 * n + i];
         for (int i = 0; i < nv; i++) {
             double s = 0.0;
             for (int c = 0; c < m; c++) s += MJt[i * m + c] * la[c];
             vn[i] = vf[i] + s;
         }
+        /* 6. post-check: rows left out that v+ violates join the candidates */
+        int added = 0;
+        for (int k = 0; k < NPT; k++) {
+            if (*act_bits >> k & 1) continue;
+            const double *jz = Jc + (2 * k + 1) * nv;
+            double uz = 0.0;
+            for (int c = 0; c < nv; c++) uz += jz[c] * vn[c];
+            if (phi[k] / dt + uz < -VIOLATION) { *act_bits |= 1 << k; added = 1; }
+        }
+        for (int r = 0; r < 2 * nlj; r++) {
+            if (*lim_bits >> r & 1) continue;
+            const double vc = vn[lidx[r >> 1]];
+            if ((r & 1 ? -vc : vc) + cl[r] < -VIOLATION) { *lim_bits |= 1 << r; added = 1; }
+        }
+        if (!added) break;
     }
+    *nsolve = total;
+    for (int i = 0; i < 2 * NPT + NLR; i++) lam_prev[i] = lam[i];
     for (int i = 0; i < nv; i++) qn[i] = AT(q, i, 0) + dt * vn[i];
     /* the fall screen: the conditions of Simulator._check_fall (NaN counts as a fall) */
     int s = 0;
@@ -311,13 +460,18 @@ static PyObject *step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     Py_buffer bws, bmeta, bin[5], bgen, bout[5], bpos[NPOS];
     mat in[5], gen, pos[NPOS];
     int nin = 0, nout = 0, npos = 0, has_ws = 0, has_gen = 0, code = -1, act = 0, nsolve = 0;
-    int suspect = 0;
+    int suspect = 0, lim_act = 0;
     if (get_buf(args[A_META], &bmeta, 0, "q", M_MASK, "meta") != 0) return NULL;
     const long long *meta = (const long long *)bmeta.buf;
-    const Py_ssize_t nv = meta[M_NV];
-    if (nv < 1 || nv > NVMAX || bmeta.len / 8 < M_MASK + NPT * nv) {
-        PyErr_Format(PyExc_ValueError, "_sim_kernel.step: meta holds nv = %zd (allowed 1..%d) "
-                     "and needs %zd items", nv, (int)NVMAX, (Py_ssize_t)(M_MASK + NPT * nv));
+    const Py_ssize_t nv = meta[M_NV], nl = meta[M_NL];
+    int bad_idx = 0;
+    for (Py_ssize_t j = 0; j < nl && j < NLMAX; j++)
+        bad_idx |= meta[M_LIDX + j] < 0 || meta[M_LIDX + j] >= nv;
+    if (nv < 1 || nv > NVMAX || nl < 0 || nl > NLMAX || bad_idx
+        || bmeta.len / 8 < M_MASK + NPT * nv) {
+        PyErr_Format(PyExc_ValueError, "_sim_kernel.step: meta holds nv = %zd (allowed 1..%d), "
+                     "%zd limited joints (allowed 0..%d, velocity indices in 0..nv-1) and needs "
+                     "%zd items", nv, (int)NVMAX, nl, (int)NLMAX, (Py_ssize_t)(M_MASK + NPT * nv));
         PyBuffer_Release(&bmeta);
         return NULL;
     }
@@ -331,7 +485,7 @@ static PyObject *step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
         if (get_mat(args[A_GEN], &bgen, &gen, nv, 0, "gen") != 0) goto rel;
         has_gen = 1;
     }
-    const Py_ssize_t out_n[5] = {NPT, nv, nv, 2 * NPT, 3 * NPT};
+    const Py_ssize_t out_n[5] = {NPT + NLR, nv, nv, 2 * NPT + NLR, 3 * NPT};
     for (; nout < 5; nout++)
         if (get_buf(args[A_MODES + nout], &bout[nout], 1, nout ? "d" : "q", out_n[nout],
                     out_names[nout]) != 0) goto rel;
@@ -340,7 +494,8 @@ static PyObject *step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
             != 0) goto rel;
     code = step_impl((double *)bws.buf, meta, in, has_gen ? &gen : NULL, pos,
                      (long long *)bout[0].buf, (double *)bout[1].buf, (double *)bout[2].buf,
-                     (double *)bout[3].buf, (double *)bout[4].buf, &act, &nsolve, &suspect);
+                     (double *)bout[3].buf, (double *)bout[4].buf, &act, &lim_act, &nsolve,
+                     &suspect);
 rel:
     for (int i = 0; i < npos; i++) PyBuffer_Release(&bpos[i]);
     for (int i = 0; i < nout; i++) PyBuffer_Release(&bout[i]);
@@ -349,13 +504,14 @@ rel:
     if (has_ws) PyBuffer_Release(&bws);
     PyBuffer_Release(&bmeta);
     if (code < 0) return NULL;
-    return Py_BuildValue("(iiii)", act, code, nsolve, suspect);
+    return Py_BuildValue("(iiiii)", act, lim_act, code, nsolve, suspect);
 }
 
 static PyMethodDef methods[] = {
     {"step", (PyCFunction)(void (*)(void))step, METH_FASTCALL,
      "step(ws, meta, q, v, a_free, Minv, J, gen, modes, q_new, v_new, lam, P, *frame_positions)"
-     " -> (candidate mask, status, mode solves, fall suspected). See pinwalk/_sim_kernel.c."},
+     " -> (contact candidate mask, limit candidate mask, status, mode solves, fall suspected)."
+     " See pinwalk/_sim_kernel.c."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -24,12 +24,58 @@ Scheme (one step of length dt, state ``(q, v)`` at time t; MuJoCo/Drake-style ti
    - ``|lambda_t| <= mu lambda_n``; ``u_t = 0`` inside the cone (stick), ``lambda_t = -mu
      lambda_n sign(u_t)`` on its boundary (slip). In the plane the cone is exactly this 2-d
      pyramid; no linearisation of the friction cone is involved.
+   - the **joint-limit rows** (below) join the same NCP: ``0 <= lambda_l  _|_  u_l + c_l >= 0``
+     [N m s] per candidate row, so a knee stop and a heel impact in one step share one exact
+     solution.
 
 5. ``v+ = v_free + M^-1 J^T lambda``; ``q+ = q + dt v+`` (exact ``integrate`` for this model,
-   whose nine joints are all scalar: PX, PZ and RY).
+   whose nine joints are all scalar: PX, PZ and RY). Before ``q+``, a post-check: a contact
+   point or limit row left out of 4 that ``v+`` violates by more than 1e-9 m/s (rad/s) -
+   another row's impulse drove it there, e.g. a knee stop swinging a toe into the ground -
+   joins the candidates and 4-5 run again (each row joins at most once; rare in a walk).
+
+**Joint limits** come from the URDF (``Robot.q_min``, ``q_max``, ``v_max``): per actuated joint
+(velocity index c) and side, one 1-d unilateral row with Jacobian ``s e_c`` (``s = +1`` at the
+lower side, ``-1`` at the upper side), row velocity ``u_l = s v_c`` and bias
+
+    ``c_l = min(c_pos, v_max)``, ``c_pos = phi/dt`` if ``phi >= 0``, else ``max(beta phi/dt,
+    -v_max)``, ``phi = q_c - q_min`` (lower side) or ``q_max - q_c`` (upper side),
+
+i.e. ``s v_c+ >= -phi/dt`` - the joint may close the distance to its stop within the step but not
+cross it (speculative, as the contact gap; a joint already beyond it is pushed back by
+``beta`` of the excess per step, at most at ``v_max``) - and ``s v_c+ >= -v_max``, the speed
+bound. A row is a candidate if the free motion violates it (``s v_free_c + c_l < 0``). Since the
+joint coordinate is linear in ``q``, the speculative row is exact: a joint never ends a step
+beyond its stop (to the solver's slack, ~1e-11 rad), unlike a contact point, which the rotation
+of its link can carry ~1e-6 m past the ground. An impact on a stop is inelastic (the joint ends
+the step on it, at rest relative to it). Energy: the impulses change the kinetic energy by
+``-lambda^T c - lambda^T W lambda / 2 <= 0`` when every ``c >= 0`` - the rows never add energy
+(only the Baumgarte push-out of a state that starts beyond a stop can, as for contacts).
+
+*Velocity limits: a speed-governed actuator (the model).* ``v_max`` is the actuator's rated
+speed and the row ``s v_c+ >= -v_max`` is the drive's behaviour at it: it delivers no torque
+that would turn the joint faster (the commanded torque beyond what holds the speed is not
+delivered), and brakes when gravity, the other links or an impact would spin it faster - the
+stiff limit of a motor's torque-speed envelope with back-EMF braking (the envelope cuts the
+driving torque to zero at the no-load speed and brakes above it; here the braking is as strong
+as needed). It only ever removes energy (``c_l = v_max > 0``), it is deterministic, and it is one
+more row of the same NCP. Its impulse is logged (``StepResult.limit_impulses``); the braking it
+needs is *not* bounded by the effort limit (a boxed row ``lambda <= dt (tau_max + tau)`` would
+be the refinement: the speed is then exceeded when the drive is overpowered). The commanded
+torque itself is clipped to the effort limits as before.
+
+Why the project's own rows and not Pinocchio 4.1's ``JointLimitConstraintModel``: that model is
+a position-level constraint set for Pinocchio's own constraint solvers (ADMM/PGS over its
+Delassus operator; residual ``q - q_min``, ``q_max - q`` with a margin and Baumgarte gains). The
+contacts here are solved by the exact planar mode solve below, not by those solvers (shared
+notes §10: ADMM needs ~34 iterations and ~20 us on this model, PGS does not converge on its
+degenerate cones); it has no velocity bound; and what it would contribute - a unit Jacobian row
+and a distance to the bound - is two lines. Rows in the project's NCP keep the step exact,
+deterministic and one solve long, with contacts and limits coupled in the same step.
 
 Contact solver (why not Pinocchio's ``ADMMConstraintSolver``): at most 4 points x 2 dimensions,
-so the exact planar NCP is tiny. We solve it in 2-d directly:
+so the exact planar NCP is tiny. We solve it in 2-d directly (with the limit rows: at most 20
+rows, a limit row's mode being inactive / active):
 
 - *mode solve* (an active-set step): given a contact mode per point (separate / stick / slide
   forward / slide backward), the NCP reduces to one linear system (<= 8 x 8, LAPACK ``dposv`` /
@@ -37,10 +83,14 @@ so the exact planar NCP is tiny. We solve it in 2-d directly:
   warm-started from the previous step, so steady standing, rolling and sliding cost one
   solve per step and give the *exact* NCP solution (to round-off). The structure of a mode's
   system (which impulses are free, which velocity rows are equations) depends on the mode
-  only, so it is built once per mode and cached.
+  only, so it is built once per mode and cached. Candidate limit rows start active (the free
+  motion violates them). When switching every offending entry at once would revisit modes
+  (a heel toggling stick / separate while a stop settles), only the first one switches
+  (Murty's least-index rule).
 - if the guess fails (impact, lift-off, stick-slip transition): projected block Gauss-Seidel
   with the exact 2-d local solve per point (enumerating separate / stick / slide+ / slide-),
-  warm-started, then a mode solve "polishes" the result to the exact solution.
+  warm-started, then a mode solve "polishes" the result to the exact solution. A limit row's
+  local solve is the projection ``lambda_l = max(0, -r_l / W_ll)``.
 
 A tiny Tikhonov term ``eps = regularization * mean(diag W)`` makes ``W`` positive definite: with
 two points per flat foot the two tangential rows of a foot are identical, so ``W`` is singular
@@ -49,6 +99,9 @@ the least-norm, equal split; the residual velocity is ``eps |lambda|`` ~ 1e-10 m
 the 3-d ADMM route of Pinocchio 4 (shared notes §10: degenerate lateral rows, 34 iterations,
 ~20 us per solve), this is exact, branch-for-branch deterministic, and cheaper. Everything is
 plain floating-point arithmetic in a fixed order, so the same inputs give bit-identical outputs.
+(Precisely: ``eps = regularization * W_11``, the first normal diagonal, on the contact rows, and
+``regularization * W_ll`` on a limit row; many limit rows and two flat feet can also exceed the
+9 degrees of freedom.)
 
 Numerics: the Pinocchio pass runs in Python; steps 2-5 after it (the contact Jacobians from
 the joint Jacobians, W, the warm-started mode solve, v+, q+ and a screen of the fall
@@ -57,14 +110,24 @@ overhead on. They run in the C extension :mod:`pinwalk._sim_kernel` (``pinwalk/_
 built by ``pip install``), or, if it is not built or ``SimParams.kernel = "numpy"``, in
 :meth:`Simulator._step_numpy` - the readable reference of the same steps
 (``tests/test_sim_kernel.py`` compares them). The rare Gauss-Seidel fallback is Python on both
-paths (in a walk every step is a mode solve).
+paths (in a walk every step is a mode solve). The limit rows and the post-check are part of
+these steps.
 
-Falls (``sim.fallen`` + ``sim.fall_reason``; :meth:`Simulator.step` then refuses to integrate):
-pelvis below a height, a non-foot body point (knee, pelvis, shoulder, head top) near the
-ground, a contact point penetrating beyond a bound, or a non-finite / blown-up state.
+Falls and numerical failures (``sim.fallen`` + ``sim.fall_reason``, one line; ``sim.fall_kind``
+tells them apart; :meth:`Simulator.step` then refuses to integrate):
+
+- falls (:data:`FALL_KINDS`), reasons ``"fall: ..."``: ``"body_contact"`` - a non-foot body point
+  (:data:`BODY_CHECK_FRAMES`: a knee, the pelvis, the shoulder, the head top) near the ground,
+  named (``"fall: left_knee touched the ground ..."``); ``"pelvis_low"`` - the pelvis below a
+  height. The reason adds the joints held at a stop or at their speed limit in that step;
+- numerical failures (:data:`NUMERICAL_FAILURE_KINDS`), not falls: ``"numerical_failure"`` - a
+  non-finite or blown-up state (reason ``"numerical_failure: ..."``, naming the coordinate);
+  ``"penetration"`` - a contact point penetrating beyond a bound, which the contact step exists
+  to prevent.
 
 Sign convention: contact impulses/forces are reported in the world frame as ``(f_x, f_z)``
-(x forward, z up) on the robot.
+(x forward, z up) on the robot; limit impulses as the ``lambda >= 0`` of each joint's lower and
+upper row (the generalized impulse on the joint is ``lambda_lower - lambda_upper``).
 """
 
 from __future__ import annotations
@@ -78,21 +141,26 @@ import numpy as np
 import pinocchio as pin
 from scipy.linalg import lapack
 
-from .errors import ParameterError, check_choice, check_range
-from .robot import ACTUATED_JOINTS, CONTACT_POINTS, Robot
+from .errors import ModelError, ParameterError, check_choice, check_range
+from .robot import ACTUATED_JOINTS, BASE_JOINTS, CONTACT_POINTS, Robot
 
 try:  # the compiled step numerics (setup.py builds them; optional: NumPy does the same)
     from . import _sim_kernel
 except ImportError:  # pragma: no cover - depends on the build
     _sim_kernel = None
 
-__all__ = ["Push", "SimLog", "SimParams", "Simulator", "StepResult"]
+__all__ = ["FALL_KINDS", "NUMERICAL_FAILURE_KINDS", "Push", "SimLog", "SimParams", "Simulator",
+           "StepResult"]
 
 _LWA = pin.LOCAL_WORLD_ALIGNED
 _WORLD = pin.Convention.WORLD
 #: Body points checked for "a non-foot body touches the ground".
 BODY_CHECK_FRAMES = ("left_knee", "right_knee", "pelvis", "shoulder", "head_top")
 KERNELS = ("auto", "compiled", "numpy")
+#: ``Simulator.fall_kind`` of a physical fall (reason ``"fall: ..."``).
+FALL_KINDS = ("body_contact", "pelvis_low")
+#: ``Simulator.fall_kind`` of a numerical failure (not a fall; the reason starts with the kind).
+NUMERICAL_FAILURE_KINDS = ("numerical_failure", "penetration")
 
 
 def _candidate_sets() -> dict[tuple[bool, ...], tuple[tuple[int, ...], slice | list[int]]]:
@@ -106,19 +174,36 @@ def _candidate_sets() -> dict[tuple[bool, ...], tuple[tuple[int, ...], slice | l
             rows = [r for k in idx for r in (2 * k, 2 * k + 1)]
             contiguous = rows == list(range(rows[0], rows[-1] + 1))
             sets[act] = (idx, slice(rows[0], rows[-1] + 1) if contiguous else rows)
+        else:
+            sets[act] = ((), [])
     return sets
 
 
 _CANDIDATES = _candidate_sets()
 #: candidate pattern (4 bools) of each bit mask of the compiled kernel (bit k: point k)
 _ACT_MASKS = tuple(tuple(bool(m >> k & 1) for k in range(4)) for m in range(16))
-#: solver path of each kernel status (2: the mode solve failed, finished in Python)
+#: solver path of each kernel status (2: a mode solve failed, finished in Python)
 _STATUS_SOLVER = ("none", "mode", None)
-# meta entries holding workspace offsets (enum M_OVF.. M_OLAM in pinwalk/_sim_kernel.c)
-_M_OVF, _M_OPHI, _M_OUTOL, _M_OB, _M_OW, _M_OMJT, _M_OLAM = range(3, 10)
+#: the worst solver path of a step's passes is reported
+_PATH_RANK = {"none": 0, "mode": 1, "gs": 2, "gs-inexact": 3}
+# meta entries holding workspace offsets (enum M_OVF.. M_OLIM in pinwalk/_sim_kernel.c)
+_M_OVF, _M_OPHI, _M_OCL, _M_OUTOL, _M_OB, _M_OW, _M_OMJT, _M_OLAM, _M_OJC, _M_OLIM = range(4, 14)
+#: limited joints the kernel holds (NLMAX), limit rows (NLR: lower, upper of each) and rows of
+#: the largest NCP (NROW: 4 contact points x 2 + NLR)
+_NLMAX = len(ACTUATED_JOINTS)
+_NLR = 2 * _NLMAX
+_NROW = 8 + _NLR
+#: a row left out of the solve that v+ violates by more than this [m/s or rad/s] joins it
+_VIOLATION = 1e-9
+#: solve passes of a step: the first, then at most one per row joining in the post-check
+_MAX_PASSES = 4 + _NLR + 1
 
 # contact modes of one point
 _SEP, _STICK, _SLIDE_POS, _SLIDE_NEG = 0, 1, 2, 3  # slide+: lambda_t = +mu lambda_n (u_t <= 0)
+# modes of a limit row (values after the contact modes: a mode tuple tells its row kinds)
+_LSEP, _LACT = 4, 5
+#: the modes of a step with no candidate row (4 contact points, then the limit rows)
+_NO_MODES = [_SEP] * 4 + [_LSEP] * _NLR
 
 
 @dataclass(frozen=True)
@@ -129,18 +214,27 @@ class SimParams:
         dt_s: time step [s]; 1e-3 default, 5e-4 allowed (any value in (0, 0.01]).
         mu: Coulomb friction coefficient [-] (> 0).
         contact_gap_m: a heel/toe point closer than this to the ground is a contact candidate [m].
-        baumgarte: fraction of a penetration depth removed per step, in (0, 1] [-].
-        regularization: Tikhonov term on the Delassus matrix, relative to its mean diagonal [-].
+        baumgarte: fraction of a penetration depth (of a contact point, or of a joint beyond its
+            stop) removed per step, in (0, 1] [-].
+        regularization: Tikhonov term on the Delassus matrix, relative to its first normal
+            diagonal (contact rows) or to the row's own diagonal (limit rows) [-].
+        max_mode_solves: active-set iterations (mode solves) before the Gauss-Seidel
+            fallback, 1..32.
         max_iterations: maximum Gauss-Seidel sweeps of the fallback contact solver.
         tolerance: Gauss-Seidel convergence threshold on the impulse change [N s]; also the
             slack accepted when checking the NCP conditions.
         clip_torques: clip actuated torques to the URDF effort limits (the applied torques are
             reported in :class:`StepResult`).
+        position_limits: the joints' URDF position limits are unilateral rows of the step's NCP
+            (hard stops; module docstring); False: joints move freely (the old behaviour).
+        velocity_limits: the joints' URDF velocity limits are rows of the NCP (the speed-governed
+            actuator of the module docstring); False: no speed bound.
         fall_pelvis_height_m: fall if the pelvis (hip joint centre) drops below this [m].
         fall_body_clearance_m: fall if a knee, the pelvis, shoulder or head top comes closer than
             this to the ground [m].
-        fall_penetration_m: fall if a contact point penetrates deeper than this [m].
-        fall_max_speed: fall ("blow-up") if any |v_i| exceeds this [m/s or rad/s].
+        fall_penetration_m: a contact point deeper than this in the ground is a numerical
+            failure ("penetration") [m].
+        fall_max_speed: any |v_i| above this is a numerical failure [m/s or rad/s].
         gravity_mps2: gravity magnitude along -z [m/s^2] (the model's gravity is set to it).
         kernel: where the numerics of a step after its Pinocchio pass run: "compiled" (the C
             extension :mod:`pinwalk._sim_kernel`), "numpy" (the same steps with NumPy, the
@@ -152,9 +246,12 @@ class SimParams:
     contact_gap_m: float = 2e-3
     baumgarte: float = 0.2
     regularization: float = 1e-9
+    max_mode_solves: int = 16
     max_iterations: int = 200
     tolerance: float = 1e-10
     clip_torques: bool = True
+    position_limits: bool = True
+    velocity_limits: bool = True
     fall_pelvis_height_m: float = 0.45
     fall_body_clearance_m: float = 0.02
     fall_penetration_m: float = 0.02
@@ -169,8 +266,16 @@ class SimParams:
         check_range("contact_gap_m", self.contact_gap_m, 0.0, 0.1, unit="m")
         check_range("baumgarte", self.baumgarte, 0.0, 1.0, lo_open=True)
         check_range("regularization", self.regularization, 0.0, 1e-3)
+        check_range("max_mode_solves", self.max_mode_solves, 1, 32)
         check_range("max_iterations", self.max_iterations, 1, 100000)
+        for name in ("max_mode_solves", "max_iterations"):
+            if int(getattr(self, name)) != getattr(self, name):
+                raise ParameterError(f"{name} = {getattr(self, name)!r} is not a whole number")
         check_range("tolerance", self.tolerance, 0.0, 1.0, lo_open=True, unit="N s")
+        for name in ("clip_torques", "position_limits", "velocity_limits"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ParameterError(f"{name} = {getattr(self, name)!r} is not a bool; allowed: "
+                                     "True, False")
         check_range("fall_pelvis_height_m", self.fall_pelvis_height_m, -1.0, 5.0, unit="m")
         check_range("fall_body_clearance_m", self.fall_body_clearance_m, -1.0, 1.0, unit="m")
         check_range("fall_penetration_m", self.fall_penetration_m, 0.0, 1.0, lo_open=True,
@@ -218,20 +323,28 @@ class StepResult:
     Attributes:
         t_s: simulation time after the step [s].
         dt_s: the step length [s].
-        fallen: the robot is in a fallen state (the step was refused or ended in a fall).
-        fall_reason: why, or None.
+        fallen: the simulation has stopped - a fall or a numerical failure (``fall_kind``) -
+            and the step was refused or ended it.
+        fall_reason: why, in one line, or None.
         impulses: (4, 2) contact impulses (lambda_x, lambda_z) [N s], rows in
             :data:`CONTACT_POINTS` order.
         positions: (4, 3) world positions of the contact points at the start of the step [m].
         active_mask: (4,) candidate points (within the gap) of this step.
         tau: (6,) applied actuated torques [N m] (after clipping), :data:`ACTUATED_JOINTS` order.
-        solver: "none" (no candidate), "mode" (warm-started exact mode solve), "gs" (Gauss-Seidel
-            + polish) or "gs-inexact" (Gauss-Seidel result not polished to the exact NCP).
-        iterations: mode solves ("mode") or Gauss-Seidel sweeps ("gs").
+        solver: "none" (no candidate row), "mode" (warm-started exact mode solve), "gs"
+            (Gauss-Seidel + polish) or "gs-inexact" (Gauss-Seidel result not polished to the
+            exact NCP); the worst path of the step's passes (module docstring, step 5).
+        iterations: mode solves ("mode") or Gauss-Seidel sweeps ("gs"), summed over the passes.
+        limit_impulses: (6, 2) joint-limit impulses [N m s] per :data:`ACTUATED_JOINTS` joint,
+            columns (lower, upper) row, each >= 0: the reaction of the joint's stop, or of its
+            speed-governed actuator at ``v_max`` (module docstring). The generalized impulse on
+            the joint is ``lower - upper``.
+        fall_kind: a :data:`FALL_KINDS` or :data:`NUMERICAL_FAILURE_KINDS` entry, or None.
 
     Derived (properties): ``forces`` (4, 2) = impulses / dt [N] (mean force over the step),
-    ``points`` (4, 2) world (x, z), ``active`` and ``in_contact`` (4,) bool arrays,
-    ``total_force``, ``cop_x``; ``force(name)`` by point name.
+    ``limit_torques`` (6,) the net limit torque on each joint [N m], ``points`` (4, 2) world
+    (x, z), ``active`` and ``in_contact`` (4,) bool arrays, ``total_force``, ``cop_x``;
+    ``force(name)`` by point name.
     """
 
     t_s: float
@@ -242,8 +355,10 @@ class StepResult:
     positions: np.ndarray
     active_mask: tuple[bool, ...]
     tau: np.ndarray
-    solver: str = "none"
-    iterations: int = 0
+    solver: str
+    iterations: int
+    limit_impulses: np.ndarray
+    fall_kind: str | None = None
     _forces: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
@@ -254,6 +369,17 @@ class StepResult:
             f = self._forces = self.impulses / self.dt_s
             f.flags.writeable = False
         return f
+
+    @property
+    def limit_torques(self) -> np.ndarray:
+        """(6,) net joint-limit torque on each joint [N m] (mean over the step; + toward +q)."""
+        li = self.limit_impulses
+        return (li[:, 0] - li[:, 1]) / self.dt_s
+
+    @property
+    def numerical_failure(self) -> bool:
+        """The step ended the simulation with a numerical failure, not a fall."""
+        return self.fall_kind in NUMERICAL_FAILURE_KINDS
 
     @property
     def points(self) -> np.ndarray:
@@ -296,8 +422,9 @@ class SimLog:
     """Signals of a :meth:`Simulator.run`, one row per completed step.
 
     ``q``/``v`` are the states at the *start* of each step (time ``t``); the state after the last
-    step is ``q_final``/``v_final``. The log is kept when the run stops early (fall or an
-    exception in the controller); ``stop_reason`` says why.
+    step is ``q_final``/``v_final``. ``limit_forces`` (n, 6, 2) are the steps' joint-limit
+    impulses / dt [N m] (:attr:`StepResult.limit_impulses`). The log is kept when the run stops
+    early (fall, numerical failure or an exception in the controller); ``stop_reason`` says why.
     """
 
     t: np.ndarray
@@ -306,11 +433,13 @@ class SimLog:
     tau: np.ndarray
     forces: np.ndarray
     in_contact: np.ndarray
+    limit_forces: np.ndarray
     q_final: np.ndarray
     v_final: np.ndarray
     fallen: bool
     fall_reason: str | None
     stop_reason: str
+    fall_kind: str | None = None
     contact_points: tuple[str, ...] = CONTACT_POINTS
 
     def __len__(self) -> int:
@@ -321,6 +450,7 @@ class SimLog:
         d = {k: np.asarray(v) for k, v in asdict(self).items() if k != "contact_points"}
         d["contact_points"] = np.array(self.contact_points)
         d["fall_reason"] = np.array(self.fall_reason or "")
+        d["fall_kind"] = np.array(self.fall_kind or "")
         return d
 
 
@@ -332,6 +462,8 @@ class Simulator:
 
     Args:
         robot: the robot (its ``model`` is used read-only; the simulator has its own ``Data``).
+            Its position and velocity limits (``q_min``, ``q_max``, ``v_max``) are the limit
+            rows of every step (``SimParams.position_limits`` / ``velocity_limits``).
         dt: shorthand for ``params.dt_s`` [s] (overrides it when given).
         mu: shorthand for ``params.mu`` [-] (overrides it when given).
         params: :class:`SimParams`; defaults documented there.
@@ -339,7 +471,8 @@ class Simulator:
         q0, v0: initial state (default: ``robot.q_standing`` at rest).
 
     ``kernel`` is the path of the step numerics in use: "compiled" or "numpy"
-    (:attr:`SimParams.kernel` resolved).
+    (:attr:`SimParams.kernel` resolved). After a fall or a numerical failure, ``fallen`` is
+    True, ``fall_reason`` says why and ``fall_kind`` which (module docstring).
     """
 
     def __init__(
@@ -386,37 +519,79 @@ class Simulator:
         self._body_pos = [oMf[fid].translation for fid in body_fids]
         self._pelvis_pos = oMf[robot.frame_id("pelvis")].translation
         self._frame_pos = (*self._contact_pos, self._pelvis_pos, *self._body_pos)
-        self._mode_solver = _ModeSolver(self.params.mu, self.params.tolerance)
+        self._v_names = [""] * self._nv
+        for name in BASE_JOINTS + ACTUATED_JOINTS:
+            self._v_names[robot.idx_v[name]] = name
+        self._init_limits()
+        self._mode_solver = _ModeSolver(self.params.mu, self.params.tolerance,
+                                        int(self.params.max_mode_solves))
         if self.params.kernel == "compiled" and _sim_kernel is None:
             raise ParameterError("SimParams.kernel = 'compiled' but the extension "
                                  "pinwalk._sim_kernel is not built (reinstall with a C "
                                  "compiler: pip install -e .); allowed: 'auto', 'numpy'")
         self.kernel = ("numpy" if self.params.kernel == "numpy" or _sim_kernel is None
                        else "compiled")
-        self._ws, self._meta = _kernel_workspace(self.params, model, self._contact_fids)
-        o = self._meta
-        self._ws_vfree = self._ws[o[_M_OVF]: o[_M_OVF] + self._nv]
+        self._ws, self._meta = _kernel_workspace(self.params, model, self._contact_fids,
+                                                 self._lim_c, self._lim_lo, self._lim_hi,
+                                                 self._lim_vmax)
+        o, nv = self._meta, self._nv
+        self._ws_vfree = self._ws[o[_M_OVF]: o[_M_OVF] + nv]
         self._ws_phi = self._ws[o[_M_OPHI]: o[_M_OPHI] + 4]
-        # warm start of the contact solve, shared by both paths: per point the contact mode of
-        # the last step, and its impulses (8,)
-        self._modes = np.zeros(4, dtype=np.int64)
-        self._lam_prev = self._ws[o[_M_OLAM]: o[_M_OLAM] + 8]
+        self._ws_cl = self._ws[o[_M_OCL]: o[_M_OCL] + _NLR]
+        self._ws_jc = self._ws[o[_M_OJC]: o[_M_OJC] + 8 * nv].reshape(8, nv)
+        # warm start of the solve, shared by both paths: per contact point the mode of the last
+        # step, then the modes of the limit rows (logged; a candidate limit row starts active),
+        # and the impulses (8 contact, then 12 limit)
+        self._modes = np.zeros(4 + _NLR, dtype=np.int64)
+        self._lam_prev = self._ws[o[_M_OLAM]: o[_M_OLAM] + _NROW]
         av = robot.actuated_v
         contiguous = bool(np.all(np.diff(av) == 1))
         self._act = slice(int(av[0]), int(av[-1]) + 1) if contiguous else av
         self._tau_max = robot.tau_max.copy()
         self._neg_tau_max = -self._tau_max
-        self._tau_full = np.zeros(self._nv)
-        self._Jc = np.zeros((8, self._nv))
+        self._tau_full = np.zeros(nv)
+        self._Jc = np.zeros((8, nv))
         self._pushes: list[Push] = []
         for push in pushes:
             self.add_push(push)
         self.reset(q0, v0)
 
+    def _init_limits(self) -> None:
+        """The limit rows' data: per actuated joint its velocity (= configuration) index and
+        its bounds (+-inf where ``SimParams`` switches a kind of limit off)."""
+        r, p = self.robot, self.params
+        if not np.array_equal(r.actuated_q, r.actuated_v):
+            raise ModelError(f"Simulator needs the same configuration and velocity index per "
+                             f"joint, got q {r.actuated_q.tolist()} and v {r.actuated_v.tolist()}")
+        n = len(ACTUATED_JOINTS)
+        lo, hi, vmax = np.full(n, -math.inf), np.full(n, math.inf), np.full(n, math.inf)
+        for k, name in enumerate(ACTUATED_JOINTS):
+            ql, qh, vm = float(r.q_min[k]), float(r.q_max[k]), float(r.v_max[k])
+            if p.position_limits:
+                if not ql < qh:  # also catches NaN
+                    raise ModelError(f"joint {name!r} has position limits [{ql:g}, {qh:g}] rad; "
+                                     "allowed: lower < upper (or SimParams(position_limits="
+                                     "False))")
+                lo[k], hi[k] = ql, qh
+            if p.velocity_limits:
+                if not vm > 0.0:
+                    raise ModelError(f"joint {name!r} has velocity limit {vm:g} rad/s; allowed: "
+                                     "> 0 (or SimParams(velocity_limits=False))")
+                vmax[k] = vm
+        self._lim_c = [int(c) for c in r.actuated_v]
+        self._lim_lo, self._lim_hi, self._lim_vmax = lo.tolist(), hi.tolist(), vmax.tolist()
+        # per joint: (its lower row, velocity index, q_min, q_max, v_max), for the loops
+        self._lim_data = [(2 * j, c, self._lim_lo[j], self._lim_hi[j], self._lim_vmax[j])
+                          for j, c in enumerate(self._lim_c)]
+
     # ------------------------------------------------------------------ state
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None,
               t: float = 0.0) -> None:
-        """Set the state (default ``robot.q_standing`` at rest) and clear the fall flag."""
+        """Set the state (default ``robot.q_standing`` at rest) and clear the fall flag.
+
+        A joint set beyond a position limit is pushed back by ``baumgarte`` of the excess per
+        step (at most at its speed limit); faster than its speed limit, the first step brings
+        it to the limit (inelastically)."""
         r = self.robot
         self.q = np.array(r.q_standing if q is None else q, dtype=float)
         self.v = np.zeros(self._nv) if v is None else np.array(v, dtype=float)
@@ -427,8 +602,14 @@ class Simulator:
         self.step_count = 0
         self.fallen = False
         self.fall_reason: str | None = None
-        self._modes[:] = _SEP
+        self.fall_kind: str | None = None
+        self._modes[:] = _NO_MODES
         self._lam_prev[:] = 0.0
+
+    @property
+    def numerical_failure(self) -> bool:
+        """The simulation stopped for a numerical failure (:data:`NUMERICAL_FAILURE_KINDS`)."""
+        return self.fall_kind in NUMERICAL_FAILURE_KINDS
 
     def add_push(self, push: Push) -> None:
         """Schedule an external push (its frame must exist)."""
@@ -461,8 +642,9 @@ class Simulator:
                 scheduled :class:`Push` es).
 
         Returns:
-            :class:`StepResult`. If the robot has already fallen, nothing is integrated and the
-            result has ``fallen=True`` (the simulation never continues in a fallen state).
+            :class:`StepResult`. If the simulation has stopped (a fall or a numerical failure),
+            nothing is integrated and the result has ``fallen=True`` (the simulation never
+            continues in a fallen state).
         """
         p = self.params
         dt = p.dt_s
@@ -490,17 +672,20 @@ class Simulator:
             act, lam, P, phi, solver, iters = self._step_numpy(q, v, a_free, Minv, gen)
         self.t += dt
         self.step_count += 1
-        reason = self._check_fall(self.v, phi)
-        if reason is not None:
-            self.fallen, self.fall_reason = True, reason
-        return StepResult(self.t, dt, self.fallen, self.fall_reason, lam.reshape(4, 2), P, act,
-                          tau, solver, iters)
+        lim = lam[4:]  # lam (10, 2): 4 contact points (x, z), then 6 joints (lower, upper)
+        fall = self._check_fall(self.v, phi, q, lim)
+        if fall is not None:
+            self.fallen = True
+            self.fall_kind, self.fall_reason = fall
+        return StepResult(self.t, dt, self.fallen, self.fall_reason, lam[:4], P, act, tau,
+                          solver, iters, lim, self.fall_kind)
 
     def _step_numpy(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray, Minv: np.ndarray,
                     gen: np.ndarray | None):
         """Steps 2-5 with NumPy (the reference of :mod:`pinwalk._sim_kernel`, and its stand-in
         when the extension is not built): sets ``q``, ``v`` and the warm start; returns
-        ``(candidates, lambda (8,), positions (4, 3), phi, solver path, iterations)``."""
+        ``(candidates, lambda (10, 2), positions (4, 3), phi, solver path, iterations)``: the
+        impulses of the 4 contact points, then of the 6 joints' (lower, upper) limit rows."""
         p = self.params
         dt = p.dt_s
         m, d = self.model, self.data
@@ -526,29 +711,56 @@ class Simulator:
             phi[2] < gap or phi[2] + dt * un[2] < 0.0,
             phi[3] < gap or phi[3] + dt * un[3] < 0.0,
         )
-        solver, iters = "none", 0
-        lam = np.zeros(8)
-        if True in act:
-            idx, rows = _CANDIDATES[act]
-            lam_a, MJt, solver, iters = self._solve_contacts(idx, rows, Jc, Minv, u_free, phi)
-            v_new = v_free + MJt @ lam_a
-            lam[rows] = lam_a
-        else:
-            self._modes[:] = _SEP
-            v_new = v_free
-        self._lam_prev[:] = lam
+        # --- limit-row candidates
+        cl, lim = self._limit_rows(q, v_free)
+        act, lam, v_new, solver, iters = self._solve_step(act, lim, Jc, Minv, v_free, u_free,
+                                                          phi, cl)
         self.q, self.v = q + dt * v_new, v_new
         return act, lam, P, phi, solver, iters
 
+    def _limit_rows(self, q: np.ndarray, v_free: np.ndarray) -> tuple[list[float], list[int]]:
+        """The limit rows (module docstring): the bias ``c_l`` of every limit row (row ``r = 2 j +
+        side``, side 0: lower, 1: upper) and the candidate rows (``s v_free + c_l < 0``)."""
+        p = self.params
+        dt, beta = p.dt_s, p.baumgarte
+        ql, vl = q.tolist(), v_free.tolist()
+        cl: list[float] = []
+        lim: list[int] = []
+        for r, c, lo, hi, vmax in self._lim_data:
+            qc, vc = ql[c], vl[c]
+            ph = qc - lo  # lower side, row r
+            if ph >= 0.0:
+                cp = ph / dt
+            else:
+                cp = beta * ph / dt
+                cp = cp if cp > -vmax else -vmax
+            cb = cp if cp < vmax else vmax
+            cl.append(cb)
+            if vc + cb < 0.0:
+                lim.append(r)
+            ph = hi - qc  # upper side, row r + 1
+            if ph >= 0.0:
+                cp = ph / dt
+            else:
+                cp = beta * ph / dt
+                cp = cp if cp > -vmax else -vmax
+            cb = cp if cp < vmax else vmax
+            cl.append(cb)
+            if cb < vc:
+                lim.append(r + 1)
+        return cl, lim
+
     def _step_compiled(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray,
                        Minv: np.ndarray, J: np.ndarray, gen: np.ndarray | None):
-        """Steps 2-5 in :mod:`pinwalk._sim_kernel`; when its mode solve fails, the step is
-        finished here by the Gauss-Seidel fallback on the kernel's W and b. Same effects and
-        result as :meth:`_step_numpy`; ``phi`` is None when the kernel's fall screen is clear."""
+        """Steps 2-5 in :mod:`pinwalk._sim_kernel`; when a mode solve fails, the step is
+        finished here (the Gauss-Seidel fallback on the kernel's W and b, then any further
+        pass in Python). Same effects and result as :meth:`_step_numpy`; ``phi`` is None when
+        the kernel's fall screen is clear."""
         nv = self._nv
-        q_new, v_new, lam, P = np.empty(nv), np.empty(nv), np.empty(8), np.empty((4, 3))
+        q_new, v_new, P = np.empty(nv), np.empty(nv), np.empty((4, 3))
+        lam = np.empty((_NROW // 2, 2))  # (the kernel's 20 impulses, the shape of the result)
         try:
-            bits, status, iters, suspect = _sim_kernel.step(
+            bits, lbits, status, iters, suspect = _sim_kernel.step(
                 self._ws, self._meta, q, v, a_free, Minv, J, gen, self._modes, q_new, v_new,
                 lam, P, *self._frame_pos)
         except TypeError as e:
@@ -556,21 +768,83 @@ class Simulator:
                                  f"shape ({nv},)") from None
         act = _ACT_MASKS[bits]
         solver = _STATUS_SOLVER[status]
-        if status == 2:  # the mode solve failed: Gauss-Seidel + polish on the kernel's W, b
-            idx, rows = _CANDIDATES[act]
-            n2 = 2 * len(idx)
+        if status == 2:  # a mode solve failed: Gauss-Seidel + polish on the kernel's W, b
+            idx, _ = _CANDIDATES[act]
+            lim = [r for r in range(_NLR) if lbits >> r & 1]
+            m = 2 * len(idx) + len(lim)
             ws, o = self._ws, self._meta
-            W = ws[o[_M_OW]: o[_M_OW] + n2 * n2].reshape(n2, n2)
-            b = ws[o[_M_OB]: o[_M_OB] + n2]
-            MJt = ws[o[_M_OMJT]: o[_M_OMJT] + nv * n2].reshape(nv, n2)
-            lam_a, solver, iters = self._gauss_seidel(idx, W, b, float(ws[o[_M_OUTOL]]))
-            v_new = self._ws_vfree + MJt @ lam_a
-            lam[rows] = lam_a
-            self._lam_prev[:] = lam
+            W = ws[o[_M_OW]: o[_M_OW] + m * m].reshape(m, m)
+            b = ws[o[_M_OB]: o[_M_OB] + m]
+            MJt = ws[o[_M_OMJT]: o[_M_OMJT] + nv * m].reshape(nv, m)
+            utol = ws[o[_M_OUTOL]: o[_M_OUTOL] + m].tolist()
+            v_free, Jc = self._ws_vfree, self._ws_jc
+            act, lam, v_new, solver, iters = self._solve_step(
+                act, lim, Jc, Minv, v_free, Jc @ v_free, self._ws_phi.tolist(),
+                self._ws_cl.tolist(), pending=(W, b, MJt, utol), iters=iters)
             q_new = q + self.params.dt_s * v_new
             suspect = True
         self.q, self.v = q_new, v_new
         return act, lam, P, (self._ws_phi.tolist() if suspect else None), solver, iters
+
+    def _solve_step(self, act: Sequence[bool], lim: Sequence[int], Jc: np.ndarray,
+                    Minv: np.ndarray, v_free: np.ndarray, u_free: np.ndarray,
+                    phi: list[float], cl: list[float], pending=None, iters: int = 0):
+        """Steps 4-5 of the module docstring: solve the NCP of the candidate contact points
+        ``act`` and limit rows ``lim``; add the rows the result violates and solve again, until
+        none is. ``pending``: a pass's ``(W, b, M^-1 J^T, slack)`` whose mode solve failed (the
+        compiled path), finished by Gauss-Seidel first. Sets the warm start; returns
+        ``(candidates, lambda (10, 2), v+, solver path, iterations)``."""
+        dt = self.params.dt_s
+        act, lim = list(act), list(lim)
+        lam2 = np.zeros((_NROW // 2, 2))
+        lam = lam2.reshape(-1)  # a view: rows 0..7 contact, 8..19 limit
+        v_new = v_free
+        solver = "none"
+        for _ in range(_MAX_PASSES):
+            idx, rows = _CANDIDATES[tuple(act)]
+            if not idx and not lim:
+                self._modes[:] = _NO_MODES
+                break
+            if pending is not None:
+                W, b, MJt, utol = pending
+                pending = None
+                lam_a, path, it = self._gauss_seidel(idx, lim, W, b, utol)
+            else:
+                lam_a, MJt, path, it = self._solve_rows(idx, rows, lim, Jc, Minv, v_free,
+                                                        u_free, phi, cl)
+            iters += it
+            if _PATH_RANK[path] > _PATH_RANK[solver]:
+                solver = path
+            v_new = v_free + MJt @ lam_a
+            if lim:
+                n2 = 2 * len(idx)
+                lam[:] = 0.0
+                lam[rows] = lam_a[:n2]
+                lam[[8 + r for r in lim]] = lam_a[n2:]
+            else:  # no limit row in this pass nor before (candidates only grow): lam[rows]
+                lam[rows] = lam_a  # covers every entry an earlier pass wrote
+            # post-check: rows left out that v+ violates join the candidates
+            added = False
+            if len(idx) < 4:
+                un = (Jc[1::2] @ v_new).tolist()
+                for k in range(4):
+                    if not act[k] and phi[k] / dt + un[k] < -_VIOLATION:
+                        act[k] = added = True
+            vl = v_new.tolist()
+            for r, c, _, _, _ in self._lim_data:
+                vc = vl[c]
+                if vc + cl[r] < -_VIOLATION and r not in lim:
+                    lim.append(r)
+                    added = True
+                if cl[r + 1] - vc < -_VIOLATION and r + 1 not in lim:
+                    lim.append(r + 1)
+                    added = True
+            if not added:
+                break
+            lim.sort()
+            u_free = Jc @ v_free  # (the pass may have used it as scratch)
+        self._lam_prev[:] = lam
+        return tuple(act), lam2, v_new, solver, iters
 
     def _generalized_wrench(self, f_ext) -> np.ndarray | None:
         """Generalized force (nv,) of the active pushes and ``f_ext``; None if there is none."""
@@ -600,88 +874,139 @@ class Simulator:
 
     def _result_fallen(self, tau: np.ndarray) -> StepResult:
         return StepResult(self.t, self.params.dt_s, True, self.fall_reason, np.zeros((4, 2)),
-                          np.zeros((4, 3)), (False,) * 4, tau)
+                          np.zeros((4, 3)), (False,) * 4, tau, "none", 0,
+                          np.zeros((_NLMAX, 2)), self.fall_kind)
 
-    def _check_fall(self, v: np.ndarray, phi: list[float] | None) -> str | None:
-        """Fall reasons, evaluated on the new velocity and the step-start kinematics.
-        ``phi`` None: the compiled kernel screened these conditions and none holds."""
+    def _check_fall(self, v: np.ndarray, phi: list[float] | None, q_start: np.ndarray,
+                    lim: np.ndarray) -> tuple[str, str] | None:
+        """``(fall_kind, reason)`` of a fall or numerical failure, evaluated on the new velocity
+        and the step-start kinematics; None if there is none. ``phi`` None: the compiled kernel
+        screened these conditions and none holds."""
         if phi is None:
             return None
         p = self.params
+        at = f"at t = {self.t:.4f} s"
         vl = v.tolist()
         vmax = max(max(vl), -min(vl))  # = max |v_i| for finite v (NaN: the sum check below)
         if not (vmax <= p.fall_max_speed and math.isfinite(sum(vl))):
-            vmax = float(abs(v).max())  # NaN-propagating, as reported
-            if not math.isfinite(vmax):
-                return f"non-finite state at t = {self.t:.4f} s"
-            if vmax > p.fall_max_speed:
-                return f"blow-up: |v| = {vmax:.3g} > {p.fall_max_speed:g} at t = {self.t:.4f} s"
+            bad = [k for k, x in enumerate(vl) if not math.isfinite(x)]
+            if bad:
+                return ("numerical_failure", f"numerical_failure: non-finite velocity "
+                        f"v[{self._v_names[bad[0]]}] = {vl[bad[0]]} {at}")
+            k = int(np.argmax(np.abs(v)))
+            if abs(vl[k]) > p.fall_max_speed:
+                return ("numerical_failure", f"numerical_failure: |v[{self._v_names[k]}]| = "
+                        f"{abs(vl[k]):.3g} > {p.fall_max_speed:g} {at}")
         dmin = min(phi)
         if dmin < -p.fall_penetration_m:
             k = phi.index(dmin)
-            return (f"{CONTACT_POINTS[k]} penetrates {-dmin * 1e3:.1f} mm > "
-                    f"{p.fall_penetration_m * 1e3:.1f} mm at t = {self.t:.4f} s")
-        zp = float(self._pelvis_pos[2])
-        if zp < p.fall_pelvis_height_m:
-            return (f"pelvis height {zp:.3f} m < {p.fall_pelvis_height_m:.3f} m at "
-                    f"t = {self.t:.4f} s")
+            return ("penetration", f"penetration: {CONTACT_POINTS[k]} is {-dmin * 1e3:.1f} mm in "
+                    f"the ground (> {p.fall_penetration_m * 1e3:.1f} mm) {at}: the contact "
+                    "step did not hold it (a numerical failure, not a fall)")
         clearance = p.fall_body_clearance_m
-        for pos in self._body_pos:
-            if pos[2] < clearance:
-                break
-        else:
-            return None
         for name, pos in zip(BODY_CHECK_FRAMES, self._body_pos, strict=True):
             z = float(pos[2])
             if z < clearance:
-                return f"{name} touched the ground (z = {z:.3f} m) at t = {self.t:.4f} s"
+                return ("body_contact", f"fall: {name} touched the ground (z = {z * 1e3:.1f} "
+                        f"mm < {clearance * 1e3:.1f} mm) {at}{self._limits_held(q_start, lim)}")
+        zp = float(self._pelvis_pos[2])
+        if zp < p.fall_pelvis_height_m:
+            return ("pelvis_low", f"fall: pelvis height {zp:.3f} m < "
+                    f"{p.fall_pelvis_height_m:.3f} m {at}{self._limits_held(q_start, lim)}")
         return None
 
-    # ------------------------------------------------------------------ contact NCP
-    def _solve_contacts(self, idx: tuple[int, ...], rows: slice | list[int], Jc: np.ndarray,
-                        Minv: np.ndarray, u_free: np.ndarray, phi: list[float]
-                        ) -> tuple[np.ndarray, np.ndarray, str, int]:
-        """Solve the planar Coulomb NCP for the active points ``idx`` (contact rows ``rows``);
-        see the module docstring. ``u_free`` is scratch: its active rows become ``b``.
+    def _limits_held(self, q: np.ndarray, lim: np.ndarray) -> str:
+        """The joints whose limit rows carried an impulse in the step (fall reasons): at a stop
+        (``c_pos <= v_max``: the stop bounds the row) or at the speed limit."""
+        dt = self.params.dt_s
+        held = []
+        for j, name in enumerate(ACTUATED_JOINTS):
+            vmax = self._lim_vmax[j]
+            for side, bound in ((0, self._lim_lo[j]), (1, self._lim_hi[j])):
+                if lim[j, side] > 0.0:
+                    qc = float(q[self._lim_c[j]])
+                    if (bound - qc if side else qc - bound) / dt <= vmax:
+                        held.append(f"{name} {('lower', 'upper')[side]} stop ({bound:+.3g} rad)")
+                    else:
+                        held.append(f"{name} speed limit ({('-', '+')[side]}{vmax:g} rad/s)")
+        return f"; at a limit: {', '.join(held)}" if held else ""
 
-        Returns ``(lambda (2n,), M^-1 J^T (nv, 2n), solver path, iterations)``.
+    # ------------------------------------------------------------------ limit/contact NCP
+    def _solve_rows(self, idx: tuple[int, ...], rows: slice | list[int], lim: list[int],
+                    Jc: np.ndarray, Minv: np.ndarray, v_free: np.ndarray, u_free: np.ndarray,
+                    phi: list[float], cl: list[float]
+                    ) -> tuple[np.ndarray, np.ndarray, str, int]:
+        """Solve the NCP of the contact points ``idx`` (contact rows ``rows``) and the limit
+        rows ``lim``; see the module docstring. ``u_free`` (the 8 contact rows' free
+        velocities) is scratch.
+
+        Returns ``(lambda (2n + nl,), M^-1 J^T (nv, 2n + nl), solver path, iterations)``.
         """
         p = self.params
-        dt, tol = p.dt_s, p.tolerance
-        n = len(idx)
-        J = Jc[rows]
-        b = u_free[rows]  # a view for contiguous rows (u_free is not needed afterwards)
+        dt, tol, reg, beta = p.dt_s, p.tolerance, p.regularization, p.baumgarte
+        n, nl = len(idx), len(lim)
+        n2 = 2 * n
+        m = n2 + nl
+        if nl:
+            J = np.zeros((m, self._nv))
+            if n:
+                J[:n2] = Jc[rows]
+            for i, r in enumerate(lim):
+                J[n2 + i, self._lim_c[r >> 1]] = -1.0 if r & 1 else 1.0
+        else:
+            J = Jc[rows]
         MJt = Minv @ J.T
         W = J @ MJt
-        wbar = float(W[1, 1])  # scale of the Delassus matrix [1/kg] (first normal diagonal)
-        W.ravel()[:: 2 * n + 1] += p.regularization * wbar + 1e-300
-        beta = p.baumgarte
         cn = [phi[k] / dt if phi[k] >= 0.0 else beta * phi[k] / dt for k in idx]
-        b[1::2] += cn
-        utol = 10.0 * tol * wbar + 1e-12  # velocity slack matching the impulse slack
-        # 1) warm-started contact modes, refined by active-set (mode) iterations
+        if nl:
+            b = np.empty(m)
+            b[:n2] = u_free[rows]
+            b[1:n2:2] += cn
+        else:  # u_free is scratch (a later pass recomputes it): b may be a view of it
+            b = u_free[rows]
+            b[1::2] += cn
+        if n:
+            wbar = float(W[1, 1])  # scale of the contact rows [1/kg] (first normal diagonal)
+            W.ravel()[: n2 * (m + 1): m + 1] += reg * wbar + 1e-300
+            utol = [10.0 * tol * wbar + 1e-12] * m  # velocity slack ~ the impulse slack
+        else:
+            utol = [0.0] * m
+        vl = v_free.tolist() if nl else None
+        for i, r in enumerate(lim):
+            ri = n2 + i
+            wr = float(W[ri, ri])
+            W[ri, ri] = wr + (reg * wr + 1e-300)
+            utol[ri] = 10.0 * tol * wr + 1e-12
+            vc = vl[self._lim_c[r >> 1]]
+            b[ri] = (-vc if r & 1 else vc) + cl[r]
+        # 1) warm-started contact modes (limit rows start active), refined by active-set
+        #    (mode) iterations
         prev = self._modes.tolist()
-        bn = b[1::2].tolist()
+        bn = b[1:n2:2].tolist()
         modes = [_STICK if prev[k] == _SEP and bn[j] < 0.0 else prev[k]
-                 for j, k in enumerate(idx)]
+                 for j, k in enumerate(idx)] + [_LACT] * nl
         lam, modes, nsolve = self._mode_solver.iterate(W, b, modes, utol)
         if lam is not None:
-            self._store(idx, modes)
+            self._store(idx, lim, modes)
             return lam, MJt, "mode", nsolve
-        lam, solver, iters = self._gauss_seidel(idx, W, b, utol)
+        lam, solver, iters = self._gauss_seidel(idx, lim, W, b, utol)
         return lam, MJt, solver, iters
 
-    def _gauss_seidel(self, idx: tuple[int, ...], W: np.ndarray, b: np.ndarray, utol: float
-                      ) -> tuple[np.ndarray, str, int]:
+    def _gauss_seidel(self, idx: tuple[int, ...], lim: list[int], W: np.ndarray, b: np.ndarray,
+                      utol: list[float]) -> tuple[np.ndarray, str, int]:
         """The fallback when the warm-started mode solve fails (both paths): projected block
-        Gauss-Seidel with exact local 2-d solves, warm-started from the previous impulses, then
-        the mode iterations from the modes of its result. Returns ``(lambda (2n,), solver
-        path, sweeps)``."""
+        Gauss-Seidel with exact local 2-d solves per contact point and the 1-d projection
+        ``lambda_l = max(0, -r_l / W_ll)`` per limit row, warm-started from the previous
+        impulses, then the mode iterations from the modes of its result. Returns ``(lambda
+        (2n + nl,), solver path, sweeps)``."""
         p = self.params
         mu, tol = p.mu, p.tolerance
-        n = len(idx)
+        n, nl = len(idx), len(lim)
+        n2 = 2 * n
+        m = n2 + nl
         pl = self._lam_prev.tolist()
-        lam_gs = [v for k in idx for v in (pl[2 * k], pl[2 * k + 1])]
+        lam_gs = ([v for k in idx for v in (pl[2 * k], pl[2 * k + 1])]
+                  + [pl[8 + r] for r in lim])
         Wl = W.tolist()
         bl = b.tolist()
         it = 0
@@ -691,7 +1016,7 @@ class Simulator:
                 jt, jn = 2 * j, 2 * j + 1
                 rt, rn = bl[jt], bl[jn]
                 Wt, Wn = Wl[jt], Wl[jn]
-                for i in range(2 * n):
+                for i in range(m):
                     if i != jt and i != jn:
                         li = lam_gs[i]
                         rt += Wt[i] * li
@@ -699,32 +1024,47 @@ class Simulator:
                 lt, ln = _local_solve(Wt[jt], Wt[jn], Wn[jn], rt, rn, mu)
                 delta = max(delta, abs(lt - lam_gs[jt]), abs(ln - lam_gs[jn]))
                 lam_gs[jt], lam_gs[jn] = lt, ln
+            for ri in range(n2, m):
+                Wr = Wl[ri]
+                r = bl[ri]
+                for i in range(m):
+                    if i != ri:
+                        r += Wr[i] * lam_gs[i]
+                ll = -r / Wr[ri]
+                if not ll > 0.0:
+                    ll = 0.0
+                delta = max(delta, abs(ll - lam_gs[ri]))
+                lam_gs[ri] = ll
             if delta < tol:
                 break
         lam_arr = np.array(lam_gs)
         # polish: mode iterations started from the modes of the Gauss-Seidel result
-        modes = _modes_of(lam_arr, W @ lam_arr + b, mu, tol)
+        modes = _modes_of(lam_arr, W @ lam_arr + b, mu, tol, n)
         lam, modes2, _ = self._mode_solver.iterate(W, b, modes, utol)
         if lam is not None:
-            self._store(idx, modes2)
+            self._store(idx, lim, modes2)
             return lam, "gs", it
-        self._store(idx, modes)
+        self._store(idx, lim, modes)
         return lam_arr, "gs-inexact", it
 
-    def _store(self, idx: tuple[int, ...], modes: list[int]) -> None:
-        """Keep the modes of this step's points ``idx`` as the next step's warm start (the
-        step keeps its impulses in ``_lam_prev``)."""
-        new_modes = [_SEP, _SEP, _SEP, _SEP]
+    def _store(self, idx: tuple[int, ...], lim: list[int], modes: list[int]) -> None:
+        """Keep the modes of this pass's contact points ``idx`` (the next step's warm start)
+        and limit rows ``lim`` (the step keeps its impulses in ``_lam_prev``)."""
+        new_modes = list(_NO_MODES)
         for j, k in enumerate(idx):
             new_modes[k] = modes[j]
+        n = len(idx)
+        for i, r in enumerate(lim):
+            new_modes[4 + r] = modes[n + i]
         self._modes[:] = new_modes
 
     # ------------------------------------------------------------------ run loop
     def run(self, controller: Controller, T: float, *, stop_on_fall: bool = True) -> SimLog:
         """Run ``controller(t, q, v) -> tau (6,)`` for ``T`` seconds, logging every step.
 
-        Stops early when the robot falls (``stop_on_fall``). If the controller raises, the log
-        of the completed steps is stored in ``self.last_log`` before the exception propagates.
+        Stops early when the simulation stops (a fall or a numerical failure;
+        ``stop_on_fall``). If the controller raises, the log of the completed steps is stored
+        in ``self.last_log`` before the exception propagates.
         """
         check_range("T", T, 0.0, 1e6, unit="s")
         n = int(round(T / self.params.dt_s))
@@ -733,6 +1073,7 @@ class Simulator:
         qs, vs = np.empty((n, nq)), np.empty((n, nv))
         taus = np.empty((n, 6))
         fs = np.empty((n, 4, 2))
+        ls = np.empty((n, _NLMAX, 2))
         cs = np.empty((n, 4), dtype=bool)
         k = 0
         stop = "completed"
@@ -747,6 +1088,7 @@ class Simulator:
                 res = self.step(tau)
                 ts[k], qs[k], vs[k] = t, q, v
                 taus[k], fs[k], cs[k] = res.tau, res.forces, res.in_contact
+                ls[k] = res.limit_impulses / res.dt_s
                 k += 1
                 if res.fallen and stop_on_fall:
                     stop = f"fallen: {res.fall_reason}"
@@ -757,9 +1099,9 @@ class Simulator:
         finally:
             self.last_log = SimLog(
                 t=ts[:k].copy(), q=qs[:k].copy(), v=vs[:k].copy(), tau=taus[:k].copy(),
-                forces=fs[:k].copy(), in_contact=cs[:k].copy(), q_final=self.q.copy(),
-                v_final=self.v.copy(), fallen=self.fallen, fall_reason=self.fall_reason,
-                stop_reason=stop,
+                forces=fs[:k].copy(), in_contact=cs[:k].copy(), limit_forces=ls[:k].copy(),
+                q_final=self.q.copy(), v_final=self.v.copy(), fallen=self.fallen,
+                fall_reason=self.fall_reason, stop_reason=stop, fall_kind=self.fall_kind,
             )
         return self.last_log
 
@@ -802,35 +1144,47 @@ def _local_solve(a: float, c: float, dd: float, bt: float, bn: float,
 
 
 class _ModeSolver:
-    """Exact NCP impulses for fixed contact modes, and the active-set iterations on the modes.
+    """Exact NCP impulses for fixed modes, and the active-set iterations on the modes.
 
-    For a mode per point, the NCP reduces to linear equations: stick fixes ``u = 0`` with both
+    A mode tuple lists the contact points (modes ``_SEP`` .. ``_SLIDE_NEG``, two rows each:
+    tangential, normal) and then the limit rows (``_LSEP`` / ``_LACT``, one row each). For a
+    mode per entry, the NCP reduces to linear equations: stick fixes ``u = 0`` with both
     impulses free, slide fixes ``u_n = 0`` with ``lambda_t = +-mu lambda_n`` (one free impulse),
-    separate fixes ``lambda = 0``. With the generator ``lambda = G x`` of the free impulses and
-    the rows E of the fixed velocities, ``E (W G x + b) = 0``. G and E depend on the modes (and
-    mu) only, so they are built once per mode tuple and cached; when every point sticks, the
-    system is ``W lambda = -b`` itself (W symmetric positive definite: Cholesky).
+    separate fixes ``lambda = 0``; an active limit row fixes ``u_l = 0`` with its impulse free,
+    an inactive one ``lambda_l = 0``. With the generator ``lambda = G x`` of the free impulses
+    and the rows E of the fixed velocities, ``E (W G x + b) = 0``. G and E depend on the modes
+    (and mu) only, so they are built once per mode tuple and cached; when every point sticks
+    and every limit row is active, the system is ``W lambda = -b`` itself (W symmetric positive
+    definite: Cholesky).
 
     Args:
-        mu: friction coefficient. tol: impulse slack of the NCP checks [N s].
+        mu: friction coefficient. tol: impulse slack of the NCP checks [N s]. max_solves: mode
+            solves before :meth:`iterate` gives up.
     """
 
-    def __init__(self, mu: float, tol: float) -> None:
-        self.mu, self.tol = mu, tol
+    def __init__(self, mu: float, tol: float, max_solves: int = 16) -> None:
+        self.mu, self.tol, self.max_solves = mu, tol, max_solves
         self._systems: dict[tuple[int, ...], tuple[np.ndarray | None, np.ndarray | None]] = {}
 
     def _system(self, modes: tuple[int, ...]) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """``(G, E)`` of ``modes``; ``(None, None)`` when every point sticks."""
+        """``(G, E)`` of ``modes``; ``(None, None)`` when every row is an equation."""
         sys_ = self._systems.get(modes)
         if sys_ is not None:
             return sys_
-        if all(mk == _STICK for mk in modes):
+        if all(mk == _STICK or mk == _LACT for mk in modes):
             sys_ = (None, None)
         else:
             eq_rows: list[int] = []
             gcols: list[tuple[int, float | None]] = []  # (row of lambda_n or t, friction slope)
-            for j, mk in enumerate(modes):
-                jt, jn = 2 * j, 2 * j + 1
+            row = 0
+            for mk in modes:
+                if mk >= _LSEP:  # a limit row
+                    if mk == _LACT:
+                        gcols.append((row, None))
+                        eq_rows.append(row)
+                    row += 1
+                    continue
+                jt, jn = row, row + 1
                 if mk == _STICK:
                     gcols.append((jt, None))
                     gcols.append((jn, None))
@@ -838,11 +1192,12 @@ class _ModeSolver:
                 elif mk in (_SLIDE_POS, _SLIDE_NEG):
                     gcols.append((jn, self.mu if mk == _SLIDE_POS else -self.mu))
                     eq_rows.append(jn)
-            G = np.zeros((2 * len(modes), len(gcols)))
-            for ci, (row, slope) in enumerate(gcols):
-                G[row, ci] = 1.0
+                row += 2
+            G = np.zeros((row, len(gcols)))
+            for ci, (r, slope) in enumerate(gcols):
+                G[r, ci] = 1.0
                 if slope is not None:
-                    G[row - 1, ci] = slope
+                    G[r - 1, ci] = slope
             sys_ = (G, np.array(eq_rows, dtype=np.intp))
         self._systems[modes] = sys_
         return sys_
@@ -854,31 +1209,38 @@ class _ModeSolver:
         if G is None:
             _, x, info = lapack.dposv(W, -b)
             return x if info == 0 else None
-        if not len(E):  # every point separates
+        if not len(E):  # every row separates
             return np.zeros(len(b))
         _, _, x, info = lapack.dgesv((W @ G)[E], -b[E])
         if info != 0:
             return None
         return G @ x
 
-    def iterate(self, W: np.ndarray, b: np.ndarray, modes: list[int], utol: float,
-                max_solves: int = 8) -> tuple[np.ndarray | None, list[int], int]:
-        """Active-set iterations on the contact modes (primal-dual active-set style).
+    def iterate(self, W: np.ndarray, b: np.ndarray, modes: list[int], utol: Sequence[float]
+                ) -> tuple[np.ndarray | None, list[int], int]:
+        """Active-set iterations on the modes (primal-dual active-set style).
 
-        Solve for the current modes; if an NCP condition fails, switch the offending points
+        Solve for the current modes; if an NCP condition fails, switch the offending entries
         (negative normal impulse -> separate; penetrating separated point -> stick; stick
         outside the cone -> slide on that edge; slide whose velocity does not oppose the
-        friction -> stick) and repeat. Returns ``(lambda, modes, number of solves)`` or
-        ``(None, modes, n)``.
+        friction -> stick; active limit row with a negative impulse -> inactive; inactive limit
+        row whose velocity violates it -> active) and repeat. Switching all of them at once can
+        cycle (a heel toggling between stick and separate while a limit row settles); when the
+        switched modes were already visited, from then on only the first offending entry
+        switches (Murty's least-index rule, finite for the LCP part; :func:`_single_switch`).
+        ``utol``: the velocity slack of each row. Returns ``(lambda, modes, number of solves)``
+        or ``(None, modes, n)``.
 
         The mode solve makes the mode's equalities hold exactly (stick: u = 0; slide: u_n = 0,
-        lambda_t = +-mu lambda_n; separate: lambda = 0), so when no point needs a switch, every
-        remaining NCP inequality has been checked and ``lambda`` solves the NCP. The
-        velocities ``u`` are needed only by separated and sliding points, so an all-stick
-        solve does not compute them.
+        lambda_t = +-mu lambda_n; separate: lambda = 0; limit row: u_l = 0 or lambda_l = 0),
+        so when no entry needs a switch, every remaining NCP inequality has been checked and
+        ``lambda`` solves the NCP. The velocities ``u`` are needed only by separated and
+        sliding entries, so a solve where every row is an equation does not compute them.
         """
-        mu, tol = self.mu, self.tol
+        mu, tol, max_solves = self.mu, self.tol, self.max_solves
         modes = list(modes)
+        seen = None  # the modes visited (from the first switch on)
+        single = False
         for ns in range(1, max_solves + 1):
             G, E = self._system(tuple(modes))
             lam = self.solve(W, b, G, E)
@@ -886,35 +1248,81 @@ class _ModeSolver:
                 return None, modes, ns
             u = (W @ lam + b).tolist() if G is not None else None
             ll = lam.tolist()
-            changed = False
+            switches: list[tuple[int, int]] = []
+            row = 0
             for j, mk in enumerate(modes):
-                lt, ln = ll[2 * j], ll[2 * j + 1]
                 new = mk
-                if mk == _SEP:
-                    if u[2 * j + 1] < -utol:
+                if mk >= _LSEP:  # a limit row
+                    if mk == _LSEP:
+                        if u[row] < -utol[row]:
+                            new = _LACT
+                    elif ll[row] < -tol:
+                        new = _LSEP
+                    row += 1
+                else:
+                    jt, jn = row, row + 1
+                    lt, ln = ll[jt], ll[jn]
+                    if mk == _SEP:
+                        if u[jn] < -utol[jn]:
+                            new = _STICK
+                    elif ln < -tol:
+                        new = _SEP
+                    elif mk == _STICK:
+                        if abs(lt) > mu * ln + tol:
+                            new = _SLIDE_POS if lt > 0.0 else _SLIDE_NEG
+                    elif mk == _SLIDE_POS:
+                        if u[jt] > utol[jt]:
+                            new = _STICK
+                    elif u[jt] < -utol[jt]:
                         new = _STICK
-                elif ln < -tol:
-                    new = _SEP
-                elif mk == _STICK:
-                    if abs(lt) > mu * ln + tol:
-                        new = _SLIDE_POS if lt > 0.0 else _SLIDE_NEG
-                elif mk == _SLIDE_POS:
-                    if u[2 * j] > utol:
-                        new = _STICK
-                elif u[2 * j] < -utol:
-                    new = _STICK
+                    row += 2
                 if new != mk:
-                    modes[j] = new
-                    changed = True
-            if not changed:
+                    switches.append((j, new))
+            if not switches:
                 return lam, modes, ns
+            if seen is None:
+                seen = {tuple(modes)}
+            if not single:
+                trial = list(modes)
+                for j, new in switches:
+                    trial[j] = new
+                if tuple(trial) in seen:
+                    single = True
+                else:
+                    modes = trial
+            if single:
+                modes = _single_switch(modes, switches, ll, seen)
+            seen.add(tuple(modes))
         return None, modes, max_solves
 
 
-def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float) -> list[int]:
+def _single_switch(modes: list[int], switches: list[tuple[int, int]], ll: list[float],
+                   seen: set[tuple[int, ...]]) -> list[int]:
+    """One switch of :meth:`_ModeSolver.iterate` in its least-index phase: the first offending
+    entry whose switch leads to modes not yet visited. A sticking point with a negative normal
+    impulse whose separation was already tried (it penetrated) slides instead, in the sense of
+    its sticking friction impulse ``ll[2 j]`` (contacts come first: entry j has rows 2j, 2j+1).
+    If every switch revisits, the first one is taken."""
+    for j, new in switches:
+        options = [new]
+        if modes[j] == _STICK and new == _SEP:
+            options.append(_SLIDE_POS if ll[2 * j] > 0.0 else _SLIDE_NEG)
+        for o in options:
+            trial = list(modes)
+            trial[j] = o
+            if tuple(trial) not in seen:
+                return trial
+    trial = list(modes)
+    trial[switches[0][0]] = switches[0][1]
+    return trial
+
+
+def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float, n: int) -> list[int]:
+    """The modes of impulses ``lam`` with row velocities ``u``: ``n`` contact points, then the
+    limit rows."""
     ll, uu = lam.tolist(), u.tolist()
     modes = []
-    for j in range(len(ll) // 2):
+    for j in range(n):
         lt, ln = ll[2 * j], ll[2 * j + 1]
         if ln <= tol:
             modes.append(_SEP)
@@ -923,25 +1331,32 @@ def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float) -> list[int
         else:
             modes.append(_SLIDE_POS if lt > 0.0 or (lt == 0.0 and uu[2 * j] < 0.0)
                          else _SLIDE_NEG)
+    modes += [_LACT if x > tol else _LSEP for x in ll[2 * n:]]
     return modes
 
 
 # ---------------------------------------------------------------------- compiled kernel
-def _kernel_workspace(p: SimParams, model: pin.Model, contact_fids: Sequence[int]
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def _kernel_workspace(p: SimParams, model: pin.Model, contact_fids: Sequence[int],
+                      lim_c: Sequence[int], lo: Sequence[float], hi: Sequence[float],
+                      vmax: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
     """The float64 workspace and int64 meta array of :mod:`pinwalk._sim_kernel`.
 
     The workspace holds the parameters (enum P_* of the kernel), then v_free (nv), phi (4), the
-    velocity slack, b (8), W (8 x 8), M^-1 J^T (nv x 8) - the last three packed for the step's
-    n active points, (2n,), (2n, 2n), (nv, 2n) - and the warm-start impulses (8). Meta holds
-    nv, the workspace size, the offsets, then the support mask (4 x nv): 1 where joint
-    velocity c moves contact point k (the columns of its frame Jacobian).
+    limit rows' biases c_l (12), the per-row velocity slack (20), b (20), W (20 x 20), M^-1 J^T
+    (nv x 20) - the last four packed for the pass's m candidate rows, (m,), (m,), (m, m),
+    (nv, m) - the warm-start impulses (8 contact + 12 limit), the contact Jacobian rows (8 x nv)
+    and the limits (q_min, q_max, v_max: 6 each; +-inf where switched off). Meta holds nv, the
+    workspace size, the number of limited joints, the offsets, the velocity index of each
+    limited joint (6 slots), then the support mask (4 x nv): 1 where joint velocity c moves
+    contact point k (the columns of its frame Jacobian).
     """
     nv = model.nv
     par = (p.dt_s, p.mu, p.contact_gap_m, p.baumgarte, p.regularization, p.tolerance,
            p.fall_max_speed, p.fall_penetration_m, p.fall_pelvis_height_m,
-           p.fall_body_clearance_m)
-    sizes = (len(par), nv, 4, 1, 8, 64, 8 * nv, 8)  # par, v_free, phi, utol, b, W, MJt, lam
+           p.fall_body_clearance_m, float(p.max_mode_solves))
+    # par, v_free, phi, c_l, utol, b, W, MJt, lam, Jc, limits
+    sizes = (len(par), nv, 4, _NLR, _NROW, _NROW, _NROW * _NROW, _NROW * nv, _NROW, 8 * nv,
+             3 * _NLMAX)
     offsets = np.cumsum((0, *sizes))
     mask = np.zeros((4, nv), dtype=np.int64)
     for k, fid in enumerate(contact_fids):
@@ -949,7 +1364,13 @@ def _kernel_workspace(p: SimParams, model: pin.Model, contact_fids: Sequence[int
             if j > 0:  # joint 0 is the universe
                 jm = model.joints[j]
                 mask[k, jm.idx_v: jm.idx_v + jm.nv] = 1
-    meta = np.array([nv, offsets[-1], *offsets[:-1], *mask.ravel()], dtype=np.int64)
+    nl = len(lim_c)
+    if nl > _NLMAX:
+        raise ParameterError(f"{nl} limited joints; the kernel holds at most {_NLMAX}")
+    lidx = [*lim_c, *([0] * (_NLMAX - nl))]
+    meta = np.array([nv, offsets[-1], nl, *offsets[:-1], *lidx, *mask.ravel()], dtype=np.int64)
     ws = np.zeros(int(offsets[-1]))
     ws[: len(par)] = par
+    pad = [0.0] * (_NLMAX - nl)
+    ws[offsets[-2]:] = [*lo, *pad, *hi, *pad, *vmax, *pad]
     return ws, meta

@@ -6,10 +6,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from pinwalk import gait
 from pinwalk import sim as sim_mod
 from pinwalk.errors import ModelError, ParameterError
-from pinwalk.robot import CONTACT_POINTS, load_robot
-from pinwalk.sim import Push, SimParams, Simulator
+from pinwalk.gait import walk
+from pinwalk.plants.base import InitialState
+from pinwalk.plants.robot import RobotPlant
+from pinwalk.robot import ACTUATED_JOINTS, CONTACT_POINTS, load_robot
+from pinwalk.sim import FALL_KINDS, NUMERICAL_FAILURE_KINDS, Push, SimParams, Simulator
+from pinwalk.stabilizers import make_stabilizer
 
 G = 9.8  # thesis gravity, load_robot/SimParams default
 
@@ -250,6 +255,8 @@ def test_push_and_fall_detection_keeps_log(robot):
     sim = Simulator(robot, pushes=[Push("shoulder", 0.1, 0.2, (400.0, 0.0))])
     log = sim.run(posture_controller(robot, kp=800.0, kd=40.0), 3.0)
     assert log.fallen and log.stop_reason.startswith("fallen")
+    assert sim.fall_kind in FALL_KINDS and not sim.numerical_failure
+    assert log.fall_kind == sim.fall_kind and log.fall_reason.startswith("fall: ")
     assert 0 < len(log) < 3000
     assert log.t[-1] < 3.0
     q, t = sim.q.copy(), sim.t
@@ -314,3 +321,199 @@ def test_bad_push_and_torque(robot):
 def test_repr_shows_params(robot):
     s = repr(Simulator(robot, dt=5e-4, mu=0.6))
     assert "dt_s=0.0005" in s and "mu=0.6" in s
+
+
+# ----------------------------------------------------------------------------- joint limits
+def _suspended(robot, kernel, **params):
+    """The robot 1 m above the ground without gravity: no contact candidate, so the limit rows
+    act alone; with zero initial velocity, only the applied torque does work."""
+    q0 = robot.q_standing.copy()
+    q0[robot.idx_q["base_z"]] += 1.0
+    return Simulator(robot, q0=q0, params=SimParams(gravity_mps2=0.0, kernel=kernel, **params))
+
+
+def _drive(sim, tau, n):
+    """Step ``sim`` ``n`` times under the constant torques ``tau``; per step: the state before,
+    the result, the impulse's kinetic-energy change at fixed q, ``1/2 (v+^T M v+ - v_free^T M
+    v_free)`` (``v_free`` from ABA at the step start, ``M`` from CRBA), the free kinetic energy,
+    and ``diag(M^-1)``."""
+    m, d = sim.model, sim.model.createData()
+    tf = np.zeros(sim.model.nv)
+    tf[sim.robot.actuated_v] = tau
+    out = []
+    for _ in range(n):
+        q, v = sim.q.copy(), sim.v.copy()
+        v_free = v + sim.params.dt_s * pin.aba(m, d, q, v, tf)
+        M = pin.crba(m, d, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        res = sim.step(tau)
+        k_free = 0.5 * v_free @ M @ v_free
+        out.append((q, v, res, 0.5 * sim.v @ M @ sim.v - k_free, k_free,
+                    np.diag(np.linalg.inv(M))))
+    return out
+
+
+def _slack(sim, rows, lam_max):
+    """What an active limit row leaves of its bound, from the solver's construction: the mode
+    solve makes ``(W + eps) lambda + b = 0`` exact, so the true row velocity misses its bound by
+    ``eps lambda`` (``eps = regularization W_ll``), and an inactive row is accepted down to the
+    velocity slack ``10 tol W_ll + 1e-12``; ``W_ll = (M^-1)_cc``. Returns the velocity slack
+    [rad/s] with the largest ``W_ll`` of the run; a position overshoot is then at most ``dt``
+    times this per step, of which Baumgarte removes ``beta`` per step: ``dt slack / beta``."""
+    p = sim.params
+    w = max(float(r[5][c]) for r in rows for c in sim.robot.actuated_v)
+    return p.regularization * w * lam_max + 10.0 * p.tolerance * w + 1e-12
+
+
+def test_knee_stop_is_inelastic_and_never_adds_energy(robot, kernel):
+    """A constant -5 N m drives the suspended robot's left knee into its lower stop (q = 0); it
+    arrives at ~8 rad/s, below its speed limit (10 rad/s; a larger torque reaches that first).
+
+    - the knee never passes the stop by more than the solver's slack allows (``_slack``:
+      3e-9 rad here; measured 7e-12 rad), and after the impact it rests on it;
+    - every limit impulse is >= 0;
+    - the impact is inelastic (no restitution): in the impact step the knee's velocity is
+      exactly -phi/dt (it closes the remaining gap and stops on the stop), the next steps ~0;
+    - in every step the impulses change the kinetic energy at fixed q by ``-lambda c -
+      lambda^T W lambda / 2 <= 0`` (module docstring): they never add energy, to round-off
+      (1e-12 of the kinetic energy: a few hundred float operations). The torque does work only
+      while the knee moves (tau dq); at the stop dq = 0 and it does none.
+    """
+    knee = ACTUATED_JOINTS.index("left_knee")
+    c = robot.actuated_v[knee]
+    tau = np.zeros(6)
+    tau[knee] = -5.0
+    sim = _suspended(robot, kernel)
+    rows = _drive(sim, tau, 300)
+    lam = np.array([r[2].limit_impulses for r in rows])
+    assert np.all(lam >= 0.0)
+    knee_lam = lam[:, knee, 0]
+    hit = int(np.argmax(knee_lam > 0.0))
+    assert knee_lam[hit] > 0.0 and 10 < hit < 250  # the knee reaches its stop (measured 182)
+    dt, beta, q_min = sim.params.dt_s, sim.params.baumgarte, robot.q_min[knee]
+    slack = _slack(sim, rows, lam.max())
+    q_after = np.array([r[0][c] for r in rows[1:]] + [sim.q[c]])
+    assert q_after.min() >= q_min - dt * slack / beta
+    q_hit, v_hit = rows[hit][0][c], rows[hit][1][c]
+    assert -robot.v_max[knee] < v_hit < -1.0  # it arrives fast (measured -8 rad/s)
+    v_after_hit = rows[hit + 1][1][c]
+    assert v_after_hit == pytest.approx(-(q_hit - q_min) / dt, abs=slack)
+    assert np.all(np.abs([r[1][c] for r in rows[hit + 2:]]) <= slack + 1e-12)
+    assert np.all(knee_lam[hit + 1:] > 0.0)  # resting on the stop, the torque pushing
+    for _, _, res, dk, k_free, _ in rows:
+        assert dk <= 1e-12 * (1.0 + k_free)
+        assert not res.fallen
+    assert rows[hit][3] < -1e-3  # the impact step dissipates (measured -4.5 mJ)
+
+
+def test_speed_limit_holds_under_a_constant_torque(robot, kernel):
+    """A constant -200 N m on the suspended robot's left hip: the hip accelerates to its speed
+    limit (8 rad/s) in ~30 ms, is held there (the actuator delivers no torque beyond it) until it
+    reaches its stop (-1.9 rad), and stops there. |v| of every joint stays within v_max + the
+    solver's slack (``_slack``: 3e-6 rad/s here; measured 6e-10), the limit impulses are >= 0
+    and never add energy (as for the stop)."""
+    hip = ACTUATED_JOINTS.index("left_hip")
+    c = robot.actuated_v[hip]
+    tau = np.zeros(6)
+    tau[hip] = -200.0
+    sim = _suspended(robot, kernel)
+    rows = _drive(sim, tau, 400)
+    lam = np.array([r[2].limit_impulses for r in rows])
+    assert np.all(lam >= 0.0)
+    slack = _slack(sim, rows, lam.max())
+    v = np.array([r[1][robot.actuated_v] for r in rows[1:]] + [sim.v[robot.actuated_v]])
+    assert np.all(np.abs(v) <= robot.v_max + slack)
+    at_limit = np.abs(v[:, hip]) >= robot.v_max[hip] - slack
+    assert at_limit.sum() > 100  # held at 8 rad/s for > 0.1 s, not just touched
+    q = np.array([r[0][c] for r in rows[1:]] + [sim.q[c]])
+    dt, beta = sim.params.dt_s, sim.params.baumgarte
+    assert q.min() >= robot.q_min[hip] - dt * slack / beta
+    assert q[-1] == pytest.approx(robot.q_min[hip], abs=1e-9)  # ends on its stop
+    for _, _, _, dk, k_free, _ in rows:
+        assert dk <= 1e-12 * (1.0 + k_free)
+
+
+def test_limits_can_be_switched_off(robot):
+    """Without the limit rows the same torque drives the knee through its stop (the old
+    behaviour, for comparisons), and without the speed rows the hip exceeds 8 rad/s."""
+    off = {"position_limits": False, "velocity_limits": False}
+    for joint, torque, n in (("left_knee", -5.0, 300), ("left_hip", -200.0, 100)):
+        j = ACTUATED_JOINTS.index(joint)
+        tau = np.zeros(6)
+        tau[j] = torque
+        rows = _drive(_suspended(robot, "numpy", **off), tau, n)
+        assert not any(r[2].limit_impulses.any() for r in rows)
+        if joint == "left_knee":
+            assert min(r[0][robot.actuated_q[j]] for r in rows) < robot.q_min[j] - 0.1
+        else:
+            assert max(abs(r[1][robot.actuated_v[j]]) for r in rows) > 1.5 * robot.v_max[j]
+
+
+def test_bad_limit_inputs(robot):
+    with pytest.raises(ParameterError, match="position_limits = 'yes' is not a bool"):
+        SimParams(position_limits="yes")
+    with pytest.raises(ParameterError, match="max_mode_solves = 0 .*outside the allowed range"):
+        SimParams(max_mode_solves=0)
+    import copy
+
+    r2 = copy.copy(robot)
+    r2.v_max = robot.v_max.copy()
+    r2.v_max[1] = 0.0
+    with pytest.raises(ModelError, match=r"joint 'left_knee' has velocity limit 0 rad/s; "
+                                         r"allowed: > 0"):
+        Simulator(r2)
+    assert Simulator(r2, params=SimParams(velocity_limits=False)).params.velocity_limits is False
+
+
+# ----------------------------------------------------------------------------- named falls
+def test_fall_names_the_knee_that_touched_the_ground(robot, kernel):
+    """Staged: the passive robot in a kneeling posture (right knee folded, right thigh down,
+    left leg folded forward, the feet off the ground), dropped from 3 cm above its right knee:
+    the knee point reaches the ground first, and the fall says so by name."""
+    q = robot.q_standing.copy()
+    iq = robot.idx_q
+    for name, a in (("right_hip", -0.3), ("right_knee", 2.0), ("right_ankle", 0.5),
+                    ("left_hip", -1.8), ("left_knee", 1.8), ("left_ankle", 0.0)):
+        q[iq[name]] = a
+    q[iq["base_z"]] += 0.05 - robot.frame_position(q, "right_knee")[2]
+    assert min(robot.frame_position(q, n)[2] for n in CONTACT_POINTS) > 0.05
+    sim = Simulator(robot, q0=q, params=SimParams(kernel=kernel))
+    log = sim.run(lambda t, q, v: np.zeros(6), 0.5)
+    assert sim.fallen and sim.fall_kind == "body_contact" and not sim.numerical_failure
+    assert sim.fall_reason.startswith("fall: right_knee touched the ground")
+    # free fall of the 3 cm to the 2 cm clearance: sqrt(2 * 0.03 / g) = 78 ms
+    assert 0.07 < log.t[-1] < 0.09
+
+
+def test_blow_up_is_a_numerical_failure_not_a_fall(robot, kernel):
+    """An absurd initial speed (1 km/s) or a NaN torque stops the simulation as a numerical
+    failure naming the coordinate, not as a fall."""
+    v0 = np.zeros(robot.nv)
+    v0[robot.idx_v["base_x"]] = 1e3
+    sim = Simulator(robot, v0=v0, params=SimParams(kernel=kernel))
+    res = sim.step(np.zeros(6))
+    assert res.fallen and res.numerical_failure and res.fall_kind == "numerical_failure"
+    assert sim.fall_kind in NUMERICAL_FAILURE_KINDS and sim.fall_kind not in FALL_KINDS
+    assert res.fall_reason.startswith("numerical_failure: |v[base_x]| = 1e+03 > 100")
+    assert sim.step(np.zeros(6)).fall_kind == "numerical_failure"  # refused, still named
+    sim = Simulator(robot, params=SimParams(kernel=kernel))
+    tau = np.zeros(6)
+    tau[2] = np.nan
+    res = sim.step(tau)
+    assert res.fall_kind == "numerical_failure"
+    assert res.fall_reason.startswith("numerical_failure: non-finite velocity v[")
+
+
+def test_walk_counts_a_numerical_failure_separately():
+    """The walking loop reports a simulator's numerical failure as such (``numerical_failure``,
+    not ``fell``). Staged with a speed bound no walk respects (5 cm/s): the start of the first
+    step exceeds it, on real simulator output."""
+    assert set(gait.NUMERICAL_FAILURE_PREFIXES) == set(NUMERICAL_FAILURE_KINDS)
+    plant = RobotPlant(sim=SimParams(fall_max_speed=0.05))
+    r = walk(plant, make_stabilizer("s2"), InitialState(x0=0.0, xd0=0.0, z_swing=0.15,
+                                                        z_stance=-0.15), 3,
+             record_signals=False)
+    assert r.numerical_failure and not r.fell and r.ended_early and not r.recovered
+    assert r.fall_reason.startswith("numerical_failure: |v[")
+    s = r.summary()
+    assert s["numerical_failure"] and not s["fell"] and s["fall_step"] == 1

@@ -11,7 +11,9 @@ q, v to 1e-12 relative (measured 1e-14), the normal impulses and each foot's tot
 the toe of a flat foot: their two tangential rows are identical, so the split is fixed by the
 1e-9 regularisation only (module docstring of sim.py) and round-off of 1e-16 becomes ~1e-7
 there (measured 6e-7 of the largest impulse); it is compared to 1e-5, and it moves neither the
-robot nor the foot's total.
+robot nor the foot's total. The joint-limit impulses (stops and speed bounds, alone or in the
+same step as contacts) are compared like the normal impulses, to 1e-12 of the step's largest
+impulse (measured 4e-14 of it).
 """
 
 
@@ -29,12 +31,14 @@ needs_kernel = pytest.mark.skipif(sim_mod._sim_kernel is None,
 
 def _lockstep(robot, params, q0, v0, steps, pushes=()):
     """Step a compiled and a NumPy simulator on the same inputs ``steps`` [(tau, f_ext)],
-    the compiled one reset to the NumPy state before every step; returns the solver paths."""
+    the compiled one reset to the NumPy state before every step; returns the solver paths and
+    the number of steps with a limit impulse and with a limit and a contact impulse."""
     sims = [Simulator(robot, params=SimParams(**{**params.__dict__, "kernel": k}), q0=q0,
                       v0=v0, pushes=pushes) for k in ("compiled", "numpy")]
     c, n = sims
     assert (c.kernel, n.kernel) == ("compiled", "numpy")
     paths = set()
+    n_lim = n_both = 0
     for tau, f_ext in steps:
         c.q, c.v, c.t = n.q.copy(), n.v.copy(), n.t
         c._modes[:] = n._modes
@@ -52,14 +56,22 @@ def _lockstep(robot, params, q0, v0, steps, pushes=()):
         feet_a, feet_b = la[0::2] + la[1::2], lb[0::2] + lb[1::2]  # CONTACT_POINTS: heel, toe
         assert np.max(np.abs(feet_a - feet_b)) <= 1e-12 * scale
         assert np.max(np.abs(la[:, 0] - lb[:, 0])) <= 1e-5 * scale
+        # one linear solve gives the contact and limit impulses: round-off is relative to its
+        # largest entry (N s and N m s are commensurate here: the contact levers are ~1 m)
+        scale_l = max(scale, np.max(b.limit_impulses))
+        assert np.max(np.abs(a.limit_impulses - b.limit_impulses)) <= 1e-12 * scale_l
+        assert (a.fall_kind, a.numerical_failure) == (b.fall_kind, b.numerical_failure)
         paths.add(a.solver)
-    return paths
+        has_lim = bool(b.limit_impulses.any())
+        n_lim += has_lim
+        n_both += has_lim and bool(b.in_contact.any())
+    return paths, n_lim, n_both
 
 
 @needs_kernel
 def test_compiled_step_equals_numpy_step_on_a_robot_walk(recorded_walk):
     w = recorded_walk
-    assert _lockstep(w.robot, w.sim_params, w.q0, w.v0, w.sim_inputs) == {"mode"}
+    assert _lockstep(w.robot, w.sim_params, w.q0, w.v0, w.sim_inputs)[0] == {"mode"}
 
 
 def _posture_inputs(robot, sim, n, kp, kd, f_ext=lambda k: None):
@@ -78,8 +90,10 @@ def _posture_inputs(robot, sim, n, kp, kd, f_ext=lambda k: None):
 
 @needs_kernel
 def test_compiled_step_equals_numpy_step_through_impacts_and_pushes():
-    """A tilted landing (heel-first impact: the Gauss-Seidel fallback, steps with no contact),
-    a scheduled push and a per-step external wrench (the generalized-force path)."""
+    """A tilted landing (heel-first impact, steps with no contact), a scheduled push and a
+    per-step external wrench (the generalized-force path). The active-set iterations solve
+    every step of it; with one mode solve allowed (``max_mode_solves=1``) the impacts go through
+    the Gauss-Seidel fallback, which both paths must finish alike."""
     robot = load_robot()
     q0 = robot.q_standing.copy()
     q0[robot.idx_q["base_z"]] += 0.02
@@ -89,7 +103,10 @@ def test_compiled_step_equals_numpy_step_through_impacts_and_pushes():
     steps = _posture_inputs(robot, sim, 400, 300.0, 3.0,
                             lambda k: {"torso": (0.0, 0.0, 5.0)} if 200 < k < 220 else None)
     assert not sim.fallen
-    paths = _lockstep(robot, SimParams(mu=0.5), q0, np.zeros(robot.nv), steps, pushes)
+    paths, _, _ = _lockstep(robot, SimParams(mu=0.5), q0, np.zeros(robot.nv), steps, pushes)
+    assert paths == {"none", "mode"}
+    paths, _, _ = _lockstep(robot, SimParams(mu=0.5, max_mode_solves=1), q0,
+                            np.zeros(robot.nv), steps, pushes)
     assert paths == {"none", "mode", "gs"}
 
 
@@ -106,6 +123,42 @@ def test_compiled_step_equals_numpy_step_until_a_fall():
 
 
 @needs_kernel
+def test_compiled_step_equals_numpy_step_with_limit_rows():
+    """Limit rows alone and together with contacts, both paths in lock-step (same candidate
+    rows, modes - those of the limit rows included -, solver paths, iterations, state):
+
+    - the robot suspended without gravity, -200 N m on its left hip: the hip runs at its speed
+      limit, then onto its stop (-1.9 rad); the passive joints hit their own limits;
+    - standing, both knees driven straight (their PD target ramped to -0.1 rad over 0.6 s):
+      the knee stops (q = 0) carry the robot together with the foot contacts, until it tips
+      onto a toe; and the same with one mode solve allowed (the Gauss-Seidel fallback with limit
+      rows).
+    """
+    robot = load_robot()
+    q0 = robot.q_standing.copy()
+    q0[robot.idx_q["base_z"]] += 1.0
+    tau = np.zeros(6)
+    tau[0] = -200.0
+    flight = SimParams(gravity_mps2=0.0)
+    paths, n_lim, _ = _lockstep(robot, flight, q0, np.zeros(robot.nv), [(tau, None)] * 400)
+    assert paths == {"none", "mode"} and n_lim > 300
+    sim = Simulator(robot, params=SimParams(kernel="numpy"))
+    qa0 = robot.joint_angles(robot.q_standing)
+    steps = []
+    for _ in range(800):
+        qa = qa0.copy()
+        qa[[1, 4]] = qa0[1] + min(1.0, sim.t / 0.6) * (-0.1 - qa0[1])
+        steps.append((robot.contact_gravity_torques(sim.q) + 1500.0 * (qa - sim.q[robot.actuated_q])
+                      - 60.0 * sim.v[robot.actuated_v], None))
+        assert not sim.step(steps[-1][0]).fallen
+    z = np.zeros(robot.nv)
+    paths, _, n_both = _lockstep(robot, SimParams(), robot.q_standing, z, steps)
+    assert "mode" in paths and n_both > 100
+    paths, _, n_both = _lockstep(robot, SimParams(max_mode_solves=1), robot.q_standing, z, steps)
+    assert "gs" in paths and n_both > 100
+
+
+@needs_kernel
 def test_kernel_rejects_wrong_inputs():
     """Wrong buffers reach the kernel as clear errors, never as a crash."""
     robot = load_robot()
@@ -117,20 +170,22 @@ def test_kernel_rejects_wrong_inputs():
     with pytest.raises(TypeError, match="takes 23 arguments, got 2"):
         k.step(sim._ws, sim._meta)
     args = [sim._ws, sim._meta, *[np.zeros(9)] * 3, np.eye(9), np.zeros((6, 9)), None,
-            np.zeros(4, dtype=np.int64), np.zeros(9), np.zeros(9), np.zeros(8),
+            np.zeros(16, dtype=np.int64), np.zeros(9), np.zeros(9), np.zeros(20),
             np.zeros((4, 3)), *[np.zeros(3)] * 10]
-    assert k.step(*args) == (15, 1, 1, 1)  # all points on the ground, v = 0: sticking
+    # all points on the ground, v = 0: sticking; q = 0 is within every joint's limits (the
+    # knees exactly at their lower stop, at rest: not a candidate)
+    assert k.step(*args) == (15, 0, 1, 1, 1)
     bad = list(args)
     bad[1] = sim._meta[:5]
     with pytest.raises(TypeError, match="meta must be a contiguous array of format 'q' and at "
-                                        "least 10 items"):
+                                        "least 20 items"):
         k.step(*bad)
     bad = list(args)
     bad[10] = np.zeros(9)[::2]
     with pytest.raises(TypeError, match="v_new must be a contiguous writable array"):
         k.step(*bad)
     bad = list(args)
-    bad[8] = np.zeros(4)
+    bad[8] = np.zeros(16)
     with pytest.raises(TypeError, match="modes must be a contiguous writable array of format "
                                         "'q'"):
         k.step(*bad)
