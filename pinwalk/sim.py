@@ -195,6 +195,8 @@ _NLR = 2 * _NLMAX
 _NROW = 8 + _NLR
 #: a row left out of the solve that v+ violates by more than this [m/s or rad/s] joins it
 _VIOLATION = 1e-9
+#: a state handed to ``Simulator.reset`` may be beyond a stop by at most this [rad]
+_Q_LIMIT_SLACK = 1e-6
 #: solve passes of a step: the first, then at most one per row joining in the post-check
 _MAX_PASSES = 4 + _NLR + 1
 
@@ -589,15 +591,22 @@ class Simulator:
               t: float = 0.0) -> None:
         """Set the state (default ``robot.q_standing`` at rest) and clear the fall flag.
 
-        A joint set beyond a position limit is pushed back by ``baumgarte`` of the excess per
-        step (at most at its speed limit); faster than its speed limit, the first step brings
-        it to the limit (inelastically)."""
+        A joint beyond a position limit by more than 1e-6 rad is refused (``ParameterError``):
+        the push-out (``baumgarte`` of the excess per step) is meant for the solver's slack
+        (~1e-11 rad), and a large excess would launch the joint. A joint faster than its speed
+        limit is brought to it by the first step (inelastically)."""
         r = self.robot
         self.q = np.array(r.q_standing if q is None else q, dtype=float)
         self.v = np.zeros(self._nv) if v is None else np.array(v, dtype=float)
         if self.q.shape != (r.nq,) or self.v.shape != (r.nv,):
             raise ParameterError(f"q must have shape ({r.nq},) and v ({r.nv},), got "
                                  f"{self.q.shape} and {self.v.shape}")
+        for j, name in enumerate(ACTUATED_JOINTS):
+            qc, lo, hi = float(self.q[self._lim_c[j]]), self._lim_lo[j], self._lim_hi[j]
+            if qc < lo - _Q_LIMIT_SLACK or qc > hi + _Q_LIMIT_SLACK:
+                raise ParameterError(f"q: {name} = {qc:.6g} rad is beyond its position limits "
+                                     f"[{lo:.6g}, {hi:.6g}] rad (allowed: within them, or "
+                                     "SimParams(position_limits=False))")
         self.t = float(t)
         self.step_count = 0
         self.fallen = False

@@ -433,6 +433,35 @@ def test_speed_limit_holds_under_a_constant_torque(robot, kernel):
         assert dk <= 1e-12 * (1.0 + k_free)
 
 
+def test_joint_beyond_its_stop_is_pushed_back_by_baumgarte(robot, kernel):
+    """A knee 1e-7 rad beyond its lower stop (passive, suspended; the solver's own slack leaves
+    ~1e-11): the row's bias ``beta phi / dt`` (phi < 0) gives it exactly the velocity ``-beta
+    phi / dt`` in the first step (the excess shrinks by ``1 - beta``), and it never moves faster
+    than that (a unilateral row only pushes): it is back within its range after a few steps.
+    A state beyond a stop by more than 1e-6 rad is refused at reset (the push-out of a large
+    excess would launch the joint at up to its speed limit: energy from nothing)."""
+    knee = ACTUATED_JOINTS.index("left_knee")
+    c = robot.actuated_v[knee]
+    sim = _suspended(robot, kernel)
+    q0 = sim.q.copy()
+    q0[c] = robot.q_min[knee] - 0.05
+    with pytest.raises(ParameterError, match=r"left_knee = -0.05 rad is beyond its position "
+                                             r"limits \[0, 2.4\] rad"):
+        sim.reset(q0)
+    q0[c] = robot.q_min[knee] - 1e-7
+    sim.reset(q0)
+    dt, beta = sim.params.dt_s, sim.params.baumgarte
+    rows = _drive(sim, np.zeros(6), 10)
+    slack = _slack(sim, rows, max(r[2].limit_impulses.max() for r in rows))
+    phi = [r[0][c] - robot.q_min[knee] for r in rows] + [sim.q[c] - robot.q_min[knee]]
+    v_push = beta * 1e-7 / dt
+    assert rows[1][1][c] == pytest.approx(v_push, abs=slack)
+    assert phi[1] == pytest.approx((1.0 - beta) * phi[0], abs=dt * slack)
+    assert all(a < b for a, b in zip(phi[:-1], phi[1:], strict=True))
+    assert phi[-1] >= 0.0
+    assert all(abs(r[1][c]) <= v_push + slack for r in rows)
+
+
 def test_limits_can_be_switched_off(robot):
     """Without the limit rows the same torque drives the knee through its stop (the old
     behaviour, for comparisons), and without the speed rows the hip exceeds 8 rad/s."""
