@@ -49,8 +49,10 @@ joint coordinate is linear in ``q``, the speculative row is exact: a joint never
 beyond its stop (to the solver's slack, ~1e-11 rad), unlike a contact point, which the rotation
 of its link can carry ~1e-6 m past the ground. An impact on a stop is inelastic (the joint ends
 the step on it, at rest relative to it). Energy: the impulses change the kinetic energy by
-``-lambda^T c - lambda^T W lambda / 2 <= 0`` when every ``c >= 0`` - the rows never add energy
-(only the Baumgarte push-out of a state that starts beyond a stop can, as for contacts).
+``lambda^T u+ - lambda^T W lambda / 2`` (``u+ = J v+``), where ``lambda_l u_l+ = -lambda_l c_l``
+on a limit row, ``-lambda_n c_i`` on a normal row, and friction opposes the slip: with every bias
+``>= 0`` they never add energy (only a Baumgarte push-out, phi < 0, can; it is meant for the
+solver's slack, see :meth:`Simulator.reset`).
 
 *Velocity limits: a speed-governed actuator (the model).* ``v_max`` is the actuator's rated
 speed and the row ``s v_c+ >= -v_max`` is the drive's behaviour at it: it delivers no torque
@@ -206,6 +208,7 @@ _SEP, _STICK, _SLIDE_POS, _SLIDE_NEG = 0, 1, 2, 3  # slide+: lambda_t = +mu lamb
 _LSEP, _LACT = 4, 5
 #: the modes of a step with no candidate row (4 contact points, then the limit rows)
 _NO_MODES = [_SEP] * 4 + [_LSEP] * _NLR
+_NO_LIMIT_MODES = np.full(_NLR, _LSEP, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -1059,13 +1062,18 @@ class Simulator:
     def _store(self, idx: tuple[int, ...], lim: list[int], modes: list[int]) -> None:
         """Keep the modes of this pass's contact points ``idx`` (the next step's warm start)
         and limit rows ``lim`` (the step keeps its impulses in ``_lam_prev``)."""
-        new_modes = list(_NO_MODES)
+        new_modes = [_SEP, _SEP, _SEP, _SEP]
         for j, k in enumerate(idx):
             new_modes[k] = modes[j]
-        n = len(idx)
-        for i, r in enumerate(lim):
-            new_modes[4 + r] = modes[n + i]
-        self._modes[:] = new_modes
+        self._modes[:4] = new_modes
+        if lim:
+            lim_modes = [_LSEP] * _NLR
+            n = len(idx)
+            for i, r in enumerate(lim):
+                lim_modes[r] = modes[n + i]
+            self._modes[4:] = lim_modes
+        else:
+            self._modes[4:] = _NO_LIMIT_MODES
 
     # ------------------------------------------------------------------ run loop
     def run(self, controller: Controller, T: float, *, stop_on_fall: bool = True) -> SimLog:
