@@ -12,12 +12,12 @@ import sys
 from collections.abc import Sequence
 
 from pinwalk.arguments import USER_ERRORS, Parser, add_walker_args, walker_limits
-from pinwalk.errors import CliError
+from pinwalk.errors import CliError, check_choice
 from pinwalk.lipm.cycles import describe_cycle
 from pinwalk.multibody.catalogue import robot_names
-from pinwalk.output.files import ensure_out_dir, print_json
+from pinwalk.output.files import check_out_file, ensure_out_dir, print_json
 from pinwalk.plants import PLANTS
-from pinwalk.stabilizers import STABILIZERS
+from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS
 from pinwalk.studies.sweep import Grid
 
 __all__ = ["main", "build_parser"]
@@ -54,6 +54,7 @@ def cmd_phase_plane(args) -> int:
                        "--T per --L")
     for L, T in cycles or ():
         describe_cycle(L, T, walker, limits)
+    check_out_file(args.out)
     out = plots.save(plots.phase_plane(cycles, walker, limits), args.out)
     if args.json:
         print_json({"figure": str(out)})
@@ -72,6 +73,8 @@ def cmd_reproduce(args) -> int:
     # lazy: the study and matplotlib load only for its command
     from pinwalk.studies.reproduce import ReproduceConfig, markdown, reproduce
 
+    check_choice("--replan", args.replan, REPLAN_MODES)
+    check_choice("--optimal-replan", args.optimal_replan, REPLAN_MODES)
     out = ensure_out_dir(args.out, args.force)
     rep = reproduce(ReproduceConfig(replan=args.replan, optimal_replan=args.optimal_replan),
                     out=out, progress=not args.json)
@@ -277,12 +280,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_bench)
+    for sp in sub.choices.values():
+        sp.set_defaults(_parser=sp)
     return ap
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = build_parser()
-    args = ap.parse_args(argv)
+    args, extra = ap.parse_known_args(argv)
+    if extra:  # reported by the command's own parser: "pinwalk bench: error: ..."
+        args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         return int(args.func(args) or 0)
     except USER_ERRORS as e:

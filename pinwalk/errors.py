@@ -17,6 +17,7 @@ __all__ = [
     "ModelError",
     "CliError",
     "check_finite",
+    "check_int",
     "check_range",
 ]
 
@@ -93,3 +94,15 @@ def check_choice(kind: str, value: Any, choices, error: type[Exception] = Parame
         raise error(f"{kind} = {value!r} is not a known {kind}; available: "
                     f"{', '.join(map(str, choices))}")
     return value
+
+
+def check_int(name: str, value: Any, lo: float = -math.inf, hi: float = math.inf) -> int:
+    """Validate that ``value`` is a whole number with ``lo <= value <= hi`` and return it.
+
+    Raises :class:`ParameterError` naming the parameter, the value and the allowed range.
+    """
+    v = check_range(name, value, lo, hi)
+    if isinstance(value, bool) or v != int(v):
+        raise ParameterError(f"{name} = {_fmt(value)} is not a whole number; allowed: a whole "
+                             f"number in [{_fmt(lo)}, {_fmt(hi)}]")
+    return int(v)

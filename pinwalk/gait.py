@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -28,6 +29,7 @@ from pinwalk.lipm.step import index_p_star
 from pinwalk.params import Limits, PushSpec
 from pinwalk.plants.base import ZERO_WRENCH, InitialState, Plant, Wrench
 from pinwalk.progress import Progress
+from pinwalk.signals import SignalStore, StreamedSignals
 from pinwalk.stabilizers.base import StepDecision, StepPlan, StepStabilizer, StepState
 from pinwalk.stabilizers.capture_point import CapturePointStepping
 from pinwalk.stabilizers.stop import StandStill
@@ -83,7 +85,7 @@ class WalkResult:
     L_c: float
     T_c: float
     steps: list[StepRecord]
-    signals: dict[str, np.ndarray]
+    signals: dict[str, np.ndarray] | StreamedSignals
     fell: bool
     fall_reason: str | None
     fall_step: int | None
@@ -219,7 +221,7 @@ def _violations(rec: StepRecord, limits: Limits) -> list[str]:
 
 def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: int = 20,
          push: PushSpec | None = None, *, tol_m: float = 0.02, tol_cycle_m: float = 0.05,
-         record_signals: bool = True,
+         record_signals: bool = True, signal_sink: str | Path | None = None,
          progress: bool = False, max_step_s: float = 5.0, stop_s: float = 0.0,
          stop_gain: float = 1.0) -> WalkResult:
     """Walk ``plant`` under ``stabilizer`` for ``n_steps`` steps from ``init``.
@@ -234,6 +236,10 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
             gives none, spec ch3 A13 / ch4 §2.5).
         tol_cycle_m: the settled q_{i,0} must be this close to q_c [m].
         record_signals: keep every tick's signals (off for fast sweeps).
+        signal_sink: with ``record_signals``, a directory to stream the signals to in blocks
+            (:class:`pinwalk.signals.SignalStore`): memory then stays bounded on any walk
+            length, and ``WalkResult.signals`` is a :class:`~pinwalk.signals.StreamedSignals`
+            reading them back; None keeps them in memory (a dict of arrays).
         progress: show a progress bar on stderr for runs longer than a second.
         max_step_s: a step longer than this is a fall ("stalled").
         stop_s: if > 0, come to a stop after the last step (:mod:`pinwalk.stabilizers.stop`):
@@ -261,9 +267,9 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     L_prev = init.L_prev
     i, t, t_i = 1, 0.0, 0.0
     steps: list[StepRecord] = []
-    # signals: one row per tick (the loop's signals, then the plant's extra ones), split into
-    # arrays per signal at the end
-    rows: list[tuple] = []
+    # signals: one row per tick (the loop's signals, then the plant's extra ones), turned into
+    # arrays per signal a block at a time (kept, or streamed to signal_sink)
+    store = SignalStore(signal_sink)
     extra_keys: tuple[str, ...] | None = None
     fall_reason = None
 
@@ -281,9 +287,10 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
             for k in extra_keys:
                 if k in LOOP_SIGNALS:
                     raise ValueError(f"plant signal {k!r} clashes with a walking-loop signal")
+            store.start(LOOP_SIGNALS + extra_keys)
         x, xd = m.x, m.xd
         s = x - z_i
-        rows.append((t, i, t_i, x, xd, m.xdd, m.y, m.yd, m.H, m.theta, z_i, plan_dz, m.cop,
+        store.append((t, i, t_i, x, xd, m.xdd, m.y, m.yd, m.H, m.theta, z_i, plan_dz, m.cop,
                      s - xd / w, s + xd / w, not wrench.is_zero,
                      *(ex.values() if tuple(ex) == extra_keys
                        else (ex.get(k, math.nan) for k in extra_keys))))
@@ -371,11 +378,7 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 fall_reason = plant.fall_reason
                 break
         stop_speed = abs(m.xd)
-    signals = {}
-    if record_signals:
-        columns = zip(*rows, strict=True)
-        signals.update((k, np.asarray(c))
-                       for k, c in zip(LOOP_SIGNALS + extra_keys, columns, strict=True))
+    signals = store.finish() if record_signals else {}
     fell = fall_reason is not None
     return WalkResult(plant=plant.name, stabilizer=stabilizer.name, omega=w,
                       p_c=stabilizer.p_c, q_c=stabilizer.q_c, L_c=stabilizer.L_c,

@@ -15,15 +15,16 @@ so the contact solver sees the steady 4-point sticking case. Timing excludes the
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
+import sys
 import time
 
 import numpy as np
 import pinocchio as pin
 
-from pinwalk.errors import ParameterError
+from pinwalk.arguments import Parser, script_entry
+from pinwalk.errors import ParameterError, check_int
 from pinwalk.multibody.model import load_robot
 from pinwalk.multibody.simulator import SimParams, Simulator
 
@@ -83,10 +84,11 @@ def bench_path(robot, kernel: str, steps: int) -> dict:
             "solver_paths": solvers, "fallen": sim.fallen}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=2000, help="timed steps (default 2000)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    check_int("--steps", args.steps, 1, 10**6)
     robot = load_robot()
     out = {"benchmark": "Simulator.step, steady double-support standing, 4 candidate points",
            "steps": args.steps, "dt_s": SimParams().dt_s}
@@ -104,4 +106,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(script_entry(main))

@@ -14,13 +14,15 @@ S1–S4 and < 300 µs for the optimal controller.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import random
 import statistics
+import sys
 import time
 
+from pinwalk.arguments import Parser, script_entry
+from pinwalk.errors import check_int
 from pinwalk.lipm.step import step_map
 from pinwalk.stabilizers import STABILIZERS, StepState, make_stabilizer
 
@@ -91,11 +93,12 @@ def bench(name: str, states: list[tuple[float, float, float]]) -> dict:
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print JSON only")
     ap.add_argument("--n", type=int, default=2000, help="number of states (default 2000)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    check_int("--n", args.n, 1, 10**6)
     states = population(args.n)
     res = {"n_states": len(states), "results": {k: bench(k, states) for k in STABILIZERS}}
     goals = {"s1": 20, "s2": 20, "s3": 20, "s4": 20, "optimal": 300}
@@ -113,4 +116,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(script_entry(main))

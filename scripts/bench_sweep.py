@@ -13,12 +13,14 @@ Usage: ``python scripts/bench_sweep.py [--json] [--cases N] [--torso-cases M] [-
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
+import sys
 import tempfile
 import time
 
+from pinwalk.arguments import Parser, script_entry
+from pinwalk.errors import check_int
 from pinwalk.studies.sweep import (
     VECTOR_STABILIZERS,
     Grid,
@@ -60,13 +62,16 @@ def bench_walk(n_cases: int, workers: int) -> dict:
             "cases_per_s": round(r["n_computed"] / wall, 3)}
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print only JSON")
     ap.add_argument("--cases", type=int, default=100_000, help="vectorised cases (default 1e5)")
     ap.add_argument("--torso-cases", type=int, default=16, help="walk-engine cases (default 16)")
     ap.add_argument("--workers", type=int, default=2, help="processes (default 2)")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
+    check_int("--cases", a.cases, 1, 10**7)
+    check_int("--torso-cases", a.torso_cases, 1, 10**4)
+    check_int("--workers", a.workers, 1, 256)
     res = {"vector_swm": bench_vector(a.cases), "walk_pool": bench_walk(a.torso_cases, a.workers)}
     if a.json:
         print(json.dumps(res, indent=2))
@@ -79,4 +84,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(script_entry(main))

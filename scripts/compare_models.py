@@ -11,11 +11,11 @@ Usage: ``python scripts/compare_models.py [--stabilizer s4] [--steps 12] [--robo
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
-from pinwalk.arguments import script_entry
+from pinwalk.arguments import Parser, script_entry
+from pinwalk.errors import check_int
 from pinwalk.gait import walk
 from pinwalk.output import plots
 from pinwalk.output.files import ensure_out_dir
@@ -23,7 +23,7 @@ from pinwalk.studies.runner import WalkSpec, prepare
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--stabilizer", default="s4", help="s1 | s2 | s3 | s4 | optimal | "
                     "capture_point | dcm_qp (default s4)")
     ap.add_argument("--steps", type=int, default=12, help="number of steps (default 12)")
@@ -31,6 +31,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="output directory (default runs/compare-STAB)")
     ap.add_argument("--force", action="store_true", help="write into an existing --out")
     a = ap.parse_args(argv)
+    check_int("--steps", a.steps, 1, 10000)
     models = ["swm", "cwm", "torso"] + (["robot"] if a.robot else [])
     for m in models:
         WalkSpec(plant=m, stabilizer=a.stabilizer, steps=a.steps).validate()

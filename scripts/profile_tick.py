@@ -26,14 +26,16 @@ tick's reduced QP with the un-eliminated QP over (v̇, λ, τ) solved by ProxSui
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
+import sys
 import time
 
 import numpy as np
 import pinocchio as pin
 
+from pinwalk.arguments import Parser, script_entry
+from pinwalk.errors import check_int
 from pinwalk.gait import walk
 from pinwalk.multibody.simulator import Simulator
 from pinwalk.multibody.wbc import WbcParams, WholeBodyController
@@ -258,14 +260,15 @@ def line_profile(robot, ctrl, sims, state0) -> None:
     lp.print_stats(output_unit=1e-6)
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: list[str] | None = None) -> int:
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=6, help="walking steps recorded (default 6)")
     ap.add_argument("--json", action="store_true", help="print JSON only")
     ap.add_argument("--line", action="store_true", help="also run line_profiler")
     ap.add_argument("--check", action="store_true",
                     help="check every tick's reduced QP against the full QP (ProxSuite, 1e-11)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
+    check_int("--steps", args.steps, 1, 1000)
     rec, ctrl, sims, state0, loop = record(args.steps)
     loop.update(profile_loop(args.steps))
     out = {"machine": {"cpus": os.cpu_count(), "loadavg": os.getloadavg()},
@@ -291,4 +294,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(script_entry(main))

@@ -11,16 +11,15 @@ Usage: ``python scripts/push_recovery.py --plant torso --stabilizer s4 --push 1.
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from pinwalk.arguments import script_entry
+from pinwalk.arguments import Parser, script_entry
 from pinwalk.output.files import ensure_out_dir
 from pinwalk.studies.runner import WalkSpec, run, write_run
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--plant", default="torso", help="swm | cwm | torso | robot (default torso)")
     ap.add_argument("--stabilizer", default="s4", help="s1 | s2 | s3 | s4 | optimal | "
                     "capture_point | dcm_qp (default s4)")

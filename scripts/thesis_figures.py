@@ -18,10 +18,9 @@ Usage: ``python scripts/thesis_figures.py [--out runs/thesis_figures] [--force]`
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from pinwalk.arguments import script_entry
+from pinwalk.arguments import Parser, script_entry
 from pinwalk.gait import walk
 from pinwalk.output import plots
 from pinwalk.output.files import ensure_out_dir
@@ -42,7 +41,7 @@ def _three(res, out, key, title, limits=None) -> list:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="runs/thesis_figures", help="output directory "
                     "(default runs/thesis_figures; refused if not empty, unless --force)")
     ap.add_argument("--force", action="store_true", help="write into an existing --out")

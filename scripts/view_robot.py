@@ -12,13 +12,17 @@ footholds and a short push arrow are drawn as in a simulation replay.
 
 from __future__ import annotations
 
-import argparse
+import sys
 import time
 
 import numpy as np
 
+from pinwalk.arguments import Parser, script_entry
+from pinwalk.errors import check_range
 from pinwalk.multibody.model import load_robot
+from pinwalk.output.files import check_out_file
 from pinwalk.output.viewer import LiveViewer, ReplayFrames, ViewerUnavailable, write_replay_html
+from pinwalk.studies.runner import check_zmq_url
 
 
 def posture_blend(duration_s: float, dt_s: float = 1e-3, drift_mps: float = 0.3):
@@ -32,12 +36,15 @@ def posture_blend(duration_s: float, dt_s: float = 1e-3, drift_mps: float = 0.3)
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("out", nargs="?", default="replay.html", help="output HTML (replay.html)")
     ap.add_argument("--duration", type=float, default=3.0, help="motion length [s] (3)")
     ap.add_argument("--live", action="store_true", help="also play it in a live Meshcat viewer")
     ap.add_argument("--zmq-url", default=None, help="attach to this meshcat-server instead")
     args = ap.parse_args(argv)
+    check_range("--duration", args.duration, 0.0, 600.0, lo_open=True, unit="s")
+    check_zmq_url(args.zmq_url, args.live, needs="--live")
+    check_out_file(args.out, "out")
 
     robot, t, q = posture_blend(args.duration)
     com = np.array([robot.com(qk)[0] for qk in q])
@@ -63,4 +70,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(script_entry(main))

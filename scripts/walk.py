@@ -12,17 +12,16 @@ Usage: ``python scripts/walk.py [--plant robot] [--stabilizer s4] [--steps 10] [
 
 from __future__ import annotations
 
-import argparse
 import sys
 
-from pinwalk.arguments import script_entry
+from pinwalk.arguments import Parser, script_entry
 from pinwalk.errors import ParameterError
 from pinwalk.output.files import ensure_out_dir
 from pinwalk.studies.runner import WalkSpec, run, write_run
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = Parser(description=__doc__.splitlines()[0])
     ap.add_argument("--plant", default="robot", help="swm | cwm | torso | robot (default robot)")
     ap.add_argument("--stabilizer", default="s4", help="s1 | s2 | s3 | s4 | optimal | "
                     "capture_point | dcm_qp (default s4)")
@@ -37,6 +36,7 @@ def main(argv=None) -> int:
     spec = WalkSpec(plant=a.plant, stabilizer=a.stabilizer, steps=a.steps, push_ratio=a.push,
                     push_step=a.push_step)
     spec.validate()
+    out = ensure_out_dir(a.out or f"runs/script-walk-{spec.plant}", a.force)
     try:
         wr = run(spec)
     except ParameterError as e:
@@ -46,7 +46,6 @@ def main(argv=None) -> int:
         spec = WalkSpec(plant="torso", stabilizer=a.stabilizer, steps=a.steps,
                         push_ratio=a.push, push_step=a.push_step)
         wr = run(spec)
-    out = ensure_out_dir(a.out or f"runs/script-walk-{spec.plant}", a.force)
     files = write_run(wr, out)
     res = wr.result
     print(f"{res.plant} / {res.stabilizer}: {len(res.completed_steps)} of {a.steps} steps, "

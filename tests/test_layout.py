@@ -17,7 +17,7 @@ PKG = Path(pinwalk.__file__).resolve().parent
 #: inside its own sub-package (stabilizers and multibody share a layer and never import
 #: each other: a stabilizer knows nothing of a robot)
 LAYERS = {
-    "pinwalk.errors": 0, "pinwalk.progress": 0,
+    "pinwalk.errors": 0, "pinwalk.progress": 0, "pinwalk.signals": 0,
     "pinwalk.params": 1,
     "pinwalk.lipm": 2,
     "pinwalk.stabilizers": 3, "pinwalk.multibody": 3,

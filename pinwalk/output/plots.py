@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 
 from pinwalk.lipm.cycles import admissible_q_range, simple_cycle  # noqa: E402
 from pinwalk.lipm.step import flow  # noqa: E402
+from pinwalk.output.files import atomic_write  # noqa: E402
 from pinwalk.params import Limits, WalkerParams  # noqa: E402
 
 __all__ = ["phase_plane", "walk_phase_plane", "walk_discrete", "walk_continuous",
@@ -40,10 +41,11 @@ def save(fig, path: str | Path) -> Path:
     """Write ``fig`` as PNG to ``path`` (atomically: a temporary file, then renamed)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, dpi=120, bbox_inches="tight", format="png")
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, bbox_inches="tight",
+                                                   format="png"))
+    finally:
+        plt.close(fig)
     return path
 
 

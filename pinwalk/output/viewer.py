@@ -55,6 +55,8 @@ from meshcat.animation import Animation
 from meshcat.commands import SetAnimation
 from meshcat.servers.tree import SceneTree, find_node, walk
 
+from pinwalk.output.files import atomic_write
+
 if TYPE_CHECKING:  # pragma: no cover
     from pinwalk.gait import WalkResult
     from pinwalk.multibody.model import Robot
@@ -667,10 +669,7 @@ def write_replay_html(path: str | pathlib.Path, frames: ReplayFrames, *,
     path = pathlib.Path(path)
     html = build_replay_html(frames, fps=fps, push_hold_s=push_hold_s, loop=loop)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(html, encoding="utf-8")
-    tmp.replace(path)
-    return path
+    return atomic_write(path, lambda tmp: tmp.write_text(html, encoding="utf-8"))
 
 
 # ---------------------------------------------------------------------------------- live

@@ -25,7 +25,6 @@ figures of the steps it took), never an error.
 
 from __future__ import annotations
 
-import json
 import math
 import sys
 import time
@@ -33,12 +32,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pinwalk.errors import ParameterError, check_choice
+from pinwalk.errors import ParameterError, check_choice, check_int, check_range
 from pinwalk.gait import WalkResult, walk
 from pinwalk.lipm.step import step_map
 from pinwalk.multibody import catalogue
 from pinwalk.multibody.model import load_robot
-from pinwalk.output.files import ensure_out_dir, jsonable, print_json
+from pinwalk.output.files import ensure_out_dir, print_json, write_json
 from pinwalk.params import PushSpec
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.robot import RobotPlant
@@ -83,6 +82,8 @@ class CompareConfig:
         check_choice("robot", self.robot, catalogue.robot_names())
         for s in self.stabilizers:
             check_choice("stabilizer", s, STABILIZERS)
+        check_int("--steps", self.n_steps, 2, 10000)
+        check_range("--perturb-xd", self.perturb_xd, -1.0, 1.0, unit="m/s")
 
 
 def step_to_step_errors(res: WalkResult) -> np.ndarray:
@@ -259,12 +260,12 @@ def phase_plane_figure(res: dict):
 
 def cmd_compare(args) -> int:
     """``pinwalk compare``: see ``pinwalk compare --help``."""
-    out = ensure_out_dir(args.out, args.force)
     names = tuple(s.strip() for s in args.stabilizer.split(",") if s.strip())
     if not names:
         raise ParameterError("--stabilizer is empty; give a comma list of stabilizer names")
     cfg = CompareConfig(stabilizers=names, n_steps=args.steps, perturb_xd=args.perturb_xd,
                         push=args.push, robot=args.robot)
+    out = ensure_out_dir(args.out, args.force)  # after the checks: nothing written on bad input
     res = compare(cfg, progress=not args.json)
     if out is not None:
         from pinwalk.output import plots  # lazy: matplotlib only when the figure is drawn
@@ -272,7 +273,7 @@ def cmd_compare(args) -> int:
         res["figure"] = str(plots.save(phase_plane_figure(res), out / "compare_phase_plane.png"))
     res.pop("_steady_walk")
     if out is not None:
-        (out / "compare.json").write_text(json.dumps(jsonable(res), indent=2))
+        write_json(out / "compare.json", res)
     if args.json:
         print_json(res)
         return 0

@@ -7,8 +7,17 @@ The ``pinwalk walk`` command and the ``scripts/`` are thin over three functions:
   becomes a plant, a stabilizer, the initial state and the push;
 * :func:`run` — :func:`pinwalk.gait.walk` on them, timed, as a :class:`WalkRun`;
 * :func:`write_run` — the run directory (DESIGN §6): ``summary.json``, ``steps.json``,
-  ``log.npz`` (every logged signal), the PNG plots and ``replay.html`` (Meshcat, offline).
-  Every file is written to a temporary name and renamed, so a file present is complete.
+  ``log.npz`` (every logged signal; read it with :func:`pinwalk.signals.load_log`), the PNG
+  plots and ``replay.html`` (Meshcat, offline). Every file is written to a temporary name and
+  renamed, so a file present is complete; ``summary.json`` is written last, and the
+  directory holds an ``INCOMPLETE`` marker until then
+  (:data:`pinwalk.output.files.INCOMPLETE_MARKER`).
+
+``pinwalk walk`` (:func:`run_walk`) claims its directory before walking (an exclusive
+``mkdir`` of the first free default name, :func:`pinwalk.output.files.claim_run_dir`), checks
+that it can be written, and streams the signals into it in blocks while walking
+(:class:`pinwalk.signals.SignalStore`), so the memory of a walk does not grow with its length;
+plots and replay of walks longer than :data:`PLOT_MAX_TICKS` ticks use every k-th tick.
 
 The push on the robot: the Table 3-2 impulses (10 N·s, −10 N·s, −10 N·m·s) are for the thesis's
 50 kg torso model; on the robot they are scaled by ``robot mass / 50 kg`` so that a ratio means
@@ -17,24 +26,33 @@ the same velocity change of the CoM (:data:`PUSH_REFERENCE_MASS_KG`).
 
 from __future__ import annotations
 
-import io
 import math
+import re
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from pinwalk.arguments import walker_limits
-from pinwalk.errors import ParameterError, check_choice, check_range
+from pinwalk.errors import CliError, ParameterError, check_choice, check_range
 from pinwalk.gait import WalkResult, walk
 from pinwalk.multibody.catalogue import ROBOTS, cycle_for, limits_for, walker_for
 from pinwalk.multibody.model import ACTUATED_JOINTS, CONTACT_POINTS, load_robot
-from pinwalk.output.files import atomic_bytes, ensure_out_dir, print_json, write_json
+from pinwalk.output.files import (
+    INCOMPLETE_MARKER,
+    claim_run_dir,
+    ensure_out_dir,
+    mark_complete,
+    mark_incomplete,
+    print_json,
+    write_json,
+)
 from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState, Plant
+from pinwalk.signals import StreamedSignals, thinned, write_npz
 from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, make_stabilizer
 from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
 
@@ -48,6 +66,17 @@ ROBOT_STANDING = InitialState(x0=0.0, xd0=0.0, z_swing=0.15, z_stance=-0.15)
 #: mass of the thesis's Ch. 3 torso model, for which Table 3-2's impulses are given [kg]
 PUSH_REFERENCE_MASS_KG = 50.0
 VIZ_MODES = ("html", "live", "none")
+#: plots and replay of a longer walk use every k-th tick, k the smallest keeping this many
+#: (the figures are ~1500 px wide: 100 000 ticks is still > 60 samples per pixel)
+PLOT_MAX_TICKS = 100_000
+#: longest stretch of a walk drawn in replay.html [s]: a replay's page and the memory to build
+#: it grow with its length (~0.2 MB of page and ~3 MB of memory per simulated second)
+REPLAY_MAX_S = 60.0
+#: directory inside the run directory the signals stream to while walking (removed when
+#: ``log.npz`` is written)
+SIGNAL_SINK = ".signals.partial"
+#: a ``--zmq-url`` of ``meshcat-server``: tcp://HOST:PORT
+_ZMQ_URL = re.compile(r"^tcp://[A-Za-z0-9.\-]+:(\d{1,5})$")
 
 
 @dataclass(frozen=True)
@@ -180,31 +209,67 @@ def prepare(spec: WalkSpec):
     return plant, stab, init, _push(spec, plant)
 
 
-def run(spec: WalkSpec, *, progress: bool = True) -> WalkRun:
-    """Walk ``spec`` (a progress bar on stderr for runs longer than a second)."""
+def run(spec: WalkSpec, *, progress: bool = True, signal_sink: str | Path | None = None
+        ) -> WalkRun:
+    """Walk ``spec`` (a progress bar on stderr for runs longer than a second); with
+    ``signal_sink`` the signals stream to that directory (see :func:`pinwalk.gait.walk`)."""
     plant, stab, init, push = prepare(spec)
     t0 = time.perf_counter()
-    res = walk(plant, stab, init, spec.steps, push, progress=progress)
+    res = walk(plant, stab, init, spec.steps, push, progress=progress,
+               signal_sink=signal_sink)
     return WalkRun(spec, res, plant, init, push, time.perf_counter() - t0)
 
 
 # ---------------------------------------------------------------------------------- writing
-def replay_frames(wr: WalkRun):
-    """The :class:`~pinwalk.output.viewer.ReplayFrames` of a run (point mass or robot)."""
+def replay_window(res: WalkResult, t: np.ndarray, max_s: float | None = None
+                  ) -> tuple[float, float] | None:
+    """The [t0, t1] [s] a replay of ``res`` (times ``t``) shows: None (all of it) for a walk
+    of at most ``max_s`` (default :data:`REPLAY_MAX_S`) simulated seconds, else ``max_s``
+    seconds from the start, or from ``0.1 max_s`` before the push step if there is a push."""
+    max_s = REPLAY_MAX_S if max_s is None else max_s
+    if len(t) == 0 or t[-1] - t[0] <= max_s:
+        return None
+    t0 = float(t[0])
+    if res.push is not None and res.push.ratio > 0:
+        at = [r.t_start_s for r in res.steps if r.i == res.push.step]
+        if at:
+            t0 = max(t0, min(at[0] - 0.1 * max_s, float(t[-1]) - max_s))
+    return t0, t0 + max_s
+
+
+def windowed(res: WalkResult, signals: dict, window: tuple[float, float] | None
+             ) -> WalkResult:
+    """``res`` with ``signals`` cut to the rows in ``window`` [s] and only the steps that
+    overlap it (None: ``signals`` whole, every step)."""
+    if window is None:
+        return replace(res, signals=signals)
+    t0, t1 = window
+    t = np.asarray(signals["t"])
+    keep = (t >= t0) & (t <= t1)
+    starts = [r.t_start_s for r in res.steps] + [math.inf]
+    steps = [r for r, nxt in zip(res.steps, starts[1:], strict=True)
+             if r.t_start_s <= t1 and nxt >= t0]
+    return replace(res, signals={k: v[keep] for k, v in signals.items()}, steps=steps)
+
+
+def replay_frames(wr: WalkRun, result: WalkResult | None = None):
+    """The :class:`~pinwalk.output.viewer.ReplayFrames` of a run (point mass or robot), from
+    ``result`` (e.g. :func:`windowed` every k-th tick of a long walk; default: the run's)."""
     # lazy: matplotlib / meshcat only when outputs are written
     from pinwalk.output.viewer import ReplayFrames
 
-    res = wr.result
+    res = wr.result if result is None else result
     if wr.spec.plant != "robot":
         return ReplayFrames.from_walk(res, z0=wr.init.z_swing)
     s = res.signals
     q_sig = np.asarray(s["q"], dtype=float)
     z_i = np.asarray(s["z_i"], dtype=float)
     com = np.column_stack([s["x"], np.zeros(len(s["x"])), s["y"]])
-    taken = [wr.init.z_swing] + [r.z_i for r in res.steps]
-    taken_t = [0.0] + [r.t_start_s for r in res.steps]
+    first = res.steps[0].i == 1  # the initial swing foot is drawn only from the start
+    taken = [wr.init.z_swing] * first + [r.z_i for r in res.steps]
+    taken_t = [0.0] * first + [r.t_start_s for r in res.steps]
     last = res.steps[-1]
-    if last.complete:  # the final landing
+    if last.complete and last is wr.result.steps[-1]:  # the final landing
         taken.append(last.z_i + last.L)
         taken_t.append(float(s["t"][-1]))
     planned = [r.z_i + r.info["L_plan"] for r in res.steps if "L_plan" in r.info]
@@ -225,45 +290,98 @@ def replay_frames(wr: WalkRun):
 
 
 def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str, str]:
-    """Write the run directory ``out`` (created if missing); returns {kind: path}."""
+    """Write the run directory ``out`` (created if missing); returns {kind: path}.
+
+    ``summary.json`` is written last; until then ``out`` holds the ``INCOMPLETE`` marker. A
+    streamed walk's signals are copied into ``log.npz`` and their sink is removed (the
+    result's signals then read from ``log.npz``). Walks longer than :data:`PLOT_MAX_TICKS`
+    ticks are plotted and replayed from every k-th tick (``summary["plot_stride"]`` = k).
+    """
     # lazy: matplotlib / meshcat only when outputs are written
     from pinwalk.output import plots
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    mark_incomplete(out, "pinwalk walk")
+    (out / "summary.json").unlink(missing_ok=True)  # a summary present is this run's
     res, lim = wr.result, wr.spec.limits
     files: dict[str, str] = {}
+    window, replay_note = None, None
     steps = [dict(row, info=r.info) for row, r in zip(res.step_table(), res.steps, strict=True)]
     files["steps"] = str(write_json(out / "steps.json", steps))
-    if res.signals:
-        buf = io.BytesIO()
-        np.savez_compressed(buf, **res.signals)
-        files["log"] = str(atomic_bytes(out / "log.npz", buf.getvalue()))
+    sig, stride = thinned(res.signals, PLOT_MAX_TICKS) if res.signals else ({}, 1)
+    shown = replace(res, signals=sig)
     title = f"{res.plant} / {res.stabilizer}"
-    files["phase_plane"] = str(plots.save(plots.walk_phase_plane(res, title),
+    files["phase_plane"] = str(plots.save(plots.walk_phase_plane(shown, title),
                                           out / "phase_plane.png"))
     if res.completed_steps:
-        files["discrete"] = str(plots.save(plots.walk_discrete(res, lim), out / "discrete.png"))
-    if res.signals:
-        files["continuous"] = str(plots.save(plots.walk_continuous(res),
+        files["discrete"] = str(plots.save(plots.walk_discrete(shown, lim),
+                                           out / "discrete.png"))
+    if sig:
+        files["continuous"] = str(plots.save(plots.walk_continuous(shown),
                                              out / "continuous.png"))
-    if wr.spec.plant == "robot" and res.signals:
+    if wr.spec.plant == "robot" and sig:
         robot = wr.plant.robot
         files["torques"] = str(plots.save(
-            plots.robot_torques(res, ACTUATED_JOINTS, getattr(robot, "tau_max", None)),
+            plots.robot_torques(shown, ACTUATED_JOINTS, getattr(robot, "tau_max", None)),
             out / "torques.png"))
-        files["contact_forces"] = str(plots.save(plots.robot_contact_forces(res, CONTACT_POINTS),
-                                                 out / "contact_forces.png"))
-        files["momentum"] = str(plots.save(plots.robot_momentum(res), out / "momentum.png"))
-    if replay and res.signals:
+        files["contact_forces"] = str(plots.save(
+            plots.robot_contact_forces(shown, CONTACT_POINTS), out / "contact_forces.png"))
+        files["momentum"] = str(plots.save(plots.robot_momentum(shown), out / "momentum.png"))
+    if replay and sig:
         # lazy: matplotlib / meshcat only when outputs are written
         from pinwalk.output.viewer import write_replay_html
 
-        files["replay"] = str(write_replay_html(out / "replay.html", replay_frames(wr)))
+        window = replay_window(res, sig["t"])
+        files["replay"] = str(write_replay_html(
+            out / "replay.html", replay_frames(wr, windowed(res, sig, window))))
+        if window is not None:
+            replay_note = (f"replay.html shows t = {window[0]:.1f}..{window[1]:.1f} s of the "
+                           f"{float(sig['t'][-1]):.1f} s walk (at most {REPLAY_MAX_S:g} s); "
+                           "every signal is in log.npz")
+    del sig, shown
     summary = wr.summary
+    if res.signals:
+        summary["plot_stride"] = stride
+        summary["replay_window_s"] = list(window) if window is not None else None
+        files["log"] = str(write_npz(out / "log.npz", res.signals))
+        if isinstance(res.signals, StreamedSignals):
+            res.signals.moved_to(out / "log.npz")
     summary["files"] = dict(files, summary=str(out / "summary.json"))
     files["summary"] = str(write_json(out / "summary.json", summary))
+    mark_complete(out)
+    if replay_note:
+        print(replay_note, file=sys.stderr)
     return files
+
+
+def _out_dir(args) -> Path:
+    """The run directory of ``pinwalk walk``: claimed, created and probed for writability
+    before any computation (CliError naming the path otherwise)."""
+    if args.out is not None:
+        return ensure_out_dir(args.out, args.force)
+    base = default_out_dir(args.plant, args.stabilizer)
+    if args.force:
+        return ensure_out_dir(base, True)
+    out = claim_run_dir(base)
+    if out != base:
+        print(f"{base} is taken (use --force to overwrite it); writing to {out}",
+              file=sys.stderr)
+    return out
+
+
+def check_zmq_url(url: str | None, live: bool, needs: str = "--viz live") -> None:
+    """``--zmq-url``: only with a live viewer (``needs``, the option asking for one), of the
+    form tcp://HOST:PORT, PORT 1..65535 — checked before any computation."""
+    if url is None:
+        return
+    if not live:
+        raise ParameterError(f"--zmq-url = {url!r} is only used with {needs}; add {needs} or "
+                             "drop --zmq-url")
+    m = _ZMQ_URL.match(url)
+    if m is None or not 1 <= int(m.group(1)) <= 65535:
+        raise ParameterError(f"--zmq-url = {url!r} is not a meshcat-server address; allowed: "
+                             "tcp://HOST:PORT with PORT 1..65535 (e.g. tcp://127.0.0.1:6000)")
 
 
 def play_live(frames, zmq_url: str | None = None, *, wait: bool = True,
@@ -323,37 +441,33 @@ def _table(wr: WalkRun) -> None:
 def run_walk(args) -> int:
     """``pinwalk walk``: see ``pinwalk walk --help``."""
     walker, limits = walker_limits(args)
-    if args.viz not in VIZ_MODES:
-        raise ParameterError(f"unknown --viz {args.viz!r}; available: {', '.join(VIZ_MODES)}")
+    check_choice("--viz", args.viz, VIZ_MODES)
+    check_zmq_url(args.zmq_url, args.viz == "live")
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
                     xd0=args.xd0, push_ratio=args.push, push_step=args.push_step,
                     replan=args.replan, dt=args.dt, walker=walker, limits=limits,
                     robot=getattr(args, "robot", "seven_link"))
     spec.validate()  # before touching the disk
-    if args.out is None:
-        out = default_out_dir(args.plant, args.stabilizer)
-        if not args.force and out.exists() and any(out.iterdir()):
-            base, n = out, 2
-            while out.exists() and any(out.iterdir()):
-                out, n = base.with_name(f"{base.name}-{n}"), n + 1
-            print(f"{base} is taken (use --force to overwrite it); writing to {out}",
-                  file=sys.stderr)
-        out = ensure_out_dir(str(out), True)
-    else:
-        out = ensure_out_dir(args.out, args.force)
-    wr = run(spec, progress=True)
+    out = _out_dir(args)
+    mark_incomplete(out, "pinwalk walk")
+    wr = run(spec, progress=True, signal_sink=out / SIGNAL_SINK)
     t0 = time.perf_counter()
-    files = write_run(wr, out, replay=args.viz != "none")
+    try:
+        files = write_run(wr, out, replay=args.viz != "none")
+    except OSError as e:
+        raise CliError(f"writing the run directory {out} failed ({e.strerror or e}); it is "
+                       f"left marked {out / INCOMPLETE_MARKER}") from None
     write_s = time.perf_counter() - t0
+    summary = wr.summary
     info = sys.stderr if args.json else sys.stdout
     if args.json:
-        print_json({"summary": wr.summary, "steps": wr.result.step_table(), "files": files})
+        print_json({"summary": summary, "steps": wr.result.step_table(), "files": files})
     else:
         _table(wr)
     if wr.push is not None and spec.plant == "robot":
         print(f"push: Table 3-2 impulses x {wr.plant.M / PUSH_REFERENCE_MASS_KG:.3g} "
               f"(robot mass {wr.plant.M:.1f} kg / {PUSH_REFERENCE_MASS_KG:g} kg)", file=info)
-    sim_s = float(wr.result.signals["t"][-1]) if wr.result.signals else math.nan
+    sim_s = summary["timing"]["simulated_s"] if wr.result.signals else math.nan
     print(f"walked {sim_s:.2f} s simulated in {wr.walk_s:.2f} s wall; outputs written in "
           f"{write_s:.2f} s to {out}/", file=info)
     if "replay" in files:

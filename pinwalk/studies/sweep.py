@@ -48,10 +48,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pinwalk.errors import ParameterError, check_choice, check_range
+from pinwalk.errors import ParameterError, check_choice, check_finite, check_int, check_range
 from pinwalk.gait import DIVERGED_DISTANCE_M, DIVERGED_SPEED_MPS, walk
 from pinwalk.lipm.capturability import capturable_impulse_range
-from pinwalk.output.files import print_json
+from pinwalk.output.files import ensure_out_dir, print_json
 from pinwalk.params import PushSpec
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState
@@ -60,6 +60,8 @@ from pinwalk.progress import Progress
 from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, make_stabilizer
 from pinwalk.stabilizers.cop import CopModulation
 from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
+from pinwalk.studies.store import append_rows as _append
+from pinwalk.studies.store import open_results as _open_results
 
 __all__ = ["Grid", "SweepConfig", "decide_batch", "simulate_swm_batch", "run_sweep",
            "sweep", "summarize", "VECTOR_STABILIZERS", "FORMAT_VERSION"]
@@ -70,6 +72,8 @@ VECTOR_STABILIZERS = ("s1", "s2", "s3", "s4", "capture_point", "dcm_qp")
 #: plants the vectorised engine models
 VECTOR_PLANTS = ("swm",)
 MAX_STEP_S = 5.0          # gait.walk's default stall limit
+#: most steps per walk of a sweep (as for ``pinwalk walk --steps``)
+MAX_STEPS = 10_000
 
 
 # -- configuration ------------------------------------------------------------------------
@@ -114,6 +118,9 @@ class Grid:
         except ValueError:
             raise ParameterError(f"grid {text!r} has a non-numeric field; expected "
                                  "IMPULSE_MIN:IMPULSE_MAX:N,T_MIN:T_MAX:M") from None
+        for name, v in (("IMPULSE_MIN", a), ("IMPULSE_MAX", b), ("N", n), ("T_MIN", c),
+                        ("T_MAX", d), ("M", m)):
+            check_finite(f"grid {name}", v)
         if n != int(n) or m != int(m):
             raise ParameterError(f"grid {text!r}: N and M must be whole numbers")
         return cls(a, b, int(n), c, d, int(m))
@@ -174,6 +181,7 @@ class SweepConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or int(v) != v or v < lo:
                 raise ParameterError(f"{name} = {v!r} must be a whole number >= {lo}")
+        check_int("n_steps (--steps)", self.n_steps, 2, MAX_STEPS)
         if self.push_step >= self.n_steps:
             raise ParameterError(f"push step = {self.push_step} must be < n_steps = "
                                  f"{self.n_steps} (recovery is judged after the push step)")
@@ -185,6 +193,11 @@ class SweepConfig:
             raise ParameterError(f"replan = {self.replan!r}; allowed: {', '.join(REPLAN_MODES)}")
         if self.engine not in ENGINES:
             raise ParameterError(f"engine = {self.engine!r}; allowed: {', '.join(ENGINES)}")
+        T_c = self.make_stabilizer().T_c
+        if self.grid.t_max >= T_c:
+            raise ParameterError(
+                f"grid push time T_MAX = {self.grid.t_max:g} s is outside the push step; "
+                f"allowed: 0 <= T_MIN <= T_MAX < T_c = {T_c:g} s (the step's nominal duration)")
         if self.engine == "vector" and not self.vectorisable:
             raise ParameterError(f"engine 'vector' covers plant {'|'.join(VECTOR_PLANTS)} with "
                                  f"stabilizers {', '.join(VECTOR_STABILIZERS)} in touchdown "
@@ -442,51 +455,6 @@ def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[
 # -- resumable results files ----------------------------------------------------------------
 def results_path(out: Path, cfg: SweepConfig) -> Path:
     return Path(out) / f"{cfg.plant}__{cfg.stabilizer}.jsonl"
-
-
-def _load(path: Path) -> tuple[dict | None, dict[int, dict]]:
-    header, rows = None, {}
-    with open(path, encoding="utf-8") as f:
-        for n, line in enumerate(f):
-            try:
-                obj = json.loads(line)
-            except json.JSONDecodeError:
-                continue                        # a line cut by an interrupted write
-            if n == 0:
-                header = obj.get("header") if isinstance(obj, dict) else None
-            elif isinstance(obj, dict) and "i" in obj:
-                rows[int(obj["i"])] = obj
-    return header, rows
-
-
-def _open_results(path: Path, header: dict, force: bool) -> dict[int, dict]:
-    """Rows already stored under the same header; a different header refuses (or, with
-    ``force``, discards the file)."""
-    if path.exists() and path.stat().st_size > 0:
-        stored, rows = _load(path)
-        if stored == header:
-            with open(path, "rb+") as f:        # make sure appends start on a new line
-                f.seek(-1, os.SEEK_END)
-                if f.read(1) != b"\n":
-                    f.write(b"\n")
-            return rows
-        if not force:
-            diff = sorted(k for k in set(header) | set(stored or {})
-                          if (stored or {}).get(k) != header.get(k))
-            raise ParameterError(
-                f"{path} holds a sweep with different parameters (differs in: "
-                f"{', '.join(diff) or 'header'}); refusing to mix or overwrite it — use another "
-                "--out, the same parameters to resume, or --force to discard the stored results")
-        path.unlink()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", encoding="utf-8") as f:
-        f.write(json.dumps({"header": header}) + "\n")
-    return {}
-
-
-def _append(f, rows: list[dict]) -> None:
-    f.write("".join(json.dumps(r) + "\n" for r in rows))
-    f.flush()
 
 
 def run_sweep(cfg: SweepConfig, out: str | Path, *, workers: int = 2, force: bool = False,
@@ -772,6 +740,12 @@ def cmd_sweep(args) -> int:
     """``pinwalk sweep``: returns the exit code; bad input raises ParameterError."""
     names = _parse_stabilizers(args.stabilizer)
     grid = Grid.parse(args.grid)
+    for name in names:  # every parameter checked before the output directory is touched
+        SweepConfig(plant=args.plant, stabilizer=name, grid=grid, n_steps=args.steps,
+                    push_step=args.push_step, duration_s=args.duration, init=args.init,
+                    replan=args.replan, engine=args.engine)
+    check_int("--workers", args.workers, 1, 256)
+    ensure_out_dir(args.out, force=True)  # resuming into a non-empty one is the point
     table = sweep(args.plant, names, args.out, grid=grid, workers=args.workers,
                   force=args.force, progress=not args.json, n_steps=args.steps,
                   push_step=args.push_step, duration_s=args.duration, init=args.init,
