@@ -118,6 +118,7 @@ class SignalStore:
                 raise ValueError(f"signal {name!r} changed from {dt}{shp} to "
                                  f"{c.dtype}{c.shape[1:]} during the walk")
             f.write(np.ascontiguousarray(c, dtype=dt).tobytes())
+            f.flush()  # on disk block by block: an interrupted walk keeps its blocks
 
     def finish(self) -> dict[str, np.ndarray] | StreamedSignals:
         """All rows: a dict of arrays (in memory) or a :class:`StreamedSignals` (sink)."""

@@ -86,9 +86,10 @@ def test_walk_cli_bad_push_and_step(capsys):
     assert "beyond the run" in capsys.readouterr().err
 
 
-def test_walk_cli_json_only_stdout():
+def test_walk_cli_json_only_stdout(tmp_path):
     p = subprocess.run([sys.executable, "-m", "pinwalk.cli", "walk", "--plant", "torso",
-                        "--stabilizer", "s2", "--steps", "8", "--json"],
-                       capture_output=True, text=True, check=True)
+                        "--stabilizer", "s2", "--steps", "8", "--json",
+                        "--out", str(tmp_path / "run")],
+                       capture_output=True, text=True, check=True, cwd=tmp_path)
     data = json.loads(p.stdout)
     assert data["summary"]["steps"] == 8 and len(data["steps"]) == 8
