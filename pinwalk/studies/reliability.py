@@ -324,7 +324,7 @@ def sweep_kill_resume(seed: int = 0, argv: tuple[str, ...] = (
                 "resume_exit": r.returncode,
                 "resume_repair_message": [ln for ln in r.stderr.splitlines()
                                           if "repaired" in ln],
-                "resume_complete": bool(row.get("cases")) and row.get("missing", 0) == 0,
+                "resume_complete": bool(row.get("complete")),
                 "cut_header_exit": r2.returncode,
                 "cut_header_message": [ln for ln in r2.stderr.splitlines() if "header" in ln]}
 

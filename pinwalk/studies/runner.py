@@ -67,11 +67,11 @@ ROBOT_STANDING = InitialState(x0=0.0, xd0=0.0, z_swing=0.15, z_stance=-0.15)
 PUSH_REFERENCE_MASS_KG = 50.0
 VIZ_MODES = ("html", "live", "none")
 #: plots and replay of a longer walk use every k-th tick, k the smallest keeping this many
-#: (the figures are ~1500 px wide: 100 000 ticks is still > 60 samples per pixel)
-PLOT_MAX_TICKS = 100_000
+#: (the figures are ~1500 px wide: 50 000 ticks is still > 30 samples per pixel)
+PLOT_MAX_TICKS = 50_000
 #: longest stretch of a walk drawn in replay.html [s]: a replay's page and the memory to build
 #: it grow with its length (~0.2 MB of page and ~3 MB of memory per simulated second)
-REPLAY_MAX_S = 60.0
+REPLAY_MAX_S = 30.0
 #: directory inside the run directory the signals stream to while walking (removed when
 #: ``log.npz`` is written)
 SIGNAL_SINK = ".signals.partial"
@@ -302,8 +302,7 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    mark_incomplete(out, "pinwalk walk")
-    (out / "summary.json").unlink(missing_ok=True)  # a summary present is this run's
+    _begin(out)
     res, lim = wr.result, wr.spec.limits
     files: dict[str, str] = {}
     window, replay_note = None, None
@@ -353,6 +352,13 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
     if replay_note:
         print(replay_note, file=sys.stderr)
     return files
+
+
+def _begin(out: Path) -> None:
+    """Mark ``out`` incomplete and drop an earlier run's summary (``--force``): a
+    ``summary.json`` present is this run's, written last."""
+    mark_incomplete(out, "pinwalk walk")
+    (out / "summary.json").unlink(missing_ok=True)
 
 
 def _out_dir(args) -> Path:
@@ -449,7 +455,7 @@ def run_walk(args) -> int:
                     robot=getattr(args, "robot", "seven_link"))
     spec.validate()  # before touching the disk
     out = _out_dir(args)
-    mark_incomplete(out, "pinwalk walk")
+    _begin(out)
     wr = run(spec, progress=True, signal_sink=out / SIGNAL_SINK)
     t0 = time.perf_counter()
     try:
