@@ -19,6 +19,7 @@ the constraint violations. A run that diverges or falls is a result (``fell``, `
 from __future__ import annotations
 
 import math
+from collections.abc import Generator
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -26,13 +27,14 @@ import numpy as np
 from pinwalk.errors import ParameterError, check_range
 from pinwalk.lipm.step import index_p_star
 from pinwalk.params import Limits, PushSpec
-from pinwalk.plants.base import ZERO_WRENCH, InitialState, Plant, Wrench
+from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 from pinwalk.progress import Progress
 from pinwalk.stabilizers.base import StepDecision, StepPlan, StepStabilizer, StepState
 from pinwalk.stabilizers.capture_point import CapturePointStepping
 from pinwalk.stabilizers.stop import StandStill
 
-__all__ = ["StepRecord", "WalkResult", "walk", "push_wrench"]
+__all__ = ["STOP", "StepRecord", "Tick", "WalkResult", "finish_walk", "walk", "walk_ticks",
+           "push_wrench"]
 
 #: a point-mass CoM farther than this from its stance foot, or faster than this, has diverged
 DIVERGED_DISTANCE_M = 3.0
@@ -42,6 +44,11 @@ STOPPED_SPEED_MPS = 0.05
 #: the signals the loop records every tick (then the plant's ``Measurement.extra`` ones)
 LOOP_SIGNALS = ("t", "step", "t_i", "x", "xd", "xdd", "y", "yd", "H", "theta", "z_i", "dz",
                 "cop", "p", "q", "push")
+#: what :func:`walk_ticks` yields: (t [s], step index i, t_i [s], the plant's Measurement,
+#: the StepPlan executed in the tick, or None after the reset and in the standing phase)
+Tick = tuple[float, int, float, Measurement, StepPlan | None]
+#: send this to :func:`walk_ticks` to end the walk after the tick it just yielded
+STOP = "stop"
 
 
 @dataclass
@@ -218,11 +225,34 @@ def _violations(rec: StepRecord, limits: Limits) -> list[str]:
 
 
 def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: int = 20,
-         push: PushSpec | None = None, *, tol_m: float = 0.02, tol_cycle_m: float = 0.05,
-         record_signals: bool = True,
-         progress: bool = False, max_step_s: float = 5.0, stop_s: float = 0.0,
-         stop_gain: float = 1.0) -> WalkResult:
-    """Walk ``plant`` under ``stabilizer`` for ``n_steps`` steps from ``init``.
+         push: PushSpec | None = None, **options) -> WalkResult:
+    """Walk ``plant`` under ``stabilizer`` for ``n_steps`` steps from ``init``: every tick of
+    :func:`walk_ticks` (same arguments and options), returning its :class:`WalkResult`."""
+    return finish_walk(walk_ticks(plant, stabilizer, init, n_steps, push, **options))
+
+
+def finish_walk(ticks: Generator[Tick, object, WalkResult]) -> WalkResult:
+    """Run the rest of a :func:`walk_ticks` walk; its :class:`WalkResult`."""
+    try:
+        while True:
+            next(ticks)
+    except StopIteration as end:
+        return end.value
+
+
+def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: int = 20,
+               push: PushSpec | None = None, *, tol_m: float = 0.02, tol_cycle_m: float = 0.05,
+               record_signals: bool = True,
+               progress: bool = False, max_step_s: float = 5.0, stop_s: float = 0.0,
+               stop_gain: float = 1.0) -> Generator[Tick, object, WalkResult]:
+    """The walking loop, one tick at a time: walk ``plant`` under ``stabilizer`` for
+    ``n_steps`` steps from ``init``.
+
+    A generator: it yields a :data:`Tick` ``(t, step, t_i, measurement, plan)`` once after the
+    reset (``plan`` None) and after every tick that advanced the plant, and returns the
+    :class:`WalkResult` (``StopIteration.value``). Sending :data:`STOP` ends the walk after the
+    tick just yielded (not a fall). :func:`walk` runs it to the end; ``pinwalk.Walker`` lets a
+    caller run it from their own loop.
 
     Args:
         plant: any :class:`~pinwalk.plants.base.Plant`.
@@ -294,9 +324,10 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     rec = start_step(m)
     if record_signals:
         log(m, 0.0, ZERO_WRENCH)
+    ended = (yield (t, i, t_i, m, None)) is STOP
     bar_total = n_steps
     with Progress(bar_total, f"walk {plant.name}/{stabilizer.name}", enabled=progress) as bar:
-        while True:
+        while not ended:
             plan = stabilizer.plan(StepState(m.x, m.xd, z_i, t_i, i, L_prev, m.y, m.H))
             d = plan.decision
             if plant.time_triggered:
@@ -353,8 +384,9 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 fall_reason = (f"diverged: |x - z_i| = {abs(m.x - z_i):.3g} m, "
                                f"|xd| = {abs(m.xd):.3g} m/s")
                 break
+            ended = (yield (t, i, t_i, m, plan)) is STOP
     stop_speed = math.nan
-    if stopping and fall_reason is None:
+    if stopping and fall_reason is None and not ended:
         stand = StepDecision(L=0.0, T=math.inf, p0=math.nan, q0=math.nan)
         t_i = 0.0
         m = plant.measure()
@@ -369,6 +401,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 log(m, dz, ZERO_WRENCH)
             if plant.fallen:
                 fall_reason = plant.fall_reason
+                break
+            if (yield (t, i, t_i, m, None)) is STOP:
                 break
         stop_speed = abs(m.xd)
     signals = {}
