@@ -137,7 +137,7 @@ def test_talos_walks_without_falling():
     r = load_robot("talos_legs")
     w, lim, cyc = robots.walker_for(r), robots.limits_for(r), robots.cycle_for(r)
     d = 0.3 * cyc.L_c
-    res = walk(RobotPlant(w, robot=r),
+    res = walk(RobotPlant(r, w),
                make_stabilizer("s2", cycle=cyc, walker=w, limits=lim),
                InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d), 10,
                record_signals=False)
@@ -253,7 +253,7 @@ def _walk_talos(name, stab, start, n_steps, push_ratio=None, stop_s=0.0):
     else:
         init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
     push = None if push_ratio is None else PushSpec(ratio=push_ratio * r.mass / 50.0, step=7)
-    return walk(RobotPlant(w, robot=r), st, init, n_steps, push, record_signals=False,
+    return walk(RobotPlant(r, w), st, init, n_steps, push, record_signals=False,
                 stop_s=stop_s)
 
 

@@ -31,6 +31,7 @@ import pinocchio as pin
 from pinwalk.errors import ParameterError, check_range
 from pinwalk.lipm.cwm import MomentumReferences
 from pinwalk.lipm.momentum import MomentumGains, momentum_forces
+from pinwalk.multibody.catalogue import walker_for
 from pinwalk.multibody.model import PostureTargets, Robot, load_robot
 from pinwalk.multibody.simulator import SimParams, Simulator
 from pinwalk.multibody.swing import SwingTrajectory
@@ -38,13 +39,15 @@ from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyControl
 from pinwalk.params import WalkerParams
 from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 
-__all__ = ["RobotPlantParams", "RobotPlant"]
+__all__ = ["QP_STATUS_CODES", "RobotPlantParams", "RobotPlant"]
 
 _OTHER = {"left": "right", "right": "left"}
 _NAN3 = np.full(3, math.nan)
 _NAN3.flags.writeable = False  # shared by every measurement without a swing reference
 _STATUS_CODE = {"solved": 0, "max_iter": 1, "primal_infeasible": 2, "dual_infeasible": 3,
                 "closest_primal_feasible": 4, "not_run": 5, "solved_without_torque_limits": 6}
+#: the codes of the ``qp_status`` signal: QP status name -> code (9: any other status)
+QP_STATUS_CODES = _STATUS_CODE
 
 
 @dataclass(frozen=True)
@@ -84,9 +87,10 @@ class RobotPlant(Plant):
     """Seven-link robot + whole-body QP + contact simulator (see the module docstring).
 
     Args:
-        walker: g (must equal the robot model's gravity) and the nominal CoM height h used by
-            the stabilizers and the height reference.
         robot: a loaded :class:`~pinwalk.multibody.model.Robot` (default: the seven-link robot).
+        walker: g (must equal the robot model's gravity) and the nominal CoM height h used by
+            the stabilizers and the height reference; default the robot's own
+            (:func:`~pinwalk.multibody.catalogue.walker_for`: its gravity and nominal h).
         wbc: QP parameters. sim: simulator parameters. params: gait-execution parameters.
             ``wbc`` and ``params`` default to the robot description's (``robot.description``,
             :mod:`pinwalk.multibody.catalogue`), else to the :class:`WbcParams` / :class:`RobotPlantParams`
@@ -98,12 +102,12 @@ class RobotPlant(Plant):
     variable_dt = False
     time_triggered = False
 
-    def __init__(self, walker: WalkerParams | None = None, robot: Robot | None = None,
+    def __init__(self, robot: Robot | None = None, walker: WalkerParams | None = None,
                  wbc: WbcParams | None = None, sim: SimParams | None = None,
                  params: RobotPlantParams | None = None, dt: float = 1e-3) -> None:
         super().__init__(dt)
-        self.walker = walker or WalkerParams()
-        self.robot = robot or load_robot(gravity_mps2=self.walker.g)
+        self.robot = robot or load_robot(gravity_mps2=(walker or WalkerParams()).g)
+        self.walker = walker or walker_for(self.robot)
         if abs(self.robot.gravity - self.walker.g) > 1e-12:
             raise ParameterError(f"walker g = {self.walker.g} m/s^2 differs from the robot "
                                  f"model's gravity {self.robot.gravity} m/s^2")

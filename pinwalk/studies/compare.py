@@ -173,7 +173,7 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
             "limits": catalogue.limits_for(robot)}
 
     def make_robot_plant() -> RobotPlant:
-        return RobotPlant(walker, robot=robot)
+        return RobotPlant(robot, walker)
 
     robot_plant = make_robot_plant()
     M, g = robot_plant.M, robot_plant.walker.g

@@ -35,11 +35,11 @@ from pinwalk.output.files import atomic_bytes, ensure_out_dir, print_json, write
 from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState, Plant
-from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, make_stabilizer
+from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, StepStabilizer, make_stabilizer
 from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
 
 __all__ = ["PUSH_REFERENCE_MASS_KG", "ROBOT_STANDING", "VIZ_MODES", "WalkSpec", "WalkRun",
-           "prepare", "run",
+           "prepare", "run", "standing_start",
            "write_run", "replay_frames", "default_out_dir", "run_walk", "play_live"]
 
 #: the robot's default start: standing in double support, feet ±0.15 m about the CoM, at rest
@@ -109,17 +109,36 @@ class WalkSpec:
             return self.replan
         return "continuous" if self.stabilizer == "optimal" else "touchdown"
 
+    def build(self):
+        """(plant, stabilizer, initial state, push) of this spec: :func:`prepare`."""
+        return prepare(self)
+
 
 @dataclass
 class WalkRun:
-    """A finished walk with what produced it (for writing and replaying)."""
+    """A finished walk with what produced it (for writing and replaying).
 
-    spec: WalkSpec
+    Attributes:
+        result: the walking loop's :class:`~pinwalk.gait.WalkResult`.
+        plant, stabilizer: the objects that walked (the plant holds the final state).
+        init: the initial state. push: the push, if any.
+        walk_s: wall time of the walk [s].
+        spec: the :class:`WalkSpec` it was built from (None for a walk of objects,
+            ``pinwalk.walk``).
+    """
+
     result: WalkResult
     plant: Plant
+    stabilizer: StepStabilizer
     init: InitialState
     push: PushSpec | None
     walk_s: float
+    spec: WalkSpec | None = None
+
+    @property
+    def is_robot(self) -> bool:
+        """True for the multibody robot plant (torques, contact forces, replay of the body)."""
+        return self.plant.name == "robot"
 
     @property
     def summary(self) -> dict:
@@ -127,11 +146,11 @@ class WalkRun:
         sig = self.result.signals
         s["initial_state"] = {"x0": self.init.x0, "xd0": self.init.xd0,
                               "z_swing": self.init.z_swing, "z_stance": self.init.z_stance}
-        s["replan"] = self.spec.replan_mode
+        s["replan"] = self.stabilizer.replan
         s["timing"] = {"walk_wall_s": round(self.walk_s, 4),
                        "simulated_s": float(sig["t"][-1]) if sig else None,
-                       "dt_s": self.spec.dt}
-        if self.push is not None and self.spec.plant == "robot":
+                       "dt_s": self.plant.dt}
+        if self.push is not None and self.spec is not None and self.is_robot:
             s["push_scaled_by_mass"] = {"robot_mass_kg": self.plant.M,
                                         "reference_mass_kg": PUSH_REFERENCE_MASS_KG}
         if "qp_solve_us" in sig:
@@ -156,6 +175,13 @@ def _push(spec: WalkSpec, plant: Plant) -> PushSpec | None:
     return PushSpec(ratio=spec.push_ratio, step=spec.push_step)
 
 
+def standing_start(cycle: Cycle) -> InitialState:
+    """The robot's default start (:data:`ROBOT_STANDING`) for a desired cycle: at rest in double
+    support, the feet ±0.3 L_c about the CoM (±0.15 m at the thesis's L_c = 0.5 m)."""
+    d = ROBOT_STANDING.z_swing * cycle.L_c / Cycle().L_c
+    return InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d)
+
+
 def prepare(spec: WalkSpec):
     """(plant, stabilizer, initial state, push) of ``spec``; raises ParameterError."""
     spec.validate()
@@ -170,8 +196,7 @@ def prepare(spec: WalkSpec):
     plant = make_plant(spec.plant, walker=walker, dt=spec.dt, **plant_kw)
     x0 = -0.1 if spec.x0 is None else spec.x0
     if spec.plant == "robot" and spec.x0 is None and spec.xd0 is None:
-        d = ROBOT_STANDING.z_swing * cycle.L_c / Cycle().L_c  # ±0.3 L_c: ±0.15 m at L_c = 0.5
-        init = InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d)
+        init = standing_start(cycle)
     elif spec.stabilizer in BENCHMARK_XD0 or spec.xd0 is not None:
         init = benchmark_initial_state(spec.stabilizer, physical=spec.plant == "torso",
                                        xd0=spec.xd0, x0=x0)
@@ -185,7 +210,7 @@ def run(spec: WalkSpec, *, progress: bool = True) -> WalkRun:
     plant, stab, init, push = prepare(spec)
     t0 = time.perf_counter()
     res = walk(plant, stab, init, spec.steps, push, progress=progress)
-    return WalkRun(spec, res, plant, init, push, time.perf_counter() - t0)
+    return WalkRun(res, plant, stab, init, push, time.perf_counter() - t0, spec)
 
 
 # ---------------------------------------------------------------------------------- writing
@@ -195,7 +220,7 @@ def replay_frames(wr: WalkRun):
     from pinwalk.output.viewer import ReplayFrames
 
     res = wr.result
-    if wr.spec.plant != "robot":
+    if not wr.is_robot:
         return ReplayFrames.from_walk(res, z0=wr.init.z_swing)
     s = res.signals
     q_sig = np.asarray(s["q"], dtype=float)
@@ -231,7 +256,7 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    res, lim = wr.result, wr.spec.limits
+    res, lim = wr.result, wr.stabilizer.limits
     files: dict[str, str] = {}
     steps = [dict(row, info=r.info) for row, r in zip(res.step_table(), res.steps, strict=True)]
     files["steps"] = str(write_json(out / "steps.json", steps))
@@ -247,7 +272,7 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
     if res.signals:
         files["continuous"] = str(plots.save(plots.walk_continuous(res),
                                              out / "continuous.png"))
-    if wr.spec.plant == "robot" and res.signals:
+    if wr.is_robot and res.signals:
         robot = wr.plant.robot
         files["torques"] = str(plots.save(
             plots.robot_torques(res, ACTUATED_JOINTS, getattr(robot, "tau_max", None)),
