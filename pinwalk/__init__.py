@@ -4,9 +4,154 @@ Reference implementation of M. Ghobadi Shahreza, *Stability Control of Walking B
 based on Total Momentum*, M.Sc. thesis, Isfahan University of Technology, 2012, carried onto a
 Pinocchio multibody robot.
 
+The public API is ``pinwalk.__all__`` (README "API")::
+
+    import pinwalk
+    robot = pinwalk.load_robot("seven_link")                 # the model (Pinocchio)
+    plant = pinwalk.RobotPlant(robot)                        # QP controller + contact simulator
+    log = pinwalk.walk(plant, pinwalk.StepLengthTime(k=3.0), n_steps=10,
+                       push=pinwalk.Push(impulse_Ns=(30.0, 0.0, 0.0), step=4))
+    log.com, log.contact_forces["left_toe", "z"], log.write("runs/mine")
+
+``import pinwalk`` loads nothing but this file: each name is imported from its module on first
+use (PEP 562 ``__getattr__``), so a light command or a point-mass study never pays for
+Pinocchio, ProxSuite, matplotlib or Meshcat it does not use.
+
 Conventions: thesis axes are X forward, Y up; code uses x forward, **z up** (thesis ``y`` is code
 ``z``), pitch about y. The thesis's ``z`` (CoP, a horizontal coordinate) keeps its name ``z`` only
 inside :mod:`pinwalk.lipm`, where no vertical axis appears. SI units throughout.
 """
 
+# ruff: noqa: F401 - the TYPE_CHECKING imports at the end only declare the lazy names to tools
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
 __version__ = "0.1.0"
+
+#: public name -> the module that defines it (imported on first use)
+_EXPORTS: dict[str, str] = {
+    # walking: push, one-call walk, the stepping object, the result
+    **dict.fromkeys(("Push", "walk", "Walker", "WalkLog", "TickState", "ContactForces",
+                     "FORCE_AXES", "MOMENTUM_AXES", "robot_gait", "run_spec"), "pinwalk.api"),
+    # models (Pinocchio)
+    **dict.fromkeys(("load_robot", "Robot", "PostureTargets", "ACTUATED_JOINTS",
+                     "CONTACT_POINTS"), "pinwalk.multibody.model"),
+    "robot_names": "pinwalk.multibody.catalogue",
+    "WholeBodyController": "pinwalk.multibody.wbc", "WbcParams": "pinwalk.multibody.wbc",
+    "Simulator": "pinwalk.multibody.simulator", "SimParams": "pinwalk.multibody.simulator",
+    # plants
+    **dict.fromkeys(("RobotPlant", "RobotPlantParams"), "pinwalk.plants.robot"),
+    "SwmPlant": "pinwalk.plants.swm", "CwmPlant": "pinwalk.plants.cwm",
+    "TorsoWalker": "pinwalk.plants.torso",
+    **dict.fromkeys(("Plant", "InitialState", "Measurement", "Wrench", "PLANTS", "make_plant"),
+                    "pinwalk.plants"),
+    # stabilizers
+    **dict.fromkeys(("StepStabilizer", "StepState", "StepPlan", "StepDecision", "CopModulation",
+                     "StepLength", "StepTime", "StepLengthTime", "OptimalStabilityController",
+                     "CapturePointStepping", "DcmStepTimingQP", "STABILIZERS",
+                     "make_stabilizer"), "pinwalk.stabilizers"),
+    # thesis parameters and math
+    **dict.fromkeys(("WalkerParams", "Cycle", "Limits"), "pinwalk.params"),
+    "simple_cycle": "pinwalk.lipm.cycles", "step_map": "pinwalk.lipm.step",
+    # starts
+    **dict.fromkeys(("benchmark_initial_state", "backward_initial_state",
+                     "cycle_initial_state"), "pinwalk.studies.scenarios"),
+    "standing_start": "pinwalk.studies.runner",
+    # walks by name (the CLI's) and the studies
+    "WalkSpec": "pinwalk.studies.runner", "run_bench": "pinwalk.studies.bench",
+    "record_robot_walk": "pinwalk.studies.recording",
+    # viewing
+    **dict.fromkeys(("ReplayFrames", "write_replay_html", "LiveViewer", "ViewerUnavailable"),
+                    "pinwalk.output.viewer"),
+    # errors, progress and the scripts' plumbing
+    **dict.fromkeys(("ParameterError", "CycleInfeasibleError", "ModelError", "SignalError"),
+                    "pinwalk.errors"),
+    "Progress": "pinwalk.progress",
+    "script_entry": "pinwalk.arguments",
+    "ensure_out_dir": "pinwalk.output.files", "print_json": "pinwalk.output.files",
+}
+#: public modules under a short name: figures (matplotlib) and push-recovery sweeps
+_MODULES: dict[str, str] = {"plots": "pinwalk.output.plots", "sweep": "pinwalk.studies.sweep"}
+
+__all__ = sorted([*_EXPORTS, *_MODULES])
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+    elif name in _MODULES:
+        value = importlib.import_module(_MODULES[name])
+    else:
+        raise AttributeError(f"module 'pinwalk' has no attribute {name!r}")
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))
+
+
+if TYPE_CHECKING:  # what type checkers and IDEs see (never executed)
+    from pinwalk.api import (
+        FORCE_AXES,
+        MOMENTUM_AXES,
+        ContactForces,
+        Push,
+        TickState,
+        Walker,
+        WalkLog,
+        robot_gait,
+        run_spec,
+        walk,
+    )
+    from pinwalk.arguments import script_entry
+    from pinwalk.errors import CycleInfeasibleError, ModelError, ParameterError, SignalError
+    from pinwalk.lipm.cycles import simple_cycle
+    from pinwalk.lipm.step import step_map
+    from pinwalk.multibody.catalogue import robot_names
+    from pinwalk.multibody.model import (
+        ACTUATED_JOINTS,
+        CONTACT_POINTS,
+        PostureTargets,
+        Robot,
+        load_robot,
+    )
+    from pinwalk.multibody.simulator import SimParams, Simulator
+    from pinwalk.multibody.wbc import WbcParams, WholeBodyController
+    from pinwalk.output import plots
+    from pinwalk.output.files import ensure_out_dir, print_json
+    from pinwalk.output.viewer import LiveViewer, ReplayFrames, ViewerUnavailable, write_replay_html
+    from pinwalk.params import Cycle, Limits, WalkerParams
+    from pinwalk.plants import PLANTS, InitialState, Measurement, Plant, Wrench, make_plant
+    from pinwalk.plants.cwm import CwmPlant
+    from pinwalk.plants.robot import RobotPlant, RobotPlantParams
+    from pinwalk.plants.swm import SwmPlant
+    from pinwalk.plants.torso import TorsoWalker
+    from pinwalk.progress import Progress
+    from pinwalk.stabilizers import (
+        STABILIZERS,
+        CapturePointStepping,
+        CopModulation,
+        DcmStepTimingQP,
+        OptimalStabilityController,
+        StepDecision,
+        StepLength,
+        StepLengthTime,
+        StepPlan,
+        StepStabilizer,
+        StepState,
+        StepTime,
+        make_stabilizer,
+    )
+    from pinwalk.studies import sweep
+    from pinwalk.studies.bench import run_bench
+    from pinwalk.studies.recording import record_robot_walk
+    from pinwalk.studies.runner import WalkSpec, standing_start
+    from pinwalk.studies.scenarios import (
+        backward_initial_state,
+        benchmark_initial_state,
+        cycle_initial_state,
+    )

@@ -16,6 +16,7 @@ __all__ = [
     "CycleInfeasibleError",
     "ModelError",
     "CliError",
+    "SignalError",
     "check_finite",
     "check_range",
 ]
@@ -35,6 +36,10 @@ class ModelError(ValueError):
 
 class CliError(Exception):
     """A user error found by the command line itself (e.g. an unusable output directory)."""
+
+
+class SignalError(LookupError):
+    """A signal asked of a walk that it did not record (e.g. torques of a point mass)."""
 
 
 def _fmt(x: Any) -> str:

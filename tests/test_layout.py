@@ -25,7 +25,7 @@ LAYERS = {
     "pinwalk.gait": 5,
     "pinwalk.output": 6, "pinwalk.arguments": 6,
     "pinwalk.studies": 7,
-    "pinwalk.cli": 8,
+    "pinwalk.cli": 8, "pinwalk.api": 8,
     "pinwalk": 9,  # the public API (pinwalk/__init__.py) may gather anything
 }
 
