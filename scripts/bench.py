@@ -4,8 +4,7 @@
 import argparse
 import sys
 
-from pinwalk.output.files import print_json
-from pinwalk.studies.bench import run_bench
+from pinwalk import print_json, run_bench
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)

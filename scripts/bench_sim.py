@@ -23,9 +23,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from pinwalk.errors import ParameterError
-from pinwalk.multibody.model import load_robot
-from pinwalk.multibody.simulator import SimParams, Simulator
+from pinwalk import ParameterError, SimParams, Simulator, load_robot
 
 KP, KD = 1500.0, 60.0
 

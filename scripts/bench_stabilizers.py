@@ -21,8 +21,7 @@ import random
 import statistics
 import time
 
-from pinwalk.lipm.step import step_map
-from pinwalk.stabilizers import STABILIZERS, StepState, make_stabilizer
+from pinwalk import STABILIZERS, StepState, make_stabilizer, step_map
 
 W = math.sqrt(9.8)
 

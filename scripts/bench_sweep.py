@@ -19,27 +19,21 @@ import math
 import tempfile
 import time
 
-from pinwalk.studies.sweep import (
-    VECTOR_STABILIZERS,
-    Grid,
-    SweepConfig,
-    run_sweep,
-    simulate_swm_batch,
-)
+from pinwalk import sweep
 
 
 def bench_vector(n_cases: int, repeats: int = 2) -> dict:
     n_t = 500 if n_cases >= 5000 else 10
     n_J = max(1, math.ceil(n_cases / n_t))
-    grid = Grid(-80.0, 80.0, n_J, 0.0, 0.35, n_t)
+    grid = sweep.Grid(-80.0, 80.0, n_J, 0.0, 0.35, n_t)
     out = {}
-    for name in VECTOR_STABILIZERS:
-        cfg = SweepConfig(stabilizer=name, grid=grid)
+    for name in sweep.VECTOR_STABILIZERS:
+        cfg = sweep.SweepConfig(stabilizer=name, grid=grid)
         J, T = grid.cases()
         best = math.inf
         for _ in range(repeats):
             t = time.perf_counter()
-            r = simulate_swm_batch(cfg, J, T)
+            r = sweep.simulate_swm_batch(cfg, J, T)
             best = min(best, time.perf_counter() - t)
         out[name] = {"cases": int(J.size), "seconds": round(best, 4),
                      "cases_per_s": round(J.size / best), "recovered_fraction":
@@ -49,11 +43,11 @@ def bench_vector(n_cases: int, repeats: int = 2) -> dict:
 
 def bench_walk(n_cases: int, workers: int) -> dict:
     n_t = 2
-    grid = Grid(-20.0, 20.0, max(1, n_cases // n_t), 0.1, 0.2, n_t)
-    cfg = SweepConfig(plant="torso", stabilizer="s4", grid=grid)
+    grid = sweep.Grid(-20.0, 20.0, max(1, n_cases // n_t), 0.1, 0.2, n_t)
+    cfg = sweep.SweepConfig(plant="torso", stabilizer="s4", grid=grid)
     with tempfile.TemporaryDirectory() as d:
         t = time.perf_counter()
-        r = run_sweep(cfg, d, workers=workers, progress=False, chunk=1)
+        r = sweep.run_sweep(cfg, d, workers=workers, progress=False, chunk=1)
         wall = time.perf_counter() - t
     return {"plant": "torso", "stabilizer": "s4", "cases": r["n_computed"],
             "workers": workers, "seconds": round(wall, 3),

@@ -15,11 +15,7 @@ import argparse
 import json
 import sys
 
-from pinwalk.arguments import script_entry
-from pinwalk.gait import walk
-from pinwalk.output import plots
-from pinwalk.output.files import ensure_out_dir
-from pinwalk.studies.runner import WalkSpec, prepare
+from pinwalk import WalkSpec, ensure_out_dir, plots, script_entry, walk
 
 
 def main(argv=None) -> int:
@@ -35,11 +31,11 @@ def main(argv=None) -> int:
     for m in models:
         WalkSpec(plant=m, stabilizer=a.stabilizer, steps=a.steps).validate()
     out = ensure_out_dir(a.out or f"runs/compare-{a.stabilizer}", a.force)
-    init = prepare(WalkSpec(plant="swm", stabilizer=a.stabilizer))[2]
+    init = WalkSpec(plant="swm", stabilizer=a.stabilizer).build()[2]
     results = {}
     for m in models:
-        plant, stab, _, _ = prepare(WalkSpec(plant=m, stabilizer=a.stabilizer, steps=a.steps))
-        results[m] = walk(plant, stab, init, a.steps, progress=True, record_signals=False)
+        plant, stab, _, _ = WalkSpec(plant=m, stabilizer=a.stabilizer, steps=a.steps).build()
+        results[m] = walk(plant, stab, a.steps, start=init, progress=True, record=False).result
     fig = plots.save(plots.compare_phase_plane(results), out / "compare_phase_plane.png")
     ref = {s.i: s for s in results["swm"].steps}
     rows = []

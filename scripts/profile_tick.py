@@ -34,13 +34,16 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from pinwalk.gait import walk
-from pinwalk.multibody.simulator import Simulator
-from pinwalk.multibody.wbc import WbcParams, WholeBodyController
-from pinwalk.plants.robot import RobotPlant
-from pinwalk.stabilizers import make_stabilizer
-from pinwalk.studies.recording import record_robot_walk
-from pinwalk.studies.scenarios import cycle_initial_state
+from pinwalk import (
+    RobotPlant,
+    Simulator,
+    WbcParams,
+    WholeBodyController,
+    cycle_initial_state,
+    make_stabilizer,
+    record_robot_walk,
+    walk,
+)
 
 _WORLD = pin.Convention.WORLD
 
@@ -62,7 +65,7 @@ def record(steps: int):
     # a second, uninstrumented walk for the loop's wall time
     plant2 = RobotPlant()
     t0 = time.perf_counter()
-    r2 = walk(plant2, make_stabilizer("s2"), init, steps)
+    r2 = walk(plant2, make_stabilizer("s2"), steps, start=init).result
     wall = time.perf_counter() - t0
     ticks = len(r2.signals["t"])
     sig = r2.signals
@@ -103,7 +106,7 @@ def profile_loop(steps: int, reps: int = 3) -> dict:
 
     plant.wbc.solve, sim.step = solve, step
     t0 = pc()
-    r = walk(plant, st, init, steps)
+    r = walk(plant, st, steps, start=init).result
     wall = pc() - t0
     ticks = len(r.signals["t"]) - 1
     alone = []
@@ -119,7 +122,7 @@ def profile_loop(steps: int, reps: int = 3) -> dict:
         p2.wbc.solve = lambda q, v, task, replay=replay: next(replay)
         p2.sim.step = step2
         t0 = pc()
-        walk(p2, make_stabilizer("s2"), init, steps)
+        walk(p2, make_stabilizer("s2"), steps, start=init)
         alone.append((pc() - t0) / ticks * 1e6)
     return {"loop_overhead_outside_calls_mean_us": (wall - spent[0]) / ticks * 1e6,
             "loop_alone_per_tick_us": min(alone)}

@@ -14,9 +14,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pinwalk.arguments import script_entry
-from pinwalk.output.files import ensure_out_dir
-from pinwalk.studies.runner import WalkSpec, run, write_run
+from pinwalk import WalkSpec, ensure_out_dir, run_spec, script_entry
 
 
 def main(argv=None) -> int:
@@ -36,10 +34,10 @@ def main(argv=None) -> int:
                     push_step=a.push_step)
     spec.validate()
     out = ensure_out_dir(a.out or f"runs/push-{a.plant}-{a.stabilizer}", a.force)
-    wr = run(spec)
-    files = write_run(wr, out)
-    s = wr.summary
-    p = wr.push
+    log = run_spec(spec)
+    files = log.write(out, force=a.force)
+    s = log.summary()
+    p = log.run.push
     if p is not None:
         print(f"push {p.ratio:g} x Table 3-2 in step {p.step}: impulse "
               f"{p.force_x_N * p.duration_s:+.1f} N s forward, "

@@ -21,16 +21,20 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pinwalk.arguments import script_entry
-from pinwalk.gait import walk
-from pinwalk.output import plots
-from pinwalk.output.files import ensure_out_dir
-from pinwalk.params import PushSpec
-from pinwalk.plants.torso import TorsoWalker
-from pinwalk.progress import Progress
-from pinwalk.stabilizers import make_stabilizer
-from pinwalk.studies.runner import WalkSpec, run
-from pinwalk.studies.scenarios import backward_initial_state, benchmark_initial_state
+from pinwalk import (
+    Progress,
+    Push,
+    TorsoWalker,
+    WalkSpec,
+    backward_initial_state,
+    benchmark_initial_state,
+    ensure_out_dir,
+    make_stabilizer,
+    plots,
+    run_spec,
+    script_entry,
+    walk,
+)
 
 FIG_2_11 = [(0.4, 0.8), (0.6, 0.6), (0.7, 0.45), (-0.4, 0.8), (-0.6, 0.6), (-0.7, 0.45)]
 
@@ -56,16 +60,16 @@ def main(argv=None) -> int:
                         out / "fig2-12_admissible.png")]
     with Progress(6, "thesis figures") as bar:
         for k, name in enumerate(("s1", "s2", "s3", "s4")):
-            wr = run(WalkSpec(plant="swm", stabilizer=name), progress=False)
-            files += _three(wr.result, out, name, f"SWM / {name.upper()} (Ch. 3 style)")
+            log = run_spec(WalkSpec(plant="swm", stabilizer=name), progress=False)
+            files += _three(log.result, out, name, f"SWM / {name.upper()} (Ch. 3 style)")
             bar.update(k + 1)
         opt = make_stabilizer("optimal", replan="continuous")
-        a_run = walk(TorsoWalker(), opt, benchmark_initial_state("optimal", physical=True), 20,
-                     PushSpec(ratio=1.2, step=7))
+        a_start = benchmark_initial_state("optimal", physical=True)
+        a_run = walk(TorsoWalker(), opt, 20, start=a_start, push=Push.table_3_2(1.2, step=7)).result
         files += _three(a_run, out, "ch4_scenario_A", "torso / optimal, 120 % push (Scen. A)")
         bar.update(5)
         opt = make_stabilizer("optimal", replan="continuous")
-        b_run = walk(TorsoWalker(), opt, backward_initial_state(physical=True), 20)
+        b_run = walk(TorsoWalker(), opt, 20, start=backward_initial_state(physical=True)).result
         files += _three(b_run, out, "ch4_scenario_B", "torso / optimal, backward (Scen. B)")
         bar.update(6)
     for f in files:

@@ -17,8 +17,7 @@ import time
 
 import numpy as np
 
-from pinwalk.multibody.model import load_robot
-from pinwalk.output.viewer import LiveViewer, ReplayFrames, ViewerUnavailable, write_replay_html
+from pinwalk import LiveViewer, ReplayFrames, ViewerUnavailable, load_robot, write_replay_html
 
 
 def posture_blend(duration_s: float, dt_s: float = 1e-3, drift_mps: float = 0.3):

@@ -15,10 +15,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from pinwalk.arguments import script_entry
-from pinwalk.errors import ParameterError
-from pinwalk.output.files import ensure_out_dir
-from pinwalk.studies.runner import WalkSpec, run, write_run
+from pinwalk import ParameterError, WalkSpec, ensure_out_dir, run_spec, script_entry
 
 
 def main(argv=None) -> int:
@@ -38,19 +35,19 @@ def main(argv=None) -> int:
                     push_step=a.push_step)
     spec.validate()
     try:
-        wr = run(spec)
+        log = run_spec(spec)
     except ParameterError as e:
         if a.plant != "robot":
             raise
         print(f"robot plant unavailable ({e}); walking the torso walker instead")
         spec = WalkSpec(plant="torso", stabilizer=a.stabilizer, steps=a.steps,
                         push_ratio=a.push, push_step=a.push_step)
-        wr = run(spec)
+        log = run_spec(spec)
     out = ensure_out_dir(a.out or f"runs/script-walk-{spec.plant}", a.force)
-    files = write_run(wr, out)
-    res = wr.result
+    files = log.write(out, force=a.force)
+    res = log.result
     print(f"{res.plant} / {res.stabilizer}: {len(res.completed_steps)} of {a.steps} steps, "
-          f"{res.signals['t'][-1]:.2f} s simulated in {wr.walk_s:.1f} s")
+          f"{log.t_s[-1]:.2f} s simulated in {log.run.walk_s:.1f} s")
     if res.fell:
         print(f"fell at step {res.fall_step}: {res.fall_reason}")
     else:
