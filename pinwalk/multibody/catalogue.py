@@ -243,8 +243,8 @@ def erd_share_dir() -> pathlib.Path:
     for c in cands:
         if (c / "example-robot-data" / "robots").is_dir():
             return c
-    raise ModelError("example-robot-data is not installed (looked for "
-                     "share/example-robot-data/robots in: "
+    raise ModelError("example-robot-data is not installed (pip install \"pinwalk[talos]\"; looked "
+                     "for share/example-robot-data/robots in: "
                      + ", ".join(str(c) for c in cands[:2]) + ", <sys.path>/cmeel.prefix/share)")
 
 
