@@ -411,7 +411,7 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
         signals.update((k, np.asarray(c))
                        for k, c in zip(LOOP_SIGNALS + extra_keys, columns, strict=True))
     fell = fall_reason is not None
-    return WalkResult(plant=plant.name, stabilizer=stabilizer.name, omega=w,
+    return WalkResult(plant=plant.name, stabilizer=stab0.name, omega=w,
                       p_c=stabilizer.p_c, q_c=stabilizer.q_c, L_c=stabilizer.L_c,
                       T_c=stabilizer.T_c, steps=steps, signals=signals, fell=fell,
                       fall_reason=fall_reason, fall_step=i if fell else None, push=push,
