@@ -10,7 +10,7 @@ The public API is ``pinwalk.__all__`` (README "API")::
     robot = pinwalk.load_robot("seven_link")                 # the model (Pinocchio)
     plant = pinwalk.RobotPlant(robot)                        # QP controller + contact simulator
     log = pinwalk.walk(plant, pinwalk.StepLengthTime(k=3.0), n_steps=10,
-                       push=pinwalk.Push(impulse_Ns=(30.0, 0.0, 0.0), step=4))
+                       push=pinwalk.Push(impulse_Ns=(-20.0, 0.0, 0.0), step=4))
     log.com, log.contact_forces["left_toe", "z"], log.write("runs/mine")
 
 ``import pinwalk`` loads nothing but this file: each name is imported from its module on first

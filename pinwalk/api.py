@@ -565,7 +565,7 @@ def walk(plant: Plant, stabilizer: StepStabilizer, n_steps: int = 20, *,
 
         robot = pinwalk.load_robot("seven_link")
         log = pinwalk.walk(pinwalk.RobotPlant(robot), pinwalk.StepLengthTime(k=3.0), 10,
-                           push=pinwalk.Push(impulse_Ns=(30.0, 0.0, 0.0), step=4))
+                           push=pinwalk.Push(impulse_Ns=(-20.0, 0.0, 0.0), step=4))
         log.com, log.contact_forces["right_toe", "z"], log.write("runs/mine")
 
     A fall is a result (``log.fell``, ``log.fall_reason``), not an exception; bad arguments
