@@ -3,9 +3,12 @@
 
 import sys
 
-from pinwalk.arguments import Parser, script_entry
-from pinwalk.output.files import print_json
-from pinwalk.studies.bench import run_bench
+from pinwalk import (
+    Parser,
+    print_json,
+    run_bench,
+    script_entry,
+)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -23,10 +23,15 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from pinwalk.arguments import Parser, script_entry
-from pinwalk.errors import ParameterError, check_int
-from pinwalk.multibody.model import load_robot
-from pinwalk.multibody.simulator import SimParams, Simulator
+from pinwalk import (
+    check_int,
+    load_robot,
+    ParameterError,
+    Parser,
+    script_entry,
+    SimParams,
+    Simulator,
+)
 
 KP, KD = 1500.0, 60.0
 

@@ -21,10 +21,15 @@ import statistics
 import sys
 import time
 
-from pinwalk.arguments import Parser, script_entry
-from pinwalk.errors import check_int
-from pinwalk.lipm.step import step_map
-from pinwalk.stabilizers import STABILIZERS, StepState, make_stabilizer
+from pinwalk import (
+    check_int,
+    make_stabilizer,
+    Parser,
+    script_entry,
+    STABILIZERS,
+    step_map,
+    StepState,
+)
 
 W = math.sqrt(9.8)
 

@@ -17,12 +17,18 @@ import time
 
 import numpy as np
 
-from pinwalk.arguments import Parser, script_entry
-from pinwalk.errors import check_range
-from pinwalk.multibody.model import load_robot
-from pinwalk.output.files import check_out_file
-from pinwalk.output.viewer import LiveViewer, ReplayFrames, ViewerUnavailable, write_replay_html
-from pinwalk.studies.runner import check_zmq_url
+from pinwalk import (
+    check_out_file,
+    check_range,
+    check_zmq_url,
+    LiveViewer,
+    load_robot,
+    Parser,
+    ReplayFrames,
+    script_entry,
+    ViewerUnavailable,
+    write_replay_html,
+)
 
 
 def posture_blend(duration_s: float, dt_s: float = 1e-3, drift_mps: float = 0.3):

@@ -14,10 +14,14 @@ from __future__ import annotations
 
 import sys
 
-from pinwalk.arguments import Parser, script_entry
-from pinwalk.errors import ParameterError
-from pinwalk.output.files import ensure_out_dir
-from pinwalk.studies.runner import WalkSpec, run, write_run
+from pinwalk import (
+    ensure_out_dir,
+    ParameterError,
+    Parser,
+    run_spec,
+    script_entry,
+    WalkSpec,
+)
 
 
 def main(argv=None) -> int:
@@ -38,18 +42,18 @@ def main(argv=None) -> int:
     spec.validate()
     out = ensure_out_dir(a.out or f"runs/script-walk-{spec.plant}", a.force)
     try:
-        wr = run(spec)
+        log = run_spec(spec)
     except ParameterError as e:
         if a.plant != "robot":
             raise
         print(f"robot plant unavailable ({e}); walking the torso walker instead")
         spec = WalkSpec(plant="torso", stabilizer=a.stabilizer, steps=a.steps,
                         push_ratio=a.push, push_step=a.push_step)
-        wr = run(spec)
-    files = write_run(wr, out)
-    res = wr.result
+        log = run_spec(spec)
+    files = log.write(out, force=True)  # out was claimed above, before the walk
+    res = log.result
     print(f"{res.plant} / {res.stabilizer}: {len(res.completed_steps)} of {a.steps} steps, "
-          f"{res.signals['t'][-1]:.2f} s simulated in {wr.walk_s:.1f} s")
+          f"{log.t_s[-1]:.2f} s simulated in {log.run.walk_s:.1f} s")
     if res.ended_early:
         print(f"{'fell' if res.fell else 'numerical failure'} at step {res.fall_step}: "
               f"{res.fall_reason}")

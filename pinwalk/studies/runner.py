@@ -53,11 +53,11 @@ from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState, Plant
 from pinwalk.signals import StreamedSignals, thinned, write_npz
-from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, make_stabilizer
+from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, StepStabilizer, make_stabilizer
 from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
 
 __all__ = ["PUSH_REFERENCE_MASS_KG", "ROBOT_STANDING", "VIZ_MODES", "WalkSpec", "WalkRun",
-           "prepare", "run",
+           "prepare", "run", "standing_start",
            "write_run", "replay_frames", "default_out_dir", "run_walk", "play_live"]
 
 #: the robot's default start: standing in double support, feet ±0.15 m about the CoM, at rest
@@ -138,17 +138,36 @@ class WalkSpec:
             return self.replan
         return "continuous" if self.stabilizer == "optimal" else "touchdown"
 
+    def build(self):
+        """(plant, stabilizer, initial state, push) of this spec: :func:`prepare`."""
+        return prepare(self)
+
 
 @dataclass
 class WalkRun:
-    """A finished walk with what produced it (for writing and replaying)."""
+    """A finished walk with what produced it (for writing and replaying).
 
-    spec: WalkSpec
+    Attributes:
+        result: the walking loop's :class:`~pinwalk.gait.WalkResult`.
+        plant, stabilizer: the objects that walked (the plant holds the final state).
+        init: the initial state. push: the push, if any.
+        walk_s: wall time of the walk [s].
+        spec: the :class:`WalkSpec` it was built from (None for a walk of objects,
+            ``pinwalk.walk``).
+    """
+
     result: WalkResult
     plant: Plant
+    stabilizer: StepStabilizer
     init: InitialState
     push: PushSpec | None
     walk_s: float
+    spec: WalkSpec | None = None
+
+    @property
+    def is_robot(self) -> bool:
+        """True for the multibody robot plant (torques, contact forces, replay of the body)."""
+        return self.plant.name == "robot"
 
     @property
     def summary(self) -> dict:
@@ -156,11 +175,11 @@ class WalkRun:
         sig = self.result.signals
         s["initial_state"] = {"x0": self.init.x0, "xd0": self.init.xd0,
                               "z_swing": self.init.z_swing, "z_stance": self.init.z_stance}
-        s["replan"] = self.spec.replan_mode
+        s["replan"] = self.stabilizer.replan
         s["timing"] = {"walk_wall_s": round(self.walk_s, 4),
                        "simulated_s": float(sig["t"][-1]) if sig else None,
-                       "dt_s": self.spec.dt}
-        if self.push is not None and self.spec.plant == "robot":
+                       "dt_s": self.plant.dt}
+        if self.push is not None and self.spec is not None and self.is_robot:
             s["push_scaled_by_mass"] = {"robot_mass_kg": self.plant.M,
                                         "reference_mass_kg": PUSH_REFERENCE_MASS_KG}
         if "qp_solve_us" in sig:
@@ -185,6 +204,13 @@ def _push(spec: WalkSpec, plant: Plant) -> PushSpec | None:
     return PushSpec(ratio=spec.push_ratio, step=spec.push_step)
 
 
+def standing_start(cycle: Cycle) -> InitialState:
+    """The robot's default start (:data:`ROBOT_STANDING`) for a desired cycle: at rest in double
+    support, the feet ±0.3 L_c about the CoM (±0.15 m at the thesis's L_c = 0.5 m)."""
+    d = ROBOT_STANDING.z_swing * cycle.L_c / Cycle().L_c
+    return InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d)
+
+
 def prepare(spec: WalkSpec):
     """(plant, stabilizer, initial state, push) of ``spec``; raises ParameterError."""
     spec.validate()
@@ -199,8 +225,7 @@ def prepare(spec: WalkSpec):
     plant = make_plant(spec.plant, walker=walker, dt=spec.dt, **plant_kw)
     x0 = -0.1 if spec.x0 is None else spec.x0
     if spec.plant == "robot" and spec.x0 is None and spec.xd0 is None:
-        d = ROBOT_STANDING.z_swing * cycle.L_c / Cycle().L_c  # ±0.3 L_c: ±0.15 m at L_c = 0.5
-        init = InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d)
+        init = standing_start(cycle)
     elif spec.stabilizer in BENCHMARK_XD0 or spec.xd0 is not None:
         init = benchmark_initial_state(spec.stabilizer, physical=spec.plant == "torso",
                                        xd0=spec.xd0, x0=x0)
@@ -217,7 +242,7 @@ def run(spec: WalkSpec, *, progress: bool = True, signal_sink: str | Path | None
     t0 = time.perf_counter()
     res = walk(plant, stab, init, spec.steps, push, progress=progress,
                signal_sink=signal_sink)
-    return WalkRun(spec, res, plant, init, push, time.perf_counter() - t0)
+    return WalkRun(res, plant, stab, init, push, time.perf_counter() - t0, spec)
 
 
 # ---------------------------------------------------------------------------------- writing
@@ -259,7 +284,7 @@ def replay_frames(wr: WalkRun, result: WalkResult | None = None):
     from pinwalk.output.viewer import ReplayFrames
 
     res = wr.result if result is None else result
-    if wr.spec.plant != "robot":
+    if not wr.is_robot:
         return ReplayFrames.from_walk(res, z0=wr.init.z_swing)
     s = res.signals
     q_sig = np.asarray(s["q"], dtype=float)
@@ -303,7 +328,7 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _begin(out)
-    res, lim = wr.result, wr.spec.limits
+    res, lim = wr.result, wr.stabilizer.limits
     files: dict[str, str] = {}
     window, replay_note = None, None
     steps = [dict(row, info=r.info) for row, r in zip(res.step_table(), res.steps, strict=True)]
@@ -319,7 +344,7 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
     if sig:
         files["continuous"] = str(plots.save(plots.walk_continuous(shown),
                                              out / "continuous.png"))
-    if wr.spec.plant == "robot" and sig:
+    if wr.is_robot and sig:
         robot = wr.plant.robot
         files["torques"] = str(plots.save(
             plots.robot_torques(shown, ACTUATED_JOINTS, getattr(robot, "tau_max", None)),
