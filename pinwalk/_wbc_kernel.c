@@ -12,8 +12,11 @@
  *   2. X = K^-1 B (LU with partial pivoting, k <= 15 unknowns, na + 1 right-hand sides);
  *   3. the residual offsets r: momentum rate (bias - hdot_ref), the PD rows
  *      kp (q - q_ref) + kd v, the swing-foot rows J-dot v - (a_ref + kp (p_ref - p) + kd (v_ref - J v));
- *   4. Y = (R X + r e^T) sqrt(w), Q = Y^T Y (H = Q[:na, :na], g = Q[:na, na]);
- *   5. the inequality rows D (tau, 1) <= 0: D[:n2] = SelD X, D[:n2, na] -= bnd;
+ *   4. Y = (R X + r e^T) sqrt(w), Q = Y^T Y (H = Q[:na, :na], g = Q[:na, na]), plus the
+ *      load-split weights w_tau / tau_max^2 on the diagonal of H;
+ *   5. the joint-limit rows' bounds on vdot from this tick's q, v (joint_bounds below, the
+ *      same formula as pinwalk.wbc.joint_acceleration_bounds), then the inequality rows
+ *      D (tau, 1) <= 0: D[:n2] = SelD X, D[:n2, na] -= bnd;
  *   6. the unconstrained minimiser tau = -H^-1 g (Cholesky) and the check max D (tau, 1) <= eps;
  *   7. if it holds: tau clipped to its limits (violated by at most eps), xs = X (tau, 1),
  *      hdot = A_G vdot + bias, the contact-frame point forces F xs.
@@ -38,14 +41,33 @@
 #include "_dense.h"
 
 enum {
-    M_NV, M_NA, M_K, M_NR, M_OSW, M_NSW, M_NPD, M_N2, M_ND,
+    M_NV, M_NA, M_K, M_NR, M_OSW, M_NSW, M_NPD, M_N2, M_ND, M_NJ,
     O_K, O_B, O_X, O_R, O_r, O_sw, O_Y, O_Q, O_SelD, O_bnd, O_D, O_F, O_xs, O_hdot, O_fl,
-    O_tau1, O_pdref, O_pdkp, O_pdkd, O_inp, O_scal, O_LU, O_H, O_g, O_C, O_lo, O_up,
+    O_tau1, O_pdref, O_pdkp, O_pdkd, O_inp, O_scal, O_LU, O_H, O_g, O_C, O_lo, O_up, O_jl,
+    O_tauw,
     M_PDQ, /* then n_pd indices into q, n_pd indices into v, the number of contact feet nc,
               (kind, row) per contact foot (kind 0: stance sole, 1: unloading toe), and
               (row in R, offset in inp) per swing foot */
 };
 #define KMAX 64
+#define N_IN_FEET 8  /* the feet's inequality rows (wbc.N_IN_FEET); the joint rows follow */
+
+/* Viable bounds lb <= vdot <= ub of one joint (pinwalk.wbc.joint_acceleration_bounds: the
+   velocity limit, the position limit with braking at a, never more braking than a), in the
+   same floating-point operations as the NumPy reference. */
+static void joint_bounds(double q, double v, double qlo, double qhi, double vmax, double a,
+                         double dt, double *lb, double *ub)
+{
+    const double adt = a * dt, dhi = qhi - q, dlo = q - qlo;
+    const double uhi = dhi >= 0.0 ? sqrt(adt * adt + 2.0 * a * dhi) - adt : dhi / dt;
+    const double ulo = dlo >= 0.0 ? adt - sqrt(adt * adt + 2.0 * a * dlo) : -dlo / dt;
+    double u = (vmax < uhi ? vmax : uhi) - v, l = (-vmax > ulo ? -vmax : ulo) - v;
+    u = (u > -adt ? u : -adt) / dt;
+    l = (l < adt ? l : adt) / dt;
+    if (l > u) l = u = 0.5 * (l + u);
+    *lb = l;
+    *ub = u;
+}
 
 /* tau = -H^-1 g with H = Q[:n, :n], g = Q[:n, n] (Q is (n+1) x (n+1)); 0 if H is not PD. */
 static int cholesky_minimiser(int n, const double *Q, double *tau)
@@ -75,7 +97,8 @@ static int tick_impl(double *ws, const long long *meta, const double *q, const d
     double *R = ws + meta[O_R], *r = ws + meta[O_r];
     const double *sw = ws + meta[O_sw];
     double *Y = ws + meta[O_Y], *Q = ws + meta[O_Q];
-    const double *SelD = ws + meta[O_SelD], *bnd = ws + meta[O_bnd];
+    const double *SelD = ws + meta[O_SelD];
+    double *bnd = ws + meta[O_bnd];
     double *D = ws + meta[O_D];
     const double *F = ws + meta[O_F];
     double *xs = ws + meta[O_xs], *hdot = ws + meta[O_hdot], *fl = ws + meta[O_fl];
@@ -84,7 +107,9 @@ static int tick_impl(double *ws, const long long *meta, const double *q, const d
     const double *pdkd = ws + meta[O_pdkd], *inp = ws + meta[O_inp], *scal = ws + meta[O_scal];
     double *LU = ws + meta[O_LU];
     const long long *pdq = meta + M_PDQ, *pdv = meta + M_PDQ + npd;
-    const double kdc = scal[0], kps = scal[1], kds = scal[2], eps = scal[3];
+    const double kdc = scal[0], kps = scal[1], kds = scal[2], eps = scal[3], dt = scal[4];
+    const int nj = (int)meta[M_NJ];
+    const double *jl = ws + meta[O_jl], *tauw = ws + meta[O_tauw];
     if (k > KMAX || na + 1 > KMAX) return -1;
     const long long *cdesc = meta + M_PDQ + 2 * npd;
     const int nc = (int)cdesc[0];
@@ -175,11 +200,20 @@ static int tick_impl(double *ws, const long long *meta, const double *q, const d
             for (int i = 0; i < nr; i++) s += Y[i * c1 + a] * Y[i * c1 + b];
             Q[a * c1 + b] = Q[b * c1 + a] = s;
         }
-    /* 5. D[:n2] = SelD X - bnd e^T (the torque rows below n2 are constant) */
+    for (int j = 0; j < na; j++) Q[j * c1 + j] += tauw[j];  /* load split */
+    /* 5. the joint-limit rows' bounds (rows N_IN_FEET + j of Sel select vdot of joint j),
+       D[:n2] = SelD X - bnd e^T (the torque rows below n2 are constant) */
+    for (int j = 0; j < nj; j++) {
+        double lb, ub;
+        joint_bounds(q[pdq[1 + j]], v[pdv[1 + j]], jl[j], jl[na + j], jl[2 * na + j],
+                     jl[3 * na + j], dt, &lb, &ub);
+        bnd[N_IN_FEET + j] = ub;
+        bnd[n2 / 2 + N_IN_FEET + j] = -lb;
+    }
     for (int i = 0; i < n2; i++) {
         double *Di = D + i * c1;
         for (int c = 0; c < c1; c++) Di[c] = 0.0;
-        for (int l = nv; l < k; l++) {
+        for (int l = 0; l < k; l++) {
             const double a = SelD[i * k + l];
             if (a == 0.0) continue;
             for (int c = 0; c < c1; c++) Di[c] += a * X[l * c1 + c];

@@ -41,6 +41,7 @@ __all__ = [
     "SIDES",
     "PostureTargets",
     "Robot",
+    "limit_violations",
     "load_robot",
 ]
 
@@ -471,6 +472,39 @@ class Robot:
             f"base={BASE_JOINTS}, actuated={ACTUATED_JOINTS}, "
             f"tau_max={np.round(self.tau_max, 1).tolist()} N m)"
         )
+
+
+def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3,
+                     vel_tol: float = 0.01) -> dict:
+    """Ticks of a robot walk's log outside the URDF joint limits.
+
+    Args:
+        log: a robot walk's signals (``WalkResult.signals`` or a ``log.npz``) with
+            ``robot_q`` (n, nq) and ``robot_v`` (n, nv).
+        robot: the :class:`Robot` that walked (its ``q_min``/``q_max``, ``v_max``).
+        pos_tol_rad: a joint counts as beyond its position limits past this [rad].
+        vel_tol: a joint counts as beyond its velocity limit past ``(1 + vel_tol) v_max``.
+
+    Returns:
+        ``ticks``, ``position_ticks`` / ``velocity_ticks`` (ticks with at least one joint
+        beyond), ``max_position_excess_rad`` and ``max_velocity_ratio`` (per joint, by
+        canonical name: the largest excess beyond the position range, ≤ 0 if never reached,
+        and the largest |v| / v_max).
+    """
+    q = np.asarray(log["robot_q"], dtype=float)[:, robot.actuated_q]
+    v = np.asarray(log["robot_v"], dtype=float)[:, robot.actuated_v]
+    excess = np.maximum(q - robot.q_max, robot.q_min - q)
+    ratio = np.abs(v) / robot.v_max
+    return {
+        "ticks": int(len(q)),
+        "position_ticks": int(np.sum(np.any(excess > pos_tol_rad, axis=1))),
+        "velocity_ticks": int(np.sum(np.any(ratio > 1.0 + vel_tol, axis=1))),
+        "max_position_excess_rad": dict(zip(ACTUATED_JOINTS, np.max(excess, axis=0).tolist(),
+                                            strict=True)),
+        "max_velocity_ratio": dict(zip(ACTUATED_JOINTS, np.max(ratio, axis=0).tolist(),
+                                       strict=True)),
+        "pos_tol_rad": pos_tol_rad, "vel_tol": vel_tol,
+    }
 
 
 def _prune(root: ET.Element, joints: tuple[str, ...], origin: str) -> None:

@@ -14,7 +14,8 @@ with the stance contacts held rigid, the constrained dynamics
 give the accelerations v̇ and the contact forces λ as an affine function of τ,
 ``(v̇, λ) = X (τ, 1)`` — one LU solve of K (at most 15 × 15) with seven right-hand sides per
 tick. Substituting it into the cost and the inequalities leaves a dense QP with n = 6 variables,
-no equality and ≤ 8 inequality rows, the torque limits being ProxSuite *box* constraints. It is
+no equality and ≤ 14 inequality rows (8 contact rows, 6 two-sided joint-limit rows), the torque
+limits being ProxSuite *box* constraints. It is
 the same optimisation problem as the one over (v̇, f, τ) with the dynamics as equality rows
 (:meth:`WholeBodyController.reference_solution` solves that full problem and the tests compare
 the two), only smaller: the old 17-variable, 9-equality formulation of this module spent most
@@ -36,6 +37,15 @@ Contacts (per foot mode, rows of J_c; λ are the forces *on* the robot):
   ``|f_x| ≤ μ f_z`` and ``0 ≤ f_z ≤ cap`` (the cap ramps to zero), the heel carries nothing.
 * ``swing``: no rows, no force; the foot follows its trajectory through a cost task.
 
+Joint limits (``WbcParams.joint_limits``): one two-sided row per actuated joint bounds its
+acceleration, ``lb_j ≤ v̇_j ≤ ub_j`` — v̇ is affine in τ, so each is a row over τ — with the
+bounds of :func:`joint_acceleration_bounds` (Del Prete, RA-L 2018): the next tick's velocity
+within ±v_max, its position within the URDF limits moved in by ``q_margin_rad``, and the
+state after it still able to stop before the limit braking at A (``a_brake_*_radps2``, per
+joint and per leg role: a supporting leg moves the body, a swinging one only itself). The
+controller thus never asks for a motion the limits would stop; the simulator integrates the
+QP's v̇ with the same semi-implicit Euler step the bounds are written for.
+
 Cost (weighted least squares of residuals that are affine in (v̇, λ), hence in τ):
 
 * centroidal momentum rate ``A_G v̇ + Ȧ_G v − ḣ_ref`` (rows x, z, pitch), linear weighted above
@@ -43,11 +53,18 @@ Cost (weighted least squares of residuals that are affine in (v̇, λ), hence in
 * swing-foot planar acceleration ``J v̇ + J̇ v − a_ref`` (a PD around the swing trajectory), its
   vertical row weighted ``swing_z_factor`` more (landing on time matters most);
 * torso pitch (the base's pitch acceleration) and a weak joint-posture PD;
-* regularisation of v̇ and of λ/(M g) (both 1e-6). In double support the split of the load
-  between the feet is seen by no task, only by these terms and the weak posture task; a
-  "least-norm" force regularisation strong enough to decide it alone (1e-3) makes the trailing
-  foot carry its full ramp during the weight transfer, which costs Talos its gait (q error
-  5.6 cm instead of 0.4 cm), so it is kept at 1e-6.
+* regularisation of v̇ and of λ/(M g) (both 1e-6);
+* **load split** (``w_tau``): ``Σ_j (τ_j / τ_max,j)²``, the actuators' effort relative to
+  their limits. With two feet down, torques that differ by an internal force between the feet
+  (up to 130 N·m apart) give the same v̇, so no task sees them; before, only the 1e-6
+  regularisation picked one. The criterion picks the least relative effort — the split that
+  keeps every actuator farthest from its torque limit, hence the largest margin for the
+  joint-limit braking and the next tick. A "least-norm" *force* criterion strong enough to
+  decide alone (λ regularisation 1e-3) makes the trailing foot carry its full ramp during the
+  weight transfer, which cost Talos its gait (q error 5.6 cm instead of 0.4 cm); the torque
+  criterion keeps it (``tests/test_talos.py``). w_tau is small against every task (single
+  support optima move by ~1e-6 N·m) yet 1e3 times the force regularisation, and it makes H
+  positive definite in the internal directions (eigenvalue w_tau/τ_max²).
 
 Stacking the weighted residual rows as ``Y = R X + r`` gives ``H = Y_τᵀ Y_τ`` and
 ``g = Y_τᵀ y₀`` in one product. H is positive definite (τ ↦ v̇ is injective and v̇ is
@@ -66,12 +83,27 @@ strides; ~5 µs), or, if it is not built, in :meth:`WholeBodyController._write_n
 Solving: the unconstrained minimiser ``τ* = −H⁻¹ g`` (Cholesky) is taken when it satisfies
 every inequality and torque limit to ``eps_abs`` — it is then the QP's optimum (all KKT
 conditions hold with no active constraint; τ is clipped to its limits, which it may exceed by
-at most ``eps_abs``). Otherwise ProxSuite solves the QP, warm-started from
-the previous result. If ProxSuite fails (infeasible, iteration cap) it is re-run from a cold
-start; if that fails, once more without the torque limits (the torques are then clipped, status
-``solved_without_torque_limits``); if that fails too, or the inputs are not finite, the previous
-tick's torques are held. Every fallback tick is flagged ``fallback=True`` — the run never
-crashes on a QP. Every tick reports the status, iterations, the path taken and its timings.
+at most ``eps_abs``). Otherwise ProxSuite solves the QP, warm-started from the previous result
+(x, and the duals ProxSuite keeps itself; pinwalk passes none), to ``eps_abs`` plus ``eps_rel``
+relative (the cost's gradient reaches ~1e5 in single support, where an absolute 1e-6 on the
+dual residual is below what double precision resolves: those solves used to end at the
+iteration cap). Fallbacks, each flagged ``fallback=True`` except the first:
+
+1. the warm-started solve failed: a new ProxSuite QP is initialised on this tick's problem
+   (its own preconditioner) and solved cold — the state a failed solve leaves behind is
+   dropped (it made the next solves fail too, and ProxSuite's vectorised builds compute it
+   differently from run to run, see ``pinwalk._use_generic_proxsuite``);
+2. the tick is infeasible: the rows are relaxed by the least amount that makes it feasible
+   with the torque limits held (:meth:`WholeBodyController._least_violation`) — the
+   joint-limit rows alone (``solved_relaxed_joint_limits``), else every row
+   (``solved_relaxed_contact_limits``) — and solved again (if that solve fails, the
+   relaxation's own feasible point is used, status ``..._feasible_point``);
+3. if the relaxation fails, once more without the torque limits (the torques are then
+   clipped, status ``solved_without_torque_limits``); if that fails too, or the inputs are not
+   finite, the previous tick's torques are held.
+
+The run never crashes on a QP. Every tick reports the status, iterations, the path taken and
+its timings.
 """
 
 from __future__ import annotations
@@ -86,14 +118,20 @@ from proxsuite import proxqp
 from scipy.linalg import lapack
 
 from .errors import ParameterError, check_choice, check_range
-from .robot import SIDES, Robot
+from .robot import ACTUATED_JOINTS, SIDES, Robot
 
 try:  # the compiled assembly (setup.py builds it; optional: NumPy does the same otherwise)
     from . import _wbc_kernel
 except ImportError:  # pragma: no cover - depends on the build
     _wbc_kernel = None
 
-__all__ = ["WbcParams", "FootTask", "WbcTask", "WbcOutput", "WholeBodyController"]
+__all__ = ["WbcParams", "FootTask", "WbcTask", "WbcOutput", "WholeBodyController",
+           "joint_acceleration_bounds", "PROXSUITE_BUILD"]
+
+#: the ProxSuite extension in use ("proxsuite_pywrap": the generic build pinwalk selects for
+#: bit-reproducible solves, see ``pinwalk._use_generic_proxsuite``; "..._avx2" / "..._avx512"
+#: if proxsuite was imported before pinwalk)
+PROXSUITE_BUILD = proxqp.__name__.split(".")[-2]
 
 _LWA = pin.LOCAL_WORLD_ALIGNED
 _LOCAL = pin.LOCAL
@@ -102,6 +140,55 @@ FOOT_MODES = ("stance", "unload", "swing")
 _FOOT_ROWS = {"stance": 3, "unload": 2, "swing": 0}  # contact rows (= force variables) per mode
 ASSEMBLIES = ("auto", "compiled", "numpy")
 N_IN_PER_FOOT = 4  # inequality rows per foot (friction ×2, heel and toe normal force)
+N_IN_FEET = N_IN_PER_FOOT * len(SIDES)  # the joint-limit rows follow the feet's
+
+
+def joint_acceleration_bounds(q: np.ndarray, v: np.ndarray, q_lo: np.ndarray, q_hi: np.ndarray,
+                              v_max: np.ndarray, a_brake: np.ndarray, dt: float
+                              ) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds ``lb ≤ v̇ ≤ ub`` on joint accelerations that keep position and velocity limits
+    viable in discrete time (Del Prete, "Joint position and velocity bounds in discrete-time
+    acceleration/torque control of robot manipulators", IEEE RA-L 3(1), 2018; TSID's
+    ``TaskJointPosVelAccBounds``), for the simulator's semi-implicit Euler step
+    ``v⁺ = v + dt v̇``, ``q⁺ = q + dt v⁺`` (Del Prete integrates ``q⁺ = q + dt v + dt²/2 v̇``).
+
+    Per joint, with the distances ``d_hi = q_hi − q`` and ``d_lo = q − q_lo`` to the limits:
+
+    * velocity: ``|v⁺| ≤ v_max``, i.e. ``(−v_max − v)/dt ≤ v̇ ≤ (v_max − v)/dt``;
+    * position and viability: after the step the joint must still be able to stop before
+      the limit braking at ``A = a_brake``, ``v⁺² ≤ 2 A (q_hi − q⁺)``. With ``q⁺ = q + dt v⁺``
+      this is a quadratic in ``v⁺``, ``v⁺² + 2 A dt v⁺ − 2 A d_hi ≤ 0``, so
+      ``v⁺ ≤ u_hi = −A dt + √((A dt)² + 2 A d_hi)``. It contains the one-step position bound
+      ``q⁺ ≤ q_hi`` (``dt u_hi = d_hi − u_hi²/(2A) ≤ d_hi``), and it is invariant: a state
+      with ``v² ≤ 2 A d_hi`` admits ``v⁺ = v − A dt`` (``(v − A dt)² + 2 A dt (v − A dt) =
+      v² − (A dt)² ≤ 2 A d_hi``) and leaves ``v⁺² ≤ 2 A (q_hi − q⁺)``. Past the limit
+      (``d_hi < 0``) the one-step position bound ``v⁺ ≤ d_hi/dt`` (back to the limit in one
+      step). The same for the lower limit, mirrored.
+    * Braking is never asked beyond ``A``: ``ub ≥ −A`` and ``lb ≤ A`` (a state the viability
+      bound cannot keep — after a touchdown impulse, or a switch to a smaller A — is steered
+      back at the assumed deceleration instead of making the QP infeasible); and if the two
+      sides cross (a joint both too fast and past a limit) both take their midpoint.
+
+    Args:
+        q, v: joint positions [rad] and velocities [rad/s].
+        q_lo, q_hi: position limits the controller keeps [rad]; v_max: velocity limits
+            [rad/s]; a_brake: the deceleration A [rad/s²] (all per joint).
+        dt: control period = simulator step [s].
+
+    Returns:
+        (lb, ub) [rad/s²], per joint.
+    """
+    adt = a_brake * dt
+    d_hi, d_lo = q_hi - q, q - q_lo
+    u_hi = np.where(d_hi >= 0.0, np.sqrt(adt * adt + 2.0 * a_brake * np.maximum(d_hi, 0.0)) - adt,
+                    d_hi / dt)
+    u_lo = np.where(d_lo >= 0.0, adt - np.sqrt(adt * adt + 2.0 * a_brake * np.maximum(d_lo, 0.0)),
+                    -d_lo / dt)
+    ub = np.maximum(np.minimum(v_max, u_hi) - v, -adt) / dt  # (v⁺ ≤ ·) as a bound on v̇
+    lb = np.minimum(np.maximum(-v_max, u_lo) - v, adt) / dt
+    mid = 0.5 * (lb + ub)
+    cross = lb > ub
+    return np.where(cross, mid, lb), np.where(cross, mid, ub)
 
 
 @dataclass(frozen=True)
@@ -129,6 +216,31 @@ class WbcParams:
             optimum); False: ProxSuite every tick.
         assembly: "compiled" (the C kernel :mod:`pinwalk._wbc_kernel`), "numpy" (the same
             steps with NumPy/LAPACK), or "auto" (compiled if it is built).
+        w_tau: weight of the load-split criterion ``Σ_j (τ_j / τ_max,j)²`` (dimensionless;
+            see the module docstring, "Load split"): with two feet down it picks, among the
+            torques that differ only by an internal force between the feet, the one of least
+            torque relative to the limits. 1e-3 is far below every task's weight, so it moves
+            single-support optima by ~1e-6 N·m, but 1e3 times the 1e-6 force regularisation.
+        joint_limits: bound v̇ of every actuated joint so that its position and velocity limits
+            stay viable in discrete time (:func:`joint_acceleration_bounds`; 2 × 6 inequality
+            rows). False: no joint-limit rows (the controller of before; for comparisons).
+        q_margin_rad: the controller keeps the joints this far inside the URDF position limits
+            [rad] (room for what the controller does not command: touchdown impulses, the
+            contact solver's corrections).
+        a_brake_support_radps2, a_brake_swing_radps2: the deceleration [rad/s²] the viability
+            bound assumes a joint can always produce, for the joints of a leg whose foot is on
+            the ground (stance or unloading) and of a swinging leg. Defaults from the
+            seven-link robot's torque limits and inertias (robots/README.md):
+            *swing leg*: the hip, the slowest joint, moves the whole leg — about the hip, leg
+            straight, I ≈ 2.9 kg·m² with a gravity moment ≤ 12.1 kg · 9.8 · 0.39 m ≈ 46 N·m,
+            so (280 − 46) N·m / 2.9 kg·m² ≈ 80 rad/s² (the knee, 0.43 kg·m², and the ankle
+            are faster); *support leg*: a joint moves the rest of the body — the knee's
+            (63 kg of body within ≈ 0.45 m, I ≈ 63 · 0.45² + 3.5 ≈ 16 kg·m²) gives
+            (280 − 118) N·m / 16 kg·m² ≈ 10 rad/s² against the worst gravity moment
+            (CoM 0.19 m off the knee); the best other joints can do together is larger: over
+            a recorded walk (4 steps of S2) the least flexion acceleration the QP's torque and
+            contact limits allow the stance knee is 48 rad/s² (linear programme over τ). 20
+            rad/s² lies between the two, below the worst case a QP tick has.
     """
 
     mu: float = 0.7
@@ -153,6 +265,12 @@ class WbcParams:
     max_iter: int = 200
     exact_unconstrained: bool = True
     assembly: str = "auto"
+    eps_rel: float = 1e-9
+    w_tau: float = 1e-3
+    joint_limits: bool = True
+    q_margin_rad: float = 0.05
+    a_brake_support_radps2: tuple[float, float, float] = (20.0, 20.0, 20.0)
+    a_brake_swing_radps2: tuple[float, float, float] = (200.0, 200.0, 200.0)
 
     def __post_init__(self) -> None:
         check_choice("assembly", self.assembly, ASSEMBLIES)
@@ -167,6 +285,15 @@ class WbcParams:
         check_range("w_acc", self.w_acc, 0.0, 1e8, lo_open=True)
         check_range("eps_abs", self.eps_abs, 0.0, 1.0, lo_open=True)
         check_range("max_iter", self.max_iter, 1, 1e6)
+        check_range("w_tau", self.w_tau, 0.0, 1e8)
+        check_range("q_margin_rad", self.q_margin_rad, 0.0, 0.5, unit="rad")
+        for n in ("a_brake_support_radps2", "a_brake_swing_radps2"):
+            a = getattr(self, n)
+            if not isinstance(a, tuple) or len(a) != 3:
+                raise ParameterError(f"{n} = {a!r}: needs a tuple of 3 decelerations (hip, "
+                                     "knee, ankle) in (0, 1e6] rad/s^2")
+            for joint, x in zip(("hip", "knee", "ankle"), a, strict=True):
+                check_range(f"{n} ({joint})", x, 0.0, 1e6, lo_open=True, unit="rad/s^2")
 
 
 @dataclass
@@ -257,14 +384,18 @@ class _Layout:
     * ``F``: λ ↦ the points' (f_x, f_z) in their contact frames;
     * ``inp``: ḣ_ref, the bias Ȧ_G v, then per swing foot its drift J̇ v, pose and reference
       (position, velocity, acceleration); ``pdref``/``pdkp``/``pdkd``: the PD rows' references
-      and gains; ``scal``: (K_d contact, kp swing, kd swing, eps_abs);
+      and gains; ``scal``: (K_d contact, kp swing, kd swing, eps_abs, dt);
+    * ``jl``: per actuated joint the limits the joint-limit rows keep — rows q_lo, q_hi,
+      v_max and the braking deceleration A of this layout's foot modes
+      (:func:`joint_acceleration_bounds`; rows ``N_IN_FEET + j`` of ``Sel``, bounds per tick);
+      ``tauw``: the load-split weights ``w_tau / τ_max²`` added to the diagonal of Q;
     * outputs of the unconstrained path: ``tau1`` = (τ, 1), ``xs`` = (v̇, λ), ``hdot``, ``fl``.
     """
 
-    _META = ("nv", "na", "k", "nr", "o_swing", "n_swing", "n_pd", "n2", "nD")
+    _META = ("nv", "na", "k", "nr", "o_swing", "n_swing", "n_pd", "n2", "nD", "nj")
     _ARRAYS = ("K", "B", "X", "R", "r", "sw", "Y", "Q", "SelD", "bnd", "D", "F", "xs", "hdot",
                "fl", "tau1", "pdref", "pdkp", "pdkd", "inp", "scal", "LU", "H", "g", "C", "lo",
-               "up")
+               "up", "jl", "tauw")
 
     def __init__(self, ctrl: WholeBodyController, modes: tuple[str, str]) -> None:
         p, nv, na, n_in = ctrl.params, ctrl.nv, ctrl.na, ctrl.n_in
@@ -282,15 +413,18 @@ class _Layout:
                   "sw": (nr,), "Y": (nr, c1), "Q": (c1, c1), "SelD": (n2, k), "bnd": (n2,),
                   "D": (nD, c1), "F": (8, k), "xs": (k,), "hdot": (3,), "fl": (8,),
                   "tau1": (c1,), "pdref": (n_pd,), "pdkp": (n_pd,), "pdkd": (n_pd,),
-                  "inp": (6 + 15 * n_sw,), "scal": (4,), "LU": (k, k), "H": (na, na),
-                  "g": (na,), "C": (n_in, na), "lo": (n_in,), "up": (n_in,)}
+                  "inp": (6 + 15 * n_sw,), "scal": (5,), "LU": (k, k), "H": (na, na),
+                  "g": (na,), "C": (n_in, na), "lo": (n_in,), "up": (n_in,), "jl": (4, na),
+                  "tauw": (na,)}
         sizes = [math.prod(shapes[a]) for a in self._ARRAYS]
         offsets = np.cumsum([0] + sizes)
         self.ws = np.zeros(int(offsets[-1]))
         for a, off, shp in zip(self._ARRAYS, offsets, (shapes[a] for a in self._ARRAYS),
                                strict=False):
             setattr(self, a, self.ws[off: off + math.prod(shp)].reshape(shp))
-        dims = dict(nv=nv, na=na, k=k, nr=nr, o_swing=o, n_swing=n_sw, n_pd=n_pd, n2=n2, nD=nD)
+        nj = ctrl.n_joint_rows
+        dims = dict(nv=nv, na=na, k=k, nr=nr, o_swing=o, n_swing=n_sw, n_pd=n_pd, n2=n2, nD=nD,
+                    nj=nj)
         meta = [dims[d] for d in self._META] + list(offsets[:-1]) + list(ctrl.pd_q) \
             + list(ctrl.pd_v)
         self.B[ctrl.actuated_v, np.arange(na)] = 1.0
@@ -300,7 +434,7 @@ class _Layout:
         self.pdkd[:] = np.r_[p.kd_torso, np.full(na, p.kd_posture)]
         # (with exact_unconstrained off no minimiser passes: every tick goes to ProxSuite)
         self.scal[:] = (p.kd_contact, p.kp_swing, p.kd_swing,
-                        p.eps_abs if p.exact_unconstrained else -INF)
+                        p.eps_abs if p.exact_unconstrained else -INF, ctrl.dt_s)
         # per contact foot: (side index, mode, first λ row in K); per swing foot: (side, row
         # in R, offset in inp)
         self.contacts: list[tuple[int, str, int]] = []
@@ -347,6 +481,16 @@ class _Layout:
                 self.cap_row[j] = i0 + 2
                 self.F[ft, row] = self.F[ft + 1, row + 1] = 1.0
             row += _FOOT_ROWS[md]
+        # joint-limit rows: v̇ of each actuated joint (bounds per tick, from q and v); the
+        # braking deceleration of a joint depends on its leg's foot mode
+        for j in range(nj):
+            Sel[N_IN_FEET + j, ctrl.actuated_v[j]] = 1.0
+        if nj:
+            self.jl[0:3] = (ctrl.q_lo, ctrl.q_hi, ctrl.v_max)
+            kinds = ("hip", "knee", "ankle")
+            self.jl[3] = [(p.a_brake_swing_radps2 if modes[SIDES.index(side)] == "swing"
+                           else p.a_brake_support_radps2)[kinds.index(kind)]
+                          for side, kind in ctrl.joint_kind]
         self.sw[:] = np.sqrt(w)
         self.sw_col = self.sw[:, None]
         self.SelD[:] = np.vstack([Sel, -Sel])
@@ -372,11 +516,15 @@ class WholeBodyController:
     Args:
         robot: the robot; the controller keeps its own Pinocchio ``Data``.
         params: :class:`WbcParams`.
+        dt_s: the control period [s], which is the simulator step: the joint-limit rows
+            bound the next tick's velocity and position (:func:`joint_acceleration_bounds`).
     """
 
-    def __init__(self, robot: Robot, params: WbcParams | None = None) -> None:
+    def __init__(self, robot: Robot, params: WbcParams | None = None, *,
+                 dt_s: float = 1e-3) -> None:
         self.robot = robot
         self.params = p = params or WbcParams()
+        self.dt_s = check_range("dt_s", dt_s, 0.0, 0.1, lo_open=True, unit="s")
         if p.assembly == "compiled" and _wbc_kernel is None:
             raise ParameterError("WbcParams.assembly = 'compiled' but the extension "
                                  "pinwalk._wbc_kernel is not built (reinstall with a C "
@@ -388,7 +536,17 @@ class WholeBodyController:
         self.nv = nv = m.nv
         self.actuated_v = np.asarray(robot.actuated_v)
         self.na = na = len(self.actuated_v)
-        self.n_in = N_IN_PER_FOOT * len(SIDES)
+        # joint-limit rows: the controller's position limits (URDF limits moved inside by the
+        # margin; a range narrower than twice the margin keeps its midpoint), velocity limits
+        self.n_joint_rows = na if p.joint_limits else 0
+        self.n_in = N_IN_FEET + self.n_joint_rows
+        mid = 0.5 * (robot.q_min + robot.q_max)
+        self.q_lo = np.minimum(robot.q_min + p.q_margin_rad, mid)
+        self.q_hi = np.maximum(robot.q_max - p.q_margin_rad, mid)
+        self.v_max = robot.v_max.copy()
+        self.joint_kind = [tuple(n.split("_")) for n in ACTUATED_JOINTS]  # (side, kind)
+        self._joint_rows = np.arange(N_IN_FEET, self.n_in)
+        self._all_rows = np.arange(self.n_in)
         self.M_total = robot.mass
         self.g = robot.gravity
         self._sole_ids = [robot.frame_id(f"{s}_sole") for s in SIDES]
@@ -404,14 +562,9 @@ class WholeBodyController:
         self._zero_v = np.zeros(nv)
         self._posture_override = False
         self.tau_max = robot.tau_max.copy()  # (a property: keeps the QP's bounds in step)
-        self.qp = proxqp.dense.QP(na, 0, self.n_in, True)
-        s = self.qp.settings
-        s.eps_abs = p.eps_abs
-        s.eps_rel = 0.0
-        s.max_iter = int(p.max_iter)
-        s.verbose = False
-        s.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self.qp = self._new_qp()
         self._initialized = False
+        self.reinits = 0  # fallback-1 re-initialisations of the QP (diagnostics)
         self._last_tau = np.zeros(na)
         self.last_pinocchio_us = 0.0
         self.last_path = "none"
@@ -446,8 +599,10 @@ class WholeBodyController:
             self.write_torque_rows(lay)
 
     def write_torque_rows(self, lay: _Layout) -> None:
-        """The torque-limit rows ``±τ − τ_max ≤ 0`` of a layout's ``D``."""
+        """The torque-limit rows ``±τ − τ_max ≤ 0`` of a layout's ``D`` and the load-split
+        weights ``w_tau / τ_max²`` (a zero limit counts as 1 N·m)."""
         lay.D[2 * self.n_in:, self.na] = -np.r_[self._tau_max, self._tau_max]
+        lay.tauw[:] = self.params.w_tau / np.maximum(self._tau_max, 1.0) ** 2
 
     def __repr__(self) -> str:
         return (f"WholeBodyController(n={self.na} torques, n_in={self.n_in}, "
@@ -525,7 +680,7 @@ class WholeBodyController:
         the contact-frame forces. Returns 1 (feasible), 0 (solve the QP) or −1 (K singular)."""
         nv, na = self.nv, self.na
         K, B, Rr, r, inp = lay.K, lay.B, lay.R, lay.r, lay.inp
-        kdc, kp, kd, eps = lay.scal.tolist()
+        kdc, kp, kd, eps, dt = lay.scal.tolist()
         # 1. (K): −J_λᵀ = −J_cᵀ; J_c v̇ = −J̇_c v − K_d J_c v (B holds J̇_c v so far)
         if lay.nl:
             Jc = K[nv:, :nv]
@@ -557,8 +712,18 @@ class WholeBodyController:
         Y[:, na] += r
         Y *= lay.sw_col
         np.dot(Y.T, Y, out=lay.Q)
-        # 5. inequality rows D (τ, 1) ≤ 0 (the torque rows are constant)
-        D, n2 = lay.D, 2 * self.n_in
+        lay.Q.ravel()[: na * (na + 2): na + 2] += lay.tauw  # load split, Σ w_tau (τ/τ_max)²
+        # 5. inequality rows D (τ, 1) ≤ 0 (the torque rows are constant); the joint-limit
+        # rows' bounds from this tick's q, v
+        D, n_in = lay.D, self.n_in
+        n2 = 2 * n_in
+        nj = self.n_joint_rows
+        if nj:
+            jl = lay.jl
+            lb, ub = joint_acceleration_bounds(q[self.pd_q[1:]], v[self.pd_v[1:]], jl[0], jl[1],
+                                               jl[2], jl[3], dt)
+            lay.bnd[N_IN_FEET: N_IN_FEET + nj] = ub
+            np.negative(lb, out=lay.bnd[n_in + N_IN_FEET: n_in + N_IN_FEET + nj])
         np.dot(lay.SelD, X, out=D[:n2])
         D[:n2, na] -= lay.bnd
         # 6. the unconstrained minimiser and its feasibility; else the QP for ProxSuite
@@ -570,7 +735,6 @@ class WholeBodyController:
         if info == 0:
             np.negative(x, out=tau1[:na])
         if info != 0 or not float(np.dot(D, tau1).max()) <= eps:
-            n_in = self.n_in
             lay.H[:] = Q[:na, :na]
             lay.g[:] = Q[:na, na]
             lay.C[:] = D[:n_in, :na]
@@ -591,9 +755,27 @@ class WholeBodyController:
         np.dot(lay.F, lay.xs, out=lay.fl)
 
     # ------------------------------------------------------------------ solve
-    def _proxsuite_solve(self, lay: _Layout) -> tuple[np.ndarray | None, str, int, bool]:
-        """ProxSuite on the reduced QP (warm-started, with the fallbacks of the module
-        docstring). Returns ``(τ or None, status, iterations, relaxed)``."""
+    def _new_qp(self) -> proxqp.dense.QP:
+        """A ProxSuite dense QP of this controller's size and settings (warm start)."""
+        qp = proxqp.dense.QP(self.na, 0, self.n_in, True)
+        s = qp.settings
+        s.eps_abs = self.params.eps_abs
+        s.eps_rel = self.params.eps_rel
+        s.max_iter = int(self.params.max_iter)
+        s.verbose = False
+        s.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        return qp
+
+    def _run_qp(self) -> tuple[str, int]:
+        self.qp.solve()
+        info = self.qp.results.info
+        return _STATUS.get(info.status) or str(info.status), int(info.iter)
+
+    def _proxsuite_solve(self, lay: _Layout) -> tuple[np.ndarray | None, str, int, str]:
+        """ProxSuite on the reduced QP, warm-started from the previous tick, with the fallbacks
+        of the module docstring. Returns ``(τ or None, status, iterations, relaxed)``;
+        ``relaxed``: "" (every constraint held), "joint_limits" or "torque_limits" (the rows
+        dropped to find a solution)."""
         na = self.na
         H, g, C, lo, up = lay.H, lay.g, lay.C, lay.lo, lay.up
         qp = self.qp
@@ -607,30 +789,85 @@ class WholeBodyController:
             self._box_dirty = False
         else:  # boxes unchanged: not passed (ProxSuite keeps them)
             qp.update(H, g, None, None, C, lo, up, update_preconditioner=False)
-        qp.solve()
-        info = qp.results.info
-        status = _STATUS.get(info.status) or str(info.status)
-        iters = int(info.iter)
-        relaxed = False
-        if status != "solved":  # fallback 1: cold start
+        status, iters = self._run_qp()
+        relaxed = ""
+        if status != "solved":
+            # fallback 1: a fresh start — a new QP object initialised on this tick's problem
+            # (its own preconditioner; the warm start and the proximal parameters of earlier
+            # ticks, which a failed solve leaves behind, are dropped), solved cold
+            self.reinits += 1
+            qp = self.qp = self._new_qp()
             qp.settings.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
-            qp.solve()
-            info = qp.results.info
-            status = _STATUS.get(info.status) or str(info.status)
-            iters += int(info.iter)
-            if status != "solved":  # fallback 2: drop the torque limits (torques clipped)
+            qp.init(H, g, None, None, C, lo, up, self._neg_tau_max, self._tau_max)
+            status, it = self._run_qp()
+            iters += it
+            # fallback 2: the tick is infeasible — relax the inequality rows by the least
+            # amount that makes it feasible with the torque limits held (an auxiliary QP):
+            # first the joint-limit rows alone, then every row
+            tiers = [("joint_limits", self._joint_rows)] if self.n_joint_rows else []
+            tiers.append(("contact_limits", self._all_rows))
+            for name, rows in tiers:
+                if status == "solved":
+                    break
+                least = self._least_violation(lay, rows)
+                if least is None:
+                    continue
+                relax, tau_feasible = least
+                relaxed = "relaxed_" + name  # (restored by the next tick's update)
+                qp.update(l=lo - relax, u=up + relax, update_preconditioner=False)
+                status, it = self._run_qp()
+                iters += it
+                if status != "solved":  # the relaxed problem's feasible point, not optimised
+                    qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                    return tau_feasible, "solved", iters, relaxed + "_feasible_point"
+            if status != "solved":  # fallback 3: without the torque limits (τ clipped)
                 big = np.full(na, INF)
                 qp.update(l_box=-big, u_box=big, update_preconditioner=False)
                 self._box_dirty = True  # (restored at the next update)
-                qp.solve()
-                info = qp.results.info
-                status = _STATUS.get(info.status) or str(info.status)
-                iters += int(info.iter)
-                relaxed = status == "solved"
+                status, it = self._run_qp()
+                iters += it
+                relaxed = "without_torque_limits"
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         if status != "solved":
-            return None, status, iters, False
+            return None, status, iters, ""
         return qp.results.x.copy(), status, iters, relaxed
+
+    def _least_violation(self, lay: _Layout, rows: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray] | None:
+        """The least relaxation of the inequality rows ``rows`` that makes the tick's QP
+        feasible with the torque limits held: ``min Σ_i (s_i / σ_i)²`` over (τ, s ≥ 0) with
+        ``lo_i − s_i ≤ C_i τ ≤ up_i + s_i`` for the rows in ``rows`` (the others as they are,
+        τ in its box); σ_i = M g for a contact row (forces), the joint's braking deceleration
+        for a joint-limit row. Returns the per-row relaxation (zeros outside ``rows``, plus
+        10 eps_abs of room for the solver's tolerance), or None if it has no solution."""
+        na, n_in = self.na, self.n_in
+        m = len(rows)
+        C, lo, up = lay.C, lay.lo, lay.up
+        scale = np.full(n_in, self.M_total * self.g)
+        nj = self.n_joint_rows
+        scale[N_IN_FEET: N_IN_FEET + nj] = lay.jl[3, :nj]
+        # rows: every row as it is, with −s (upper side) for the relaxed ones; then the relaxed
+        # rows once more with +s (lower side)
+        A = np.zeros((n_in + m, na + m))
+        A[:n_in, :na] = C
+        A[rows, na + np.arange(m)] = -1.0
+        A[n_in:, :na] = C[rows]
+        A[n_in + np.arange(m), na + np.arange(m)] = 1.0
+        lo_a = np.r_[lo, lo[rows]]
+        up_a = np.r_[up, np.full(m, INF)]
+        lo_a[rows] = -INF
+        H = np.zeros((na + m, na + m))
+        H[na + np.arange(m), na + np.arange(m)] = 1.0 / scale[rows] ** 2
+        lbox = np.r_[self._neg_tau_max, np.zeros(m)]
+        ubox = np.r_[self._tau_max, np.full(m, INF)]
+        res = proxqp.dense.solve(H, np.zeros(na + m), None, None, A, lo_a, up_a, l_box=lbox,
+                                 u_box=ubox, eps_abs=self.params.eps_abs, eps_rel=0.0,
+                                 max_iter=10000)
+        if res.info.status != proxqp.PROXQP_SOLVED:
+            return None
+        relax = np.zeros(n_in)
+        relax[rows] = np.maximum(res.x[na:], 0.0) + 10.0 * self.params.eps_abs
+        return relax, np.clip(res.x[:na], self._neg_tau_max, self._tau_max)
 
     def solve(self, q: np.ndarray, v: np.ndarray, task: WbcTask) -> WbcOutput:
         """One control tick: write the Pinocchio terms and references, assemble the reduced
@@ -667,7 +904,7 @@ class WholeBodyController:
                                  "contact Jacobian lost rank")
         t1 = pc()
         self.ticks += 1
-        relaxed = False
+        relaxed = ""
         if code == 1:
             tau, status, iters, path = lay.tau1, "solved", 0, "unconstrained"
             self.unconstrained_ticks += 1
@@ -688,7 +925,7 @@ class WholeBodyController:
             o = lay.out.copy()  # (v̇, λ, ḣ, forces, τ)
             vdot, hdot, f_local, tau = o[:nv], o[k: k + 3], o[k + 3: k + 11], o[k + 11:]
             self._last_tau = tau
-            fallback = relaxed
+            fallback = bool(relaxed)
         else:
             fallback = True
             vdot = np.full(nv, math.nan)
@@ -697,7 +934,7 @@ class WholeBodyController:
             tau = self._last_tau.copy()
         t2 = pc()
         if relaxed:
-            status = "solved_without_torque_limits"
+            status = f"solved_{relaxed}"
         return WbcOutput(tau=tau, vdot=vdot, hdot_achieved=hdot, status=status,
                          iterations=iters, solve_time_us=(t2 - t1) * 1e6,
                          build_time_us=(t1 - t0) * 1e6, fallback=fallback,
@@ -722,6 +959,7 @@ class WholeBodyController:
         Rw, rw = lay.R * lay.sw_col, lay.r * lay.sw
         H = np.zeros((n, n))
         H[:k, :k] = Rw.T @ Rw
+        H[k + np.arange(na), k + np.arange(na)] = lay.tauw  # the load-split criterion
         g = np.zeros(n)
         g[:k] = Rw.T @ rw
         C = np.zeros((n_in, n))
@@ -732,13 +970,14 @@ class WholeBodyController:
                                  lay.bnd[:n_in], l_box=lbox, u_box=ubox, eps_abs=eps_abs,
                                  eps_rel=0.0, max_iter=100000)
 
-        def cost(z: np.ndarray) -> float:
-            e = Rw @ z[:k] + rw
-            return 0.5 * float(e @ e)
+        def cost(xs: np.ndarray, tau: np.ndarray) -> float:
+            e = Rw @ xs + rw
+            return 0.5 * float(e @ e) + 0.5 * float(lay.tauw @ (tau * tau))
 
         xs = np.dot(lay.X, lay.tau1)
         return {"vdot": res.x[: self.nv].copy(), "tau": res.x[k:].copy(),
-                "cost": cost(res.x), "cost_of_solve": cost(xs)}
+                "cost": cost(res.x[:k], res.x[k:]),
+                "cost_of_solve": cost(xs, lay.tau1[:na])}
 
 
 def _foot_geometry(robot: Robot, side: str) -> tuple[float, float, float]:

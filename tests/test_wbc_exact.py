@@ -21,12 +21,12 @@ weight transfer, ticks on both paths) and re-solves every tick as the full probl
 import numpy as np
 import pytest
 
-from pinwalk.wbc import WholeBodyController
+from pinwalk.wbc import WbcParams, WholeBodyController
 
 
 def test_reduced_qp_equals_the_full_qp(recorded_walk):
     robot, inputs = recorded_walk.robot, recorded_walk.controller_inputs
-    w = WholeBodyController(robot)
+    w = WholeBodyController(robot, WbcParams(eps_rel=0.0))  # ProxSuite to eps_abs alone
     paths = {"unconstrained": 0, "proxsuite": 0}
     single = 0
     for q, v, task in inputs[::25]:

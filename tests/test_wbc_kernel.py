@@ -1,23 +1,35 @@
 """The compiled assembly of the reduced QP (pinwalk/_wbc_kernel.c) equals the NumPy one.
 
-Both compute, from the same workspace, X = K⁻¹ B, Q = YᵀY, the inequality rows D and the
-unconstrained minimiser — the C code with its own LU and Cholesky, NumPy with LAPACK. Over the
-controller inputs of a recorded walk (single support, double-support weight transfer, ticks on
-both solve paths) they must take the same path and give the same solution. Round-off differs
-only through the factorisations: on a tick whose optimum is well conditioned (one foot on the
-ground) 1e-9 relative bounds it (measured 1e-13); with two feet down the split of the load
-between them is conditioned by the 1e-6 force regularisation only, so there the accelerations
-(1e-8) are compared and the torques relative 1e-6 (measured 2e-9).
+Both compute, from the same workspace, X = K⁻¹ B, Q = YᵀY (with the load-split weights on its
+diagonal), the joint-limit rows' bounds, the inequality rows D and the unconstrained
+minimiser — the C code with its own LU and Cholesky, NumPy with LAPACK. Over the controller
+inputs of a recorded walk (single support, double-support weight transfer, ticks on both solve
+paths, joint-limit rows active on most ProxSuite ticks) they must take the same path, and:
+
+* the joint-limit bounds are the same formula in the same operations: equal bit for bit;
+* the QP handed to ProxSuite (H, g, C, lo, up) differs only by the factorisations' round-off:
+  1e-12 relative (measured 8e-15);
+* on unconstrained ticks (the exact minimiser) one foot down makes the optimum well
+  conditioned, 1e-9 relative (measured 7e-14); with two feet down the load split is set by
+  the weak w_tau criterion (H's least eigenvalue w_tau/τ_max² ≈ 1e-8, against ~20), which
+  amplifies the round-off: 1e-6 relative (measured 1e-7), the accelerations 1e-8;
+* on ProxSuite ticks the two solves are warm-started from their own (round-off different)
+  previous solutions and stop at ProxSuite's tolerance, eps_abs = 1e-6 plus eps_rel = 1e-9
+  relative: torques and accelerations 1e-5 relative (measured 1e-7 and 4e-7).
 """
 
 import numpy as np
 import pytest
 
 from pinwalk import wbc as wbc_mod
-from pinwalk.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
+from pinwalk.wbc import N_IN_FEET, FootTask, WbcParams, WbcTask, WholeBodyController
 
 needs_kernel = pytest.mark.skipif(wbc_mod._wbc_kernel is None,
                                   reason="the C extension pinwalk._wbc_kernel is not built")
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b))) / (1.0 + float(np.max(np.abs(b))))
 
 
 @needs_kernel
@@ -27,16 +39,28 @@ def test_compiled_assembly_equals_numpy_assembly(recorded_walk):
     wn = WholeBodyController(robot, WbcParams(assembly="numpy"))
     assert wc.assembly == "compiled" and wn.assembly == "numpy"
     paths = set()
+    n_in, nj = wn.n_in, wn.n_joint_rows
+    joint_rows = np.r_[N_IN_FEET: N_IN_FEET + nj, n_in + N_IN_FEET: n_in + N_IN_FEET + nj]
     for q, v, task in inputs:
         a, b = wc.solve(q, v, task), wn.solve(q, v, task)
         assert a.path == b.path and a.status == b.status == "solved"
         paths.add(a.path)
-        scale = 1.0 + np.max(np.abs(b.tau))
+        la, lb = wc._lay, wn._lay
+        assert la.bnd[joint_rows].tobytes() == lb.bnd[joint_rows].tobytes()
         one_foot = sum(ft.mode != "swing" for ft in task.feet.values()) == 1
-        tol = 1e-9 if one_foot else 1e-6
-        assert np.max(np.abs(a.tau - b.tau)) <= tol * scale
-        assert np.max(np.abs(a.vdot - b.vdot)) <= 1e-8 * (1.0 + np.max(np.abs(b.vdot)))
-        assert np.max(np.abs(a.hdot_achieved - b.hdot_achieved)) <= tol * robot.mass * 10
+        if a.path == "unconstrained":
+            assert _rel(a.tau, b.tau) <= (1e-9 if one_foot else 1e-6)
+            assert _rel(a.vdot, b.vdot) <= 1e-8
+        else:
+            for name in ("H", "g", "C"):
+                assert _rel(getattr(la, name), getattr(lb, name)) <= 1e-12, name
+            for name in ("lo", "up"):
+                x, y = getattr(la, name), getattr(lb, name)
+                fin = np.abs(y) < 1e19
+                assert np.array_equal(fin, np.abs(x) < 1e19)
+                assert np.all(np.abs(x - y)[fin] <= 1e-12 * (1.0 + np.abs(y)[fin])), name
+            assert _rel(a.tau, b.tau) <= 1e-5 and _rel(a.vdot, b.vdot) <= 1e-5
+        assert np.max(np.abs(a.hdot_achieved - b.hdot_achieved)) <= 1e-5 * robot.mass * 10
     assert paths == {"unconstrained", "proxsuite"}
 
 
