@@ -1,0 +1,58 @@
+"""The same robot walk in fresh processes gives the same bits.
+
+Issue 16: eight identical runs of the main job gave two results — the ProxSuite iteration
+count differed by one at one tick, then the joint positions by up to 3.3e-7 rad. Cause: the
+AVX2 build of ProxSuite 0.8 computes differently on 16- and 32-byte aligned heap blocks (the
+same QP bytes give a fixed but different answer under valgrind ``--alignment=16`` and ``64``),
+and the heap layout of a process varies with ASLR and Python's hash seed. pinwalk loads the
+generic build, whose results do not depend on the alignment (``pinwalk/__init__.py``).
+
+Three fresh interpreters, each with another hash seed and another heap layout (a block of a
+different size allocated before anything else), walk the main job's first 4 steps (2.2 s,
+the optimal controller from standing; ProxSuite solves about 60 % of its ticks) and log q, v
+and τ; the three logs must be equal bit for bit.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+WALK = """
+import sys
+pad = bytearray(int(sys.argv[2]))  # a different heap layout in each process
+import numpy as np
+from pinwalk import wbc
+from pinwalk.gait import walk
+from pinwalk.runner import WalkSpec, prepare
+plant, stab, init, _ = prepare(WalkSpec(plant="robot", stabilizer="optimal", steps=4))
+r = walk(plant, stab, init, 4)
+s = r.signals
+np.savez(sys.argv[1], q=s["robot_q"], v=s["robot_v"], tau=s["tau"],
+         iterations=s["qp_iterations"], build=np.array(wbc.PROXSUITE_BUILD))
+"""
+
+
+@pytest.mark.slow
+def test_same_walk_in_three_fresh_processes_is_bit_identical(tmp_path):
+    logs = []
+    for k, (seed, pad) in enumerate(((0, 1), (1, 4099), (2, 100003))):
+        out = tmp_path / f"walk{k}.npz"
+        env = dict(os.environ, PYTHONHASHSEED=str(seed),
+                   PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+        env.pop("PINWALK_PROXSUITE", None)
+        subprocess.run([sys.executable, "-c", WALK, str(out), str(pad)], env=env, check=True,
+                       cwd=tmp_path, timeout=600)
+        logs.append(np.load(out))
+    assert str(logs[0]["build"]) == "proxsuite_pywrap"  # the alignment-independent build
+    first = logs[0]
+    assert len(first["q"]) > 2000 and np.count_nonzero(first["iterations"]) > 500
+    for other in logs[1:]:
+        for key in ("q", "v", "tau", "iterations"):
+            assert first[key].shape == other[key].shape
+            assert first[key].tobytes() == other[key].tobytes(), key
