@@ -52,7 +52,8 @@ class MomentumGains:
 def momentum_forces(x: float, y: float, yd: float, H: float, H_int: float, z_des: float,
                     t_phase: float, T_i: float | None, refs: MomentumReferences,
                     gains: MomentumGains, M: float, I: float, h: float, g: float,
-                    theta0: float = 0.0) -> tuple[float, float, float]:
+                    theta0: float = 0.0, y_cap: tuple[float, float] | None = None
+                    ) -> tuple[float, float, float]:
     """Resultant stance force and moment (F_x, F_y, T_z) of (3-34), thesis axes.
 
     Args:
@@ -62,6 +63,9 @@ def momentum_forces(x: float, y: float, yd: float, H: float, H_int: float, z_des
             :class:`~pinwalk.lipm.cwm.MomentumReferences`); T_i: planned step duration.
         refs, gains: references and PD gains. M, I: mass [kg], rotational inertia [kg·m²].
         h, g: nominal height [m], gravity [m/s²]. theta0: initial rotation [rad].
+        y_cap: a ceiling (height [m], its rate [m/s]) on the height reference: where y_des
+            exceeds it, the height loop tracks (y_cap, ẏ_cap, ÿ = 0) instead (the multibody
+            robot's stance-leg reach, :class:`~pinwalk.plants.robot.RobotPlant`); None: none.
     """
     k = gains
     # Zero references (refs.vanishes) make every reference term ±0 at a finite phase time, and
@@ -79,6 +83,8 @@ def momentum_forces(x: float, y: float, yd: float, H: float, H_int: float, z_des
         th_des = thd_des = thdd_des = 0.0
     else:
         th_des, thd_des, thdd_des = refs.pitch(t_phase, M, I, h, T_i)
+    if y_cap is not None and y_des > y_cap[0]:
+        y_des, yd_des, ydd_des = y_cap[0], y_cap[1], 0.0
     fy = M * (g + ydd_des + k.kv_y * (yd_des - yd) + k.kp_y * (y_des - y))
     tz = I * (thdd_des + k.kv_theta * (thd_des - H / I)
               + k.kp_theta * (th_des - (theta0 + H_int / I)))

@@ -135,10 +135,18 @@ class WalkRun:
             s["push_scaled_by_mass"] = {"robot_mass_kg": self.plant.M,
                                         "reference_mass_kg": PUSH_REFERENCE_MASS_KG}
         if "qp_solve_us" in sig:
+            from .plants.robot import QP_STATUS_CODES
+            from .robot import limit_violations
+
             us = np.asarray(sig["qp_solve_us"], dtype=float)
+            names = {c: n for n, c in QP_STATUS_CODES.items()}
+            codes, counts = np.unique(np.asarray(sig["qp_status"]), return_counts=True)
             s["qp"] = {"solve_us_median": float(np.median(us)),
                        "solve_us_max": float(np.max(us)),
-                       "fallback_ticks": int(np.sum(sig["qp_fallback"]))}
+                       "fallback_ticks": int(np.sum(sig["qp_fallback"])),
+                       "status_ticks": {names.get(int(c), "none" if c < 0 else str(int(c))):
+                                        int(n) for c, n in zip(codes, counts, strict=True)}}
+            s["joint_limits"] = limit_violations(sig, self.plant.robot)
         return s
 
 

@@ -38,13 +38,18 @@ from ..swing import SwingTrajectory
 from ..wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 
-__all__ = ["RobotPlantParams", "RobotPlant"]
+__all__ = ["RobotPlantParams", "RobotPlant", "QP_STATUS_CODES"]
 
 _OTHER = {"left": "right", "right": "left"}
 _NAN3 = np.full(3, math.nan)
 _NAN3.flags.writeable = False  # shared by every measurement without a swing reference
-_STATUS_CODE = {"solved": 0, "max_iter": 1, "primal_infeasible": 2, "dual_infeasible": 3,
-                "closest_primal_feasible": 4, "not_run": 5, "solved_without_torque_limits": 6}
+#: the logged ``qp_status`` code of each controller status (−1: no tick yet; 99: other)
+QP_STATUS_CODES = {"solved": 0, "max_iter": 1, "primal_infeasible": 2, "dual_infeasible": 3,
+                   "closest_primal_feasible": 4, "not_run": 5, "solved_without_torque_limits": 6,
+                   "solved_relaxed_joint_limits": 7, "solved_relaxed_contact_limits": 8,
+                   "solved_relaxed_joint_limits_feasible_point": 9,
+                   "solved_relaxed_contact_limits_feasible_point": 10,
+                   "non_finite_input": 11}
 
 
 @dataclass(frozen=True)
@@ -72,6 +77,7 @@ class RobotPlantParams:
     kd_angular: float = 0.0
     push_frame: str = "torso"
     start_lift_m: float = 0.015
+    reach_margin_m: float = 0.01
 
     def __post_init__(self) -> None:
         check_range("ds_s", self.ds_s, 0.0, 1.0, unit="s")
@@ -115,7 +121,8 @@ class RobotPlant(Plant):
         sp = sim or SimParams()
         self.sim = Simulator(self.robot, params=SimParams(**{**sp.__dict__, "dt_s": dt,
                                                              "gravity_mps2": self.walker.g}))
-        self.wbc = WholeBodyController(self.robot, wbc)
+        self.wbc = WholeBodyController(self.robot, wbc, dt_s=dt)
+        self._leg_joints, self._leg_reach = self._stance_leg_reach()
         self.M = self.robot.mass
         self.refs = MomentumReferences.zero()
         self._data = self.robot.model.createData()
@@ -171,6 +178,46 @@ class RobotPlant(Plant):
         pin.ccrba(r.model, d, q, v)
         self._I = float(d.Ig.inertia[1, 1])
         self._z_stance = float(r.sole_pose(q, self.stance)[0])
+
+    def _stance_leg_reach(self) -> tuple[dict, dict]:
+        """Per side: (hip, ankle) joint ids and the leg's reach [m] — the largest hip–ankle
+        distance over the knee range the controller keeps (:attr:`WholeBodyController.q_lo`,
+        ``q_hi``)."""
+        r, m = self.robot, self.robot.model
+        d = m.createData()
+        joints, reach = {}, {}
+        for side in ("left", "right"):
+            jh, jk, ja = (m.getJointId(r.joint_names[f"{side}_{j}"]) for j in ("hip", "knee",
+                                                                           "ankle"))
+            k = list(r.actuated_q).index(r.idx_q[f"{side}_knee"])
+            q = pin.neutral(m)
+            best = 0.0
+            for a in np.linspace(self.wbc.q_lo[k], self.wbc.q_hi[k], 241):
+                q[r.idx_q[f"{side}_knee"]] = a
+                pin.forwardKinematics(m, d, q)
+                best = max(best, float(np.linalg.norm(d.oMi[jh].translation
+                                                      - d.oMi[ja].translation)))
+            joints[side], reach[side] = (jh, ja), best
+        return joints, reach
+
+    def _height_cap(self, y: float, yd: float) -> tuple[float, float] | None:
+        """The highest CoM height the stance leg reaches now, and its rate: with the hip at
+        (dx, dz) from the stance ankle and the leg's reach ℓ, the hip can be at most
+        √(ℓ² − dx²) − margin above the ankle; the CoM moves with the hip (torso held upright)."""
+        d = self._data  # (placements and velocities from computeCentroidalMomentum(q, v))
+        jh, ja = self._leg_joints[self.stance]
+        ell = self._leg_reach[self.stance]
+        ph, pa = d.oMi[jh].translation, d.oMi[ja].translation
+        dx, dz = float(ph[0] - pa[0]), float(ph[2] - pa[2])
+        rad = ell * ell - dx * dx
+        if rad <= 0.0:
+            return y - dz, yd
+        root = math.sqrt(rad)
+        vh = pin.getVelocity(self.robot.model, d, jh, pin.LOCAL_WORLD_ALIGNED).linear
+        va = pin.getVelocity(self.robot.model, d, ja, pin.LOCAL_WORLD_ALIGNED).linear
+        dzmax_dt = -dx * float(vh[0] - va[0]) / root
+        return (y + root - self.params.reach_margin_m - dz,
+                yd + dzmax_dt - float(vh[2] - va[2]))
 
     def _lift_foot(self, q: np.ndarray, side: str, dz: float) -> np.ndarray:
         """Raise one sole by ``dz`` (same x, flat) by Gauss-Newton on that leg's three joints."""
@@ -235,7 +282,7 @@ class RobotPlant(Plant):
             # no copies: the simulator replaces sim.q / sim.v every step, and the step result,
             # the controller output, _hdot_ref and the swing task's arrays are new every tick
             cop, f, tau, hdot_achieved = res.cop_x, res.forces, out.tau, out.hdot_achieved
-            status, iterations = _STATUS_CODE.get(out.status, 9), out.iterations
+            status, iterations = QP_STATUS_CODES.get(out.status, 99), out.iterations
             solve_us, build_us, pin_us = (out.solve_time_us, out.build_time_us,
                                           out.pinocchio_time_us)
             fallback = bool(out.fallback)
@@ -264,9 +311,10 @@ class RobotPlant(Plant):
         # under the SWM's Assumption 3 (Ḣ ≈ 0); the robot's real Ḣ (swing leg, torso) then
         # moves the CoP inside the foot instead of being folded into F_x (spec ch3 §6.2 note).
         # Angular momentum is regulated towards zero separately, in the QP's angular row.
+        cap = self._height_cap(y, yd) if p.reach_margin_m >= 0.0 else None
         fx, fy, _ = momentum_forces(x, y, yd, 0.0, 0.0,
                                     z_cop_ref, t_i, None, self.refs, p.gains, self.M,
-                                    self._I, self.walker.h, self.walker.g)
+                                    self._I, self.walker.h, self.walker.g, y_cap=cap)
         tz = -p.kd_angular * H
         self._hdot_ref = np.array([fx, fy - self.M * self.walker.g, -tz])
         task = self._task
