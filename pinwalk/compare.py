@@ -40,7 +40,7 @@ from .plants.base import InitialState
 from .plants.robot import RobotPlant
 from .plants.swm import SwmPlant
 from .plants.torso import TorsoWalker
-from .robot import load_robot
+from .robot import limit_violations, load_robot
 from .scenarios import cycle_initial_state
 from .stabilizers import STABILIZERS, make_stabilizer
 
@@ -195,6 +195,9 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
         "swm_predicted_pq": [[s.p0 - d[0], s.q0 - d[1]] for s, d in
                              zip(steady.steps[1:], step_to_step_errors(steady), strict=False)],
     }
+    out["step_to_step"]["joint_limits"] = {
+        k: v for k, v in limit_violations(steady.signals, robot).items()
+        if not isinstance(v, dict)}
     out["principal_equation"] = {"max_m": principal_equation_residual(steady, M, g)}
     out["momentum_tracking"] = momentum_tracking_rms(
         steady, M, g, foot_half_m=min(-lim.dz_min, lim.dz_max))

@@ -474,36 +474,56 @@ class Robot:
         )
 
 
-def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3,
-                     vel_tol: float = 0.01) -> dict:
+def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: float = 0.01,
+                     impact_window_s: float = 0.02) -> dict:
     """Ticks of a robot walk's log outside the URDF joint limits.
 
     Args:
         log: a robot walk's signals (``WalkResult.signals`` or a ``log.npz``) with
-            ``robot_q`` (n, nq) and ``robot_v`` (n, nv).
+            ``robot_q`` (n, nq) and ``robot_v`` (n, nv); ``t`` and ``contact_forces``
+            (n, 4, 2) if present (for the touchdown impacts).
         robot: the :class:`Robot` that walked (its ``q_min``/``q_max``, ``v_max``).
         pos_tol_rad: a joint counts as beyond its position limits past this [rad].
         vel_tol: a joint counts as beyond its velocity limit past ``(1 + vel_tol) v_max``.
+        impact_window_s: the ticks this long from a touchdown (a foot's normal force
+            appearing) are counted apart for the velocity: an inelastic impact changes the
+            joint velocities within one simulator step, which no torque command can limit;
+            the controller then brakes them back (at 20–40 rad/s², 0.4–0.8 rad/s within
+            20 ms).
 
     Returns:
         ``ticks``, ``position_ticks`` / ``velocity_ticks`` (ticks with at least one joint
-        beyond), ``max_position_excess_rad`` and ``max_velocity_ratio`` (per joint, by
-        canonical name: the largest excess beyond the position range, ≤ 0 if never reached,
-        and the largest |v| / v_max).
+        beyond), ``velocity_ticks_outside_impacts``, ``impacts``, ``max_position_excess_rad``
+        and ``max_velocity_ratio`` (per joint, by canonical name: the largest excess beyond
+        the position range, ≤ 0 if never reached, and the largest |v| / v_max).
     """
     q = np.asarray(log["robot_q"], dtype=float)[:, robot.actuated_q]
     v = np.asarray(log["robot_v"], dtype=float)[:, robot.actuated_v]
     excess = np.maximum(q - robot.q_max, robot.q_min - q)
     ratio = np.abs(v) / robot.v_max
+    fast = np.any(ratio > 1.0 + vel_tol, axis=1)
+    near_impact = np.zeros(len(q), dtype=bool)
+    n_impacts = 0
+    if "contact_forces" in log and "t" in log and len(q) > 1:
+        fz = np.asarray(log["contact_forces"], dtype=float)[:, :, 1]
+        loaded = np.stack([fz[:, 0] + fz[:, 1], fz[:, 2] + fz[:, 3]], axis=1) > 0.0
+        starts = np.nonzero(np.any(loaded[1:] & ~loaded[:-1], axis=1))[0] + 1
+        dt = float(np.median(np.diff(np.asarray(log["t"], dtype=float))))
+        width = max(1, int(round(impact_window_s / dt)))
+        for k in starts:
+            near_impact[k: k + width] = True
+        n_impacts = int(len(starts))
     return {
         "ticks": int(len(q)),
         "position_ticks": int(np.sum(np.any(excess > pos_tol_rad, axis=1))),
-        "velocity_ticks": int(np.sum(np.any(ratio > 1.0 + vel_tol, axis=1))),
+        "velocity_ticks": int(np.sum(fast)),
+        "velocity_ticks_outside_impacts": int(np.sum(fast & ~near_impact)),
+        "impacts": n_impacts,
         "max_position_excess_rad": dict(zip(ACTUATED_JOINTS, np.max(excess, axis=0).tolist(),
                                             strict=True)),
         "max_velocity_ratio": dict(zip(ACTUATED_JOINTS, np.max(ratio, axis=0).tolist(),
                                        strict=True)),
-        "pos_tol_rad": pos_tol_rad, "vel_tol": vel_tol,
+        "pos_tol_rad": pos_tol_rad, "vel_tol": vel_tol, "impact_window_s": impact_window_s,
     }
 
 

@@ -62,9 +62,11 @@ Cost (weighted least squares of residuals that are affine in (v̇, λ), hence in
   joint-limit braking and the next tick. A "least-norm" *force* criterion strong enough to
   decide alone (λ regularisation 1e-3) makes the trailing foot carry its full ramp during the
   weight transfer, which cost Talos its gait (q error 5.6 cm instead of 0.4 cm); the torque
-  criterion keeps it (``tests/test_talos.py``). w_tau is small against every task (single
-  support optima move by ~1e-6 N·m) yet 1e3 times the force regularisation, and it makes H
-  positive definite in the internal directions (eigenvalue w_tau/τ_max²).
+  criterion keeps it (``tests/test_talos.py``). Measured over a recorded walk (S2, 2 steps)
+  against w_tau = 0: in double support Σ (τ/τ_max)² halves (mean 0.18 → 0.09) with v̇
+  unchanged (5e-3 rad/s²); single-support torques move by ≤ 0.04 N·m. It makes H positive
+  definite in the internal directions (eigenvalue w_tau/τ_max² ≈ 1.3e-5), so ProxSuite's
+  solution and the exact minimiser agree on the split to 0.07 N·m.
 
 Stacking the weighted residual rows as ``Y = R X + r`` gives ``H = Y_τᵀ Y_τ`` and
 ``g = Y_τᵀ y₀`` in one product. H is positive definite (τ ↦ v̇ is injective and v̇ is
@@ -217,30 +219,37 @@ class WbcParams:
         assembly: "compiled" (the C kernel :mod:`pinwalk._wbc_kernel`), "numpy" (the same
             steps with NumPy/LAPACK), or "auto" (compiled if it is built).
         w_tau: weight of the load-split criterion ``Σ_j (τ_j / τ_max,j)²`` (dimensionless;
-            see the module docstring, "Load split"): with two feet down it picks, among the
+            see the module docstring, "load split"): with two feet down it picks, among the
             torques that differ only by an internal force between the feet, the one of least
-            torque relative to the limits. 1e-3 is far below every task's weight, so it moves
-            single-support optima by ~1e-6 N·m, but 1e3 times the 1e-6 force regularisation.
+            torque relative to the limits. At 1 the internal directions of H get the
+            eigenvalue 1/τ_max² ≈ 1.3e-5, which ProxSuite's 1e-6 tolerance resolves to
+            0.07 N·m (at 1e-3: 74 N·m, measured over a recorded walk); single-support optima
+            move by ≤ 0.04 N·m (ḣ by ≤ 0.03 N) against w_tau = 0.
+        eps_rel: ProxSuite's relative tolerance (see the module docstring, "Solving").
         joint_limits: bound v̇ of every actuated joint so that its position and velocity limits
             stay viable in discrete time (:func:`joint_acceleration_bounds`; 2 × 6 inequality
             rows). False: no joint-limit rows (the controller of before; for comparisons).
         q_margin_rad: the controller keeps the joints this far inside the URDF position limits
             [rad] (room for what the controller does not command: touchdown impulses, the
             contact solver's corrections).
-        a_brake_support_radps2, a_brake_swing_radps2: the deceleration [rad/s²] the viability
-            bound assumes a joint can always produce, for the joints of a leg whose foot is on
-            the ground (stance or unloading) and of a swinging leg. Defaults from the
-            seven-link robot's torque limits and inertias (robots/README.md):
-            *swing leg*: the hip, the slowest joint, moves the whole leg — about the hip, leg
-            straight, I ≈ 2.9 kg·m² with a gravity moment ≤ 12.1 kg · 9.8 · 0.39 m ≈ 46 N·m,
-            so (280 − 46) N·m / 2.9 kg·m² ≈ 80 rad/s² (the knee, 0.43 kg·m², and the ankle
-            are faster); *support leg*: a joint moves the rest of the body — the knee's
-            (63 kg of body within ≈ 0.45 m, I ≈ 63 · 0.45² + 3.5 ≈ 16 kg·m²) gives
-            (280 − 118) N·m / 16 kg·m² ≈ 10 rad/s² against the worst gravity moment
-            (CoM 0.19 m off the knee); the best other joints can do together is larger: over
-            a recorded walk (4 steps of S2) the least flexion acceleration the QP's torque and
-            contact limits allow the stance knee is 48 rad/s² (linear programme over τ). 20
-            rad/s² lies between the two, below the worst case a QP tick has.
+        a_brake_support_radps2, a_brake_swing_radps2: the deceleration [rad/s²] (hip, knee,
+            ankle) the viability bound assumes a joint can always produce, for the joints of
+            a leg whose foot is on the ground (stance or unloading) and of a swinging leg.
+            Chosen below what the robot's torque limits give, measured as the least
+            acceleration a linear programme over the QP's torque box and contact rows allows
+            each joint alone over a recorded walk (S2, 4 steps, seven-link robot):
+            *swing leg* — hip 1250, knee 1650 rad/s² (the ankle ~4e4); a hip moving the
+            straight leg alone, I ≈ 2.9 kg·m² against (280 − 46) N·m, gets 80 rad/s², the
+            rest comes from the torso moving with it; 200 rad/s² for all three;
+            *support leg* — a joint moves the body: the stance knee's flexion (the braking of
+            a straightening knee) as little as 48 rad/s², the hip 134, the ankle 100 (the
+            knee alone against 63 kg within 0.45 m, I ≈ 16 kg·m², with a 118 N·m gravity
+            moment: 10 rad/s²). Set by walking (``pinwalk walk --plant robot``, 20 steps
+            from standing): knee 40 — at 20 the stance knee brakes so early that the optimal
+            controller falls in step 10, at 60 the braking comes late and hard, conflicts
+            with the contact rows (infeasible ticks relaxed) and it falls in step 8; hip and
+            ankle 20 — at 50 S4 and the optimal controller still walk but settle on no cycle
+            within 20 / 10 steps, at 100 (knee 20) S4 fell in step 9.
     """
 
     mu: float = 0.7
@@ -266,10 +275,10 @@ class WbcParams:
     exact_unconstrained: bool = True
     assembly: str = "auto"
     eps_rel: float = 1e-9
-    w_tau: float = 1e-3
+    w_tau: float = 1.0
     joint_limits: bool = True
     q_margin_rad: float = 0.05
-    a_brake_support_radps2: tuple[float, float, float] = (20.0, 20.0, 20.0)
+    a_brake_support_radps2: tuple[float, float, float] = (20.0, 40.0, 20.0)
     a_brake_swing_radps2: tuple[float, float, float] = (200.0, 200.0, 200.0)
 
     def __post_init__(self) -> None:

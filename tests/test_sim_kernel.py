@@ -59,7 +59,9 @@ def _lockstep(robot, params, q0, v0, steps, pushes=()):
 @needs_kernel
 def test_compiled_step_equals_numpy_step_on_a_robot_walk(recorded_walk):
     w = recorded_walk
-    assert _lockstep(w.robot, w.sim_params, w.q0, w.v0, w.sim_inputs) == {"mode"}
+    # mode solves (and, since the controller honours the joint limits, a touchdown that needs
+    # the Gauss-Seidel fallback): every step of either kind compared
+    assert "mode" in _lockstep(w.robot, w.sim_params, w.q0, w.v0, w.sim_inputs)
 
 
 def _posture_inputs(robot, sim, n, kp, kd, f_ext=lambda k: None):

@@ -9,6 +9,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
+from limits import assert_within_joint_limits
 from markers import needs_erd
 
 from pinwalk import robots
@@ -139,14 +140,19 @@ def test_talos_walks_without_falling():
     d = 0.3 * cyc.L_c
     res = walk(RobotPlant(w, robot=r),
                make_stabilizer("s2", cycle=cyc, walker=w, limits=lim),
-               InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d), 10,
-               record_signals=False)
+               InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d), 10)
     assert not res.fell, res.fall_reason
     assert len(res.completed_steps) == 10
+    assert_within_joint_limits(res.signals, r)
 
 
 # ----------------------------------------------------------------------------- full Talos
 TALOS_DIR = "example-robot-data/robots/talos_data"
+TALOS_TOO_FAST = ("Talos's Froude-scaled thesis gait (L_c 0.44 m, T_c 0.375 s) needs its hips at "
+                  "up to 2.3 x their 5.8 rad/s limit (S2 from the cycle without the controller's "
+                  "joint-limit rows: 58 % of the ticks above a velocity limit); honouring the "
+                  "limits it cannot follow that gait (q error vs (2-19) 6.7 cm mean). Needs a "
+                  "slower Talos gait, not a tolerance.")
 
 
 @pytest.fixture(scope="module")
@@ -253,8 +259,10 @@ def _walk_talos(name, stab, start, n_steps, push_ratio=None, stop_s=0.0):
     else:
         init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
     push = None if push_ratio is None else PushSpec(ratio=push_ratio * r.mass / 50.0, step=7)
-    return walk(RobotPlant(w, robot=r), st, init, n_steps, push, record_signals=False,
-                stop_s=stop_s)
+    res = walk(RobotPlant(w, robot=r), st, init, n_steps, push, stop_s=stop_s)
+    if not res.fell:  # (a fall fails the test anyway)
+        assert_within_joint_limits(res.signals, r)
+    return res
 
 
 @needs_erd
@@ -271,6 +279,7 @@ def test_full_talos_walks_20_steps_from_standing(stab):
 
 @needs_erd
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=TALOS_TOO_FAST)
 def test_full_talos_steady_walk_matches_the_swm():
     """S2 from the cycle: the step-to-step error against (2-19) is below the seven-link's
     (measured q error mean 0.34 cm, max 0.78 cm)."""
@@ -286,6 +295,7 @@ def test_full_talos_steady_walk_matches_the_swm():
 
 @needs_erd
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=TALOS_TOO_FAST)
 def test_full_talos_optimal_recovers_the_mass_scaled_push():
     """Table 3-2 push x (90.3 kg / 50 kg) in step 7, the optimal controller replanning
     continuously, from standing (the seven-link push scenario): recovered. From the cycle it

@@ -11,11 +11,14 @@ weight transfer, ticks on both paths) and re-solves every tick as the full probl
 * The reduced solution must be feasible in the full problem (it satisfies the equalities by
   construction; the inequalities to the controller's 1e-6 tolerance, checked via the forces).
 * With one foot on the ground the optimum is unique and well conditioned: the accelerations
-  agree to 1e-6 rad/s² and the torques to 1e-4 N·m (measured 2e-11 / 1e-11). With two feet
-  down the load split between them is decided only by the 1e-6 force regularisation: the
-  accelerations agree to ProxSuite's 1e-6 tolerance (2.3e-6 rad/s² worst over a 6-step walk,
-  bound 1e-5) but torques that differ by an internal force (up to 130 N·m measured) have costs
-  equal to 1e-9, so there only the accelerations and the cost are compared.
+  agree to 1e-6 rad/s² and the torques to 1e-4 N·m (measured 2e-11 / 1e-11).
+* With two feet down the load split is decided by the w_tau criterion, whose curvature
+  w_tau/τ_max² ≈ 1.3e-5 is H's least eigenvalue: the optimum is unique, and a dual residual
+  ε moves τ by ≤ ε / 1.3e-5 along the internal force — 1e-6 N·m for the full QP (1e-11),
+  0.08 N·m for a ProxSuite tick of the controller (1e-6), the exact minimiser exactly. So the
+  torques agree to 1e-4 N·m on unconstrained ticks and 0.1 N·m on ProxSuite ticks, the
+  accelerations to 1e-5 rad/s². (Before the criterion, torques that differed by an internal
+  force of up to 130 N·m had costs equal to 1e-9 and were compared nowhere.)
 """
 
 import numpy as np
@@ -41,6 +44,8 @@ def test_reduced_qp_equals_the_full_qp(recorded_walk):
             assert np.max(np.abs(ref["tau"] - out.tau)) < 1e-4
         else:
             assert np.max(np.abs(ref["vdot"] - out.vdot)) < 1e-5
+            tol = 1e-4 if out.path == "unconstrained" else 0.1
+            assert np.max(np.abs(ref["tau"] - out.tau)) < tol
         fz = out.forces[:, 1]
         assert fz.min() > -1e-6 and np.all(np.abs(out.tau) <= robot.tau_max + 1e-9)
     assert min(paths.values()) > 0 and single > 0.5 * len(inputs[::25])

@@ -10,12 +10,13 @@ paths, joint-limit rows active on most ProxSuite ticks) they must take the same 
 * the QP handed to ProxSuite (H, g, C, lo, up) differs only by the factorisations' round-off:
   1e-12 relative (measured 8e-15);
 * on unconstrained ticks (the exact minimiser) one foot down makes the optimum well
-  conditioned, 1e-9 relative (measured 7e-14); with two feet down the load split is set by
-  the weak w_tau criterion (H's least eigenvalue w_tau/τ_max² ≈ 1e-8, against ~20), which
-  amplifies the round-off: 1e-6 relative (measured 1e-7), the accelerations 1e-8;
+  conditioned, 1e-9 relative (measured 9e-14); with two feet down the load split is set by
+  the w_tau criterion alone (H's least eigenvalue w_tau/τ_max² ≈ 1.3e-5, against ~20),
+  which amplifies the round-off: 1e-8 relative (measured 1e-10), the accelerations 1e-8;
 * on ProxSuite ticks the two solves are warm-started from their own (round-off different)
   previous solutions and stop at ProxSuite's tolerance, eps_abs = 1e-6 plus eps_rel = 1e-9
-  relative: torques and accelerations 1e-5 relative (measured 1e-7 and 4e-7).
+  relative: torques and accelerations 1e-5 relative (measured 8e-14: both usually stop on
+  the same iterate).
 """
 
 import numpy as np
@@ -49,7 +50,7 @@ def test_compiled_assembly_equals_numpy_assembly(recorded_walk):
         assert la.bnd[joint_rows].tobytes() == lb.bnd[joint_rows].tobytes()
         one_foot = sum(ft.mode != "swing" for ft in task.feet.values()) == 1
         if a.path == "unconstrained":
-            assert _rel(a.tau, b.tau) <= (1e-9 if one_foot else 1e-6)
+            assert _rel(a.tau, b.tau) <= (1e-9 if one_foot else 1e-8)
             assert _rel(a.vdot, b.vdot) <= 1e-8
         else:
             for name in ("H", "g", "C"):
