@@ -19,9 +19,7 @@ from __future__ import annotations
 import json
 import sys
 
-from pinwalk.arguments import Parser, script_entry
-from pinwalk.errors import ParameterError, check_int
-from pinwalk.studies import reliability
+from pinwalk import ParameterError, Parser, check_int, reliability, script_entry
 
 CHECKS = ("determinism", "race", "bad_inputs", "sweep_kill_resume", "peak_rss")
 

@@ -31,7 +31,7 @@ def test_every_public_name_resolves_and_is_listed():
     for name in names:
         assert getattr(pinwalk, name) is not None, name
         assert name in dir(pinwalk)
-    assert pinwalk.plots.__name__ == "pinwalk.output.plots"
+    assert pinwalk.output.plots.__name__ == "pinwalk.output.plots"
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         pinwalk.nope  # noqa: B018
 

@@ -407,16 +407,16 @@ def test_knee_stop_is_inelastic_and_never_adds_energy(robot, kernel):
 
 
 def test_speed_limit_holds_under_a_constant_torque(robot, kernel):
-    """A constant -200 N m on the suspended robot's left hip: the hip accelerates to its speed
-    limit (8 rad/s) in ~30 ms, is held there (the actuator delivers no torque beyond it) until it
-    reaches its stop (-1.9 rad), and stops there. |v| of every joint stays within v_max + the
-    solver's slack (``_slack``: 3e-6 rad/s here; measured 6e-10), the limit impulses are >= 0
-    and never add energy (as for the stop)."""
+    """The hard speed rows (``velocity_limits=True``, not the default): a constant -200 N m on
+    the suspended robot's left hip: the hip accelerates to its speed limit (8 rad/s) in ~30 ms,
+    is held there until it reaches its stop (-1.9 rad), and stops there. |v| of every joint stays
+    within v_max + the solver's slack (``_slack``: 3e-6 rad/s here; measured 6e-10), the limit
+    impulses are >= 0 and never add energy (as for the stop)."""
     hip = ACTUATED_JOINTS.index("left_hip")
     c = robot.actuated_v[hip]
     tau = np.zeros(6)
     tau[hip] = -200.0
-    sim = _suspended(robot, kernel)
+    sim = _suspended(robot, kernel, velocity_limits=True, actuator_speed_limit=False)
     rows = _drive(sim, tau, 400)
     lam = np.array([r[2].limit_impulses for r in rows])
     assert np.all(lam >= 0.0)
@@ -429,6 +429,29 @@ def test_speed_limit_holds_under_a_constant_torque(robot, kernel):
     dt, beta = sim.params.dt_s, sim.params.baumgarte
     assert q.min() >= robot.q_min[hip] - dt * slack / beta
     assert q[-1] == pytest.approx(robot.q_min[hip], abs=1e-9)  # ends on its stop
+    for _, _, _, dk, k_free, _ in rows:
+        assert dk <= 1e-12 * (1.0 + k_free)
+
+
+def test_actuator_gives_no_torque_beyond_its_rated_speed(robot, kernel):
+    """The default actuator model of the velocity limits: a constant -200 N m on the suspended
+    robot's left hip. Once the hip reaches its rated 8 rad/s the actuator's drive is cut, so
+    the hip never exceeds it by more than the one tick of acceleration that reached it
+    (|a| dt with a = 200 N m * diag(M^-1)); the cut torque is reported, and the hip coasts
+    (zero gravity, no other torque) at a constant speed until its stop."""
+    hip = ACTUATED_JOINTS.index("left_hip")
+    c = robot.actuated_v[hip]
+    tau = np.zeros(6)
+    tau[hip] = -200.0
+    sim = _suspended(robot, kernel)
+    assert not sim.params.velocity_limits and sim.params.actuator_speed_limit
+    rows = _drive(sim, tau, 120)
+    dt = sim.params.dt_s
+    one_tick = max(200.0 * r[5][c] for r in rows) * dt
+    v = np.array([r[1][c] for r in rows[1:]] + [sim.v[c]])
+    assert np.all(np.abs(v) <= robot.v_max[hip] + one_tick)
+    cut = [r[2].tau[hip] == 0.0 for r in rows]
+    assert any(cut) and not cut[0]
     for _, _, _, dk, k_free, _ in rows:
         assert dk <= 1e-12 * (1.0 + k_free)
 
@@ -465,7 +488,7 @@ def test_joint_beyond_its_stop_is_pushed_back_by_baumgarte(robot, kernel):
 def test_limits_can_be_switched_off(robot):
     """Without the limit rows the same torque drives the knee through its stop (the old
     behaviour, for comparisons), and without the speed rows the hip exceeds 8 rad/s."""
-    off = {"position_limits": False, "velocity_limits": False}
+    off = {"position_limits": False, "velocity_limits": False, "actuator_speed_limit": False}
     for joint, torque, n in (("left_knee", -5.0, 300), ("left_hip", -200.0, 100)):
         j = ACTUATED_JOINTS.index(joint)
         tau = np.zeros(6)
@@ -490,8 +513,8 @@ def test_bad_limit_inputs(robot):
     r2.v_max[1] = 0.0
     with pytest.raises(ModelError, match=r"joint 'left_knee' has velocity limit 0 rad/s; "
                                          r"allowed: > 0"):
-        Simulator(r2)
-    assert Simulator(r2, params=SimParams(velocity_limits=False)).params.velocity_limits is False
+        Simulator(r2, params=SimParams(velocity_limits=True))
+    assert Simulator(r2).params.velocity_limits is False
 
 
 # ----------------------------------------------------------------------------- named falls

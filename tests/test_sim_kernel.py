@@ -71,7 +71,9 @@ def _lockstep(robot, params, q0, v0, steps, pushes=()):
 @needs_kernel
 def test_compiled_step_equals_numpy_step_on_a_robot_walk(recorded_walk):
     w = recorded_walk
-    assert _lockstep(w.robot, w.sim_params, w.q0, w.v0, w.sim_inputs)[0] == {"mode"}
+    # mode solves (and, since the controller honours the joint limits, a touchdown that needs
+    # the Gauss-Seidel fallback): every step of either kind compared
+    assert "mode" in _lockstep(w.robot, w.sim_params, w.q0, w.v0, w.sim_inputs)[0]
 
 
 def _posture_inputs(robot, sim, n, kp, kd, f_ext=lambda k: None):
@@ -139,10 +141,11 @@ def test_compiled_step_equals_numpy_step_with_limit_rows():
     q0[robot.idx_q["base_z"]] += 1.0
     tau = np.zeros(6)
     tau[0] = -200.0
-    flight = SimParams(gravity_mps2=0.0)
+    flight = SimParams(gravity_mps2=0.0, velocity_limits=True)  # the hard speed rows
     paths, n_lim, _ = _lockstep(robot, flight, q0, np.zeros(robot.nv), [(tau, None)] * 400)
     assert paths == {"none", "mode"} and n_lim > 300
-    sim = Simulator(robot, params=SimParams(kernel="numpy"))
+    rows = {"velocity_limits": True, "actuator_speed_limit": False}  # every kind of limit row
+    sim = Simulator(robot, params=SimParams(kernel="numpy", **rows))
     qa0 = robot.joint_angles(robot.q_standing)
     steps = []
     for _ in range(800):
@@ -152,9 +155,10 @@ def test_compiled_step_equals_numpy_step_with_limit_rows():
                       - 60.0 * sim.v[robot.actuated_v], None))
         assert not sim.step(steps[-1][0]).fallen
     z = np.zeros(robot.nv)
-    paths, _, n_both = _lockstep(robot, SimParams(), robot.q_standing, z, steps)
+    paths, _, n_both = _lockstep(robot, SimParams(**rows), robot.q_standing, z, steps)
     assert "mode" in paths and n_both > 100
-    paths, _, n_both = _lockstep(robot, SimParams(max_mode_solves=1), robot.q_standing, z, steps)
+    paths, _, n_both = _lockstep(robot, SimParams(max_mode_solves=1, **rows), robot.q_standing, z,
+                                 steps)
     assert "gs" in paths and n_both > 100
 
 

@@ -232,8 +232,17 @@ class SimParams:
             reported in :class:`StepResult`).
         position_limits: the joints' URDF position limits are unilateral rows of the step's NCP
             (hard stops; module docstring); False: joints move freely (the old behaviour).
-        velocity_limits: the joints' URDF velocity limits are rows of the NCP (the speed-governed
-            actuator of the module docstring); False: no speed bound.
+        velocity_limits: the joints' URDF velocity limits are hard rows of the NCP (an ideal
+            speed governor whose braking is not capped by the effort limit, module docstring);
+            off by default: at a touchdown the impact itself drives joints past their rated
+            speed, and a hard row then brakes them with unbounded torque, which no actuator can
+            (measured: S2 from a +0.1 m/s start falls in step 8 with the rows, walks 20 steps
+            without).
+        actuator_speed_limit: the actuator model of the velocity limits (default): a joint at
+            or above its URDF speed limit gets no torque that would drive it faster (the
+            commanded torque's component along the motion is set to zero; braking torque
+            passes). It only removes work, so it never adds energy; the controller's joint
+            bounds keep the commanded motion within the limits.
         fall_pelvis_height_m: fall if the pelvis (hip joint centre) drops below this [m].
         fall_body_clearance_m: fall if a knee, the pelvis, shoulder or head top comes closer than
             this to the ground [m].
@@ -256,7 +265,8 @@ class SimParams:
     tolerance: float = 1e-10
     clip_torques: bool = True
     position_limits: bool = True
-    velocity_limits: bool = True
+    velocity_limits: bool = False
+    actuator_speed_limit: bool = True
     fall_pelvis_height_m: float = 0.45
     fall_body_clearance_m: float = 0.02
     fall_penetration_m: float = 0.02
@@ -277,7 +287,8 @@ class SimParams:
             if int(getattr(self, name)) != getattr(self, name):
                 raise ParameterError(f"{name} = {getattr(self, name)!r} is not a whole number")
         check_range("tolerance", self.tolerance, 0.0, 1.0, lo_open=True, unit="N s")
-        for name in ("clip_torques", "position_limits", "velocity_limits"):
+        for name in ("clip_torques", "position_limits", "velocity_limits",
+                     "actuator_speed_limit"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name} = {getattr(self, name)!r} is not a bool; allowed: "
                                      "True, False")
@@ -553,6 +564,9 @@ class Simulator:
         contiguous = bool(np.all(np.diff(av) == 1))
         self._act = slice(int(av[0]), int(av[-1]) + 1) if contiguous else av
         self._tau_max = robot.tau_max.copy()
+        # rated speeds of the actuated joints (the actuator's speed limit)
+        self._act_v = np.array([int(c) for c in robot.actuated_v])
+        self._v_rated = np.asarray(robot.v_max, dtype=float).copy()
         self._neg_tau_max = -self._tau_max
         self._tau_full = np.zeros(nv)
         self._Jc = np.zeros((8, nv))
@@ -666,6 +680,11 @@ class Simulator:
                                  f"{tau.shape}")
         if p.clip_torques:
             tau = np.minimum(np.maximum(tau, self._neg_tau_max), self._tau_max)
+        if p.actuator_speed_limit:
+            va = self.v[self._act_v]
+            drive = (np.abs(va) >= self._v_rated) & (tau * va > 0.0)
+            if drive.any():
+                tau = np.where(drive, 0.0, tau)
         if self.fallen:
             return self._result_fallen(tau)
         m, d, q, v = self.model, self.data, self.q, self.v

@@ -36,7 +36,7 @@ from pinwalk.errors import ParameterError, check_choice, check_int, check_range
 from pinwalk.gait import WalkResult, walk
 from pinwalk.lipm.step import step_map
 from pinwalk.multibody import catalogue
-from pinwalk.multibody.model import load_robot
+from pinwalk.multibody.model import limit_violations, load_robot
 from pinwalk.output.files import ensure_out_dir, print_json, write_json
 from pinwalk.params import PushSpec
 from pinwalk.plants.base import InitialState
@@ -199,6 +199,9 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
         "swm_predicted_pq": [[s.p0 - d[0], s.q0 - d[1]] for s, d in
                              zip(steady.steps[1:], step_to_step_errors(steady), strict=False)],
     }
+    out["step_to_step"]["joint_limits"] = {
+        k: v for k, v in limit_violations(steady.signals, robot).items()
+        if not isinstance(v, dict)}
     out["principal_equation"] = {"max_m": principal_equation_residual(steady, M, g)}
     out["momentum_tracking"] = momentum_tracking_rms(
         steady, M, g, foot_half_m=min(-lim.dz_min, lim.dz_max))

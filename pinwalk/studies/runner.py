@@ -39,7 +39,7 @@ from pinwalk.arguments import walker_limits
 from pinwalk.errors import CliError, ParameterError, check_choice, check_range
 from pinwalk.gait import WalkResult, walk
 from pinwalk.multibody.catalogue import ROBOTS, cycle_for, limits_for, walker_for
-from pinwalk.multibody.model import ACTUATED_JOINTS, CONTACT_POINTS, load_robot
+from pinwalk.multibody.model import ACTUATED_JOINTS, CONTACT_POINTS, limit_violations, load_robot
 from pinwalk.output.files import (
     INCOMPLETE_MARKER,
     claim_run_dir,
@@ -52,6 +52,7 @@ from pinwalk.output.files import (
 from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState, Plant
+from pinwalk.plants.robot import QP_STATUS_CODES
 from pinwalk.signals import StreamedSignals, thinned, write_npz
 from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, StepStabilizer, make_stabilizer
 from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
@@ -184,9 +185,14 @@ class WalkRun:
                                         "reference_mass_kg": PUSH_REFERENCE_MASS_KG}
         if "qp_solve_us" in sig:
             us = np.asarray(sig["qp_solve_us"], dtype=float)
+            names = {c: n for n, c in QP_STATUS_CODES.items()}
+            codes, counts = np.unique(np.asarray(sig["qp_status"]), return_counts=True)
             s["qp"] = {"solve_us_median": float(np.median(us)),
                        "solve_us_max": float(np.max(us)),
-                       "fallback_ticks": int(np.sum(sig["qp_fallback"]))}
+                       "fallback_ticks": int(np.sum(sig["qp_fallback"])),
+                       "status_ticks": {names.get(int(c), "none" if c < 0 else str(int(c))):
+                                        int(n) for c, n in zip(codes, counts, strict=True)}}
+            s["joint_limits"] = limit_violations(sig, self.plant.robot)
         return s
 
 
