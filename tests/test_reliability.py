@@ -267,6 +267,23 @@ def test_every_bad_input():
     assert not bad
 
 
+def test_compare_logs_is_bitwise_and_nan_aware(tmp_path):
+    """The determinism check: equal NaNs are no difference, one changed bit is, at its tick;
+    the wall-clock *_us signals are not compared."""
+    t = np.arange(5.0)
+    a = {"t": t, "v": np.array([np.nan, 1.0, 2.0, 3.0, 4.0]), "solve_us": t}
+    b = dict(a, v=a["v"].copy(), solve_us=t + 1)
+    b["v"][3] = np.nextafter(3.0, 4.0)
+    np.savez(tmp_path / "a.npz", **a)
+    np.savez(tmp_path / "b.npz", **b)
+    np.savez(tmp_path / "c.npz", **dict(a, solve_us=t * 2))
+    assert reliability.compare_logs(tmp_path / "a.npz", tmp_path / "c.npz") == \
+        {"signals": 2, "differ": {}}
+    d = reliability.compare_logs(tmp_path / "a.npz", tmp_path / "b.npz")
+    assert d["signals"] == 2 and list(d["differ"]) == ["v"]
+    assert d["differ"]["v"] == {"first_tick": 3, "max_abs": np.nextafter(3.0, 4.0) - 3.0}
+
+
 # ------------------------------------------------------------------------------ the guard
 def test_checkout_guard_sees_a_new_or_changed_file_but_not_caches(tmp_path):
     (tmp_path / "pkg").mkdir()

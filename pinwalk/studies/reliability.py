@@ -76,8 +76,10 @@ def compare_logs(a: Path, b: Path) -> dict:
             continue
         if x.tobytes() == y.tobytes():
             continue
-        d = np.abs(x.astype(float) - y.astype(float)).reshape(len(x), -1)
-        rows = np.nonzero(np.any(x.reshape(len(x), -1) != y.reshape(len(y), -1), axis=1))[0]
+        xf, yf = x.astype(float).reshape(len(x), -1), y.astype(float).reshape(len(y), -1)
+        same = (xf == yf) | (np.isnan(xf) & np.isnan(yf))  # a NaN in both is no difference
+        rows = np.nonzero(~same.all(axis=1))[0]
+        d = np.where(same, 0.0, np.abs(xf - yf))
         out["differ"][k] = {"first_tick": int(rows[0]) if len(rows) else None,
                             "max_abs": float(np.nanmax(d)) if np.isfinite(d).any() else None}
     return out
