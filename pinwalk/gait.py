@@ -22,7 +22,7 @@ state, a contact the simulator did not hold) is one too, but not a fall:
 from __future__ import annotations
 
 import math
-from collections.abc import Generator
+from collections.abc import Callable, Generator
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -38,7 +38,7 @@ from pinwalk.stabilizers.base import StepDecision, StepPlan, StepStabilizer, Ste
 from pinwalk.stabilizers.capture_point import CapturePointStepping
 from pinwalk.stabilizers.stop import StandStill
 
-__all__ = ["NUMERICAL_FAILURE_PREFIXES", "STOP", "StepRecord", "Tick", "WalkResult",
+__all__ = ["NUMERICAL_FAILURE_PREFIXES", "STOP", "Observer", "StepRecord", "Tick", "WalkResult",
            "finish_walk", "walk", "walk_ticks", "push_wrench"]
 
 #: a point-mass CoM farther than this from its stance foot, or faster than this, has diverged
@@ -57,6 +57,8 @@ LOOP_SIGNALS = ("t", "step", "t_i", "x", "xd", "xdd", "y", "yd", "H", "theta", "
 Tick = tuple[float, int, float, Measurement, StepPlan | None]
 #: send this to :func:`walk_ticks` to end the walk after the tick it just yielded
 STOP = "stop"
+#: the per-tick observer of :func:`walk`: ``observer(tick, plant) -> stop?``
+Observer = Callable[[Tick, Plant], object]
 
 
 @dataclass
@@ -112,6 +114,7 @@ class WalkResult:
     stop_speed_mps: float = math.nan
     n_steps: int | None = None  # stabilizer steps (the stop steps, if any, come after)
     numerical_failure: bool = False
+    interrupted: bool = False  # ended by STOP (an observer, e.g. on Ctrl-C): a partial walk
 
     @property
     def ended_early(self) -> bool:
@@ -212,6 +215,7 @@ class WalkResult:
             "stopped": bool(self.stop_speed_mps < STOPPED_SPEED_MPS),
             "stop_speed_mps": self.stop_speed_mps,
             "push": asdict(self.push) if self.push else None,
+            "interrupted": self.interrupted,
         }
 
     def step_table(self) -> list[dict]:
@@ -243,10 +247,27 @@ def _violations(rec: StepRecord, limits: Limits) -> list[str]:
 
 
 def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: int = 20,
-         push: PushSpec | None = None, **options) -> WalkResult:
+         push: PushSpec | None = None, *, observer: Observer | None = None,
+         **options) -> WalkResult:
     """Walk ``plant`` under ``stabilizer`` for ``n_steps`` steps from ``init``: every tick of
-    :func:`walk_ticks` (same arguments and options), returning its :class:`WalkResult`."""
-    return finish_walk(walk_ticks(plant, stabilizer, init, n_steps, push, **options))
+    :func:`walk_ticks` (same arguments and options), returning its :class:`WalkResult`.
+
+    ``observer``, if given, is called as ``observer(tick, plant)`` with every :data:`Tick`
+    (the first right after the reset), the plant in its state after that tick (e.g. the live
+    Meshcat view, :class:`pinwalk.output.viewer.LiveWalkView`); a truthy return ends the walk
+    after that tick (:data:`STOP`), and the result is ``interrupted``. Whether to observe is
+    decided once, before the loop: without an observer the ticks run as they would without
+    the hook (``pinwalk bench``: ``observer_hook``).
+    """
+    ticks = walk_ticks(plant, stabilizer, init, n_steps, push, **options)
+    if observer is None:
+        return finish_walk(ticks)
+    try:
+        tick = next(ticks)
+        while True:
+            tick = ticks.send(STOP if observer(tick, plant) else None)
+    except StopIteration as end:
+        return end.value
 
 
 def finish_walk(ticks: Generator[Tick, object, WalkResult]) -> WalkResult:
@@ -426,6 +447,7 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
                 fall_reason = plant.fall_reason
                 break
             if (yield (t, i, t_i, m, None)) is STOP:
+                ended = True
                 break
         stop_speed = abs(m.xd)
     signals = store.finish() if record_signals else {}
@@ -437,4 +459,4 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
                       fall_reason=fall_reason,
                       fall_step=i if fall_reason is not None else None, push=push,
                       tol_m=tol_m, tol_cycle_m=tol_cycle_m, stop_speed_mps=stop_speed,
-                      n_steps=n_steps, numerical_failure=failed)
+                      n_steps=n_steps, numerical_failure=failed, interrupted=ended)
