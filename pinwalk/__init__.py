@@ -64,13 +64,16 @@ _EXPORTS: dict[str, str] = {
     "WalkSpec": "pinwalk.studies.runner", "run_bench": "pinwalk.studies.bench",
     "record_robot_walk": "pinwalk.studies.recording",
     # viewing
-    **dict.fromkeys(("ReplayFrames", "write_replay_html", "LiveViewer", "ViewerUnavailable"),
-                    "pinwalk.output.viewer"),
+    **dict.fromkeys(("ReplayFrames", "write_replay_html", "LiveViewer", "LiveWalkView",
+                     "ViewerUnavailable"), "pinwalk.output.viewer"),
+    **dict.fromkeys(("prepare", "walk_and_write", "check_viz", "close_live_view"),
+                    "pinwalk.studies.runner"),
     # errors, progress and the scripts' plumbing
     **dict.fromkeys(("ParameterError", "CycleInfeasibleError", "ModelError", "SignalError"),
                     "pinwalk.errors"),
     "Progress": "pinwalk.progress",
     "script_entry": "pinwalk.arguments", "Parser": "pinwalk.arguments",
+    "add_viz_args": "pinwalk.arguments",
     **dict.fromkeys(("ensure_out_dir", "print_json", "check_out_file"), "pinwalk.output.files"),
     **dict.fromkeys(("check_int", "check_range"), "pinwalk.errors"),
     "check_zmq_url": "pinwalk.studies.runner",
@@ -109,7 +112,7 @@ if TYPE_CHECKING:  # what type checkers and IDEs see (never executed)
         run_spec,
         walk,
     )
-    from pinwalk.arguments import Parser, script_entry
+    from pinwalk.arguments import Parser, add_viz_args, script_entry
     from pinwalk.errors import (
         CycleInfeasibleError,
         ModelError,
@@ -132,7 +135,13 @@ if TYPE_CHECKING:  # what type checkers and IDEs see (never executed)
     from pinwalk.multibody.wbc import WbcParams, WholeBodyController
     from pinwalk.output import plots
     from pinwalk.output.files import check_out_file, ensure_out_dir, print_json
-    from pinwalk.output.viewer import LiveViewer, ReplayFrames, ViewerUnavailable, write_replay_html
+    from pinwalk.output.viewer import (
+        LiveViewer,
+        LiveWalkView,
+        ReplayFrames,
+        ViewerUnavailable,
+        write_replay_html,
+    )
     from pinwalk.params import Cycle, Limits, WalkerParams
     from pinwalk.plants import PLANTS, InitialState, Measurement, Plant, Wrench, make_plant
     from pinwalk.plants.cwm import CwmPlant
@@ -158,7 +167,15 @@ if TYPE_CHECKING:  # what type checkers and IDEs see (never executed)
     from pinwalk.studies import sweep
     from pinwalk.studies.bench import run_bench
     from pinwalk.studies.recording import record_robot_walk
-    from pinwalk.studies.runner import WalkSpec, check_zmq_url, standing_start
+    from pinwalk.studies.runner import (
+        WalkSpec,
+        check_viz,
+        check_zmq_url,
+        close_live_view,
+        prepare,
+        standing_start,
+        walk_and_write,
+    )
     from pinwalk.studies.scenarios import (
         backward_initial_state,
         benchmark_initial_state,

@@ -11,7 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from pinwalk.arguments import USER_ERRORS, Parser, add_walker_args, walker_limits
+from pinwalk.arguments import USER_ERRORS, Parser, add_viz_args, add_walker_args, walker_limits
 from pinwalk.errors import CliError, check_choice
 from pinwalk.lipm.cycles import describe_cycle
 from pinwalk.multibody.catalogue import robot_names
@@ -243,13 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "free -2, -3, ... — an earlier run is never overwritten without --force)")
     p.add_argument("--force", action="store_true",
                    help="write into an existing non-empty --out (its files are replaced)")
-    p.add_argument("--viz", default="html", metavar="MODE",
-                   help="html (default): write replay.html | live: also play the run on a "
-                        "Meshcat server (started, or --zmq-url) and print its URL; falls back "
-                        "to html if none can be started | none: no replay")
-    p.add_argument("--zmq-url", dest="zmq_url", default=None,
-                   help="with --viz live: attach to this running meshcat-server "
-                        "(e.g. tcp://127.0.0.1:6000) instead of starting one")
+    add_viz_args(p)
     p.add_argument("--json", action="store_true",
                    help="print only JSON on stdout (file locations go to stderr)")
     add_walker_args(p)

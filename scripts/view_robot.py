@@ -68,10 +68,12 @@ def main(argv: list[str] | None = None) -> int:
         except ViewerUnavailable as exc:
             print(f"live viewer unavailable: {exc}")
             return 0
+        print(f"Meshcat live view: {viewer.url}")
         with viewer:
             for k in range(0, len(t), 33):  # ~30 fps
                 viewer.show(frames, k)
                 time.sleep(0.033)
+            viewer.flush()
     return 0
 
 

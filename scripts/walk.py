@@ -5,9 +5,11 @@ Runs the Pinocchio robot plant (whole-body centroidal-momentum QP + contact simu
 thesis stabilizer and writes the run directory (summary.json, log.npz, plots, replay.html).
 A fall is a result: the script prints the fall reason and still writes the replay, so the fall
 can be watched. If the robot plant cannot be built at all, it says why and walks the torso
-walker instead.
+walker instead. ``--viz live`` draws the walk on a Meshcat server while it simulates (the URL
+is printed first); Ctrl-C stops the walk and still writes the outputs.
 
-Usage: ``python scripts/walk.py [--plant robot] [--stabilizer s4] [--steps 10] [--push RATIO]``
+Usage: ``python scripts/walk.py [--plant robot] [--stabilizer s4] [--steps 10] [--push RATIO]
+[--viz live [--realtime-factor F]]``
 """
 
 from __future__ import annotations
@@ -15,11 +17,15 @@ from __future__ import annotations
 import sys
 
 from pinwalk import (
+    add_viz_args,
+    check_viz,
+    close_live_view,
     ensure_out_dir,
     ParameterError,
     Parser,
-    run_spec,
+    prepare,
     script_entry,
+    walk_and_write,
     WalkSpec,
 )
 
@@ -36,31 +42,42 @@ def main(argv=None) -> int:
     ap.add_argument("--push-step", type=int, default=4, help="step of the push (default 4)")
     ap.add_argument("--out", default=None, help="run directory (default runs/script-walk-PLANT)")
     ap.add_argument("--force", action="store_true", help="write into an existing --out")
+    add_viz_args(ap)
     a = ap.parse_args(argv)
     spec = WalkSpec(plant=a.plant, stabilizer=a.stabilizer, steps=a.steps, push_ratio=a.push,
                     push_step=a.push_step)
     spec.validate()
+    check_viz(a.viz, a.realtime_factor, a.fps, a.zmq_url)
     out = ensure_out_dir(a.out or f"runs/script-walk-{spec.plant}", a.force)
     try:
-        log = run_spec(spec)
+        prepared = prepare(spec)
     except ParameterError as e:
         if a.plant != "robot":
             raise
         print(f"robot plant unavailable ({e}); walking the torso walker instead")
         spec = WalkSpec(plant="torso", stabilizer=a.stabilizer, steps=a.steps,
                         push_ratio=a.push, push_step=a.push_step)
-        log = run_spec(spec)
-    files = log.write(out, force=True)  # out was claimed above, before the walk
-    res = log.result
+        prepared = prepare(spec)
+    wr, files, _, view = walk_and_write(spec, out, viz=a.viz, zmq_url=a.zmq_url,
+                                        realtime_factor=a.realtime_factor, fps=a.fps,
+                                        prepared=prepared)
+    res = wr.result
+    sim_s = float(res.signals["t"][-1]) if res.signals else 0.0
     print(f"{res.plant} / {res.stabilizer}: {len(res.completed_steps)} of {a.steps} steps, "
-          f"{log.t_s[-1]:.2f} s simulated in {log.run.walk_s:.1f} s")
-    if res.ended_early:
+          f"{sim_s:.2f} s simulated in {wr.walk_s:.1f} s")
+    if res.interrupted:
+        print(f"interrupted (Ctrl-C) in step {res.steps[-1].i}: outputs of the partial walk")
+    elif res.ended_early:
         print(f"{'fell' if res.fell else 'numerical failure'} at step {res.fall_step}: "
               f"{res.fall_reason}")
     else:
         print("recovered" if res.recovered else "walked without falling, not settled")
-    print(f"replay: {files['replay']}")
+    if "replay" in files:
+        print(f"replay: {files['replay']}")
     print(f"plots:  {', '.join(v for v in files.values() if v.endswith('.png'))}")
+    if view is not None:
+        print(view.report())
+        close_live_view(view)
     return 0
 
 

@@ -87,7 +87,8 @@ def test_point_mass_replay_is_self_contained_and_deterministic(torso_walk, tmp_p
     for marker in ("body", "leg0", "leg1", "com", "cop", "dcm", "push/shaft"):
         assert f"/meshcat/world/pinwalk/{marker}" in paths
     assert sum("/steps/taken" in p for p in paths) == 8  # z_0 .. z_7
-    assert sum("/steps/planned" in p for p in paths) == 9
+    # one planned foothold per completed step: z_i + L_i as planned at its touchdown
+    assert sum("/steps/planned" in p for p in paths) == len(res.completed_steps) == 6
 
 
 def test_animation_is_subsampled_to_30_fps(torso_walk, tmp_path):
@@ -140,20 +141,28 @@ def test_live_viewer_without_server_raises_named_error():
         LiveViewer("tcp://127.0.0.1:6997", timeout_s=0.3)
 
 
-def test_live_viewer_moves_the_scene(robot, capsys):
+def test_live_viewer_shows_recorded_frames_as_state(robot, capsys):
+    from browser import join_scene
+
     try:
         viewer = LiveViewer(timeout_s=10.0)
     except ViewerUnavailable as exc:  # pragma: no cover - depends on the machine
         pytest.skip(f"no Meshcat server could be started: {exc}")
     with viewer:
         assert viewer.url.startswith("http")
-        assert viewer.url in capsys.readouterr().out
-        frames = robot_motion(robot, 0.2)
-        for k in (0, 100, 200):
+        assert capsys.readouterr().out == "", "Meshcat's own URL print would break --json"
+        frames = robot_motion(robot, 0.5)
+        for k in range(0, 501, 10):
             viewer.show(frames, k)
-        # the server now holds the scene: one command per robot geometry and marker at least
-        n_cmds = viewer.vis.static_html().count("fetch(")
-        assert n_cmds > len(robot.visual_model.geometryObjects) + 5
+        assert viewer.flush(30.0)
+        cmds, _ = join_scene(viewer.url)
+    # the server holds the scene: each robot geometry once, with one (the last) transform
+    for g in robot.visual_model.geometryObjects:
+        path = f"/meshcat/world/robot/visuals/{g.name}"
+        assert [c["type"] for c in cmds if c["path"] == path].count("set_object") == 1
+        assert [c["type"] for c in cmds if c["path"] == path].count("set_transform") == 1
+    # 51 frames, but no per-frame history: far fewer commands than frames x nodes
+    assert len(cmds) < 100
 
 
 # ------------------------------------------------------------------ rendering

@@ -5,13 +5,18 @@ The ``pinwalk walk`` command and the ``scripts/`` are thin over three functions:
 * :func:`prepare` — a :class:`WalkSpec` (names and numbers, validated; bad input raises
   :class:`~pinwalk.errors.ParameterError` naming the value and the allowed range or names)
   becomes a plant, a stabilizer, the initial state and the push;
-* :func:`run` — :func:`pinwalk.gait.walk` on them, timed, as a :class:`WalkRun`;
+* :func:`run` — :func:`pinwalk.gait.walk` on them, timed, as a :class:`WalkRun` (with an
+  optional per-tick observer: the live Meshcat view, the Ctrl-C stop);
 * :func:`write_run` — the run directory (DESIGN §6): ``summary.json``, ``steps.json``,
   ``log.npz`` (every logged signal; read it with :func:`pinwalk.signals.load_log`), the PNG
   plots and ``replay.html`` (Meshcat, offline). Every file is written to a temporary name and
   renamed, so a file present is complete; ``summary.json`` is written last, and the
   directory holds an ``INCOMPLETE`` marker until then
   (:data:`pinwalk.output.files.INCOMPLETE_MARKER`).
+
+:func:`walk_and_write` runs and writes one walk for ``pinwalk walk`` and ``scripts/walk.py``:
+with ``--viz live`` a Meshcat view opened (its URL printed) before the walk and moved while
+it simulates; Ctrl-C stops the walk and the outputs of what ran are still written.
 
 ``pinwalk walk`` (:func:`run_walk`) claims its directory before walking (an exclusive
 ``mkdir`` of the first free default name, :func:`pinwalk.output.files.claim_run_dir`), checks
@@ -28,7 +33,9 @@ from __future__ import annotations
 
 import math
 import re
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -57,8 +64,9 @@ from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, StepStabilizer, make_
 from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
 
 __all__ = ["PUSH_REFERENCE_MASS_KG", "ROBOT_STANDING", "VIZ_MODES", "WalkSpec", "WalkRun",
-           "prepare", "run", "standing_start",
-           "write_run", "replay_frames", "default_out_dir", "run_walk", "play_live"]
+           "prepare", "run", "standing_start", "StopOnInterrupt", "check_viz",
+           "walk_and_write", "close_live_view",
+           "write_run", "replay_frames", "default_out_dir", "run_walk"]
 
 #: the robot's default start: standing in double support, feet ±0.15 m about the CoM, at rest
 #: (the thesis's walking starts (Table 3-1) are for point masses; the robot starts from rest)
@@ -234,15 +242,52 @@ def prepare(spec: WalkSpec):
     return plant, stab, init, _push(spec, plant)
 
 
-def run(spec: WalkSpec, *, progress: bool = True, signal_sink: str | Path | None = None
-        ) -> WalkRun:
+def run(spec: WalkSpec, *, progress: bool = True, signal_sink: str | Path | None = None,
+        observer=None, prepared=None) -> WalkRun:
     """Walk ``spec`` (a progress bar on stderr for runs longer than a second); with
-    ``signal_sink`` the signals stream to that directory (see :func:`pinwalk.gait.walk`)."""
-    plant, stab, init, push = prepare(spec)
+    ``signal_sink`` the signals stream to that directory, ``observer`` sees every tick (see
+    :func:`pinwalk.gait.walk`); ``prepared``: ``prepare(spec)``'s result, if already made (the
+    live view needs the plant before the walk)."""
+    plant, stab, init, push = prepared if prepared is not None else prepare(spec)
     t0 = time.perf_counter()
     res = walk(plant, stab, init, spec.steps, push, progress=progress,
-               signal_sink=signal_sink)
+               signal_sink=signal_sink, observer=observer)
     return WalkRun(res, plant, stab, init, push, time.perf_counter() - t0, spec)
+
+
+class StopOnInterrupt:
+    """While entered, Ctrl-C (SIGINT) asks the walk to stop instead of killing it.
+
+    Use it as the walk's observer (or call it from one): it returns True once Ctrl-C was
+    pressed, and the walk ends after that tick with ``interrupted`` set, so the outputs of
+    what ran are written. A second Ctrl-C raises KeyboardInterrupt as usual. Outside the main
+    thread (where no signal handler can be set) it does nothing.
+    """
+
+    def __init__(self, out=sys.stderr) -> None:
+        self.requested = False
+        self._out = out
+        self._old = None
+
+    def __call__(self, *tick) -> bool:
+        return self.requested
+
+    def _handler(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\nCtrl-C: stopping the walk after this tick and writing the outputs "
+              "(Ctrl-C again to abort)", file=self._out, flush=True)
+
+    def __enter__(self) -> StopOnInterrupt:
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+            self._old = None
 
 
 # ---------------------------------------------------------------------------------- writing
@@ -297,7 +342,7 @@ def replay_frames(wr: WalkRun, result: WalkResult | None = None):
     if last.complete and last is wr.result.steps[-1]:  # the final landing
         taken.append(last.z_i + last.L)
         taken_t.append(float(s["t"][-1]))
-    planned = [r.z_i + r.info["L_plan"] for r in res.steps if "L_plan" in r.info]
+    planned = [(r.z_i + r.info["L_plan"], r.t_start_s) for r in res.steps if "L_plan" in r.info]
     push_force = push_point = None
     on = np.asarray(s["push"], dtype=bool)
     if wr.push is not None and on.any():
@@ -309,8 +354,10 @@ def replay_frames(wr: WalkRun, result: WalkResult | None = None):
             push_point[k] = wr.plant.robot.frame_position(robot_q[k], frame)
     return ReplayFrames.from_robot_log(
         wr.plant.robot, s["t"], s["robot_q"], com=com, cop=np.asarray(s["cop"], dtype=float),
-        dcm=z_i + q_sig, footsteps_planned=planned, footsteps_taken=taken,
+        dcm=z_i + q_sig, footsteps_planned=[x for x, _ in planned],
+        footsteps_planned_t=[ts for _, ts in planned], footsteps_taken=taken,
         push_force=push_force, push_point=push_point, footsteps_taken_t=taken_t,
+        step_starts=[(r.t_start_s, r.i) for r in res.steps], n_steps=res.n_steps,
         label=f"robot / {res.stabilizer}")
 
 
@@ -349,8 +396,10 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
         files["torques"] = str(plots.save(
             plots.robot_torques(shown, ACTUATED_JOINTS, getattr(robot, "tau_max", None)),
             out / "torques.png"))
+        mu = getattr(getattr(getattr(wr.plant, "sim", None), "params", None), "mu", None)
         files["contact_forces"] = str(plots.save(
-            plots.robot_contact_forces(shown, CONTACT_POINTS), out / "contact_forces.png"))
+            plots.robot_contact_forces(shown, CONTACT_POINTS, mu=mu),
+            out / "contact_forces.png"))
         files["momentum"] = str(plots.save(plots.robot_momentum(shown), out / "momentum.png"))
     if replay and sig:
         # lazy: matplotlib / meshcat only when outputs are written
@@ -415,35 +464,89 @@ def check_zmq_url(url: str | None, live: bool, needs: str = "--viz live") -> Non
                              "tcp://HOST:PORT with PORT 1..65535 (e.g. tcp://127.0.0.1:6000)")
 
 
-def play_live(frames, zmq_url: str | None = None, *, wait: bool = True,
-              out=sys.stderr) -> bool:
-    """Play ``frames`` in real time on a (started or attached) Meshcat server.
+def check_viz(viz: str, realtime_factor: float = 1.0, fps: float = 30.0,
+              zmq_url: str | None = None) -> None:
+    """The viewing options (``--viz``, ``--realtime-factor``, ``--fps``, ``--zmq-url``),
+    checked before any output is written; ParameterError naming the value and the range."""
+    check_choice("--viz", viz, VIZ_MODES)
+    check_zmq_url(zmq_url, viz == "live")
+    if viz == "live":
+        # lazy: meshcat only when a view is asked for
+        from pinwalk.output.viewer import check_realtime_factor
 
-    Returns False, after one line on ``out``, if no viewer is available.
+        check_realtime_factor(realtime_factor)
+        check_range("--fps", fps, 1.0, 120.0, unit="1/s")
+
+
+def walk_and_write(spec: WalkSpec, out: Path, *, viz: str = "html",
+                   zmq_url: str | None = None, realtime_factor: float = 1.0,
+                   fps: float = 30.0, info=sys.stdout, prepared=None,
+                   signal_sink: str | Path | None = None):
+    """Walk ``spec`` and write its run directory ``out``; ``viz="live"`` also draws the walk
+    on a Meshcat server while it simulates (the URL is printed on ``info`` before the walk
+    starts). Ctrl-C during the walk stops it; the outputs of what ran are still written.
+
+    Returns:
+        (the :class:`WalkRun`, {kind: path} of the files, the writing time [s], the live
+        :class:`~pinwalk.output.viewer.LiveWalkView` or None; close it with
+        :func:`close_live_view`). An unavailable Meshcat server is one line on ``info``; the
+        run goes on with the HTML replay. ``prepared``: ``prepare(spec)``'s result, if made.
     """
-    # lazy: matplotlib / meshcat only when outputs are written
-    from pinwalk.output.viewer import DEFAULT_FPS, LiveViewer, ViewerUnavailable
+    check_viz(viz, realtime_factor, fps, zmq_url)
+    prepared = prepared if prepared is not None else prepare(spec)
+    view = None
+    if viz == "live":
+        # lazy: meshcat only when a view is asked for
+        from pinwalk.output.viewer import LEGEND, LiveViewer, LiveWalkView, ViewerUnavailable
 
+        try:
+            viewer = LiveViewer(zmq_url)
+        except ViewerUnavailable as e:
+            print(f"live viewer unavailable ({e}); the HTML replay is written instead",
+                  file=info, flush=True)
+        else:
+            plant, stab, init, push = prepared
+            view = LiveWalkView(viewer, plant, init, stab.omega, push=push, fps=fps,
+                                realtime_factor=realtime_factor, n_steps=spec.steps)
+            pace = ("as fast as it simulates" if math.isinf(view.rtf)
+                    else f"at {view.rtf:g}x real time")
+            print(f"Meshcat live view: {viewer.url}  (the walk is drawn there as it simulates, "
+                  f"{pace}, {fps:g} frames/s; {LEGEND})", file=info, flush=True)
+    with StopOnInterrupt() as stop:
+        if view is not None:
+            view.stop = stop
+        wr = run(spec, progress=True, signal_sink=signal_sink, observer=view or stop,
+                 prepared=prepared)
+    if view is not None:
+        view.finish(wr.result, wr.plant)
+    t0 = time.perf_counter()
     try:
-        viewer = LiveViewer(zmq_url)
-    except ViewerUnavailable as e:
-        print(f"live viewer unavailable ({e}); the HTML replay is written instead", file=out)
-        return False
+        files = write_run(wr, out, replay=viz != "none")
+    except OSError as e:
+        raise CliError(f"writing the run directory {out} failed ({e.strerror or e}); it is "
+                       f"left marked {out / INCOMPLETE_MARKER}") from None
+    return wr, files, time.perf_counter() - t0, view
+
+
+def close_live_view(view, info=sys.stdout) -> None:
+    """Close the live view; a Meshcat server this process started is kept until Enter first
+    (interactive runs only: without a terminal it stops with the process, and the line says
+    how to keep a scene)."""
+    viewer = view.viewer
     try:
-        print(f"Meshcat viewer: {viewer.url}  (playing the run in real time)", file=out)
-        t = np.asarray(frames.t)
-        for tk in np.arange(t[0], t[-1], 1.0 / DEFAULT_FPS):
-            k = min(int(np.searchsorted(t, tk)), len(t) - 1)
-            viewer.show(frames, k)
-            time.sleep(1.0 / DEFAULT_FPS)
-        if wait and zmq_url is None and sys.stdin.isatty():
-            input("press Enter to stop the Meshcat server ")
-    except ViewerUnavailable as e:
-        print(f"live viewer stopped: {e}", file=out)
-        return False
+        viewer.flush(5.0)
+        if viewer.started_server and sys.stdin.isatty():
+            print(f"the live view keeps the last scene at {viewer.url}; press Enter to stop "
+                  "its Meshcat server", file=info, flush=True)
+            try:
+                input()
+            except (EOFError, KeyboardInterrupt):
+                pass
+        elif viewer.started_server:
+            print("(not a terminal: the Meshcat server stops with this process; start "
+                  "`meshcat-server` and pass --zmq-url to keep the scene)", file=info)
     finally:
         viewer.close()
-    return True
 
 
 # ---------------------------------------------------------------------------------- CLI
@@ -463,6 +566,8 @@ def _table(wr: WalkRun) -> None:
     verdict = (f"FELL at step {res.fall_step}: {res.fall_reason}" if res.fell else
                f"NUMERICAL FAILURE at step {res.fall_step}: {res.fall_reason}"
                if res.numerical_failure else
+               f"INTERRUPTED (Ctrl-C) in step {res.steps[-1].i}: the outputs are of the "
+               "partial walk" if res.interrupted else
                f"converged after {summary['steps_to_converge']} steps"
                if summary["steps_to_converge"] is not None else "did not converge")
     print(verdict)
@@ -474,8 +579,7 @@ def _table(wr: WalkRun) -> None:
 def run_walk(args) -> int:
     """``pinwalk walk``: see ``pinwalk walk --help``."""
     walker, limits = walker_limits(args)
-    check_choice("--viz", args.viz, VIZ_MODES)
-    check_zmq_url(args.zmq_url, args.viz == "live")
+    check_viz(args.viz, args.realtime_factor, args.fps, args.zmq_url)
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
                     xd0=args.xd0, push_ratio=args.push, push_step=args.push_step,
                     replan=args.replan, dt=args.dt, walker=walker, limits=limits,
@@ -483,16 +587,11 @@ def run_walk(args) -> int:
     spec.validate()  # before touching the disk
     out = _out_dir(args)
     _begin(out)
-    wr = run(spec, progress=True, signal_sink=out / SIGNAL_SINK)
-    t0 = time.perf_counter()
-    try:
-        files = write_run(wr, out, replay=args.viz != "none")
-    except OSError as e:
-        raise CliError(f"writing the run directory {out} failed ({e.strerror or e}); it is "
-                       f"left marked {out / INCOMPLETE_MARKER}") from None
-    write_s = time.perf_counter() - t0
-    summary = wr.summary
     info = sys.stderr if args.json else sys.stdout
+    wr, files, write_s, view = walk_and_write(
+        spec, out, viz=args.viz, zmq_url=args.zmq_url, realtime_factor=args.realtime_factor,
+        fps=args.fps, info=info, signal_sink=out / SIGNAL_SINK)
+    summary = wr.summary
     if args.json:
         print_json({"summary": summary, "steps": wr.result.step_table(), "files": files})
     else:
@@ -503,11 +602,13 @@ def run_walk(args) -> int:
     sim_s = summary["timing"]["simulated_s"] if wr.result.signals else math.nan
     print(f"walked {sim_s:.2f} s simulated in {wr.walk_s:.2f} s wall; outputs written in "
           f"{write_s:.2f} s to {out}/", file=info)
+    if view is not None:
+        print(view.report(), file=info)
     if "replay" in files:
         print(f"replay: {files['replay']}  (open in a browser, works offline)", file=info)
     plots_ = [v for k, v in files.items() if v.endswith(".png")]
     print(f"plots:  {', '.join(plots_)}", file=info)
     print(f"data:   {files['summary']}, {files['steps']}, {files.get('log', '-')}", file=info)
-    if args.viz == "live" and wr.result.signals:
-        play_live(replay_frames(wr), args.zmq_url, out=info)
+    if view is not None:
+        close_live_view(view, info)
     return 0
