@@ -5,17 +5,31 @@
 * :func:`walk_phase_plane` — the per-run phase plane of Ch. 3/4 (Figs. 3-1, 4-9, …).
 * :func:`walk_discrete` — the per-step plots (L_i, T_i, p_{i,0}, q_{i,0}, V_avg, D_1, D_2,
   V̄_swing with the cycle values and limits).
-* :func:`walk_continuous` — ẋ, ẍ, Δz (and y, θ, forces where the plant has them).
+* :func:`walk_continuous` — ẋ, ẍ, Δz and, where the plant has them, the CoM height, the torso
+  pitch, the angular momentum, the CoP in the stance foot, the control forces.
 * :func:`robot_torques`, :func:`robot_contact_forces`, :func:`robot_momentum` — the multibody
-  robot's joint torques, contact forces per heel/toe point, and ḣ_ref vs achieved + QP time.
+  robot's joint torques, contact forces (normal per heel/toe point, tangential per foot, the
+  friction used per foot), and ḣ_ref vs achieved + QP time.
 * :func:`compare_phase_plane` — per-step (p_{i,0}, q_{i,0}) of several models on one figure.
 
-Axes: horizontal = convergent component p, vertical = divergent component q (spec ch2 A14).
+Conventions every figure keeps (``tests/test_plots.py`` checks them): every drawn line is in a
+legend; the push is marked on every time axis (a shaded span) and every step axis (a line),
+and is in the legend; axes fit the data (a limit line far from the data is named in the legend
+as off scale instead of squashing the data); no panel without data (a constant or missing
+signal is named in the figure's footnote instead); units in brackets; the world frame is
+x forward, z up (the thesis's height y is drawn as z). Signals with impact spikes (contact
+forces, momentum rates) are scaled to the signal without its spikes (a 15 ms running median)
+and the clipped samples are drawn as triangles on the axis edge, their extreme value in the
+legend.
+
+Axes of the phase planes: horizontal = convergent component p, vertical = divergent component
+q (spec ch2 A14).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -23,6 +37,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 from pinwalk.lipm.cycles import admissible_q_range, simple_cycle  # noqa: E402
 from pinwalk.lipm.step import flow  # noqa: E402
@@ -31,10 +46,17 @@ from pinwalk.params import Limits, WalkerParams  # noqa: E402
 
 __all__ = ["phase_plane", "walk_phase_plane", "walk_discrete", "walk_continuous",
            "robot_torques", "robot_contact_forces", "robot_momentum", "compare_phase_plane",
-           "save"]
+           "robust_limits", "save"]
 
 CYCLE_COLOR = "#d62728"
 PATH_COLOR = "#1f77b4"
+PUSH_COLOR = "#ff7f0e"
+#: a spike shorter than this does not set a robust axis scale [s]
+SPIKE_WINDOW_S = 0.015
+#: a legend beside its panel (dense panels: the data stay uncovered)
+_OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.005, 1.0), "borderaxespad": 0.0}
+#: contact-normal force above which a foot counts as loaded (friction use drawn) [N]
+LOADED_N = 20.0
 
 
 def save(fig, path: str | Path) -> Path:
@@ -49,34 +71,198 @@ def save(fig, path: str | Path) -> Path:
     return path
 
 
-def _pq_axes(ax, lim: float, title: str) -> None:
-    """Square p–q axes of half-width ``lim`` [m] in the thesis's orientation, with a legend."""
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
+# ---------------------------------------------------------------------------------- helpers
+def _legend(ax, **kw) -> None:
+    kw.setdefault("fontsize", 7)
+    ax.legend(**kw)
+
+
+def _shares(artist, label: str):
+    """Mark ``artist`` as drawn under the legend entry ``label`` of another artist (its own
+    label stays out of the legend); ``tests/test_plots.py`` accepts such an artist."""
+    artist.set_label("_" + label)
+    artist.set_gid("legend:" + label)
+    return artist
+
+
+def _push_interval(result) -> tuple[float, float] | None:
+    """[t_on, t_off] of the push [s] from the log (the ticks it acted on), or None."""
+    s = result.signals
+    if not s or "push" not in s or not np.any(s["push"]):
+        return None
+    t = np.asarray(s["t"], dtype=float)
+    on = np.flatnonzero(np.asarray(s["push"], dtype=bool))
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    return float(t[on[0]]) - dt, float(t[on[-1]])
+
+
+def _push_label(result) -> str:
+    p = result.push
+    f = math.hypot(p.force_x_N, p.force_z_N)
+    return f"push (step {p.step}, {p.duration_s:g} s, {f:.0f} N)"
+
+
+def _mark_push_time(ax, result) -> None:
+    """The push as a shaded span on a time axis, in the legend."""
+    iv = _push_interval(result)
+    if iv is not None:
+        ax.axvspan(iv[0], iv[1], color=PUSH_COLOR, alpha=0.3, label=_push_label(result))
+
+
+def _mark_push_step(ax, result) -> None:
+    """The push as a vertical line at its step on a step axis, in the legend."""
+    if result.push and result.push.ratio > 0:
+        ax.axvline(result.push.step, color=PUSH_COLOR, lw=1.2, ls="--",
+                   label=_push_label(result))
+
+
+def _fit_ylim(ax, data, lines: dict[str, list[float]] | None = None, pad: float = 0.08):
+    """Y limits that fit ``data``; a limit line (name -> values) is drawn if including it
+    keeps the data on at least half the axis, else named in the legend as off scale."""
+    d = np.asarray(data, dtype=float).ravel()
+    d = d[np.isfinite(d)]
+    if not len(d):
+        return
+    lo, hi = float(d.min()), float(d.max())
+    span = max(hi - lo, 1e-3 * max(1.0, abs(hi)), 1e-9)
+    for name, values in (lines or {}).items():
+        shown = []
+        for v in values:
+            if min(lo, v) >= lo - span and max(hi, v) <= hi + span:
+                shown.append(v)
+        kept = [v for v in values if v in shown]
+        off = [v for v in values if v not in shown]
+        for k, v in enumerate(kept):
+            ln = ax.axhline(v, color="k", lw=2.0, label=name)
+            if k:
+                _shares(ln, name)
+        if kept:
+            lo, hi = min(lo, *kept), max(hi, *kept)
+        if off:
+            ax.plot([], [], color="k", lw=2.0, ls=":",
+                    label=f"{name} = {', '.join(f'{v:g}' for v in off)} (off scale)")
+    span = max(hi - lo, 1e-3 * max(1.0, abs(hi)), 1e-9)
+    ax.set_ylim(lo - pad * span, hi + pad * span)
+
+
+def _running_median(y: np.ndarray, n: int) -> np.ndarray:
+    """Centred running median over n samples (edges padded); NaN-aware."""
+    if n <= 1 or len(y) < n:
+        return y.copy()
+    half = n // 2
+    pad = np.pad(y, (half, n - 1 - half), mode="edge")
+    win = np.lib.stride_tricks.sliding_window_view(pad, n)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN window gives NaN
+        return np.nanmedian(win, axis=1)
+
+
+def robust_limits(t, ys, window_s: float = SPIKE_WINDOW_S, pad: float = 0.12
+                  ) -> tuple[float, float]:
+    """Y limits of the signals ``ys`` (each (N,) over ``t`` [s]) without their short spikes:
+    the range of their running median over ``window_s`` (a spike shorter than half the
+    window, e.g. a 1–3 ms impact, does not move it), padded by ``pad`` of the span."""
+    t = np.asarray(t, dtype=float)
+    dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+    n = max(3, int(round(window_s / max(dt, 1e-9))) | 1)
+    lo, hi = math.inf, -math.inf
+    for y in ys:
+        y = np.asarray(y, dtype=float)
+        m = _running_median(y, n)
+        m = m[np.isfinite(m)]
+        if len(m):
+            lo, hi = min(lo, float(m.min())), max(hi, float(m.max()))
+    if not math.isfinite(lo):
+        return -1.0, 1.0
+    span = max(hi - lo, 1e-6 * max(1.0, abs(hi), abs(lo)), 1e-9)
+    return lo - pad * span, hi + pad * span
+
+
+def _clip_markers(ax, t, ys, lims, unit: str, color: str = "k") -> None:
+    """Samples of ``ys`` beyond ``lims``: triangles on the axis edge, the extreme in the
+    legend (one entry for the panel)."""
+    lo, hi = lims
+    t = np.asarray(t, dtype=float)
+    worst, tw, n_out, marks = 0.0, math.nan, 0, []
+    for y in ys:
+        y = np.asarray(y, dtype=float)
+        up, dn = y > hi, y < lo
+        n_out += int(up.sum() + dn.sum())
+        if up.any():
+            marks += ax.plot(t[up], np.full(up.sum(), hi), "^", color=color, ms=3.5,
+                             clip_on=False)
+        if dn.any():
+            marks += ax.plot(t[dn], np.full(dn.sum(), lo), "v", color=color, ms=3.5,
+                             clip_on=False)
+        out = up | dn
+        if out.any():
+            k = int(np.argmax(np.where(out, np.abs(y), -np.inf)))
+            if abs(y[k]) > abs(worst):
+                worst, tw = float(y[k]), float(t[k])
+    if n_out:
+        label = (f"{n_out} samples off scale (spikes < {1e3 * SPIKE_WINDOW_S / 2:g} ms); "
+                 f"extreme {_si(worst, unit)} at t = {tw:.2f} s")
+        ax.plot([], [], "^", color=color, ms=3.5, label=label)
+        for m in marks:
+            _shares(m, label)
+
+
+def _si(v: float, unit: str) -> str:
+    return f"{v / 1e3:+.3g} k{unit}" if abs(v) >= 1e4 else f"{v:+.4g} {unit}"
+
+
+def _footnote(fig, text: str) -> None:
+    if text:
+        fig.text(0.01, 0.002, text, fontsize=7, color="0.3", ha="left", va="bottom",
+                 wrap=True)
+
+
+# ---------------------------------------------------------------------------------- p-q plane
+def _pq_axes(ax, box: tuple[float, float, float, float], title: str) -> None:
+    """p–q axes over ``box`` = (p_lo, p_hi, q_lo, q_hi) [m], equal scale, with a legend."""
+    ax.set_xlim(box[0], box[1])
+    ax.set_ylim(box[2], box[3])
     ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
     ax.set_xlabel("convergent component p [m]")
     ax.set_ylabel("divergent component q [m]")
     ax.set_title(title)
-    ax.legend(loc="lower left", fontsize=7)
+    _legend(ax, loc="best")
 
 
-def _hyperbolas(ax, omega: float, lim: float) -> None:
-    """In-step streamlines p·q = k (2-13) with the time direction (2-12)."""
-    P, Q = np.meshgrid(np.linspace(-lim, lim, 25), np.linspace(-lim, lim, 25))
-    ax.streamplot(P, Q, -omega * P, omega * Q, color="0.8", density=0.9, linewidth=0.6,
-                  arrowsize=0.7)
-    ax.axhline(0, color="0.5", lw=0.6)
-    ax.axvline(0, color="0.5", lw=0.6)
+def _square_box(p, q, pad: float = 0.08, min_half: float = 0.15, cap: float = 3.0):
+    """A square (p, q) box around the finite points, padded, at least ``2 min_half`` wide,
+    at most ±``cap``."""
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    ok = np.isfinite(p) & np.isfinite(q)
+    p, q = np.clip(p[ok], -cap, cap), np.clip(q[ok], -cap, cap)
+    if not len(p):
+        return (-1.0, 1.0, -1.0, 1.0)
+    cp, cq = 0.5 * (p.min() + p.max()), 0.5 * (q.min() + q.max())
+    half = max(0.5 * (p.max() - p.min()), 0.5 * (q.max() - q.min()), min_half) * (1 + pad)
+    return (cp - half, cp + half, cq - half, cq + half)
+
+
+def _hyperbolas(ax, omega: float, box) -> None:
+    """In-step streamlines p·q = k (2-13) with the time direction (2-12), in the legend."""
+    P, Q = np.meshgrid(np.linspace(box[0], box[1], 25), np.linspace(box[2], box[3], 25))
+    sp = ax.streamplot(P, Q, -omega * P, omega * Q, color="0.8", density=0.9, linewidth=0.6,
+                       arrowsize=0.7)
+    sp.lines.set_label("in-step flow p·q = const (2-13)")
 
 
 def _cycle_path(ax, p_c: float, q_c: float, L_c: float, T_c: float, omega: float,
                 label: str | None = "desired cycle") -> None:
     t = np.linspace(0.0, T_c, 100)
     p, q = flow(p_c, q_c, t, omega)
-    ax.plot(p, q, color=CYCLE_COLOR, lw=3.0, alpha=0.45, label=label)
+    label = label or "desired cycle"
+    ax.plot(p, q, color=CYCLE_COLOR, lw=3.0, alpha=0.75, zorder=5,
+            label=f"{label} (p_c, q_c) = ({p_c:+.2f}, {q_c:+.2f}) m")
     ax.plot([p[-1], p[-1] - L_c], [q[-1], q[-1] - L_c], color=CYCLE_COLOR, lw=1.5, ls="--",
-            alpha=0.6)
-    ax.plot([p_c], [q_c], "o", color=CYCLE_COLOR, ms=5)
+            alpha=0.8, zorder=5, label=f"{label}: touchdown transfer by L_c = {L_c:g} m")
+    (pt,) = ax.plot([p_c], [q_c], "o", color=CYCLE_COLOR, ms=5, zorder=6)
+    _shares(pt, f"{label} (p_c, q_c) = ({p_c:+.2f}, {q_c:+.2f}) m")
 
 
 def phase_plane(cycles: list[tuple[float, float]] | None = None,
@@ -95,8 +281,9 @@ def phase_plane(cycles: list[tuple[float, float]] | None = None,
     limits = limits or Limits()
     w = walker.omega
     cycles = cycles or [(0.5, 0.4)]
+    box = (-lim, lim, -lim, lim)
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
-    _hyperbolas(ax, w, lim)
+    _hyperbolas(ax, w, box)
     p = np.linspace(-lim, -1e-6, 400)
     lo, hi = admissible_q_range(p, w, limits)
     ok = hi > lo
@@ -104,207 +291,90 @@ def phase_plane(cycles: list[tuple[float, float]] | None = None,
                     alpha=0.15, label="admissible forward cycles (2-25)–(2-27)")
     ax.fill_between(-p, np.where(ok, -hi, np.nan), np.where(ok, -lo, np.nan), color="#9467bd",
                     alpha=0.15, label="admissible backward cycles")
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    shared = "dashed: each cycle's touchdown transfer by its L (2-17)"
     for k, (L, T) in enumerate(cycles):
         pc, qc = (float(v) for v in simple_cycle(L, T, w))
-        _cycle_path(ax, pc, qc, L, T, w,
-                    label=f"cycle L={L:g} m, T={T:g} s" if k < 6 else None)
-    _pq_axes(ax, lim, title or f"SWM phase plane (ω = {w:.4g} 1/s)")
+        t = np.linspace(0.0, T, 100)
+        pp, qq = flow(pc, qc, t, w)
+        c = CYCLE_COLOR if len(cycles) == 1 else colors[k % len(colors)]
+        ax.plot(pp, qq, color=c, lw=2.5, alpha=0.75, label=f"cycle L = {L:g} m, T = {T:g} s")
+        (tr,) = ax.plot([pp[-1], pp[-1] - L], [qq[-1], qq[-1] - L], color=c, lw=1.2, ls="--",
+                        alpha=0.8, label=shared)
+        if k:
+            _shares(tr, shared)
+        (pt,) = ax.plot([pc], [qc], "o", color=c, ms=4)
+        _shares(pt, f"cycle L = {L:g} m, T = {T:g} s")
+    _pq_axes(ax, box, title or f"SWM phase plane (ω = {w:.4g} 1/s)")
     return fig
 
 
 def walk_phase_plane(result, title: str | None = None):
-    """Phase plane of one walk: in-step paths (logged p, q), transfer lines at touchdown,
-    first and last initial points, the last step and the desired cycle highlighted."""
+    """Phase plane of one walk: measured in-step paths (logged p, q), the touchdown transfers,
+    the step initial points, the desired cycle on top, the pushed step and the push marked;
+    the axes fit the walk."""
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
     sig = result.signals
     pq0 = result.initial_states()
-    lim = max(1.0, float(np.nanmax(np.abs(pq0))) * 1.2 if len(pq0) else 1.0)
-    if sig and len(sig.get("p", [])):
-        lim = max(lim, float(np.nanpercentile(np.abs(np.r_[sig["p"], sig["q"]]), 99)) * 1.1)
-    lim = min(lim, 3.0)
-    _hyperbolas(ax, result.omega, lim)
-    _cycle_path(ax, result.p_c, result.q_c, result.L_c, result.T_c, result.omega)
-    if sig and len(sig.get("p", [])):
+    has = bool(sig) and len(sig.get("p", [])) > 0
+    ps, qs = [pq0[:, 0]] if len(pq0) else [], [pq0[:, 1]] if len(pq0) else []
+    tc = np.linspace(0.0, result.T_c, 50)
+    pc, qc = flow(result.p_c, result.q_c, tc, result.omega)
+    ps += [pc, pc[-1:] - result.L_c]
+    qs += [qc, qc[-1:] - result.L_c]
+    if has:
+        # the trace's own extent, without a diverging tail (0.5 % at each end)
+        for a, lst in ((sig["p"], ps), (sig["q"], qs)):
+            a = np.asarray(a, dtype=float)
+            a = a[np.isfinite(a)]
+            if len(a):
+                lst.append(np.percentile(a, [0.5, 99.5]))
+    box = _square_box(np.concatenate(ps), np.concatenate(qs))
+    _hyperbolas(ax, result.omega, box)
+    pushed = result.push.step if result.push and result.push.ratio > 0 else None
+    if has:
         steps = sig["step"]
+        first = True
+        lab = "measured (p, q) in each step"
         for i in np.unique(steps):
             m = steps == i
-            ax.plot(sig["p"][m], sig["q"][m], color=PATH_COLOR, lw=1.0)
+            if i == pushed:
+                continue
+            (ln,) = ax.plot(sig["p"][m], sig["q"][m], color=PATH_COLOR, lw=1.0, alpha=0.8,
+                            label=lab)
+            if not first:
+                _shares(ln, lab)
+            first = False
+        if pushed is not None and np.any(steps == pushed):
+            m = steps == pushed
+            ax.plot(sig["p"][m], sig["q"][m], color=PUSH_COLOR, lw=1.6,
+                    label=f"step {pushed} (pushed)")
+            on = np.flatnonzero(np.asarray(sig.get("push", []), dtype=bool))
+            if len(on):
+                k = on[0]
+                ax.plot(sig["p"][k], sig["q"][k], "X", color=PUSH_COLOR, ms=9, mec="k",
+                        mew=0.6, zorder=7, label=f"push starts (t = {sig['t'][k]:.2f} s)")
+    first = True
+    lab = "touchdown: (p, q) → (p − L_i, q − L_i) (2-17)"
     for a, b in zip(result.steps[:-1], result.steps[1:], strict=False):
         if a.complete:
             pe, qe = a.p0, a.q0
-            if sig and len(sig.get("p", [])):
+            if has:
                 m = np.nonzero(sig["step"] == a.i)[0]
                 pe, qe = sig["p"][m[-1]], sig["q"][m[-1]]
-            ax.plot([pe, b.p0], [qe, b.q0], color="0.3", lw=0.8, ls=":")
+            (ln,) = ax.plot([pe, b.p0], [qe, b.q0], color="0.3", lw=0.8, ls=":", label=lab)
+            if not first:
+                _shares(ln, lab)
+            first = False
+    _cycle_path(ax, result.p_c, result.q_c, result.L_c, result.T_c, result.omega)
     if len(pq0):
-        ax.plot(*pq0[0], "s", color="k", ms=6, label="first step initial point")
-        ax.plot(*pq0[-1], "*", color="#ff7f0e", ms=10, label="after the last step")
-    _pq_axes(ax, lim, title or f"{result.plant} / {result.stabilizer}")
-    return fig
-
-
-def walk_discrete(result, limits: Limits | None = None, title: str | None = None):
-    """Per-step plots (thesis Figs. 3-3, 3-6, …, 4-11): L, T, p_{i,0}, q_{i,0}, V, D_1, D_2."""
-    limits = limits or Limits()
-    st = result.completed_steps
-    i = np.array([s.i for s in st])
-    g = (lambda k: np.array([getattr(s, k) for s in st], dtype=float))
-    fig, axs = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
-    ax = axs[0, 0]
-    ax.plot(i, g("L"), "o-", label="L_i")
-    ax.axhline(result.L_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="L_c")
-    ax.axhline(limits.L_max, color="k", lw=2.5, label="±L_max")
-    ax.axhline(-limits.L_max, color="k", lw=2.5)
-    ax.set_ylabel("L_i [m]")
-    ax.legend(fontsize=7)
-    ax = axs[0, 1]
-    ax.plot(i, g("T"), "o-", label="T_i")
-    ax.plot(i, [limits.T_min(L) for L in g("L")], "k-", lw=2.5, label="T_min(L_i)")
-    ax.axhline(result.T_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="T_c")
-    ax.set_ylabel("T_i [s]")
-    ax.legend(fontsize=7)
-    ax = axs[1, 0]
-    pq0 = result.initial_states()
-    k0 = np.array([s.i for s in result.steps])
-    ax.plot(k0, pq0[:, 0], "o-", label="p_{i,0}")
-    ax.plot(i + 1, g("p_star"), "x", color="0.4", label="p*_i (3-2)")
-    ax.axhline(result.p_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="p_c")
-    ax.set_ylabel("p [m]")
-    ax.legend(fontsize=7)
-    ax = axs[1, 1]
-    ax.plot(k0, pq0[:, 1], "o-", label="q_{i,0}")
-    ax.axhline(result.q_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="q_c")
-    ax.set_ylabel("q [m]")
-    ax.legend(fontsize=7)
-    ax = axs[2, 0]
-    ax.plot(i, g("V_swing"), "o-", label="V̄_swing (3-40)")
-    ax.plot(i, g("V_avg"), "s-", label="V_avg (3-17)")
-    ax.axhline(limits.V_max, color="k", lw=2.5, label="V_max")
-    ax.axhline(result.L_c / result.T_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="V_c")
-    ax.set_ylabel("speed [m/s]")
-    ax.set_xlabel("step i")
-    ax.legend(fontsize=7)
-    ax = axs[2, 1]
-    ax.plot(i, g("D1"), "o-", label="D_{i,1} (3-38)")
-    ax.plot(i, g("D2"), "s-", label="D_{i,2} (3-39)")
-    for sgn in (1, -1):
-        ax.axhline(sgn * limits.L_max / 2, color="k", lw=2.5)
-    ax.set_ylabel("D [m]")
-    ax.set_xlabel("step i")
-    ax.legend(fontsize=7)
-    if result.push and result.push.ratio > 0:
-        for a in axs.flat:
-            a.axvline(result.push.step, color="#ff7f0e", lw=1, ls="--")
-    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: per-step quantities")
-    fig.tight_layout()
-    return fig
-
-
-def walk_continuous(result, title: str | None = None):
-    """Continuous signals (thesis Figs. 3-2, 3-17, 4-10): ẋ, ẍ, Δz and, where present,
-    y, θ, the control forces and μ_required."""
-    s = result.signals
-    panels = [("xd", "ẋ [m/s]"), ("xdd", "ẍ [m/s²]"), ("dz", "Δz [m]")]
-    for k, lab in (("y", "y [m]"), ("theta", "θ [rad]"), ("F_x", "F_x [N]"),
-                   ("F_y", "F_y [N]"), ("T_z", "T_z [N·m]"), ("mu_required", "μ_required")):
-        vals = np.asarray(s.get(k, []), dtype=float)
-        vals = vals[np.isfinite(vals)]
-        if len(vals) and np.std(vals) > 0:
-            panels.append((k, lab))
-    n = len(panels)
-    rows = math.ceil(n / 2)
-    fig, axs = plt.subplots(rows, 2, figsize=(10, 2.2 * rows), sharex=True, squeeze=False)
-    for ax, (k, lab) in zip(axs.flat, panels, strict=False):
-        ax.plot(s["t"], s[k], lw=0.9)
-        ax.set_ylabel(lab)
-        if "push" in s and np.any(s["push"]):
-            tp = s["t"][np.asarray(s["push"], dtype=bool)]
-            ax.axvspan(tp[0], tp[-1], color="#ff7f0e", alpha=0.3)
-    for ax in axs.flat[n:]:
-        ax.set_visible(False)
-    for ax in axs[-1]:
-        ax.set_xlabel("t [s]")
-    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: continuous signals")
-    fig.tight_layout()
-    return fig
-
-
-def _push_span(ax, s) -> None:
-    if "push" in s and np.any(s["push"]):
-        tp = s["t"][np.asarray(s["push"], dtype=bool)]
-        ax.axvspan(tp[0], tp[-1], color="#ff7f0e", alpha=0.3)
-
-
-def robot_torques(result, joint_names, tau_max=None, title: str | None = None):
-    """Joint torques τ [N·m] of the multibody robot, one panel per leg, limits dashed.
-
-    Args:
-        result: a robot walk (signal ``tau`` (N, 6) in ``joint_names`` order).
-        joint_names: actuated joint names, e.g. ``left_hip`` … ``right_ankle``.
-        tau_max: torque limits [N·m] (6,), drawn as ± dashed lines.
-    """
-    s = result.signals
-    tau = np.asarray(s["tau"], dtype=float)
-    sides = sorted({n.split("_")[0] for n in joint_names})
-    fig, axs = plt.subplots(len(sides), 1, figsize=(10, 2.6 * len(sides)), sharex=True,
-                            squeeze=False)
-    for ax, side in zip(axs[:, 0], sides, strict=True):
-        for j, name in enumerate(joint_names):
-            if not name.startswith(side + "_"):
-                continue
-            (ln,) = ax.plot(s["t"], tau[:, j], lw=0.9, label=name)
-            if tau_max is not None:
-                for sgn in (1, -1):
-                    ax.axhline(sgn * float(tau_max[j]), color=ln.get_color(), lw=0.8, ls="--")
-        ax.set_ylabel(f"{side} τ [N·m]")
-        ax.legend(fontsize=7, loc="upper right")
-        _push_span(ax, s)
-    axs[-1, 0].set_xlabel("t [s]")
-    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: joint torques")
-    fig.tight_layout()
-    return fig
-
-
-def robot_contact_forces(result, point_names, title: str | None = None):
-    """Contact forces per heel/toe point [N]: normal f_z and tangential f_x (signal
-    ``contact_forces`` (N, n_points, 2) = (f_x, f_z) in ``point_names`` order)."""
-    s = result.signals
-    f = np.asarray(s["contact_forces"], dtype=float)
-    n = len(point_names)
-    rows = math.ceil(n / 2)
-    fig, axs = plt.subplots(rows, 2, figsize=(10, 2.6 * rows), sharex=True, squeeze=False)
-    for k, (ax, name) in enumerate(zip(axs.flat, point_names, strict=False)):
-        ax.plot(s["t"], f[:, k, 1], lw=0.9, label="normal f_z")
-        ax.plot(s["t"], f[:, k, 0], lw=0.9, label="tangential f_x")
-        ax.set_ylabel(f"{name} [N]")
-        ax.legend(fontsize=7, loc="upper right")
-        _push_span(ax, s)
-    for ax in axs[-1]:
-        ax.set_xlabel("t [s]")
-    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: contact forces per point")
-    fig.tight_layout()
-    return fig
-
-
-def robot_momentum(result, title: str | None = None):
-    """Centroidal momentum rate: ḣ_ref (the stabilizer's, (3-34)) vs the QP's achieved
-    A_G v̇ + Ȧ_G v, for (x [N], z [N], pitch [N·m]), and the QP solve time [µs]."""
-    s = result.signals
-    ref = np.asarray(s["hdot_ref"], dtype=float)
-    ach = np.asarray(s["hdot_achieved"], dtype=float)
-    labels = ("ḣ_x [N]", "ḣ_z [N]", "k̇_pitch [N·m]")
-    fig, axs = plt.subplots(4, 1, figsize=(10, 8), sharex=True)
-    for j, ax in enumerate(axs[:3]):
-        ax.plot(s["t"], ref[:, j], lw=1.2, label="reference")
-        ax.plot(s["t"], ach[:, j], lw=0.8, ls="--", label="achieved (QP)")
-        ax.set_ylabel(labels[j])
-        ax.legend(fontsize=7, loc="upper right")
-        _push_span(ax, s)
-    axs[3].plot(s["t"], s["qp_solve_us"], lw=0.6, color="0.3")
-    axs[3].set_ylabel("QP solve [µs]")
-    axs[3].set_xlabel("t [s]")
-    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: momentum rate and QP")
-    fig.tight_layout()
+        ax.plot(*pq0[0], "s", color="k", ms=6, zorder=7, label="first step's initial point")
+        ax.plot(*pq0[-1], "*", color="#ffbf00", ms=12, mec="k", mew=0.5, zorder=7,
+                label="last step's initial point")
+    if has and result.ended_early:
+        why = "fell" if result.fell else "numerical failure"
+        ax.plot([], [], " ", label=f"{why} in step {result.fall_step}: the path leaves the axes")
+    _pq_axes(ax, box, title or f"{result.plant} / {result.stabilizer}")
     return fig
 
 
@@ -314,8 +384,11 @@ def compare_phase_plane(results: dict, title: str | None = None):
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
     first = next(iter(results.values()))
     pts = np.vstack([r.initial_states() for r in results.values()])
-    lim = min(3.0, max(1.0, float(np.nanmax(np.abs(pts))) * 1.2))
-    _hyperbolas(ax, first.omega, lim)
+    tc = np.linspace(0.0, first.T_c, 50)
+    pc, qc = flow(first.p_c, first.q_c, tc, first.omega)
+    box = _square_box(np.r_[pts[:, 0], pc, pc[-1] - first.L_c],
+                      np.r_[pts[:, 1], qc, qc[-1] - first.L_c])
+    _hyperbolas(ax, first.omega, box)
     _cycle_path(ax, first.p_c, first.q_c, first.L_c, first.T_c, first.omega)
     markers = "osD^v<>"
     for k, (name, r) in enumerate(results.items()):
@@ -325,5 +398,301 @@ def compare_phase_plane(results: dict, title: str | None = None):
                       else "")
         ax.plot(pq[:, 0], pq[:, 1], marker=markers[k % len(markers)], ms=max(8 - 2 * k, 3),
                 lw=1.6 - 0.3 * k, ls=("-", "--", ":", "-.")[k % 4], label=lab)
-    _pq_axes(ax, lim, title or f"per-step (p, q) under {first.stabilizer}")
+    _pq_axes(ax, box, title or f"per-step (p, q) under {first.stabilizer}")
+    return fig
+
+
+# ---------------------------------------------------------------------------------- per step
+def walk_discrete(result, limits: Limits | None = None, title: str | None = None):
+    """Per-step plots (thesis Figs. 3-3, 3-6, …, 4-11): L, T, p_{i,0}, q_{i,0}, V, D_1, D_2."""
+    limits = limits or Limits()
+    st = result.completed_steps
+    i = np.array([s.i for s in st])
+    g = (lambda k: np.array([getattr(s, k) for s in st], dtype=float))
+    fig, axs = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
+    ax = axs[0, 0]
+    ax.plot(i, g("L"), "o-", label="L_i")
+    ax.axhline(result.L_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="L_c (cycle)")
+    _fit_ylim(ax, np.r_[g("L"), result.L_c], {"L_max": [limits.L_max],
+                                               "−L_max": [-limits.L_max]})
+    ax.set_ylabel("step length L_i [m]")
+    ax = axs[0, 1]
+    ax.plot(i, g("T"), "o-", label="T_i")
+    t_min = np.array([limits.T_min(L) for L in g("L")])
+    ax.plot(i, t_min, "k-", lw=2.5, label="T_min(L_i) (3-41)")
+    ax.axhline(result.T_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="T_c (cycle)")
+    _fit_ylim(ax, np.r_[g("T"), t_min, result.T_c])
+    ax.set_ylabel("step duration T_i [s]")
+    ax = axs[1, 0]
+    pq0 = result.initial_states()
+    k0 = np.array([s.i for s in result.steps])
+    ax.plot(k0, pq0[:, 0], "o-", label="p_{i,0}")
+    ax.plot(i + 1, g("p_star"), "x", color="0.4", label="p*_i (3-2), at step i + 1")
+    ax.axhline(result.p_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="p_c (cycle)")
+    _fit_ylim(ax, np.r_[pq0[:, 0], g("p_star"), result.p_c])
+    ax.set_ylabel("convergent component p [m]")
+    ax = axs[1, 1]
+    ax.plot(k0, pq0[:, 1], "o-", label="q_{i,0}")
+    ax.axhline(result.q_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="q_c (cycle)")
+    _fit_ylim(ax, np.r_[pq0[:, 1], result.q_c])
+    ax.set_ylabel("divergent component q [m]")
+    ax = axs[2, 0]
+    ax.plot(i, g("V_swing"), "o-", label="V̄_swing (3-40)")
+    ax.plot(i, g("V_avg"), "s-", label="V_avg (3-17)")
+    ax.axhline(result.L_c / result.T_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6,
+               label="V_c = L_c / T_c")
+    _fit_ylim(ax, np.r_[g("V_swing"), g("V_avg"), result.L_c / result.T_c],
+              {"V_max": [limits.V_max]})
+    ax.set_ylabel("speed [m/s]")
+    ax.set_xlabel("step i")
+    ax = axs[2, 1]
+    ax.plot(i, g("D1"), "o-", label="D_{i,1} (3-38)")
+    ax.plot(i, g("D2"), "s-", label="D_{i,2} (3-39)")
+    _fit_ylim(ax, np.r_[g("D1"), g("D2")], {"L_max / 2": [limits.L_max / 2],
+                                            "−L_max / 2": [-limits.L_max / 2]})
+    ax.set_ylabel("CoM–foot distance D [m]")
+    ax.set_xlabel("step i")
+    for a in axs.flat:
+        _mark_push_step(a, result)
+        a.xaxis.set_major_locator(MaxNLocator(integer=True))
+        a.grid(alpha=0.3)
+        _legend(a)
+    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: per-step quantities")
+    fig.tight_layout()
+    return fig
+
+
+# ---------------------------------------------------------------------------------- continuous
+def _is_robot(result) -> bool:
+    return "robot_q" in (result.signals or {})
+
+
+def _continuous_panels(result) -> list[tuple[str, str, str, np.ndarray]]:
+    """Candidate (name, y label, legend text, values) of :func:`walk_continuous`, z up."""
+    s = result.signals
+    robot = _is_robot(result)
+    f = (lambda k: np.asarray(s[k], dtype=float) if k in s else np.array([]))
+    theta = ("torso (base link) pitch, + leaning back" if robot
+             else "torso pitch (thesis θ, counter-clockwise +)")
+    out = [("xd", r"$\dot x$ [m/s]", "CoM velocity, forward", f("xd")),
+           ("xdd", r"$\ddot x$ [m/s²]", "CoM acceleration, forward", f("xdd")),
+           ("dz", "Δz [m]", "CoP offset Δz of the stabilizer", f("dz")),
+           ("y", "z_CoM [m]", "CoM height (thesis y)", f("y")),
+           ("theta", "θ [rad]", theta, f("theta")),
+           ("H", "H [kg·m²/s]", "angular momentum about the CoM (thesis sense)", f("H"))]
+    if "cop" in s and "z_i" in s:
+        out.append(("cop", "CoP − z_i [m]",
+                    "CoP relative to the stance foot z_i (between the feet in double support)",
+                    f("cop") - f("z_i")))
+    out += [("F_x", "F_x [N]", "leg force, forward", f("F_x")),
+            ("F_y", "F_z [N]", "leg force, up (thesis F_y)", f("F_y")),
+            ("T_z", "T_z [N·m]", "torque on the body about the CoM (thesis T_z)", f("T_z")),
+            ("mu_required", "μ_required [-]", "friction required |F_x / F_z|",
+             f("mu_required"))]
+    return out
+
+
+def _why_not_drawn(v: np.ndarray) -> str | None:
+    """Why a signal gets no panel ("" = it gets one; None = not a signal of this plant)."""
+    fin = v[np.isfinite(v)] if len(v) else v
+    if not len(v):
+        return None
+    if not len(fin):
+        return "not measured on this plant"
+    # constant up to rounding (e.g. a CoP at the foot computed as x − (x − z) ≈ 1e-17)
+    if np.ptp(fin) <= 1e-9 * max(1.0, float(np.max(np.abs(fin)))):
+        return f"≡ {float(np.median(fin)):.3g}"
+    return ""
+
+
+def walk_continuous(result, title: str | None = None):
+    """Continuous signals (thesis Figs. 3-2, 3-17, 4-10): ẋ, ẍ, Δz and, where the plant has
+    them, the CoM height z, the torso pitch θ, the angular momentum H about the CoM, the CoP in
+    the stance foot, the control forces and μ_required. A signal that is constant or missing
+    is named in the footnote instead of drawing an empty panel."""
+    s = result.signals
+    panels, dropped = [], []
+    for name, lab, text, v in _continuous_panels(result):
+        why = _why_not_drawn(v)
+        if why == "":
+            panels.append((name, lab, text, v))
+        elif why is not None:
+            dropped.append(f"{text}: {why}")
+    n = len(panels)
+    rows = max(1, math.ceil(n / 2))
+    fig, axs = plt.subplots(rows, 2, figsize=(10, 2.3 * rows + 0.4), sharex=True,
+                            squeeze=False)
+    t = np.asarray(s["t"], dtype=float)
+    for ax, (name, lab, text, v) in zip(axs.flat, panels, strict=False):
+        ax.plot(t, v, lw=0.9, label=text)
+        if _is_robot(result) and name in ("H", "cop"):
+            lims = robust_limits(t, [v])
+            ax.set_ylim(*lims)
+            _clip_markers(ax, t, [v], lims, lab.split("[")[-1].rstrip("]"))
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+        _mark_push_time(ax, result)
+        _legend(ax, loc="upper right")
+    for ax in axs.flat[n:]:
+        ax.set_visible(False)
+    for ax in axs[-1]:
+        ax.set_xlabel("t [s]")
+    if n % 2 and rows > 1:
+        axs[-2, 1].xaxis.set_tick_params(labelbottom=True)
+        axs[-2, 1].set_xlabel("t [s]")
+    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: continuous signals")
+    fig.tight_layout(rect=(0, 0.03 if dropped else 0, 1, 1))
+    _footnote(fig, ("not drawn: " + "; ".join(dropped)) if dropped else "")
+    return fig
+
+
+# ---------------------------------------------------------------------------------- robot
+def robot_torques(result, joint_names, tau_max=None, title: str | None = None):
+    """Joint torques τ [N·m] of the multibody robot, one panel per leg, limits dashed.
+
+    Args:
+        result: a robot walk (signal ``tau`` (N, 6) in ``joint_names`` order).
+        joint_names: actuated joint names, e.g. ``left_hip`` … ``right_ankle``.
+        tau_max: torque limits [N·m] (6,), drawn as ± dashed lines (one legend entry per
+            distinct limit, naming its joints).
+    """
+    s = result.signals
+    tau = np.asarray(s["tau"], dtype=float)
+    t = np.asarray(s["t"], dtype=float)
+    sides = sorted({n.split("_")[0] for n in joint_names})
+    fig, axs = plt.subplots(len(sides), 1, figsize=(10, 2.8 * len(sides)), sharex=True,
+                            squeeze=False)
+    styles = ("--", "-.", ":")
+    for ax, side in zip(axs[:, 0], sides, strict=True):
+        limits: dict[float, list[str]] = {}
+        for j, name in enumerate(joint_names):
+            if not name.startswith(side + "_"):
+                continue
+            ax.plot(t, tau[:, j], lw=0.9, label=f"{name} τ")
+            if tau_max is not None:
+                limits.setdefault(float(tau_max[j]), []).append(name.split("_", 1)[1])
+        for k, (lim, joints) in enumerate(sorted(limits.items(), reverse=True)):
+            lab = f"±τ_max = {lim:g} N·m ({', '.join(joints)})"
+            ax.axhline(lim, color="0.25", lw=0.9, ls=styles[k % len(styles)], label=lab)
+            _shares(ax.axhline(-lim, color="0.25", lw=0.9, ls=styles[k % len(styles)]), lab)
+        ax.set_ylabel(f"{side} leg joint torque τ [N·m]")
+        ax.grid(alpha=0.3)
+        _mark_push_time(ax, result)
+        _legend(ax, loc="upper right", ncol=2)
+    axs[-1, 0].set_xlabel("t [s]")
+    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: joint torques")
+    fig.tight_layout()
+    return fig
+
+
+def robot_contact_forces(result, point_names, title: str | None = None,
+                         mu: float | None = None):
+    """Contact forces of the multibody robot, per foot: the normal force f_z of its heel and
+    toe points and the foot's net tangential force Σf_x (heel + toe); below (with ``mu``),
+    the friction used |Σf_x| / (μ Σf_z) of each loaded foot (1 = on the friction cone).
+
+    The tangential force is drawn per foot, not per point: on a rigid foot only the sum of
+    the heel and toe tangential forces is determined by the motion (a pair of opposite
+    tangential forces cancels), and the simulator's split of it is not a least-norm one, so the
+    per-point tangential forces (and per-point friction margins) carry no information.
+
+    Args:
+        result: a robot walk (signal ``contact_forces`` (N, n_points, 2) = (f_x, f_z) [N] in
+            ``point_names`` order, ``<side>_heel`` / ``<side>_toe``).
+        mu: the Coulomb friction coefficient of the simulation [-], or None.
+    """
+    s = result.signals
+    f = np.asarray(s["contact_forces"], dtype=float)
+    t = np.asarray(s["t"], dtype=float)
+    sides = []
+    for name in point_names:
+        side = name.split("_")[0]
+        if side not in sides:
+            sides.append(side)
+    fig, axs = plt.subplots(len(sides) + 1, 1, figsize=(12, 2.6 * len(sides) + 2.2),
+                            sharex=True, squeeze=False,
+                            gridspec_kw={"height_ratios": [2.6] * len(sides) + [1.8]})
+    use_ax = axs[-1, 0]
+    for ax, side in zip(axs[:-1, 0], sides, strict=True):
+        idx = [k for k, n in enumerate(point_names) if n.split("_")[0] == side]
+        fz = [f[:, k, 1] for k in idx]
+        fx_net = f[:, idx, 0].sum(axis=1)
+        fz_net = f[:, idx, 1].sum(axis=1)
+        for k, y in zip(idx, fz, strict=True):
+            ax.plot(t, y, lw=0.9, label=f"{point_names[k]} normal f_z")
+        ax.plot(t, fx_net, lw=0.9, color="k",
+                label=f"{side} foot tangential Σf_x (heel + toe)")
+        ys = [*fz, fx_net]
+        if mu is not None:
+            with np.errstate(all="ignore"):
+                use = np.where(fz_net > LOADED_N, np.abs(fx_net) / (mu * fz_net), np.nan)
+            use_ax.plot(t, use, lw=0.9, label=f"{side} foot")
+        lims = robust_limits(t, ys)
+        ax.set_ylim(*lims)
+        _clip_markers(ax, t, ys, lims, "N")
+        ax.set_ylabel(f"{side} foot contact force [N]")
+        ax.grid(alpha=0.3)
+        _mark_push_time(ax, result)
+        _legend(ax, **_OUTSIDE)
+    if mu is not None:
+        use_ax.axhline(1.0, color="k", lw=1.5, label="1 = on the friction cone (slipping)")
+        use_ax.set_ylim(0.0, 1.1)
+        use_ax.set_ylabel("friction used\n|Σf_x| / (μ Σf_z) [-]")
+        use_ax.grid(alpha=0.3)
+        _mark_push_time(use_ax, result)
+        _legend(use_ax, **_OUTSIDE)
+    else:
+        use_ax.set_visible(False)
+        axs[-2, 0].xaxis.set_tick_params(labelbottom=True)
+    (axs[-1, 0] if mu is not None else axs[-2, 0]).set_xlabel("t [s]")
+    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: contact forces "
+                 "(normal per heel/toe point, tangential per foot)")
+    fig.tight_layout(rect=(0, 0.035, 1, 1))
+    _footnote(fig, "Tangential forces per foot: on a rigid foot only the heel + toe sum is "
+                   "determined; the simulator's split of it is not least-norm and is not drawn. "
+                   f"Friction used where the foot carries more than {LOADED_N:g} N.")
+    return fig
+
+
+def robot_momentum(result, title: str | None = None):
+    """Centroidal momentum rate: ḣ_ref (the stabilizer's, (3-34)) vs the QP's achieved
+    A_G v̇ + Ȧ_G v, for (x [N], z [N], pitch [N·m]), and the QP solve time [µs] (log scale)."""
+    s = result.signals
+    t = np.asarray(s["t"], dtype=float)
+    ref = np.asarray(s["hdot_ref"], dtype=float)
+    ach = np.asarray(s["hdot_achieved"], dtype=float)
+    labels = ((r"$\dot h_x$ [N]", "N", "rate of linear momentum, forward (x)"),
+              (r"$\dot h_z$ [N]", "N", "rate of linear momentum, up (z)"),
+              (r"$\dot k_{pitch}$ [N·m]", "N·m",
+               "rate of angular momentum about the CoM, pitch (about +y)"))
+    fig, axs = plt.subplots(4, 1, figsize=(12, 9), sharex=True)
+    for j, ax in enumerate(axs[:3]):
+        ax.plot(t, ref[:, j], lw=1.2, label=r"reference $\dot h_{ref}$ (3-34)")
+        ax.plot(t, ach[:, j], lw=0.8, ls="--",
+                label=r"achieved by the QP ($A_G \dot v + \dot A_G v$)")
+        lims = robust_limits(t, [ref[:, j], ach[:, j]])
+        ax.set_ylim(*lims)
+        _clip_markers(ax, t, [ref[:, j], ach[:, j]], lims, labels[j][1])
+        ax.set_ylabel(labels[j][0])
+        ax.set_title(labels[j][2], fontsize=8, loc="left")
+        ax.grid(alpha=0.3)
+        _mark_push_time(ax, result)
+        _legend(ax, **_OUTSIDE)
+    us = np.asarray(s["qp_solve_us"], dtype=float)
+    ax = axs[3]
+    ax.plot(t, np.where(us > 0, us, np.nan), lw=0.6, color="0.6",
+            label="solve time per tick (the unconstrained minimiser when feasible)")
+    if "qp_iterations" in s:
+        prox = np.asarray(s["qp_iterations"]) > 0
+        ax.plot(t[prox], us[prox], ".", ms=2.0, color="k",
+                label=f"ticks solved by ProxSuite (a constraint active): {prox.mean():.0%}")
+    ax.set_yscale("log")
+    ax.set_ylabel("QP solve time [µs]")
+    ax.set_title("the controller's QP", fontsize=8, loc="left")
+    ax.grid(alpha=0.3, which="both")
+    _mark_push_time(ax, result)
+    _legend(ax, **_OUTSIDE)
+    ax.set_xlabel("t [s]")
+    fig.suptitle(title or f"{result.plant} / {result.stabilizer}: momentum rate and QP")
+    fig.tight_layout()
     return fig
