@@ -11,9 +11,10 @@ import time
 
 import numpy as np
 
-from pinwalk.gait import walk
+from pinwalk.gait import finish_walk, walk, walk_ticks
 from pinwalk.lipm.step import step_map
 from pinwalk.params import WalkerParams
+from pinwalk.plants import make_plant
 from pinwalk.plants.robot import RobotPlant
 from pinwalk.stabilizers import make_stabilizer
 from pinwalk.studies.scenarios import cycle_initial_state
@@ -55,7 +56,53 @@ def machine() -> dict:
 def run_bench(quick: bool = False) -> dict:
     reps = 5 if quick else 20
     return {"machine": machine(), "step_map_1e6": bench_step_map(reps=reps),
-            "control_loop": bench_control_loop(2.0 if quick else 10.0)}
+            "control_loop": bench_control_loop(2.0 if quick else 10.0),
+            "observer_hook": bench_observer_hook(reps=5 if quick else 15)}
+
+
+def bench_observer_hook(reps: int = 15) -> dict:
+    """Cost of :func:`pinwalk.gait.walk`'s per-tick observer hook [µs per tick], on the
+    cheapest tick (the SWM under S4, 20 steps, no signals: the hook's share is largest).
+
+    ``walk`` decides once, before the loop, whether to observe; unobserved it runs
+    ``finish_walk(walk_ticks(...))``, the loop without the hook. Timed in process CPU time
+    (not wall time: on a shared machine a walk's wall time includes the time it waited),
+    interleaved, each of the three first in turn, the fastest of ``reps`` walks each:
+
+    * ``unused_us_per_tick``: ``walk(observer=None)`` minus the bare loop — what the unused
+      hook costs (goal ≤ 1 µs; zero up to timing noise by construction);
+    * ``noop_observer_us_per_tick``: ``walk`` with an observer that does nothing minus the bare
+      loop — what observing costs besides the observer's own work (the live view's
+      per-tick bookkeeping comes on top);
+    * ``walk_tick_us``: the bare loop's tick, for scale.
+    """
+    st = make_stabilizer("s4")
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    runs = {
+        "bare": lambda p: finish_walk(walk_ticks(p, st, init, 20, record_signals=False)),
+        "unused": lambda p: walk(p, st, init, 20, record_signals=False, observer=None),
+        "noop": lambda p: walk(p, st, init, 20, record_signals=False,
+                               observer=lambda tick, plant: None),
+    }
+
+    def per_tick(fn) -> float:  # CPU time: what the walk costs, not how long it waited
+        plant = make_plant("swm")
+        t0 = time.process_time()
+        r = fn(plant)
+        cpu = time.process_time() - t0
+        return cpu / (sum(s.T for s in r.completed_steps) / plant.dt)
+
+    for fn in runs.values():  # warm up
+        per_tick(fn)
+    ts: dict[str, list[float]] = {k: [] for k in runs}
+    names = list(runs)
+    for r in range(reps):
+        for k in names[r % 3:] + names[: r % 3]:  # each first in turn (no order bias)
+            ts[k].append(per_tick(runs[k]))
+    best = {k: float(np.min(v)) * 1e6 for k, v in ts.items()}
+    return {"unused_us_per_tick": best["unused"] - best["bare"],
+            "noop_observer_us_per_tick": best["noop"] - best["bare"],
+            "walk_tick_us": best["bare"], "goal_unused_us_per_tick": 1.0, "reps": reps}
 
 
 def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3) -> dict:
