@@ -46,7 +46,8 @@ class Browser:
 
     def __init__(self, exe: str, width: int = 960, height: int = 540,
                  timeout_s: float = 60.0) -> None:
-        self._profile = tempfile.TemporaryDirectory()
+        # Chromium's helper processes may still write the profile while it is removed
+        self._profile = tempfile.TemporaryDirectory(ignore_cleanup_errors=True)
         self.timeout_s = timeout_s
         self.proc = subprocess.Popen(
             [exe, *CHROMIUM_FLAGS, f"--window-size={width},{height}",

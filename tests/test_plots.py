@@ -89,9 +89,12 @@ def check_figure(fig, *, push: bool, time_axis: bool = True, fit: bool = True) -
             problems.append(f"{name}: y label without a unit")
         if push and not any(t.startswith("push") for t in texts):
             problems.append(f"{name}: the push is not in the legend")
-        # the axes fit the data: the drawn data fill at least 40 % of the y range
+        # the axes fit the data: the drawn data fill at least 40 % of the y range (of its
+        # logarithm on a log axis, which shows the data by decades)
         lo, hi = ax.get_ylim()
         ys = np.concatenate([y for _, y in data])
+        if ax.get_yscale() == "log":
+            ys, lo, hi = np.log10(ys[ys > 0]), math.log10(lo), math.log10(hi)
         inside = ys[(ys >= lo) & (ys <= hi)]
         if not fit:
             continue
