@@ -489,9 +489,9 @@ class _Scene:
         vis["/Cameras/default/rotated/<object>"].set_property(
             "position", [CAMERA_OFFSET_M[0], CAMERA_OFFSET_M[2], -CAMERA_OFFSET_M[1]])
         vis["/Cameras/default/rotated/<object>"].set_property("fov", CAMERA_FOV_DEG)
-        self.build_ground(vis, x_lo, x_hi)
-        if self.robot is not None:
+        if self.robot is not None:  # first: a browser joining late gets it first
             self._build_robot(vis)
+        self.build_ground(vis, x_lo, x_hi)
         if self.point_mass:
             vis[f"{R}/body"].set_object(mg.Box([0.26, 0.3, 0.46]), _mat(_COLORS["body"]))
             for leg in (0, 1):
@@ -1202,9 +1202,10 @@ class LiveWalkView:
     :func:`pinwalk.gait.walk`).
 
     Every tick it only notes touchdowns, the push and the plan, and returns unless a display
-    frame is due: frames are ``1/fps`` of simulated time apart, each drawn when the wall clock
-    reaches ``t / realtime_factor`` (it sleeps until then; with ``inf`` it never sleeps and
-    frames are ``1/fps`` of wall time apart). A frame more than one period late is skipped
+    frame is due: frames are ``realtime_factor / fps`` of simulated time apart (``fps`` frames
+    per second of wall time), each drawn when the wall clock reaches ``t / realtime_factor``
+    (it sleeps until then; with ``inf`` it never sleeps and frames are ``1/fps`` of wall time
+    apart). A frame more than one period late is skipped
     (drawing less lets the simulation catch up); more than two periods late, the clock is
     re-anchored (the simulation itself is slower than the pacing), so the view never runs
     behind the simulation.
@@ -1238,7 +1239,7 @@ class LiveWalkView:
         check_range("fps", fps, 1.0, 120.0, unit="1/s")
         self.viewer = viewer
         self.rtf = check_realtime_factor(realtime_factor)
-        self.period_s = 1.0 / fps
+        self.period_s = 1.0 / fps  # between frames, wall time [s]
         self.omega = float(omega)
         self.n_steps = n_steps
         self.push_hold_s = push_hold_s
@@ -1300,9 +1301,10 @@ class LiveWalkView:
                     self.reanchored += 1
                 elif lag > self.period_s:  # the display is slow: skip, the walk catches up
                     self.skipped += 1
-                    self._next_t = t + self.period_s
+                    self._next_t = t + self.period_s * self.rtf
                     return self._stop()
-        self._next_t = t + self.period_s
+        # as fast as possible: also at most one frame per 1/fps simulated
+        self._next_t = t + self.period_s * (1.0 if math.isinf(self.rtf) else self.rtf)
         try:
             self.draw(t, i, t_i, self._z, m, plant)
         except ViewerUnavailable as e:  # the server went away: the walk goes on, undrawn
@@ -1322,17 +1324,21 @@ class LiveWalkView:
         self.scene.build(v.vis, x0 - 4.0, x0 + 12.0)
         for x in (self._init.z_stance, self._init.z_swing):
             self._add("taken", x)
-        self._text("push", "push", _COLORS["push"])
+        self._text("push", "PUSH")
+        # hidden until a frame shows them (objects are drawn at the origin until posed)
+        R = self.scene.ROOT
+        v.send({f"{R}/push": _Pose(visible=False), f"{R}/plan": _Pose(visible=False),
+                "/meshcat/labels/push": _Pose(visible=False)})
 
-    def _text(self, name: str, text: str, color: int | None = None) -> None:
-        """A text label at a fixed place in the view (outside the followed world)."""
+    def _text(self, name: str, text: str) -> None:
+        """A text label at a fixed place in the view (outside the followed world; Meshcat
+        draws it black on a transparent square)."""
         if self._texts.get(name) == text:
             return
         self._texts[name] = text
         # alphaTest / depthWrite: the transparent part of a label hides nothing behind it
         mat = mg.MeshBasicMaterial(map=_TextTexture(text), transparent=True, alphaTest=0.05,
-                                   depthWrite=False,
-                                   color=0xFFFFFF if color is None else color)
+                                   depthWrite=False)
         self.viewer.vis[f"/meshcat/labels/{name}"].set_object(_Plane(*_LABEL_SIZE_M), mat)
 
     def _add(self, kind: str, x: float) -> None:
@@ -1414,6 +1420,14 @@ class LiveWalkView:
                 z = last.z_i + last.L
             t = float(result.signals["t"][-1]) if result.signals else self._t_frame
             self.draw(t, last.i, 0.0, z, plant.measure(), plant)
+            status = ("FELL" if result.fell else "NUMERICAL FAILURE"
+                      if result.numerical_failure else "INTERRUPTED" if result.interrupted
+                      else None)
+            if status is not None:  # the last label line says how the walk ended
+                self._text("push", status)
+                x, z_label = _LABEL_AT["push"]
+                self.viewer.send({"/meshcat/labels/push": _Pose(
+                    _translation(x, _LABEL_Y_M, z_label) @ _LABEL_R)})
         except ViewerUnavailable as e:
             self.broken = str(e)
             print(f"live view stopped: {e}", file=sys.stderr, flush=True)
