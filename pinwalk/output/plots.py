@@ -29,7 +29,6 @@ q (spec ch2 A14).
 from __future__ import annotations
 
 import math
-import warnings
 from pathlib import Path
 
 import matplotlib
@@ -38,6 +37,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
+from scipy.ndimage import median_filter  # noqa: E402
 
 from pinwalk.lipm.cycles import admissible_q_range, simple_cycle  # noqa: E402
 from pinwalk.lipm.step import flow  # noqa: E402
@@ -146,15 +146,21 @@ def _fit_ylim(ax, data, lines: dict[str, list[float]] | None = None, pad: float 
 
 
 def _running_median(y: np.ndarray, n: int) -> np.ndarray:
-    """Centred running median over n samples (edges padded); NaN-aware."""
-    if n <= 1 or len(y) < n:
+    """Centred running median over n samples (edges: the nearest sample repeated); a NaN
+    sample takes the previous finite value, leading NaNs the first finite one."""
+    y = np.asarray(y, dtype=float)
+    ok = np.isfinite(y)
+    if not ok.any():
         return y.copy()
-    half = n // 2
-    pad = np.pad(y, (half, n - 1 - half), mode="edge")
-    win = np.lib.stride_tricks.sliding_window_view(pad, n)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN window gives NaN
-        return np.nanmedian(win, axis=1)
+    if not ok.all():
+        idx = np.where(ok, np.arange(len(y)), 0)
+        np.maximum.accumulate(idx, out=idx)
+        first = int(np.argmax(ok))
+        y = y[idx]
+        y[:first] = y[first]
+    if n <= 1 or len(y) < n:
+        return y
+    return median_filter(y, size=n, mode="nearest")
 
 
 def robust_limits(t, ys, window_s: float = SPIKE_WINDOW_S, pad: float = 0.12
@@ -227,7 +233,8 @@ def _pq_axes(ax, box: tuple[float, float, float, float], title: str) -> None:
     ax.set_xlabel("convergent component p [m]")
     ax.set_ylabel("divergent component q [m]")
     ax.set_title(title)
-    _legend(ax, loc="best")
+    # beside the square (a "best" placement inside costs seconds on a long walk's paths)
+    _legend(ax, **_OUTSIDE)
 
 
 def _square_box(p, q, pad: float = 0.08, min_half: float = 0.15, cap: float = 3.0):
@@ -282,7 +289,7 @@ def phase_plane(cycles: list[tuple[float, float]] | None = None,
     w = walker.omega
     cycles = cycles or [(0.5, 0.4)]
     box = (-lim, lim, -lim, lim)
-    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    fig, ax = plt.subplots(figsize=(9.6, 6.0))
     _hyperbolas(ax, w, box)
     p = np.linspace(-lim, -1e-6, 400)
     lo, hi = admissible_q_range(p, w, limits)
@@ -313,7 +320,7 @@ def walk_phase_plane(result, title: str | None = None):
     """Phase plane of one walk: measured in-step paths (logged p, q), the touchdown transfers,
     the step initial points, the desired cycle on top, the pushed step and the push marked;
     the axes fit the walk."""
-    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    fig, ax = plt.subplots(figsize=(9.6, 6.0))
     sig = result.signals
     pq0 = result.initial_states()
     has = bool(sig) and len(sig.get("p", [])) > 0
@@ -381,7 +388,7 @@ def walk_phase_plane(result, title: str | None = None):
 def compare_phase_plane(results: dict, title: str | None = None):
     """Per-step initial points (p_{i,0}, q_{i,0}) of several walks (one per model) on one
     phase plane, joined in step order, with the desired cycle of the first."""
-    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    fig, ax = plt.subplots(figsize=(9.6, 6.0))
     first = next(iter(results.values()))
     pts = np.vstack([r.initial_states() for r in results.values()])
     tc = np.linspace(0.0, first.T_c, 50)
@@ -689,7 +696,7 @@ def robot_momentum(result, title: str | None = None):
     ax.set_yscale("log")
     ax.set_ylabel("QP solve time [µs]")
     ax.set_title("the controller's QP", fontsize=8, loc="left")
-    ax.grid(alpha=0.3, which="both")
+    ax.grid(alpha=0.3)
     _mark_push_time(ax, result)
     _legend(ax, **_OUTSIDE)
     ax.set_xlabel("t [s]")
