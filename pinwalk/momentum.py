@@ -69,16 +69,14 @@ def momentum_forces(x: float, y: float, yd: float, H: float, H_int: float, z_des
     # added to a nonzero sum (g first; y_des = h + ±0 = h); in T_z, if H = H̃ = θ₀ = 0, every
     # term is ±0 and the sum +0 either way (θ̈_des ∝ cos and k_p2 θ_des ∝ −cos are never both
     # −0, for k_p2 not −0.0); otherwise the pitch references are evaluated.
-    zero_refs = refs.vanishes(T_i)
-    if zero_refs:
+    if not refs.vanishes(T_i):
+        y_des, yd_des, ydd_des, th_des, thd_des, thdd_des = refs.evaluate(t_phase, M, I, h, T_i)
+    else:
         y_des, yd_des, ydd_des = h, 0.0, 0.0
-    else:
-        y_des, yd_des, ydd_des = refs.height(t_phase, h, T_i)
-    if zero_refs and H == 0.0 and H_int == 0.0 and theta0 == 0.0 \
-            and math.copysign(1.0, k.kp_theta) > 0.0:
-        th_des = thd_des = thdd_des = 0.0
-    else:
-        th_des, thd_des, thdd_des = refs.pitch(t_phase, M, I, h, T_i)
+        if H == 0.0 and H_int == 0.0 and theta0 == 0.0 and math.copysign(1.0, k.kp_theta) > 0.0:
+            th_des = thd_des = thdd_des = 0.0
+        else:
+            th_des, thd_des, thdd_des = refs.pitch(t_phase, M, I, h, T_i)
     fy = M * (g + ydd_des + k.kv_y * (yd_des - yd) + k.kp_y * (y_des - y))
     tz = I * (thdd_des + k.kv_theta * (thd_des - H / I)
               + k.kp_theta * (th_des - (theta0 + H_int / I)))

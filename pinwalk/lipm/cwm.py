@@ -23,10 +23,13 @@ import numpy as np
 
 from ..errors import ParameterError, check_choice, check_range
 
-CLOCKS = ("step", "global", "stretch")
+#: the reference clocks (spec ch3 A9); "printed" and "step" are the two the benchmark reports
+CLOCKS = ("printed", "step", "stretch", "global")
+#: no earlier names are kept under another meaning ("step" used to name the printed clock)
+CLOCK_ALIASES: dict[str, str] = {}
 
-__all__ = ["CLOCKS", "MomentumReferences", "table_2_4_case", "physical_rates", "pq_rates",
-           "rk4_step", "integrate"]
+__all__ = ["CLOCKS", "CLOCK_ALIASES", "MomentumReferences", "table_2_4_case", "physical_rates",
+           "physical_rates_floats", "pq_rates", "rk4_step", "rk4_step_floats", "integrate"]
 
 
 @dataclass(frozen=True)
@@ -34,17 +37,19 @@ class MomentumReferences:
     """Periodic height and angular-momentum trajectories, thesis Table 2-4 / Table 3-2.
 
     ``y_des = h + A_y sin(2π t_i/T_ref + φ_y)``, ``H_des = A_H sin(2π t_i/T_ref + φ_H)`` with
-    ``A_H = A_H_ratio · M · V_c · h``. The phase runs on the local step time t_i with period
-    ``T_ref = T_c`` (spec ch3 A9: as the thesis writes it, so the references jump at a touchdown
-    when T_i ≠ T_c). ``θ_des`` is the zero-mean integral of ``H_des/I`` (spec ch3 §6.2).
+    ``A_H = A_H_ratio · M · V_c · h``. ``θ_des`` is the zero-mean integral of ``H_des/I``
+    (spec ch3 §6.2).
 
     ``clock`` chooses the time the phase runs on (spec ch3 A9):
 
-    * ``"step"`` — t_i, as printed: the references jump at a touchdown when T_i ≠ T_c;
+    * ``"printed"`` (default) — Table 3-2 as written: the local step time t_i with period
+      ``T_ref = T_c``, so the references jump at a touchdown when T_i ≠ T_c (S3, S4);
+    * ``"step"`` — the period follows the planned duration T_i of the current step (pass
+      ``T_i``): the references are stretched to the step, one period per step whatever T_i,
+      amplitudes scaled so the rates keep their T_c peaks (A_y·(T_i/T_c)², A_H·(T_i/T_c));
+      standing (T_i = ∞) keeps T_ref. Accepted under its earlier name ``"stretch"``;
     * ``"global"`` — the walk's time t since the start (the caller passes t as ``t_i``): smooth
-      for any step durations, in phase with the steps on the cycle;
-    * ``"stretch"`` — t_i with the period T_i of the current step (pass ``T_i``), amplitudes
-      scaled so the rates keep their T_c peaks (A_y·(T_i/T_c)², A_H·(T_i/T_c)).
+      for any step durations, in phase with the steps on the cycle.
 
     Attributes:
         A_y: height oscillation amplitude [m] (Table 3-2: 0.025).
@@ -61,9 +66,11 @@ class MomentumReferences:
     phi_H: float = 0.0
     T_ref: float = 0.4
     V_c: float = 1.25
-    clock: str = "step"
+    clock: str = "printed"
 
     def __post_init__(self) -> None:
+        if self.clock in CLOCK_ALIASES:
+            object.__setattr__(self, "clock", CLOCK_ALIASES[self.clock])
         check_choice("clock", self.clock, CLOCKS)
         check_range("A_y", self.A_y, 0.0, 0.5, unit="m")
         check_range("A_H_ratio", self.A_H_ratio, 0.0, 10.0)
@@ -72,9 +79,10 @@ class MomentumReferences:
         check_range("phi_H", self.phi_H, -10.0, 10.0, unit="rad")
 
     @classmethod
-    def zero(cls, T_ref: float = 0.4, V_c: float = 1.25) -> MomentumReferences:
+    def zero(cls, T_ref: float = 0.4, V_c: float = 1.25,
+             clock: str = "printed") -> MomentumReferences:
         """Constant height h and zero angular momentum: the SWM assumptions (2-4)–(2-6)."""
-        return cls(A_y=0.0, A_H_ratio=0.0, T_ref=T_ref, V_c=V_c)
+        return cls(A_y=0.0, A_H_ratio=0.0, T_ref=T_ref, V_c=V_c, clock=clock)
 
     def vanishes(self, T_i: float | None = None) -> bool:
         """True when every reference term is ±0 at any finite phase time: both amplitudes are
@@ -82,20 +90,16 @@ class MomentumReferences:
         return self.A_y == 0.0 and self.A_H_ratio == 0.0
 
     def _period(self, T_i: float | None) -> tuple[float, float]:
-        """(period, T_i/T_ref) used at this instant. The "stretch" clock needs a step of finite
+        """(period, T_i/T_ref) used at this instant. The "step" clock needs a step of finite
         duration; standing (T_i = ∞, the stop phase) keeps the reference period T_ref."""
-        if self.clock == "stretch" and T_i is not None and 0.0 < T_i < math.inf:
-            return T_i, T_i / self.T_ref
+        if self.clock in ("step", "stretch") and T_i is not None and 0.0 < T_i < math.inf:
+            return T_i, (T_i / self.T_ref if self.clock == "stretch" else 1.0)
         return self.T_ref, 1.0
 
     def height(self, t_i: float, h: float,
                T_i: float | None = None) -> tuple[float, float, float]:
         """(y_des, ẏ_des, ÿ_des) [m, m/s, m/s²] at phase time t_i (T_i: see ``clock``)."""
-        period, r = self._period(T_i)
-        w = 2.0 * math.pi / period
-        A = self.A_y * r * r
-        a = w * t_i + self.phi_y
-        return h + A * math.sin(a), A * w * math.cos(a), -A * w * w * math.sin(a)
+        return self.evaluate(t_i, 1.0, 1.0, h, T_i)[:3]
 
     def angular_momentum(self, t_i: float, M: float, h: float,
                          T_i: float | None = None) -> tuple[float, float]:
@@ -109,11 +113,24 @@ class MomentumReferences:
     def pitch(self, t_i: float, M: float, I: float, h: float,
               T_i: float | None = None) -> tuple[float, float, float]:
         """(θ_des, θ̇_des, θ̈_des) of a rigid torso with I θ̇_des = H_des, zero-mean θ_des."""
-        H, Hd = self.angular_momentum(t_i, M, h, T_i)
+        return self.evaluate(t_i, M, I, h, T_i)[3:]
+
+    def evaluate(self, t_i: float, M: float, I: float, h: float, T_i: float | None = None
+                 ) -> tuple[float, float, float, float, float, float]:
+        """(y_des, ẏ_des, ÿ_des, θ_des, θ̇_des, θ̈_des) at phase time t_i: :meth:`height` and
+        :meth:`pitch` together, one sine and cosine per channel (the walking loop's hot path;
+        the same expressions, so the same bits, as :meth:`angular_momentum`)."""
         period, r = self._period(T_i)
         w = 2.0 * math.pi / period
-        amp = self.A_H_ratio * M * self.V_c * h * r / I
-        return -amp / w * math.cos(w * t_i + self.phi_H), H / I, Hd / I
+        A = self.A_y * r * r
+        a = w * t_i + self.phi_y
+        sa = math.sin(a)
+        amp = self.A_H_ratio * M * self.V_c * h * r
+        b = w * t_i + self.phi_H
+        sb, cb = math.sin(b), math.cos(b)
+        H, Hd = amp * sb, amp * w * cb
+        return (h + A * sa, A * w * math.cos(a), -A * w * w * sa,
+                -(amp / I) / w * cb, H / I, Hd / I)
 
 
 def table_2_4_case(case: int, T_c: float = 0.4, V_c: float = 1.25) -> MomentumReferences:
@@ -142,9 +159,15 @@ def physical_rates(s: np.ndarray, z: float, f1: float, f2: float, g: float,
     where z = z_i + Δz is the CoP of the ground reaction. ``a_dist`` adds accelerations of an
     external (non-ground) disturbance at the CoM: (F_x/M, F_y/M, T/M).
     """
+    return np.array(physical_rates_floats(tuple(s), z, f1, f2, g, a_dist))
+
+
+def physical_rates_floats(s: tuple, z: float, f1: float, f2: float, g: float,
+                          a_dist: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> tuple:
+    """:func:`physical_rates` on a tuple of six floats, returning a tuple (the plants' tick)."""
     x, xd, y, yd, Hm, _ = s
-    return np.array([xd, (g / y + f1) * (x - z) + f2 + a_dist[0], yd, y * f1 + a_dist[1],
-                     y * f2 + a_dist[2], Hm])
+    return (xd, (g / y + f1) * (x - z) + f2 + a_dist[0], yd, y * f1 + a_dist[1],
+            y * f2 + a_dist[2], Hm)
 
 
 def pq_rates(p: float, q: float, omega: float, f1: float, f2: float,
@@ -169,6 +192,20 @@ def rk4_step(f: Callable[[float, np.ndarray], np.ndarray], t: float, s: np.ndarr
     k3 = f(t + 0.5 * h, s + 0.5 * h * k2)
     k4 = f(t + h, s + h * k3)
     return s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def rk4_step_floats(f: Callable[[float, tuple], tuple], t: float, s: tuple,
+                    h: float) -> tuple:
+    """:func:`rk4_step` on a tuple of floats: the same operations in the same order (so the
+    same bits) without the cost of small NumPy arrays, for the plants' 1 kHz tick."""
+    hh = 0.5 * h
+    k1 = f(t, s)
+    k2 = f(t + hh, tuple([a + hh * b for a, b in zip(s, k1, strict=True)]))
+    k3 = f(t + hh, tuple([a + hh * b for a, b in zip(s, k2, strict=True)]))
+    k4 = f(t + h, tuple([a + h * b for a, b in zip(s, k3, strict=True)]))
+    h6 = h / 6.0
+    return tuple([a + h6 * (b + 2.0 * c + 2.0 * d + e)
+                  for a, b, c, d, e in zip(s, k1, k2, k3, k4, strict=True)])
 
 
 def integrate(refs: MomentumReferences, x0: float, xd0: float, z: float, T: float,

@@ -31,13 +31,24 @@ import math
 
 import numpy as np
 
-from ..errors import check_range
-from ..lipm.cwm import MomentumReferences, physical_rates, rk4_step
+from ..errors import ParameterError, check_range
+from ..lipm.cwm import MomentumReferences, physical_rates_floats, rk4_step_floats
 from ..momentum import MomentumGains, momentum_forces
 from ..params import WalkerParams
 from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 
 __all__ = ["MomentumGains", "CwmPlant"]
+
+
+def _refs_with_clock(refs: MomentumReferences | None, clock: str | None,
+                     default) -> MomentumReferences:
+    """``refs``, or ``default(clock=...)`` built with ``clock``; both given must agree."""
+    if refs is None:
+        return default(clock=clock or "printed")
+    if clock is not None and MomentumReferences(clock=clock).clock != refs.clock:
+        raise ParameterError(f"clock = {clock!r} contradicts the given references' clock "
+                             f"{refs.clock!r}; give one of them")
+    return refs
 
 
 class CwmPlant(Plant):
@@ -46,6 +57,9 @@ class CwmPlant(Plant):
     Args:
         walker: g and nominal h (ω for p, q). mass_kg, inertia_kgm2: M and I.
         refs: height/angular-momentum references (default Table 3-2).
+        clock: the references' clock when ``refs`` is not given (:data:`~pinwalk.lipm.cwm.
+            CLOCKS`: "printed" — Table 3-2 as written, default — or "step", period T_i;
+            spec ch3 A9); with ``refs`` given it must be None or ``refs.clock``.
         gains: (3-34) PD gains (default :class:`MomentumGains`; ``open_loop()`` for none).
         unilateral: if True (default) a stance-leg force F_y ≤ 0 — the leg would have to pull
             on the ground — ends the run as a fall. If False the thesis's assumption that
@@ -59,7 +73,7 @@ class CwmPlant(Plant):
     def __init__(self, walker: WalkerParams | None = None, mass_kg: float = 50.0,
                  inertia_kgm2: float = 4.0, refs: MomentumReferences | None = None,
                  gains: MomentumGains | None = None, unilateral: bool = True,
-                 dt: float = 1e-3) -> None:
+                 dt: float = 1e-3, clock: str | None = None) -> None:
         super().__init__(dt)
         self.unilateral = bool(unilateral)
         self._fy_min = math.inf
@@ -70,10 +84,11 @@ class CwmPlant(Plant):
         self.M = check_range("mass_kg", mass_kg, 0.0, 1e5, lo_open=True, unit="kg")
         self.I = check_range("inertia_kgm2", inertia_kgm2, 0.0, 1e5, lo_open=True,
                              unit="kg m^2")
-        self.refs = refs or MomentumReferences()
+        self.refs = _refs_with_clock(refs, clock, MomentumReferences)
         self.gains = gains or MomentumGains()
         self.omega = self.walker.omega
-        self.s = np.zeros(6)  # x, ẋ, y, ẏ, H/M, H̃/M  (lipm.cwm.physical_rates layout)
+        # x, ẋ, y, ẏ, H/M, H̃/M (lipm.cwm.physical_rates layout), six floats
+        self.s: tuple = (0.0,) * 6
         self.theta0 = 0.0
         self._forces = (0.0, self.M * self.walker.g, 0.0)
         self._acc = (0.0, 0.0)
@@ -89,7 +104,8 @@ class CwmPlant(Plant):
         y0 = y_des if init.y0 is None else init.y0
         yd0 = yd_des if init.y0 is None else init.yd0
         self.theta0 = init.theta0
-        self.s = np.array([init.x0, init.xd0, y0, yd0, self.I * init.thetad0 / self.M, 0.0])
+        self.s = (float(init.x0), float(init.xd0), float(y0), float(yd0),
+                  self.I * init.thetad0 / self.M, 0.0)
         self._T_i = None
         self._t = self._t_step_start = 0.0
         self._fy_min = math.inf
@@ -105,6 +121,8 @@ class CwmPlant(Plant):
     def measure(self) -> Measurement:
         x, xd, y, yd, Hm, _ = self.s
         H = self.M * Hm
+        if not self.record_signals:  # the loop logs neither the CoP nor the extra signals
+            return Measurement(x, xd, self._acc[0], y, yd, H, self.theta)
         fx, fy, tz = self._forces
         cop = x - (y * fx - tz) / fy if fy > 0 else math.nan
         return Measurement(x=x, xd=xd, xdd=self._acc[0], y=y, yd=yd, H=H, theta=self.theta,
@@ -136,24 +154,26 @@ class CwmPlant(Plant):
         fx, fy, _ = forces
         return (fx + wrench.fx) / self.M, (fy + wrench.fy) / self.M - self.walker.g
 
-    def _rates(self, t: float, s: np.ndarray, z_des: float, wrench: Wrench) -> np.ndarray:
+    def _rates(self, t: float, s: tuple, z_des: float, wrench: Wrench) -> tuple:
         """(3-33) with the (3-34) forces, written as the CWM flow (2-34)/(2-40):
         f₁ = (F_y/M − g)/y, f₂ = T_z/(M y); the push enters as a CoM acceleration."""
         _, fy, tz = self.control_forces(s, z_des, t)
         y = s[2]
-        return physical_rates(s, z_des, (fy / self.M - self.walker.g) / y, tz / (self.M * y),
-                              self.walker.g,
-                              (wrench.fx / self.M, wrench.fy / self.M, wrench.tau / self.M))
+        return physical_rates_floats(s, z_des, (fy / self.M - self.walker.g) / y,
+                                     tz / (self.M * y), self.walker.g,
+                                     (wrench.fx / self.M, wrench.fy / self.M,
+                                      wrench.tau / self.M))
 
     def advance(self, z_cop_ref: float, z_i: float, t_i: float, h: float,
                 wrench: Wrench = ZERO_WRENCH, plan=None) -> None:
         self._T_i = plan.T if plan is not None else None
-        self.s = rk4_step(lambda t, s: self._rates(t, s, z_cop_ref, wrench), t_i, self.s, h)
+        self.s = rk4_step_floats(lambda t, s: self._rates(t, s, z_cop_ref, wrench), t_i, self.s,
+                                 h)
         self._t += h
         self._forces = self.control_forces(self.s, z_cop_ref, t_i + h)
         self._acc = self._accelerations(self.s, self._forces, wrench)
         self._fy_min = min(self._fy_min, self._forces[1])
-        if not np.all(np.isfinite(self.s)):
+        if not math.isfinite(sum(self.s)):
             self.fall_reason = "numerical blow-up (non-finite state)"
         elif self._forces[1] <= 0.0 and self.unilateral:
             self.fall_reason = (f"contact lost: stance-leg vertical force F_y = "

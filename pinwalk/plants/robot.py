@@ -92,6 +92,10 @@ class RobotPlant(Plant):
             :mod:`pinwalk.robots`), else to the :class:`WbcParams` / :class:`RobotPlantParams`
             defaults.
         dt: control/simulation tick [s].
+        clock: clock of the momentum references (:data:`~pinwalk.lipm.cwm.CLOCKS`, spec ch3
+            A9). The robot tracks the SWM references (constant height, zero angular momentum),
+            which are the same on every clock: the option exists so a walk names its clock
+            like the torso walker's, and takes effect with non-zero references.
     """
 
     name = "robot"
@@ -100,7 +104,8 @@ class RobotPlant(Plant):
 
     def __init__(self, walker: WalkerParams | None = None, robot: Robot | None = None,
                  wbc: WbcParams | None = None, sim: SimParams | None = None,
-                 params: RobotPlantParams | None = None, dt: float = 1e-3) -> None:
+                 params: RobotPlantParams | None = None, dt: float = 1e-3,
+                 clock: str = "printed") -> None:
         super().__init__(dt)
         self.walker = walker or WalkerParams()
         self.robot = robot or load_robot(gravity_mps2=self.walker.g)
@@ -117,7 +122,7 @@ class RobotPlant(Plant):
                                                              "gravity_mps2": self.walker.g}))
         self.wbc = WholeBodyController(self.robot, wbc)
         self.M = self.robot.mass
-        self.refs = MomentumReferences.zero()
+        self.refs = MomentumReferences.zero(clock=clock)
         self._data = self.robot.model.createData()
         # live views into self._data, refreshed by computeCentroidalMomentum
         self._com_pos, self._hg = self._data.com[0], self._data.hg.vector
@@ -265,7 +270,7 @@ class RobotPlant(Plant):
         # moves the CoP inside the foot instead of being folded into F_x (spec ch3 §6.2 note).
         # Angular momentum is regulated towards zero separately, in the QP's angular row.
         fx, fy, _ = momentum_forces(x, y, yd, 0.0, 0.0,
-                                    z_cop_ref, t_i, None, self.refs, p.gains, self.M,
+                                    z_cop_ref, t_i, T_i, self.refs, p.gains, self.M,
                                     self._I, self.walker.h, self.walker.g)
         tz = -p.kd_angular * H
         self._hdot_ref = np.array([fx, fy - self.M * self.walker.g, -tz])

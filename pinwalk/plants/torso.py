@@ -23,13 +23,14 @@ an over-stretched stance leg is recorded (``extra["leg_overstretch_m"]``) but is
 from __future__ import annotations
 
 import math
+from functools import partial
 
 from ..errors import check_range
 from ..lipm.cwm import MomentumReferences
 from ..momentum import MomentumGains
 from ..params import Cycle, Limits, WalkerParams
 from .base import ZERO_WRENCH, InitialState, Measurement, Wrench
-from .cwm import CwmPlant
+from .cwm import CwmPlant, _refs_with_clock
 
 __all__ = ["TorsoWalker", "stance_leg_ik", "joint_torques"]
 
@@ -69,6 +70,9 @@ class TorsoWalker(CwmPlant):
         mass_kg, inertia_kgm2: M = 50 kg, I = 4 kg·m².
         shank_m: l₁; the thigh is l₂ = l_leg − l₁ (equal halves by default).
         refs, gains: override the Table 3-2 references / the (3-34) gains.
+        clock: the Table 3-2 references' clock when ``refs`` is not given: "printed" (as
+            written, period T_c on the local step time; default) or "step" (period T_i, the
+            references stretched to the planned step), spec ch3 A9.
         unilateral: default False — the thesis's model assumes the stance foot never leaves
             the ground (§3-3-1), so a pulling leg is flagged (violation ``"contact"``), not a
             fall. The Table 3-2 references jump at touchdown when T_i ≠ T_c (spec ch3 A9),
@@ -81,11 +85,12 @@ class TorsoWalker(CwmPlant):
                  cycle: Cycle | None = None, mass_kg: float = 50.0, inertia_kgm2: float = 4.0,
                  shank_m: float | None = None, refs: MomentumReferences | None = None,
                  gains: MomentumGains | None = None, unilateral: bool = False,
-                 dt: float = 1e-3) -> None:
+                 dt: float = 1e-3, clock: str | None = None) -> None:
         walker = walker or WalkerParams()
         limits = limits or Limits()
         cycle = cycle or Cycle()
-        refs = refs or MomentumReferences(T_ref=cycle.T_c, V_c=cycle.V_c)
+        refs = _refs_with_clock(refs, clock, partial(MomentumReferences, T_ref=cycle.T_c,
+                                                     V_c=cycle.V_c))
         super().__init__(walker, mass_kg, inertia_kgm2, refs, gains or MomentumGains(),
                          unilateral, dt)
         self.leg_m = math.sqrt(walker.h**2 + (limits.L_max / 2) ** 2)
@@ -95,6 +100,8 @@ class TorsoWalker(CwmPlant):
 
     def measure(self) -> Measurement:
         m = super().measure()
+        if not self.record_signals:  # the joint torques and leg stretch are logged only
+            return m
         fx, fy, tz = self._forces
         z_i = self._z_stance
         phi1, phi2, ok = stance_leg_ik(m.x - z_i, m.y, self.l1, self.l2)
