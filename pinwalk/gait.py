@@ -8,7 +8,13 @@
    T_i — the last tick of a step is shortened so the step lasts exactly T_i; for the multibody
    robot when the plant detects the swing foot's contact. Support then switches,
    z_{i+1} = z_i + L_i (2-17);
-3. otherwise the plant integrates one tick with the CoP reference z_i + Δz and any active push.
+3. otherwise the plant integrates one tick with the CoP reference z_i + Δz and the push's
+   mean force over the tick.
+
+The push (:class:`~pinwalk.params.PushSpec`) is a physical event in time: its pulse starts
+``t_start_s`` after the start of the push step and lasts ``duration_s``, across touchdowns if
+the step ends first, so the whole impulse is delivered unless the walk ends (falls) before the
+pulse does. The impulse the plant received is recorded (:attr:`WalkResult.delivered_impulse_Ns`).
 
 Per step it records the thesis's discrete quantities (p_{i,0}, q_{i,0}, L_i, T_i, p*_i (3-2),
 V_avg (3-17), D_{i,1}, D_{i,2} (3-38)/(3-39), V̄_swing (3-40)), all *measured* on the plant, and
@@ -24,19 +30,25 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from .errors import ParameterError, check_range
-from .lipm.step import index_p_star
+from .lipm.step import index_p_star, swing_speed
 from .params import Limits, PushSpec
 from .plants.base import ZERO_WRENCH, InitialState, Plant, Wrench
 from .progress import Progress
 from .stabilizers.base import StepDecision, StepPlan, StepStabilizer, StepState
 
-__all__ = ["StepRecord", "WalkResult", "walk", "push_wrench"]
+__all__ = ["StepRecord", "WalkResult", "walk", "push_wrench", "unexecutable", "HARD_LIMITS",
+           "SETTLE_STEPS"]
 
 #: a point-mass CoM farther than this from its stance foot, or faster than this, has diverged
 DIVERGED_DISTANCE_M = 3.0
 DIVERGED_SPEED_MPS = 10.0
 #: after the stop phase, a CoM speed below this counts as stopped
 STOPPED_SPEED_MPS = 0.05
+#: the per-step limits a settled gait must respect (the kinematic constraints (3-37)–(3-40) and
+#: the minimum step time (2-27)); other flags (``contact``, ``qp``) are reported, not judged
+HARD_LIMITS = ("L_max", "T_min", "D1", "D2", "V_swing")
+#: a walk is settled when at least this many consecutive last steps are settled (the window)
+SETTLE_STEPS = 5
 #: the signals the loop records every tick (then the plant's ``Measurement.extra`` ones)
 LOOP_SIGNALS = ("t", "step", "t_i", "x", "xd", "xdd", "y", "yd", "H", "theta", "z_i", "dz",
                 "cop", "p", "q", "push")
@@ -67,6 +79,12 @@ class StepRecord:
     violations: list = field(default_factory=list)
     info: dict = field(default_factory=dict)
     complete: bool = False
+    optimal_fallback: bool = False  # a plan of this step came from the optimal's safe fallback
+    degenerate_plan: bool = False   # the stabilizer had no executable plan (the walk fell)
+
+    @property
+    def hard_violations(self) -> list[str]:
+        return [v for v in self.violations if v in HARD_LIMITS]
 
 
 @dataclass
@@ -86,10 +104,13 @@ class WalkResult:
     fall_reason: str | None
     fall_step: int | None
     push: PushSpec | None
-    tol_m: float
+    tol_m: float | None = None
     tol_cycle_m: float = 0.05
     stop_speed_mps: float = math.nan
     n_steps: int | None = None  # stabilizer steps (the stop steps, if any, come after)
+    settle_steps: int = SETTLE_STEPS
+    #: impulse the plant received (ΔL_x [N·s], ΔL_y [N·s], ΔH [N·m·s]), channels it models
+    delivered_impulse_Ns: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def completed_steps(self) -> list[StepRecord]:
@@ -105,59 +126,80 @@ class WalkResult:
         last = self.steps[-1].i
         return last if self.n_steps is None else min(last, self.n_steps)
 
-    def _converged_from(self, first: int, last: int) -> int | None:
-        """Smallest step index k in [first, last] from which the walk is *steady near the
-        cycle*: every step start j ∈ [k, last] is within ``tol_m`` of the state at ``last``
-        (in p and q), and that steady state is within ``tol_cycle_m`` of (p_c, q_c) in q.
+    def _converged_from(self, first: int, last: int, window: int = 1,
+                        judge_last_step: bool = True) -> int | None:
+        """Smallest step index k in [first, last] from which the walk is *settled*: every step
+        j ∈ [k, last] starts within ``tol_cycle_m`` of q_c — the divergent component, whose
+        distance to q_c is the thesis's stability index (4-8) — and violates no
+        :data:`HARD_LIMITS` (``judge_last_step=False`` leaves out the violations of step
+        ``last``, e.g. a push step whose end the push disturbed); with ``tol_m`` set, also
+        within ``tol_m`` of the state at ``last`` in p and q (steady, a finer count of
+        convergence); None unless at least ``window`` steps qualify.
 
-        The thesis never quantifies "full stability" (spec ch3 A13): on the CWM/torso walker
+        The thesis never quantifies "full stability" (spec ch3 A13). On the CWM/torso walker
         the stabilizers settle on a periodic gait *near* the cycle (the Table 3-2 height and
-        angular-momentum oscillation bias q by a few cm per step), so convergence is judged
-        against the settled gait, with the cycle as a looser bound. On the SWM the settled
-        gait is the cycle itself.
+        angular-momentum oscillation bias q by a few cm per step), hence a band about q_c
+        rather than convergence onto it. The window of several steps keeps a gait that wanders
+        and happens to pass near q_c at the last step from counting as settled.
         """
         idx = {s.i: s for s in self.steps}
         ref = idx.get(last)
-        if ref is None or abs(ref.q0 - self.q_c) >= self.tol_cycle_m:
+        if ref is None:
             return None
+        tol = self.tol_m
         k = None
         for j in range(last, first - 1, -1):
             s = idx.get(j)
             if s is None:
                 return None
-            if abs(s.q0 - ref.q0) < self.tol_m and abs(s.p0 - ref.p0) < self.tol_m:
-                k = j
-            else:
+            ok = (abs(s.q0 - self.q_c) < self.tol_cycle_m
+                  and (tol is None or (abs(s.q0 - ref.q0) < tol and abs(s.p0 - ref.p0) < tol))
+                  and not (s.hard_violations if (j < last or judge_last_step) else ()))
+            if not ok:
                 break
+            k = j
+        if k is None or last - k + 1 < window:
+            return None
         return k
 
     @property
+    def _pushed(self) -> bool:
+        return bool(self.push and self.push.ratio > 0)
+
+    @property
     def steps_to_converge(self) -> int | None:
-        """Steps taken from the start until the walk is steady near the cycle (judged up to the
-        push step, see :meth:`_converged_from`); None if it never is or the walk fell."""
+        """Steps taken from the start until the walk is settled (:meth:`_converged_from`): to
+        the end of the run, over at least ``settle_steps`` steps, without a push; up to the
+        push step (whose start is still undisturbed) with one. None if it never is or fell."""
         if self.fell or not self.steps:
             return None
-        last = (self.push.step if self.push and self.push.ratio > 0 else self._last_walk_step)
-        k = self._converged_from(1, min(last, self.steps[-1].i))
+        if self._pushed:
+            k = self._converged_from(1, min(self.push.step, self.steps[-1].i),
+                                     judge_last_step=False)
+        else:
+            last = min(self._last_walk_step, self.steps[-1].i)
+            k = self._converged_from(1, last, self.settle_steps)
         return None if k is None else k - 1
 
     @property
     def steps_to_recover(self) -> int | None:
-        """Steps after the push step until the walk is steady near the cycle to the end."""
-        if self.fell or not self.push or self.push.ratio <= 0 or not self.steps:
+        """Steps after the push step until the walk is settled to the end of the run (over at
+        least ``settle_steps`` steps): k − push step for the first such step k."""
+        if self.fell or not self._pushed or not self.steps:
             return None
         last = min(self.steps[-1].i, self._last_walk_step)
         if last <= self.push.step:
             return None
-        k = self._converged_from(self.push.step + 1, last)
+        k = self._converged_from(self.push.step + 1, last, self.settle_steps)
         return None if k is None else k - self.push.step
 
     @property
     def recovered(self) -> bool:
-        """Did not fall and ends steady near the cycle (after the push, if any)."""
+        """Did not fall and ends settled (after the push, if any) over at least
+        ``settle_steps`` steps."""
         if self.fell or not self.steps:
             return False
-        if self.push and self.push.ratio > 0:
+        if self._pushed:
             return self.steps_to_recover is not None
         return self.steps_to_converge is not None
 
@@ -185,19 +227,50 @@ class WalkResult:
             "stopped": bool(self.stop_speed_mps < STOPPED_SPEED_MPS),
             "stop_speed_mps": self.stop_speed_mps,
             "push": asdict(self.push) if self.push else None,
+            "push_impulse_Ns": list(self.push.impulse_Ns) if self.push else [0.0, 0.0, 0.0],
+            "delivered_impulse_Ns": list(self.delivered_impulse_Ns),
+            "settle_steps": self.settle_steps,
+            "optimal_fallbacks": sum(s.optimal_fallback for s in self.steps),
+            # executed plans that broke T_min(L), V_max or L_max (:func:`unexecutable`),
+            # checked for the stabilizers that claim to respect the limits; a plan a
+            # stabilizer itself flags is refused, and the walk falls
+            "degenerate_plans": sum(s.info.get("degenerate_plans", 0) for s in self.steps),
+            "degenerate_plans_refused": sum(s.degenerate_plan for s in self.steps),
         }
 
     def step_table(self) -> list[dict]:
         keys = ("i", "z_i", "p0", "q0", "L", "T", "V_avg", "D1", "D2", "V_swing", "p_star",
-                "alpha", "saturated", "feasible", "violations")
+                "alpha", "saturated", "feasible", "violations", "optimal_fallback",
+                "degenerate_plan")
         return [{k: getattr(s, k) for k in keys} for s in self.steps]
 
 
-def push_wrench(push: PushSpec | None, step: int, t_mid: float) -> Wrench:
-    """The benchmark push as a CoM wrench if it acts at local time ``t_mid`` of ``step``."""
-    if push is None or push.ratio == 0.0 or not push.active(step, t_mid):
+def push_wrench(push: PushSpec | None, tau: float | None, h: float) -> Wrench:
+    """The push's mean CoM wrench over the tick [τ, τ + h) of the push clock τ (time since the
+    push step started; None before it): the pulse's force times the fraction of the tick inside
+    the pulse (:meth:`PushSpec.overlap_s`), so that the tick receives exactly its share of the
+    impulse."""
+    if push is None or tau is None or push.ratio == 0.0:
         return ZERO_WRENCH
-    return Wrench(push.force_x_N, push.force_z_N, push.torque_Nm)
+    o = push.overlap_s(tau, h)
+    if o == 0.0:
+        return ZERO_WRENCH
+    f = o / h
+    if f == 1.0:
+        return Wrench(push.force_x_N, push.force_z_N, push.torque_Nm)
+    return Wrench(f * push.force_x_N, f * push.force_z_N, f * push.torque_Nm)
+
+
+def unexecutable(d: StepDecision, L_prev: float, limits: Limits, omega: float) -> bool:
+    """True when the swing leg cannot carry out the plan (T_i, L_i) of ``d`` from the state it
+    was made for: T_i ≤ T_0, |L_i| > L_max, T_i < T_min(L_i) (2-27) or a predicted
+    |V̄_swing| > V_max (3-41), each beyond a relative round-off of 1e-9."""
+    T, L, e = d.T, d.L, 1e-9
+    if not T > limits.T_0 or abs(L) > limits.L_max * (1 + e) or \
+            T < limits.T_min(L) * (1 - e) or not math.isfinite(T + L):
+        return True
+    V = float(swing_speed(d.p0, d.q0, L_prev, L, T, omega, limits.T_0))
+    return not abs(V) <= limits.V_max * (1 + e)
 
 
 def _violations(rec: StepRecord, limits: Limits) -> list[str]:
@@ -216,8 +289,8 @@ def _violations(rec: StepRecord, limits: Limits) -> list[str]:
 
 
 def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: int = 20,
-         push: PushSpec | None = None, *, tol_m: float = 0.02, tol_cycle_m: float = 0.05,
-         record_signals: bool = True,
+         push: PushSpec | None = None, *, tol_m: float | None = None, tol_cycle_m: float = 0.05,
+         settle_steps: int = SETTLE_STEPS, record_signals: bool = True,
          progress: bool = False, max_step_s: float = 5.0, stop_s: float = 0.0,
          stop_gain: float = 1.0) -> WalkResult:
     """Walk ``plant`` under ``stabilizer`` for ``n_steps`` steps from ``init``.
@@ -227,10 +300,15 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         stabilizer: any :class:`~pinwalk.stabilizers.base.StepStabilizer`.
         init: initial state (thesis Table 3-1/3-2).
         n_steps: number of steps to complete, ≥ 1.
-        push: optional benchmark push (Table 3-2), applied as a CoM wrench.
-        tol_m: convergence tolerance on the step-to-step settling of p and q [m] (the thesis
-            gives none, spec ch3 A13 / ch4 §2.5).
-        tol_cycle_m: the settled q_{i,0} must be this close to q_c [m].
+        push: optional benchmark push (Table 3-2), applied as a CoM wrench: a pulse in time
+            from ``push.t_start_s`` after the push step started, across touchdowns.
+        tol_m: optional steadiness tolerance: every settled step start also within this
+            distance of the last one in p and q [m] (default None: not required; the thesis
+            gives no tolerance, spec ch3 A13 / ch4 §2.5).
+        tol_cycle_m: every settled q_{i,0} must be this close to q_c [m] (default 0.05, a
+            quarter of the benchmark q_c = 0.2 m).
+        settle_steps: a walk ends settled when at least this many last steps are settled
+            (:meth:`WalkResult._converged_from`), ≥ 1.
         record_signals: keep every tick's signals (off for fast sweeps).
         progress: show a progress bar on stderr for runs longer than a second.
         max_step_s: a step longer than this is a fall ("stalled").
@@ -243,6 +321,10 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     check_range("n_steps", n_steps, 1, 1e6)
     check_range("stop_s", stop_s, 0.0, 60.0, unit="s")
     check_range("stop_gain", stop_gain, 0.0, 100.0, lo_open=True)
+    check_range("settle_steps", settle_steps, 1, 1e6)
+    check_range("tol_cycle_m", tol_cycle_m, 0.0, 100.0, lo_open=True, unit="m")
+    if tol_m is not None:
+        check_range("tol_m", tol_m, 0.0, 100.0, lo_open=True, unit="m")
     if isinstance(n_steps, bool) or int(n_steps) != n_steps:
         raise ParameterError(f"n_steps = {n_steps!r} must be a whole number of steps >= 1")
     if push is not None and push.ratio > 0 and push.step > n_steps:
@@ -259,6 +341,12 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     L_prev = init.L_prev
     i, t, t_i = 1, 0.0, 0.0
     steps: list[StepRecord] = []
+    pushing = push is not None and push.ratio > 0
+    tau: float | None = None   # push clock: time since the push step started (None before)
+    # impulse received, per channel the plant models (the SWM ignores the vertical/angular ones)
+    ignored = getattr(plant, "ignored_channels", ())
+    J_got = [0.0, 0.0, 0.0]
+    last_d = None
     # signals: one row per tick (the loop's signals, then the plant's extra ones), split into
     # arrays per signal at the end
     rows: list[tuple] = []
@@ -270,6 +358,46 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         rec = StepRecord(i=i, z_i=z_i, t_start_s=t, p0=s - m.xd / w, q0=s + m.xd / w, x0=m.x)
         steps.append(rec)
         return rec
+
+    counts = {"optimal_fallback_plans": 0, "degenerate_plans": 0}  # of the current step
+
+    checks_plans = getattr(stabilizer, "respects_limits", False)
+
+    def executed(d: StepDecision) -> bool:
+        """Count the flags of a decision about to be executed for the first time in this step
+        (a held decision counts once, a continuously re-made one once per tick); False for a
+        plan its stabilizer flags degenerate, which is never executed: no step the legs can
+        make exists, and the walk ends as a fall. For a stabilizer that claims to respect the
+        limits, every executed plan is checked here as well (:func:`unexecutable`)."""
+        info = d.info
+        if info.get("degenerate"):
+            rec.degenerate_plan = True
+            return False
+        if info.get("optimal_fallback"):
+            rec.optimal_fallback = True
+            counts["optimal_fallback_plans"] += 1
+        if checks_plans and unexecutable(d, L_prev, limits, w):
+            counts["degenerate_plans"] += 1
+        return True
+
+    def close_counts() -> None:
+        rec.info.update((k, v) for k, v in counts.items() if v)
+        counts.update(dict.fromkeys(counts, 0))
+
+    def push_tick(h: float) -> Wrench:
+        """The push's wrench over the next tick of length h; advances the push clock."""
+        nonlocal tau
+        if tau is None:
+            return ZERO_WRENCH
+        wr = push_wrench(push, tau, h)
+        tau += h
+        if not wr.is_zero:
+            J_got[0] += wr.fx * h
+            J_got[1] += wr.fy * h
+            J_got[2] += wr.tau * h
+        elif tau >= push.t_end_s:
+            tau = None   # the pulse is over
+        return wr
 
     def log(m, plan_dz: float, wrench: Wrench) -> None:
         nonlocal extra_keys
@@ -290,6 +418,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     # state (reset, advance, touchdown) and used until the next one
     m = plant.measure()
     rec = start_step(m)
+    if pushing and push.step == 1:
+        tau = 0.0
     if record_signals:
         log(m, 0.0, ZERO_WRENCH)
     bar_total = n_steps
@@ -314,6 +444,7 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 rec.alpha, rec.gains = d.alpha, dict(d.gains)
                 rec.saturated, rec.feasible, rec.info = d.saturated, d.feasible, dict(d.info)
                 rec.info["L_plan"], rec.info["T_plan"] = d.L, d.T
+                close_counts()
                 extra = plant.step_extra()
                 rec.violations = _violations(rec, limits) + list(extra.pop("violations", []))
                 rec.info.update(extra)
@@ -336,12 +467,22 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 t_i = 0.0
                 m = plant.measure()
                 rec = start_step(m)
+                last_d = None
+                if pushing and i == push.step:
+                    tau = 0.0
                 continue
             if t_i > max_step_s:
                 fall_reason = f"stalled: step {i} lasted more than {max_step_s:g} s"
                 break
             h = min(plant.dt, plan.T - t_i) if plant.variable_dt else plant.dt
-            wrench = push_wrench(push, i, t_i + 0.5 * h)
+            if d is not last_d:
+                last_d = d
+                if (d.info or checks_plans) and not executed(d):
+                    fall_reason = (f"no executable step: from (p, q) = ({d.p0:.3g}, "
+                                   f"{d.q0:.3g}) m the stabilizer found no (T, L) within "
+                                   f"T_min(L), V_max and L_max")
+                    break
+            wrench = push_tick(h)
             plant.advance(z_i + plan.dz, z_i, t_i, h, wrench, plan)
             t_i += h
             t += h
@@ -355,6 +496,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                 fall_reason = (f"diverged: |x - z_i| = {abs(m.x - z_i):.3g} m, "
                                f"|xd| = {abs(m.xd):.3g} m/s")
                 break
+    if not rec.complete:
+        close_counts()
     stop_speed = math.nan
     if stopping and fall_reason is None:
         stand = StepDecision(L=0.0, T=math.inf, p0=math.nan, q0=math.nan)
@@ -363,12 +506,13 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
         while t_i < stop_s - 1e-12:
             dz = stabilizer.cop_offset(StepState(m.x, m.xd, z_i, t_i, i + 1, L_prev), stand)
             h = min(plant.dt, stop_s - t_i) if plant.variable_dt else plant.dt
-            plant.advance(z_i + dz, z_i, t_i, h, ZERO_WRENCH, StepPlan(stand, dz))
+            wrench = push_tick(h)
+            plant.advance(z_i + dz, z_i, t_i, h, wrench, StepPlan(stand, dz))
             t_i += h
             t += h
             m = plant.measure()
             if record_signals:
-                log(m, dz, ZERO_WRENCH)
+                log(m, dz, wrench)
             if plant.fallen:
                 fall_reason = plant.fall_reason
                 break
@@ -384,4 +528,6 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                       T_c=stabilizer.T_c, steps=steps, signals=signals, fell=fell,
                       fall_reason=fall_reason, fall_step=i if fell else None, push=push,
                       tol_m=tol_m, tol_cycle_m=tol_cycle_m, stop_speed_mps=stop_speed,
-                      n_steps=n_steps)
+                      n_steps=n_steps, settle_steps=settle_steps,
+                      delivered_impulse_Ns=tuple(0.0 if c in ignored else v for c, v in
+                                                 zip(("fx", "fy", "tau"), J_got, strict=True)))

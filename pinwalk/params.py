@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 from .errors import CycleInfeasibleError, ParameterError, check_range
 
-__all__ = ["WalkerParams", "Limits", "Cycle", "PushSpec"]
+__all__ = ["WalkerParams", "Limits", "Cycle", "PushSpec", "PUSH_SNAP_S"]
 
 
 @dataclass(frozen=True)
@@ -115,17 +115,27 @@ class Cycle:
             )
 
 
+#: an overlap of a tick with the pulse shorter than this is round-off of the accumulated push
+#: clock (1000 additions of 1 ms are off by ~1e-13 s), not a piece of the pulse [s]
+PUSH_SNAP_S = 1e-9
+
+
 @dataclass(frozen=True)
 class PushSpec:
-    """The Table 3-2 benchmark push, scaled by ``ratio``.
+    """The Table 3-2 benchmark push, scaled by ``ratio``: a physical event in time.
 
     100 % is ΔL_x = +10 N·s, ΔL_y (up) = −10 N·s, ΔH = −10 N·m·s (clockwise), applied as a
-    rectangular pulse at local time ``t_start_s`` of step ``step`` for ``duration_s``.
+    rectangular pulse (spec ch3 §7.1 [ASSUMPTION]) that starts ``t_start_s`` after the start of
+    step ``step`` and lasts ``duration_s`` *of time*, whatever the steps do: a step that ends
+    before the pulse is over does not end the pulse, so the whole impulse is delivered (a
+    controller cannot dodge part of it by ending the push step early). The walking loop keeps
+    the push clock τ (time since step ``step`` started) and gives each tick [τ, τ + h) the
+    pulse's mean force over the tick (:meth:`overlap_s`), so the delivered impulse is exact.
 
     Attributes:
         ratio: multiple of the benchmark impulse, ≥ 0.
         step: 1-based index of the step in which the push starts, ≥ 1.
-        t_start_s: local time in that step at which the push starts [s], ≥ 0.
+        t_start_s: time after the start of that step at which the push starts [s], ≥ 0.
         duration_s: pulse length [s], > 0.
         impulse_x_Ns, impulse_z_Ns, impulse_pitch_Nms: the 100 % impulses. The thesis's
             angular impulse is counter-clockwise positive in the X-forward/Y-up plane.
@@ -160,6 +170,22 @@ class PushSpec:
         """Thesis-convention (counter-clockwise positive) torque of the pulse [N·m]."""
         return self.ratio * self.impulse_pitch_Nms / self.duration_s
 
-    def active(self, step: int, t_i: float) -> bool:
-        """True while the pulse acts: step index ``step`` and t_start ≤ t_i < t_start + duration."""
-        return step == self.step and self.t_start_s <= t_i < self.t_start_s + self.duration_s
+    @property
+    def impulse_Ns(self) -> tuple[float, float, float]:
+        """The whole impulse (ΔL_x [N·s], ΔL_y [N·s], ΔH [N·m·s]) at this ratio."""
+        return (self.ratio * self.impulse_x_Ns, self.ratio * self.impulse_z_Ns,
+                self.ratio * self.impulse_pitch_Nms)
+
+    @property
+    def t_end_s(self) -> float:
+        """Push-clock time at which the pulse ends [s]."""
+        return self.t_start_s + self.duration_s
+
+    def overlap_s(self, tau: float, h: float) -> float:
+        """Time [s] of the tick [τ, τ + h) inside the pulse [t_start, t_start + duration);
+        τ is the push clock (time since step ``step`` started). Overlaps within
+        :data:`PUSH_SNAP_S` of 0 or of h are snapped to 0 or h (round-off of τ)."""
+        o = min(tau + h, self.t_end_s) - max(tau, self.t_start_s)
+        if o <= PUSH_SNAP_S:
+            return 0.0
+        return h if o >= h - PUSH_SNAP_S else o
