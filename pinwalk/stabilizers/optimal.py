@@ -47,6 +47,19 @@ warm-started solve that fails is retried from (T_c, L_c). Without convergence
 the answer is the best feasible iterate seen (lowest U among iterates satisfying every hard
 constraint), or the last iterate if none was, with ``info["converged"] = False``.
 
+Safe fallback [not in thesis]: a plan is never executed just because the solver stopped. When
+the line search fails, or the answer breaks a hard constraint, :meth:`safe_plan` replaces it
+by the solution of the thesis's constrained problem (4-8)/(4-9) on a grid: among the points of
+a (T, L) grid (:data:`FALLBACK_GRID`: T from T_0 + 5 ms to 3 T_c in 5 ms, L over ±L_max in
+1 cm) and the solver's answer that satisfy every hard constraint (4-34) (and h_6), the one with
+the lowest goal part of U, Σ R_i GF_i (4-12)/(4-13) with the weights of (4-10) (exact ties: the
+point nearest (T_c, L_c)). If no such point exists (the state is beyond the controller's reach),
+the executable points — |L| ≤ L_max, T ≥ T_min(L), |V̄_swing| ≤ V_max: a plan the swing leg
+can carry out — with the smallest leg-distance excess max(|D_1|, |D_2|) − L_max/2; if there is
+none of those either, the point with the smallest largest relative excess over all limits.
+``info["optimal_fallback"]`` flags such a plan (with ``fallback_rule``), and
+``info["degenerate"]`` any final plan that is not executable (then no grid point was).
+
 Weights and margins the thesis leaves open (spec A4), chosen here (all in :data:`DEFAULTS`):
 
 =================  ============  =============================================================
@@ -88,14 +101,20 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ..errors import ParameterError, check_finite, check_range
+from ..lipm.step import leg_distances, swing_speed
 from ..params import Cycle, Limits, WalkerParams
 from .base import StepDecision, StepStabilizer
 
 __all__ = ["OptimalStabilityController", "closed_form_step", "goal_function",
-           "penalty_function", "DEFAULTS", "EIG_MODES"]
+           "penalty_function", "DEFAULTS", "EIG_MODES", "FALLBACK_GRID"]
 
 EIG_MODES = ("abs", "clip")
+
+#: the safe-fallback grid: T step [s], T upper end as a multiple of T_c, L step [m]
+FALLBACK_GRID = {"dT_s": 0.005, "T_hi_over_T_c": 3.0, "dL_m": 0.01}
 
 DEFAULTS: dict[str, float] = {
     "R1": 1.0, "r": 0.5, "dg1": 0.05, "dg2": 0.1, "dg3": 0.1, "C": 1000.0,
@@ -154,6 +173,8 @@ class OptimalStabilityController(StepStabilizer):
     """
 
     name = "optimal"
+    #: its plans must be executable (the walking loop checks every one it executes)
+    respects_limits = True
 
     def __init__(self, cycle: Cycle | None = None, walker: WalkerParams | None = None,
                  limits: Limits | None = None, replan: str = "touchdown", *,
@@ -246,6 +267,108 @@ class OptimalStabilityController(StepStabilizer):
         if self.enforce_T_min:
             ok = ok and c["T_margin"] >= 0.0
         return ok
+
+    def executable(self, T: float, L: float, p0: float, q0: float, L_prev: float) -> bool:
+        """True when the swing leg can carry out (T, L): T > T_0, |L| ≤ L_max,
+        T ≥ T_min(L) = |L|/V_max + T_0 (2-27) and |V̄_swing| ≤ V_max (3-41). A plan that is not
+        is *degenerate* (e.g. T = T_0 with a swing speed of hundreds of m/s)."""
+        if not (T > self.T_0 and math.isfinite(T) and math.isfinite(L)):
+            return False
+        c = self.constraint_values(T, L, p0, q0, L_prev)
+        return (abs(L) <= self.L_max and c["T_margin"] >= 0.0
+                and abs(c["V_swing"]) <= self.V_max)
+
+    def _grid(self, p0: float, q0: float, L_prev: float,
+              candidate: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+        """The (T, L) points of :data:`FALLBACK_GRID` (and ``candidate``) with their predicted
+        q_{+1,0} (2-19), constraint quantities (3-41), goal part of U (4-12)/(4-13) and
+        feasibility masks: ``executable`` (L_max, T_min(L), V_max) and ``hard`` (also D_1, D_2,
+        and L_min if set)."""
+        g = FALLBACK_GRID
+        T0, Lm, Vm, w = self.T_0, self.L_max, self.V_max, self.omega
+        n_T = int(round((g["T_hi_over_T_c"] * self.T_c - T0) / g["dT_s"]))
+        n_L = int(round(2.0 * Lm / g["dL_m"]))
+        Tg = T0 + g["dT_s"] * np.arange(1, n_T + 1)
+        Lg = np.linspace(-Lm, Lm, n_L + 1)
+        T, L = (a.ravel() for a in np.meshgrid(Tg, Lg, indexing="ij"))
+        T_r, L_r = self._swing_speed_roots(p0, q0, L_prev, Tg, Lg)
+        T, L = np.append(T, T_r), np.append(L, L_r)
+        if candidate is not None and candidate[0] > T0 and all(map(math.isfinite, candidate)):
+            T, L = np.append(T, candidate[0]), np.append(L, candidate[1])
+        with np.errstate(over="ignore", invalid="ignore"):
+            D1, D2 = leg_distances(p0, q0, L, T, w)
+            V = swing_speed(p0, q0, L_prev, L, T, w, T0)
+            T_margin = T - (np.abs(L) / Vm + T0)
+            W1, W2, W3 = self.weights(p0, q0)
+            q_next = q0 * np.exp(w * T) - L                   # g_1 (4-33), (2-19)
+            r1 = q_next - self.q_c
+            goal = 0.5 * (W1 * r1 * r1 + W2 * (T - self.T_c) ** 2 + W3 * (L - self.L_c) ** 2)
+        executable = ((np.abs(L) <= Lm) & (T_margin >= 0.0) & (np.abs(V) <= Vm)
+                      & np.isfinite(goal))
+        d_excess = np.maximum(np.abs(D1), np.abs(D2)) - 0.5 * Lm
+        hard = executable & (d_excess <= 0.0)
+        if self.L_min is not None:
+            hard &= np.abs(L) >= self.L_min
+        return {"T": T, "L": L, "q_next": q_next, "goal": goal, "V": V, "T_margin": T_margin,
+                "d_excess": d_excess, "executable": executable, "hard": hard}
+
+    def _swing_speed_roots(self, p0: float, q0: float, L_prev: float, Tg: np.ndarray,
+                           Lg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T, L): per step length of ``Lg`` whose predicted swing speed (3-41) changes sign
+        over (T_0, max ``Tg``], the first step time where it does (bisection to 1e-10 s).
+
+        V̄_swing(T) = [L_{i−1} + L − Δx(T)]/(T − T_0) is ±∞ just after T_0 and changes sign
+        where the body's travel Δx catches up with the foot's, so step times near that zero
+        are executable as far as V_max goes; a grid of finite step can jump over the
+        |V̄| ≤ V_max band (it is narrow where T − T_0 is small), the roots cannot."""
+        w, T0 = self.omega, self.T_0
+        Ta = np.concatenate([[T0 + 1e-9], Tg])
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            sg = np.nan_to_num(np.sign(swing_speed(p0, q0, L_prev, Lg[None, :], Ta[:, None],
+                                                   w, T0)))
+        change = sg[:-1] * sg[1:] < 0.0
+        cols = np.flatnonzero(change.any(axis=0))
+        k = np.argmax(change[:, cols], axis=0)
+        lo, hi, s_lo, Lc = Ta[k], Ta[k + 1], sg[k, cols], Lg[cols]
+        for _ in range(40):
+            mid = 0.5 * (lo + hi)
+            with np.errstate(over="ignore", invalid="ignore"):
+                same = np.sign(swing_speed(p0, q0, L_prev, Lc, mid, w, T0)) == s_lo
+            lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
+        return 0.5 * (lo + hi), Lc
+
+    def lowest_next_q(self, p0: float, q0: float, L_prev: float) -> float | None:
+        """Smallest predicted q_{+1,0} [m] over the hard-feasible points of the fallback grid
+        (None if there is none): if it is not below q0, no once-per-step plan within the
+        limits lowers q from this state."""
+        G = self._grid(p0, q0, L_prev)
+        return float(G["q_next"][G["hard"]].min()) if G["hard"].any() else None
+
+    def safe_plan(self, p0: float, q0: float, L_prev: float,
+                  candidate: tuple[float, float] | None = None) -> tuple[float, float, str]:
+        """The safe fallback plan (T, L, rule) of the module docstring: the best point of the
+        (T, L) grid :data:`FALLBACK_GRID` (and ``candidate``) under (4-8)/(4-9)'s hard
+        constraints, by the goal part of U (4-12)/(4-13); rule is "hard_feasible",
+        "executable" (no hard-feasible point: smallest leg-distance excess) or "least_excess"
+        (not even an executable point)."""
+        G = self._grid(p0, q0, L_prev, candidate)
+        T, L, goal, d_excess = G["T"], G["L"], G["goal"], G["d_excess"]
+        near = ((T - self.T_c) / self.options["dg2"]) ** 2 + \
+            ((L - self.L_c) / self.options["dg3"]) ** 2
+        if G["hard"].any():
+            rule, ok, keys = "hard_feasible", G["hard"], (near, goal)
+        elif G["executable"].any():
+            rule, ok, keys = "executable", G["executable"], (near, goal, d_excess)
+        else:
+            with np.errstate(invalid="ignore"):
+                worst = np.nanmax(np.vstack([np.abs(L) / self.L_max - 1.0,
+                                             -G["T_margin"] / self.T_c,
+                                             np.abs(G["V"]) / self.V_max - 1.0,
+                                             d_excess / (0.5 * self.L_max)]), axis=0)
+            rule, ok, keys = "least_excess", np.isfinite(worst), (near, goal, worst)
+        idx = np.flatnonzero(ok)
+        best = idx[np.lexsort(tuple(k[idx] for k in keys))[0]]   # last key is the primary
+        return float(T[best]), float(L[best]), rule
 
     def index(self, T: float, L: float, p0: float, q0: float, L_prev: float,
               weights: tuple[float, float, float] | None = None) -> float:
@@ -519,9 +642,19 @@ class OptimalStabilityController(StepStabilizer):
             if info2["U"] < info["U"]:
                 T, L, info = T2, L2, info2
         feasible = self.hard_feasible(T, L, p0, q0, L_prev)
+        if info["reason"] == "line_search" or not feasible:
+            # never execute what a failed solve left behind: the safe plan (module docstring)
+            solver_plan = (T, L)
+            T, L, rule = self.safe_plan(p0, q0, L_prev, solver_plan if feasible else None)
+            info = dict(info, optimal_fallback=True, fallback_rule=rule,
+                        solver_plan=solver_plan)
+            feasible = self.hard_feasible(T, L, p0, q0, L_prev)
+        if not self.executable(T, L, p0, q0, L_prev):
+            info = dict(info, degenerate=True)
         # warm-start the next solve only from a converged, feasible answer: a start stuck at
         # T ≈ T_0 (where h_5 is singular) would trap the next solves
-        self._warm = (T, L) if (info["converged"] and feasible) else None
+        self._warm = (T, L) if (info["converged"] and feasible
+                                and not info.get("optimal_fallback")) else None
         e = q0 - self.q_c
         q_next = q0 * math.exp(self.omega * T) - L
         alpha = (q_next - self.q_c) / e if e != 0.0 else 0.0
