@@ -9,7 +9,9 @@ robot, ``--robot talos`` / ``talos_legs``) and reports, with plainly named figur
   worst error over 20 steps of steady walking (from the cycle);
 * ``convergence``: steps to converge from the same perturbed start on the robot and the SWM;
 * ``push_tolerance``: the maximum tolerated push ratio (Table 3-2 push, scaled to the plant's
-  mass) on the robot beside the torso walker's and the thesis's (bisection to ``resolution``);
+  mass) on the robot beside the torso walker's and the thesis's: the largest ratio of the scan
+  0, ``resolution``, …, ``max_ratio`` up to which every ratio is recovered (a scan, not a
+  bisection: "recovered" need not be monotone in the push);
   the torso walker is the thesis's (h = 1 m, 50 kg, thesis stabilizers) for every robot;
 * ``principal_equation``: the CoP of the contact forces against the Principal Equation (2-2)
   evaluated from Pinocchio's centroidal momentum rate, along the whole walk;
@@ -50,6 +52,12 @@ __all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking
 THESIS_PUSH = {"s1": 0.9, "s2": 0.5, "s3": 1.3, "s4": 1.4, "optimal": 1.2}
 
 
+#: steadiness tolerance of the convergence count [m]: a perturbed start (q + 3.2 cm) is inside
+#: the benchmark's ±5 cm band from the first step, so "converged" here also asks every later
+#: step start to be within 2 cm of the last one in p and q
+CONVERGE_TOL_M = 0.02
+
+
 @dataclass(frozen=True)
 class CompareConfig:
     """Settings of the comparison.
@@ -60,8 +68,8 @@ class CompareConfig:
             CoM velocity raised by this [m/s] (q raised by perturb_xd/ω = 3.2 cm). At 0.15 m/s
             the deadbeat S2/S4 ask the robot for a 0.69 m first step (a 1.19 m swing in
             0.35 s) and it falls — a robot limit, reported, not hidden.
-        push: also bisect the maximum tolerated push ratio (expensive on the robot).
-        resolution, max_ratio: of the push bisection.
+        push: also scan for the maximum tolerated push ratio (expensive on the robot).
+        resolution, max_ratio: of the push scan (grid 0, resolution, …, max_ratio).
         optimal_replan: replanning of the optimal controller (continuous: its U(T, L, t)).
         robot: registered robot name (:data:`pinwalk.robots.ROBOTS`); its gait comes from
             ``robots.walker_for/cycle_for/limits_for``.
@@ -140,23 +148,24 @@ def _perturbed(st, dxd: float) -> InitialState:
 
 
 def _max_push(make_plant, name: str, cfg: CompareConfig, mass_kg: float,
-              gait: dict | None = None) -> float:
-    """Bisection of the largest tolerated push ratio (of the mass-scaled Table 3-2 push)."""
-    def ok(r: float) -> bool:
+              gait: dict | None = None) -> float | None:
+    """Largest push ratio (of the mass-scaled Table 3-2 push) of the scan 0, resolution, …,
+    max_ratio such that every ratio up to it is recovered (None if not even the unpushed walk
+    is); the scan stops at the first failure, which fixes the answer."""
+    from .reproduce import max_push_ratio
+
+    n = int(math.floor(cfg.max_ratio / cfg.resolution + 1e-9))
+    ratios = [round(k * cfg.resolution, 9) for k in range(n + 1)]
+    rec = []
+    for r in ratios:
         st = _stab(name, cfg, gait)
         init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
-        push = PushSpec(ratio=r * mass_kg / 50.0, step=7)
-        return walk(make_plant(), st, init, cfg.n_steps, push, record_signals=False).recovered
-
-    lo, hi = 0.0, 0.5
-    while ok(hi):
-        lo, hi = hi, min(2 * hi, cfg.max_ratio)
-        if lo >= cfg.max_ratio:
-            return lo
-    while hi - lo > cfg.resolution + 1e-9:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-    return round(lo, 3)
+        push = PushSpec(ratio=r * mass_kg / 50.0, step=7) if r > 0 else None
+        rec.append(walk(make_plant(), st, init, cfg.n_steps, push,
+                        record_signals=False).recovered)
+        if not rec[-1]:
+            break
+    return max_push_ratio(ratios[:len(rec)], rec)
 
 
 def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dict:
@@ -202,10 +211,11 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
     for name in cfg.stabilizers:
         stab = _stab(name, cfg, gait)
         init = _perturbed(stab, cfg.perturb_xd)
+        # convergence counted finely: also steady within CONVERGE_TOL_M in p and q
         rr = walk(make_robot_plant(), stab, init, cfg.n_steps, record_signals=False,
-                  progress=progress)
+                  progress=progress, tol_m=CONVERGE_TOL_M)
         rs = walk(SwmPlant(walker, mass_kg=M), _stab(name, cfg, gait), init, cfg.n_steps,
-                  record_signals=False)
+                  record_signals=False, tol_m=CONVERGE_TOL_M)
         conv[name] = {"robot": rr.steps_to_converge, "swm": rs.steps_to_converge,
                       "robot_fell": rr.fell, "within_one_step": (
                           rr.steps_to_converge is not None and rs.steps_to_converge is not None

@@ -1,12 +1,13 @@
 """Push-recovery maps: horizontal impulse × push time within the step → recovered or not.
 
 A *case* is one walk: ``n_steps`` steps from ``init`` with a rectangular horizontal push of
-impulse ``J`` [N·s] (signed: > 0 forward) and duration ``duration_s`` starting at local time
-``t0`` [s] of step ``push_step`` — the :class:`~pinwalk.params.PushSpec` semantics of
-:func:`pinwalk.gait.walk` (force J/d; the pulse acts only inside step ``push_step``, on the
-ticks whose mid-point lies in [t0, t0 + d); a pulse starting after that step has ended is never
-applied, and is reported with ``applied < 1``). A case is *recovered* exactly when
-``walk(...).recovered`` is (no fall; the last step starts with |q_{n,0} − q_c| < tol_cycle_m).
+impulse ``J`` [N·s] (signed: > 0 forward) and duration ``duration_s`` starting ``t0`` [s] after
+step ``push_step`` started — the :class:`~pinwalk.params.PushSpec` semantics of
+:func:`pinwalk.gait.walk` (force J/d, a pulse in time: it continues across a touchdown if the
+step ends first, so the whole impulse is delivered — ``applied`` = 1 — unless the walk falls
+before it is over). A case is *recovered* exactly when ``walk(...).recovered`` is (no fall;
+the last ``settle_steps`` = 5 step starts within ``tol_cycle_m`` of q_c — and within ``tol_m``
+of the last one if that is set — and without a hard-limit violation).
 
 Two engines give the same verdicts:
 
@@ -14,11 +15,11 @@ Two engines give the same verdicts:
   the same walk (computed once). From the push step on, the stepping laws (S2, S3, S4 and the
   baselines) are integrated in closed form per step: the SWM flow is exact,
   ``p(t) = c + (p₀ − c)e^{−ωt}``, ``q(t) = c + (q₀ − c)e^{ωt}`` about the pivot offset c, and the
-  push is the constant pivot shift ``c = −F/(Mω²)`` over the ticks it acts on (2-39). S1 moves
+  push is the constant pivot shift ``c = −F/(Mω²)`` over the ticks it acts on (2-39) — times
+  the overlap fraction on the first and last tick, as the walking loop applies it. S1 moves
   the CoP by a saturated feedback, which has no closed form under saturation: it is stepped on
   the same 1 ms ticks as the plant (zero-order hold of Δz, exact flow per tick), across cases;
-  cases whose verdict is settled (the error unsaturated and inside the tolerance — it then
-  decays monotonically — or fallen) leave the batch.
+  fallen cases leave the batch.
 * ``"walk"`` — anything else (the torso walker, the optimal controller, continuous replanning,
   later the multibody robot): :func:`pinwalk.gait.walk` per case in a process pool.
 
@@ -50,14 +51,14 @@ import numpy as np
 
 from .errors import ParameterError, check_choice, check_range
 from .gait import DIVERGED_DISTANCE_M, DIVERGED_SPEED_MPS
-from .params import PushSpec
+from .params import PUSH_SNAP_S, PushSpec
 from .plants.base import InitialState
 from .progress import Progress
 
 __all__ = ["Grid", "SweepConfig", "decide_batch", "simulate_swm_batch", "run_sweep",
            "sweep", "summarize", "add_cli", "VECTOR_STABILIZERS", "FORMAT_VERSION"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2   # 2: the push is a pulse in time; "recovered" over a window of steps
 #: stabilizers with a vectorised law (the optimal controller is scalar only)
 VECTOR_STABILIZERS = ("s1", "s2", "s3", "s4", "capture_point", "dcm_qp")
 #: plants the vectorised engine models
@@ -143,7 +144,8 @@ class SweepConfig:
         duration_s: push pulse length [s]. init: "cycle" (start on the desired cycle) or
             "benchmark" (the Table 3-1/3-2 start of the stabilizer; the baselines use S4's).
         replan: "touchdown" or "continuous". dt: plant tick [s].
-        tol_m, tol_cycle_m: the convergence tolerances of :func:`pinwalk.gait.walk`.
+        tol_m, tol_cycle_m: the convergence tolerances of :func:`pinwalk.gait.walk` (tol_m
+            None: no steadiness requirement).
         engine: "auto" (vector where possible), "vector" or "walk".
     """
 
@@ -156,7 +158,7 @@ class SweepConfig:
     init: str = "cycle"
     replan: str = "touchdown"
     dt: float = 1e-3
-    tol_m: float = 0.02
+    tol_m: float | None = None
     tol_cycle_m: float = 0.05
     engine: str = "auto"
 
@@ -289,23 +291,53 @@ def _flow(b: _Batch, t, c, w: float, live) -> None:
     b.q = np.where(live, q, b.q)
 
 
-def _window(T: float, dt: float, t0: np.ndarray, d: float):
-    """Push window [a, b) of :meth:`PushSpec.active` on the ticks of a step of length T."""
-    starts, hs = _tick_grid(T, dt)
-    mids = starts + 0.5 * hs
-    ia = np.searchsorted(mids, t0, side="left")
-    ib = np.searchsorted(mids, t0 + d, side="left")
-    ends = np.append(starts, T)
-    return ends[ia], ends[ib], ia, ib, starts, hs
+def _snap(o: np.ndarray, h) -> np.ndarray:
+    """Tick overlap with the pulse as the walking loop counts it (:meth:`PushSpec.overlap_s`:
+    within :data:`~pinwalk.params.PUSH_SNAP_S` of 0 or h, snapped)."""
+    o = np.where(o <= PUSH_SNAP_S, 0.0, o)
+    return np.where(o >= h - PUSH_SNAP_S, h, o)
+
+
+def _push_segments(T, a, b, dt: float):
+    """The pulse [a, b) (local step time, per case) on the ticks of steps of length T (per
+    case: ticks k·dt, the last one shortened to end at T), as the walking loop gives it: the
+    first and last touched ticks carry the pulse's force times their overlap fraction, the
+    ticks between the full force. Returns (s_a, e_a, f_a, e_b0, s_b, e_b, f_b): untouched
+    [0, s_a), tick [s_a, e_a) at fraction f_a, full ticks [e_a, s_b), tick [s_b, e_b) at f_b
+    (empty when the pulse touches one tick), untouched [e_b, T)."""
+    a = np.clip(a, 0.0, T)
+    b = np.clip(b, 0.0, T)
+    on = b > a
+    ka = np.floor(a / dt + 1e-9)
+    kb = np.maximum(np.ceil(b / dt - 1e-9) - 1.0, ka)
+    s_a = np.where(on, np.minimum(ka * dt, T), T)
+    e_a = np.where(on, np.minimum((ka + 1.0) * dt, T), T)
+    s_b = np.where(on & (kb > ka), np.minimum(kb * dt, T), e_a)
+    e_b = np.where(on & (kb > ka), np.minimum((kb + 1.0) * dt, T), e_a)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f_a = np.where(on, _snap(np.minimum(e_a, b) - np.maximum(s_a, a), e_a - s_a)
+                       / np.where(e_a > s_a, e_a - s_a, 1.0), 0.0)
+        f_b = np.where(on & (kb > ka), _snap(np.minimum(e_b, b) - np.maximum(s_b, a),
+                                             e_b - s_b) / np.where(e_b > s_b, e_b - s_b, 1.0),
+                       0.0)
+    return s_a, e_a, f_a, s_b, e_b, f_b
 
 
 def simulate_swm_batch(cfg: SweepConfig, J, t0) -> dict[str, np.ndarray]:
     """Verdicts of ``walk(SwmPlant, stabilizer, init, n_steps, push(J, t0))`` for arrays of
     impulses ``J`` [N·s] and push times ``t0`` [s], computed together (module docstring).
 
+    The push is a pulse in time from ``t0`` after the push step started, across touchdowns
+    (:class:`~pinwalk.params.PushSpec`). The verdict is :attr:`pinwalk.gait.WalkResult.
+    recovered`: no fall, and the last ``settle_steps`` step starts (after the push step) all
+    within ``tol_cycle_m`` of q_c (and within ``tol_m`` of the last one in p and q, if set),
+    without a hard-limit violation (:data:`pinwalk.gait.HARD_LIMITS`, measured at each step's
+    end as the walking loop does).
+
     Returns a dict of arrays: ``recovered``, ``fell``, ``applied`` (fraction of the pulse
-    inside the push step).
+    delivered before the walk ended).
     """
+    from .gait import SETTLE_STEPS
     from .stabilizers.cop import CopModulation
 
     J = np.atleast_1d(np.asarray(J, dtype=float))
@@ -316,46 +348,60 @@ def simulate_swm_batch(cfg: SweepConfig, J, t0) -> dict[str, np.ndarray]:
     plant = cfg.make_plant()
     w = stab.omega
     M = plant.mass_kg
+    lim = stab.limits
+    dt, d = cfg.dt, cfg.duration_s
     init = cfg.initial_state()
     s0 = init.x0 - init.z_stance
     one = _Batch([s0 - init.xd0 / w], [s0 + init.xd0 / w], [init.L_prev])
     is_s1 = isinstance(stab, CopModulation)
-    K, N = cfg.push_step, cfg.n_steps
-    recovered = np.zeros(n, bool)
-    fell = np.zeros(n, bool)
-    applied = np.zeros(n)
+    K, N, W = cfg.push_step, cfg.n_steps, SETTLE_STEPS
+    shift = -(J / d) / (M * w * w)                      # pivot offset −F/(Mω²) of the pulse [m]
 
-    def step_closed(b: _Batch, L, T, live, push=None):
-        """One step of a stepping law in closed form; push = (a, bb, c) window and offset."""
+    def hard_violation(b: _Batch, p0, q0, L, T):
+        """Hard-limit violations of the step just flowed (from start (p0, q0) to b), as
+        :func:`pinwalk.gait._violations` measures them."""
+        D1 = 0.5 * (b.p + b.q)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            V = (b.L_prev + L - (D1 - 0.5 * (p0 + q0))) / (T - lim.T_0)
+        V = np.where(T > lim.T_0, V, np.inf)
+        return ((np.abs(L) > lim.L_max) | (T < np.abs(L) / lim.V_max + lim.T_0 - 1e-12)
+                | (np.abs(D1) > lim.L_max / 2) | (np.abs(L - D1) > lim.L_max / 2)
+                | (np.abs(V) > lim.V_max))
+
+    def step_closed(b: _Batch, L, T, live, pulse=None):
+        """One step of a stepping law in closed form; pulse = (a, b, c): the pulse's window in
+        local time and pivot offset, per case."""
         T_run = np.minimum(T, MAX_STEP_S)
-        if push is None:
+        if pulse is None:
             _flow(b, T_run, 0.0, w, live)
         else:
-            a, bb, c = push
-            a = np.minimum(a, T_run)
-            bb = np.minimum(bb, T_run)
-            _flow(b, a, 0.0, w, live)
-            _flow(b, bb - a, np.where(bb > a, c, 0.0), w, live)
+            a, bb, c = pulse
+            s_a, e_a, f_a, s_b, e_b, f_b = _push_segments(T_run, a, bb, dt)
+            _flow(b, s_a, 0.0, w, live)
+            _flow(b, e_a - s_a, c * f_a, w, live)
+            _flow(b, s_b - e_a, c, w, live)
+            _flow(b, e_b - s_b, c * f_b, w, live)
             _check_fall(b, w, live)
-            _flow(b, T_run - bb, 0.0, w, live)
+            _flow(b, T_run - e_b, 0.0, w, live)
         _check_fall(b, w, live)
-        b.fell |= live & (T > MAX_STEP_S + cfg.dt)
+        b.fell |= live & (T > MAX_STEP_S + dt)
 
-    def step_s1(b: _Batch, live_idx, T, push=None):
+    def step_s1(b: _Batch, live_idx, T: float, pulse=None):
         """One S1 step on the plant's ticks (ZOH CoP) for the cases ``live_idx``."""
-        starts, hs = _tick_grid(T, cfg.dt)
+        starts, hs = _tick_grid(T, dt)
         k = stab.step_gain_batch(b.q[live_idx])
         p, q = b.p[live_idx], b.q[live_idx]
-        if push is not None:
-            ia, ib, shift = (x[live_idx] for x in push)
+        if pulse is not None:
+            a, bb, c = (x[live_idx] for x in pulse)
         qdes = stab.q_c * np.exp(w * starts)
         gp, gm = np.exp(w * hs), np.exp(-w * hs)
         for j in range(starts.size):
-            c = np.clip(k * (q - qdes[j]), stab.dz_min, stab.dz_max)
-            if push is not None:
-                c = c - np.where((ia <= j) & (j < ib), shift, 0.0)
-            p = c + (p - c) * gm[j]
-            q = c + (q - c) * gp[j]
+            cc = np.clip(k * (q - qdes[j]), stab.dz_min, stab.dz_max)
+            if pulse is not None:
+                o = _snap(np.minimum(starts[j] + hs[j], bb) - np.maximum(starts[j], a), hs[j])
+                cc = cc + np.where(o > 0.0, c * (np.maximum(o, 0.0) / hs[j]), 0.0)
+            p = cc + (p - cc) * gm[j]
+            q = cc + (q - cc) * gp[j]
         b.p[live_idx], b.q[live_idx] = p, q
         _check_fall(b, w)
 
@@ -367,49 +413,51 @@ def simulate_swm_batch(cfg: SweepConfig, J, t0) -> dict[str, np.ndarray]:
         else:
             step_closed(one, L, T, np.ones(1, bool))
         if one.fell[0]:
-            return {"recovered": recovered, "fell": np.ones(n, bool), "applied": applied}
+            return {"recovered": np.zeros(n, bool), "fell": np.ones(n, bool),
+                    "applied": np.zeros(n)}
         one.p, one.q, one.L_prev = one.p - L, one.q - L, L.copy()
     b = one.take(n)
-    # the push step: its (L_K, T_K) were decided at touchdown, before the push
-    L, T = decide_batch(stab, b.p[:1], b.q[:1], b.L_prev[:1])
-    T_K = float(T[0])
-    a, bb, ia, ib, _, _ = _window(T_K, cfg.dt, t0, cfg.duration_s)
-    applied = (bb - a) / cfg.duration_s
-    shift = (J / cfg.duration_s) / (M * w * w)          # pivot shift F/(Mω²) [m]
-    L = np.full(n, L[0])
-    T = np.full(n, T_K)
-    live = np.ones(n, bool)
-    if is_s1:
-        step_s1(b, np.arange(n), T_K, push=(ia, ib, shift))
-    else:
-        step_closed(b, L, T, live, push=(a, bb, -shift))
-    b.p, b.q, b.L_prev = b.p - L, b.q - L, L
-    settled = np.zeros(n, bool)
-    for i in range(K + 1, N + 1):
-        live = ~b.fell & ~settled
-        if i == N:
-            recovered = live & (np.abs(b.q - stab.q_c) < cfg.tol_cycle_m)
+    tau = np.zeros(n)                      # push clock at the start of the current step [s]
+    delivered = np.zeros(n)                # pulse time delivered [s]
+    starts_pq = {}                         # step index -> (p0, q0, hard violation of step)
+    for i in range(K, N + 1):
+        live = ~b.fell
+        p0, q0 = b.p.copy(), b.q.copy()
+        L, T = decide_batch(stab, b.p, b.q, b.L_prev)
+        L = np.broadcast_to(L, (n,)).astype(float)
+        T = np.broadcast_to(T, (n,)).astype(float)
         if is_s1:
-            # unsaturated and inside the tolerance: e then decays monotonically (ZOH ratio
-            # e^{ωh}(1 − k) + k ∈ (0, 1) per tick), so the verdict is "recovered"
-            e = b.q - stab.q_c
-            ke = stab.step_gain_batch(b.q) * e
-            done = live & (ke >= stab.dz_min) & (ke <= stab.dz_max) & \
-                (np.abs(e) < cfg.tol_cycle_m)
-            settled |= done
-            live &= ~done
+            T = np.full(n, stab.T_c)
+        a, bb = t0 - tau, t0 + d - tau
+        pulse_now = (bb > 0.0) & (a < np.minimum(T, MAX_STEP_S)) & live
+        pulse = (a, bb, shift) if pulse_now.any() else None
+        if pulse is not None:
+            Tr = np.minimum(T, MAX_STEP_S)
+            delivered += np.where(live, np.clip(np.minimum(bb, Tr) - np.maximum(a, 0.0), 0.0,
+                                                None), 0.0)
+        if is_s1:
             idx = np.flatnonzero(live)
             if idx.size:
-                step_s1(b, idx, stab.T_c)
-            L = np.full(n, stab.L_c)
+                step_s1(b, idx, stab.T_c, pulse)
         else:
-            L, T = decide_batch(stab, b.p, b.q, b.L_prev)
-            step_closed(b, L, T, live)
-        if i < N:
-            b.p, b.q, b.L_prev = b.p - L, b.q - L, L
-    fell = b.fell & ~settled
-    recovered = (recovered | settled) & ~fell
-    return {"recovered": recovered, "fell": fell, "applied": applied}
+            step_closed(b, L, T, live, pulse)
+        starts_pq[i] = (p0, q0, hard_violation(b, p0, q0, L, T))
+        tau = tau + T
+        b.p, b.q, b.L_prev = b.p - L, b.q - L, np.where(live, L, b.L_prev)
+    fell = b.fell
+    recovered = ~fell
+    first = max(K + 1, N - W + 1)
+    if N - K < W:
+        recovered[:] = False
+    pN, qN, _ = starts_pq[N]
+    for j in range(first, N + 1):
+        pj, qj, vj = starts_pq[j]
+        ok = (np.abs(qj - stab.q_c) < cfg.tol_cycle_m) & ~vj
+        if cfg.tol_m is not None:
+            ok &= (np.abs(qj - qN) < cfg.tol_m) & (np.abs(pj - pN) < cfg.tol_m)
+        recovered &= ok
+    recovered &= ~fell
+    return {"recovered": recovered, "fell": fell, "applied": np.minimum(delivered / d, 1.0)}
 
 
 # -- generic engine: gait.walk per case in a process pool ---------------------------------
@@ -433,17 +481,15 @@ def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[
     for i, J, t0 in cases:
         res = walk(plant, stab, init, cfg.n_steps, cfg.push(J, t0), tol_m=cfg.tol_m,
                    tol_cycle_m=cfg.tol_cycle_m, record_signals=False, max_step_s=MAX_STEP_S)
-        T_K = next((s.T for s in res.steps if s.i == cfg.push_step and s.complete), math.nan)
-        if math.isfinite(T_K):
-            _, _, ia, ib, starts, hs = _window(T_K, cfg.dt, np.array([t0]), cfg.duration_s)
-            ends = np.append(starts, T_K)
-            applied = float((ends[ib[0]] - ends[ia[0]]) / cfg.duration_s)
-        else:
-            applied = math.nan
+        got = res.delivered_impulse_Ns[0]
+        s = res.summary()
         out.append({"i": int(i), "J": float(J), "t0": float(t0),
                     "recovered": bool(res.recovered), "fell": bool(res.fell),
-                    "applied": applied, "fall_reason": res.fall_reason,
-                    "steps_to_recover": res.steps_to_recover})
+                    "applied": got / J if J else 1.0, "fall_reason": res.fall_reason,
+                    "steps_to_recover": res.steps_to_recover,
+                    "optimal_fallbacks": s["optimal_fallbacks"],
+                    "degenerate_plans": s["degenerate_plans"],
+                    "degenerate_plans_refused": s["degenerate_plans_refused"]})
     return out
 
 
@@ -567,7 +613,7 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, workers: int = 2, force: boo
                         raise
     compute_s = time.perf_counter() - t_start
     shape = (cfg.grid.n_J, cfg.grid.n_t)
-    arrs = {k: np.full(J.size, np.nan) for k in ("recovered", "fell", "applied")}
+    arrs = {k: np.full(J.size, np.nan) for k in ("recovered", "fell", "applied") + PLAN_COUNTS}
     for i, r in rows.items():
         if 0 <= i < J.size:
             for k in arrs:
@@ -578,6 +624,10 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, workers: int = 2, force: boo
             "compute_s": compute_s,
             "cases_per_s": len(todo) / compute_s if todo and compute_s > 0 else None,
             "path": str(path)}
+
+
+#: per-case counts of the walk engine (the vector engine's laws have no solver: NaN there)
+PLAN_COUNTS = ("optimal_fallbacks", "degenerate_plans", "degenerate_plans_refused")
 
 
 # -- analysis -------------------------------------------------------------------------------
@@ -600,13 +650,8 @@ def summarize(run: dict, grid: Grid) -> dict:
     every impulse of that sign was recovered; reported at the worst and best push time."""
     J = grid.impulses
     rec = run["recovered"]
-    app = run["applied"]
     fwd, back = [], []
     for j in range(grid.n_t):
-        if np.all(app[:, j] < 1.0 - 1e-9):
-            fwd.append(None)
-            back.append(None)
-            continue
         fwd.append(_contiguous_max(J, rec[:, j], +1))
         back.append(_contiguous_max(J, rec[:, j], -1))
 
@@ -620,25 +665,44 @@ def summarize(run: dict, grid: Grid) -> dict:
             "recovered_fraction": float(np.nanmean(rec)) if np.isfinite(rec).any() else None,
             "cases": int(rec.size), "n_computed": run["n_computed"],
             "n_stored": run["n_stored"], "complete": run["complete"],
-            "compute_s": run["compute_s"], "cases_per_s": run["cases_per_s"]}
+            "compute_s": run["compute_s"], "cases_per_s": run["cases_per_s"],
+            "push_applied_min": (float(np.nanmin(run["applied"]))
+                                 if np.isfinite(run["applied"]).any() else None),
+            # counted over the cases of the walk engine (None: no case counted them)
+            **{k: (int(np.nansum(run[k])) if k in run and np.isfinite(run[k]).any() else None)
+               for k in PLAN_COUNTS}}
 
 
 def prepush_icp(cfg: SweepConfig, t0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """ICP offset q = ξ − z_i [m] of the unpushed SWM walk at the effective push start (the
-    first tick :meth:`PushSpec.active` covers) in the push step, and that start time [s]."""
+    """ICP offset q = ξ − z_i [m] of the unpushed SWM walk when the pulse starts, ``t0`` after
+    the push step started, and that start in local time of the step it falls in [s]; q is NaN
+    where the pulse does not lie inside one step (the N-step bounds assume it does)."""
     from .gait import walk
     from .plants.swm import SwmPlant
 
     stab = cfg.make_stabilizer()
-    res = walk(SwmPlant(dt=cfg.dt), stab, cfg.initial_state(), cfg.push_step, None,
+    K = cfg.push_step
+    res = walk(SwmPlant(dt=cfg.dt), stab, cfg.initial_state(), K + 3, None,
                record_signals=True, max_step_s=MAX_STEP_S)
-    rec = next(s for s in res.steps if s.i == cfg.push_step)
     sig = res.signals
-    m = sig["step"] == cfg.push_step
-    q_ticks = np.concatenate([[rec.q0], sig["q"][m]])       # at tick starts 0, h, 2h, …, T
-    a, _, ia, _, starts, _ = _window(rec.T, cfg.dt, np.asarray(t0, float), cfg.duration_s)
-    ok = ia < starts.size
-    q = np.where(ok, q_ticks[np.minimum(ia, q_ticks.size - 1)], np.nan)
+    w = stab.omega
+    t0 = np.asarray(t0, float)
+    q = np.full(t0.shape, np.nan)
+    a = t0.copy()          # (where q is NaN the bounds are NaN; the time stays finite)
+    tau = 0.0
+    for rec in (s for s in res.steps if s.i >= K and s.complete):
+        m = sig["step"] == rec.i
+        starts, hs = _tick_grid(rec.T, cfg.dt)
+        q_ticks = np.concatenate([[rec.q0], sig["q"][m]])[:starts.size]
+        dz = sig["dz"][m][:starts.size]
+        loc = t0 - tau
+        inside = (loc >= 0.0) & (loc + cfg.duration_s <= rec.T + 1e-12)
+        j = np.clip(np.searchsorted(starts, loc, side="right") - 1, 0, starts.size - 1)
+        # exact SWM flow from the tick start to the pulse start, CoP offset of that tick
+        qa = dz[j] + (q_ticks[j] - dz[j]) * np.exp(w * (loc - starts[j]))
+        q = np.where(inside, qa, q)
+        a = np.where(inside, loc, a)
+        tau += rec.T
     return q, a
 
 
@@ -675,7 +739,7 @@ def plot_map(run: dict, cfg: SweepConfig, path: Path, bounds: dict | None = None
     code[run["recovered"] == 1] = 0
     code[(run["recovered"] == 0) & (run["fell"] == 0)] = 1
     code[run["fell"] == 1] = 2
-    code[run["applied"] < 1.0 - 1e-9] = 3
+    code[(run["applied"] < 1.0 - 1e-9) & (run["fell"] == 0)] = 3
     cmap = ListedColormap(["#4caf50", "#ff9800", "#d32f2f", "#bdbdbd"])
 
     def edges(v):
