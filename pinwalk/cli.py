@@ -14,7 +14,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .errors import ModelError, ParameterError
+from .errors import ModelError, ParameterError, check_range
 
 __all__ = ["main", "build_parser"]
 
@@ -132,9 +132,14 @@ def cmd_walk(args) -> int:
 def cmd_reproduce(args) -> int:
     from .reproduce import ReproduceConfig, reproduce
 
+    from .errors import check_choice
+
+    check_choice("--clock", args.clock, ("both", "printed", "step"))
+    check_range("--workers", args.workers, 1, 64)
+    clocks = ("printed", "step") if args.clock == "both" else (args.clock,)
+    cfg = ReproduceConfig(clocks=clocks, workers=args.workers, figures=not args.no_figures)
     out = _ensure_out_dir(args.out, args.force)
-    rep = reproduce(ReproduceConfig(replan=args.replan, optimal_replan=args.optimal_replan),
-                    out=out, progress=not args.json)
+    rep = reproduce(cfg, out=out, progress=not args.json)
     if args.json:
         print_json(rep)
         return 0
@@ -243,17 +248,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_walk)
 
     p = sub.add_parser("reproduce", help="the thesis push benchmark beside the thesis's numbers",
-                       description="Reproduce Table 3-2 / Ch. 4 scenarios on the torso walker: "
-                                   "max tolerated push (bisection to 0.05), steps to converge "
-                                   "and recover, constraint violations; writes report.md, "
-                                   "report.json and figures.")
+                       description="Reproduce Table 3-2 / Ch. 4 scenarios on the torso walker "
+                                   "on both reference clocks (printed: period T_c as Table 3-2 "
+                                   "writes it; step: period T_i): for S1-S4 and the optimal "
+                                   "controller (once per step, the thesis's mode, and online) "
+                                   "a push scan over ratios 0..3 in 0.05 (max tolerated push = "
+                                   "largest ratio up to which every ratio is recovered, with "
+                                   "the pass/fail pattern), steps to converge and recover, "
+                                   "constraint violations, delivered impulse [N s], "
+                                   "safe-fallback plans; which clock reproduces which claim. "
+                                   "Writes report.md, report.json and figures.")
     p.add_argument("--out", default="runs/reproduce", help="output directory "
                    "(default runs/reproduce; refused if it exists, unless --force)")
     p.add_argument("--force", action="store_true", help="write into an existing --out")
-    p.add_argument("--replan", default="touchdown",
-                   help="replanning of S1-S4: touchdown (default) | continuous")
-    p.add_argument("--optimal-replan", dest="optimal_replan", default="continuous",
-                   help="replanning of the optimal controller: continuous (default) | touchdown")
+    p.add_argument("--clock", default="both",
+                   help="reference clock(s): both (default) | printed | step")
+    p.add_argument("--workers", type=int, default=2,
+                   help="processes for the walks, 1..64 (default 2)")
+    p.add_argument("--no-figures", dest="no_figures", action="store_true",
+                   help="skip the PNG figures (the report and JSON only)")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_reproduce)
 

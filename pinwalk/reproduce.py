@@ -1,32 +1,49 @@
 """``pinwalk reproduce``: the thesis's push benchmark on the torso walker, beside the thesis.
 
-Reproduces, on the Ch. 3 physical model (:class:`~pinwalk.plants.torso.TorsoWalker`):
+Reproduces, on the Ch. 3 physical model (:class:`~pinwalk.plants.torso.TorsoWalker`), for both
+reference clocks (spec ch3 A9) — ``"printed"`` (Table 3-2 as written: period T_c on the local
+step time) and ``"step"`` (the period follows the planned step time T_i):
 
-* the Table 3-2 runs of S1–S4 from their benchmark initial conditions (§3-3-5): steps to
-  converge, the maximum tolerated push ratio (bisection to 0.05), steps to recover after it,
-  constraint violations;
-* the far-backward start (§3-3-5, spec ch3 §7.3) for S2 (with and without the L_max gain
-  limit, spec A7), S4 and the optimal controller;
-* Chapter 4 Scenario A (optimal, 120 % push) and Scenario B (optimal, backward start);
+* the Table 3-2 runs of S1–S4 from their benchmark starts (§3-3-5) and of the Chapter 4
+  optimal controller from S4's, in the thesis's mode (once per step, t held fixed in (4-12))
+  and online (re-solved every tick from (2-21), the thesis's future work, Ch. 5 item 9):
+  steps to converge, the pass/fail pattern of a push *scan* (ratio 0 … 3 of the Table 3-2
+  impulse in 0.05), the maximum tolerated push (the largest ratio r such that every grid ratio
+  in [0, r] is recovered — never a bisection: "recovered" is not monotone in the push), steps
+  to recover at it, constraint violations, the impulse delivered, safe-fallback plans;
+* Chapter 4 Scenario A (optimal, 120 % push) and the far-backward start (§3-3-5, Scenario B)
+  for S2 (with and without the L_max gain limit, spec A7), S4 and the optimal controller;
 
-and writes a Markdown report, a JSON file and thesis-style figures. Every number the thesis
-prints is placed next to pinwalk's, and every difference is attributed to a stated assumption.
+and says which clock reproduces which claim of the thesis, with one checkable sentence for
+every figure that misses. Writes a Markdown report, a JSON file and figures.
+
+The push is a physical event (:class:`~pinwalk.params.PushSpec`): 0.15 s after step 7 starts,
+for 0.05 s of time, across a touchdown if step 7 ends first, so its whole impulse is delivered.
+A run is *recovered* (:class:`~pinwalk.gait.WalkResult`) when it does not fall and its last
+``settle_steps`` = 5 steps all start within ``tol_cycle_m`` = 0.05 m (a quarter of q_c = 0.2 m,
+the optimal controller's near band ε) of q_c and violate no hard limit (L_max, T_min, D_1, D_2,
+V̄_swing); steps to recover count from the push step to the first step after which it stays so.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
 import time
-from dataclasses import dataclass
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from .gait import WalkResult, walk
+from .errors import ParameterError, check_choice, check_range
+from .gait import HARD_LIMITS, WalkResult, walk
 from .params import Cycle, Limits, PushSpec, WalkerParams
 from .plants.torso import TorsoWalker
 from .progress import Progress
 from .scenarios import backward_initial_state, benchmark_initial_state
 
-__all__ = ["THESIS", "ReproduceConfig", "reproduce", "max_push_ratio"]
+__all__ = ["THESIS", "THESIS_BACKWARD", "CONTROLLERS", "REPORT_CLOCKS", "ReproduceConfig",
+           "reproduce", "max_push_ratio", "run_case", "scan", "markdown"]
 
 #: what the thesis reports (spec ch3 §7.2, §7.3; ch4 §2.2–2.4)
 THESIS = {
@@ -41,13 +58,27 @@ THESIS = {
     "optimal": {"max_push_ratio": 1.2, "steps_to_converge": 5, "steps_to_recover": 8,
                 "constraints": "all respected (tested at 120 %)"},
 }
+THESIS["optimal_online"] = dict(THESIS["optimal"], note="not in the thesis (its future work)")
 THESIS_BACKWARD = {"s2": {"steps_to_converge": 7, "constraints": "D1, D2 violated to a large "
                           "extent"},
                    "s4": {"steps_to_converge": 6, "constraints": "D1, D2 violated to a large "
                           "extent"},
                    "optimal": {"steps_to_converge": 9, "constraints": "all respected"}}
+THESIS_RANKING = ("s4", "s3", "s1", "s2")
 
-KINEMATIC = ("L_max", "D1", "D2", "V_swing")
+#: report key -> (stabilizer, replanning); the optimal controller's thesis mode first
+CONTROLLERS = {"s1": ("s1", "touchdown"), "s2": ("s2", "touchdown"), "s3": ("s3", "touchdown"),
+               "s4": ("s4", "touchdown"), "optimal": ("optimal", "touchdown"),
+               "optimal_online": ("optimal", "continuous")}
+LABELS = {"s1": "S1 (CoP)", "s2": "S2 (length)", "s3": "S3 (time)", "s4": "S4 (length + time)",
+          "optimal": "optimal, once per step (thesis)",
+          "optimal_online": "optimal, online (future work)"}
+#: the two clocks the benchmark reports (lipm.cwm.CLOCKS has more, for comparison)
+REPORT_CLOCKS = ("printed", "step")
+KINEMATIC = ("L_max", "T_min", "D1", "D2", "V_swing")
+#: the thesis's figures within this many points (percent of the benchmark impulse) count as
+#: reproduced
+POINTS_TOLERANCE = 25.0
 
 
 @dataclass(frozen=True)
@@ -56,31 +87,56 @@ class ReproduceConfig:
 
     Attributes:
         n_steps: steps per run (thesis: 20). push_step: step of the push (thesis: 7).
-        resolution: bisection resolution on the push ratio (0.05).
-        max_ratio: upper end of the search.
-        replan: replanning mode of S1–S4 ("touchdown", the thesis's reading, spec ch3 A10).
-        optimal_replan: replanning mode of the optimal controller. Default "continuous": its
-            index U(T, L, t) (4-12) is explicitly time-dependent through the estimated initial
-            conditions (2-21) (spec ch4 §1.3, A9); in "touchdown" mode the same controller is
-            also reported, for comparison.
-        tol_m, tol_cycle_m: convergence tolerances of :func:`pinwalk.gait.walk`.
-        bounded_band_m, bounded_last_steps: the looser "bounded" reading of a tolerated push:
-            no fall and the last ``bounded_last_steps`` step starts within ``bounded_band_m``
-            of q_c (the walker stays near the cycle without necessarily settling).
+        ratio_step, ratio_max: the push scan's grid, 0 … ratio_max in ratio_step (ratios of the
+            Table 3-2 impulse).
+        clocks: reference clocks to report (:data:`REPORT_CLOCKS`).
+        controllers: report keys of :data:`CONTROLLERS` to run.
+        tol_cycle_m: a settled step starts within this distance of q_c [m].
+        settle_steps: a run is settled when this many last steps are.
+        workers: processes for the walks (1 = in this process).
+        figures: write the thesis-style figures of the named runs when an output directory is
+            given (the scan's strip plot is always written).
     """
 
     n_steps: int = 20
     push_step: int = 7
-    resolution: float = 0.05
-    max_ratio: float = 4.0
-    replan: str = "touchdown"
-    optimal_replan: str = "continuous"
-    tol_m: float = 0.02
+    ratio_step: float = 0.05
+    ratio_max: float = 3.0
+    clocks: tuple[str, ...] = REPORT_CLOCKS
+    controllers: tuple[str, ...] = tuple(CONTROLLERS)
     tol_cycle_m: float = 0.05
-    bounded_band_m: float = 0.10
-    bounded_last_steps: int = 5
+    settle_steps: int = 5
+    workers: int = 2
+    figures: bool = True
+
+    def __post_init__(self) -> None:
+        from .lipm.cwm import CLOCKS
+
+        for name in ("n_steps", "push_step", "settle_steps", "workers"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or int(v) != v or v < 1:
+                raise ParameterError(f"{name} = {v!r} must be a whole number >= 1")
+        if self.push_step >= self.n_steps:
+            raise ParameterError(f"push_step = {self.push_step} must be < n_steps = "
+                                 f"{self.n_steps}")
+        check_range("ratio_step", self.ratio_step, 0.0, 10.0, lo_open=True)
+        check_range("ratio_max", self.ratio_max, 0.0, 100.0)
+        check_range("tol_cycle_m", self.tol_cycle_m, 0.0, 1.0, lo_open=True, unit="m")
+        for c in self.clocks:
+            check_choice("clock", c, CLOCKS)
+        for k in self.controllers:
+            check_choice("controller", k, CONTROLLERS)
+        if not self.clocks or not self.controllers:
+            raise ParameterError("clocks and controllers must not be empty")
+
+    @property
+    def ratios(self) -> list[float]:
+        """The scan's grid 0, ratio_step, …, ratio_max (rounded to 1e-9)."""
+        n = int(math.floor(self.ratio_max / self.ratio_step + 1e-9))
+        return [round(k * self.ratio_step, 9) for k in range(n + 1)]
 
 
+# -- one run ----------------------------------------------------------------------------------
 def _stab(name: str, replan: str, **kw):
     from .stabilizers import make_stabilizer
 
@@ -88,157 +144,346 @@ def _stab(name: str, replan: str, **kw):
                            replan=replan, **kw)
 
 
-def _replan(name: str, cfg: ReproduceConfig) -> str:
-    return cfg.optimal_replan if name == "optimal" else cfg.replan
+def run_case(key: str, clock: str, ratio: float, cfg: ReproduceConfig = ReproduceConfig(),
+             start: str = "benchmark", record: bool = False, **kw) -> WalkResult:
+    """One 20-step walk of controller ``key`` (:data:`CONTROLLERS`) on the torso walker with
+    the ``clock`` references, a Table 3-2 push of ``ratio`` in step ``cfg.push_step`` (none
+    for 0), from the benchmark start of the stabilizer (``start="benchmark"``; the optimal
+    controller uses S4's) or the far backward one (``"backward"``); ``kw`` go to the
+    stabilizer (e.g. ``enforce_L_max=False``)."""
+    name, replan = CONTROLLERS[key]
+    init = (backward_initial_state(physical=True) if start == "backward"
+            else benchmark_initial_state(name, physical=True))
+    push = PushSpec(ratio=ratio, step=cfg.push_step) if ratio > 0 else None
+    return walk(TorsoWalker(clock=clock), _stab(name, replan, **kw), init, cfg.n_steps, push,
+                tol_cycle_m=cfg.tol_cycle_m, settle_steps=cfg.settle_steps,
+                record_signals=record)
 
 
-def _run(name: str, init, push: PushSpec | None, cfg: ReproduceConfig, record: bool = False,
-         replan: str | None = None, **kw) -> WalkResult:
-    stab = _stab(name, replan or _replan(name, cfg), **kw)
-    return walk(TorsoWalker(), stab, init, cfg.n_steps, push, tol_m=cfg.tol_m,
-                tol_cycle_m=cfg.tol_cycle_m, record_signals=record)
-
-
-CRITERIA = ("settled", "bounded")
-
-
-def tolerated(name: str, ratio: float, cfg: ReproduceConfig, replan: str | None = None,
-              criterion: str = "settled", **kw) -> bool:
-    """Is a push of ``ratio`` tolerated? Violations never count (the thesis reports S2/S4 as
-    tolerating pushes while violating constraints). "Tolerable" is undefined in the thesis
-    (spec ch3 §7.1 [ASSUMPTION]); two readings:
-
-    * ``"settled"``: no fall and steady near the cycle again before the end of the run
-      (:attr:`pinwalk.gait.WalkResult.recovered`);
-    * ``"bounded"``: no fall and the last steps start within ``cfg.bounded_band_m`` of q_c.
-    """
-    init = benchmark_initial_state(name, physical=True)
-    res = _run(name, init, PushSpec(ratio=ratio, step=cfg.push_step), cfg, replan=replan, **kw)
-    if criterion == "settled":
-        return res.recovered
-    if criterion == "bounded":
-        tail = res.completed_steps[-cfg.bounded_last_steps:]
-        return (not res.fell and len(tail) == cfg.bounded_last_steps
-                and all(abs(st.q0 - res.q_c) < cfg.bounded_band_m for st in tail))
-    raise ValueError(f"criterion = {criterion!r}; allowed: {', '.join(CRITERIA)}")
-
-
-def max_push_ratio(name: str, cfg: ReproduceConfig = ReproduceConfig(),
-                   replan: str | None = None, criterion: str = "settled", **kw) -> float:
-    """Largest tolerated push ratio, by bracketing then bisection to ``cfg.resolution``.
-
-    Assumes tolerance is monotone in the ratio (checked on the bracket ends only). Returns
-    ``cfg.max_ratio`` when even that is tolerated (the search is capped).
-    """
-    lo, hi = 0.0, 0.5
-    while tolerated(name, hi, cfg, replan, criterion, **kw):
-        lo, hi = hi, min(hi * 2.0, cfg.max_ratio)
-        if lo >= cfg.max_ratio:
-            return lo
-    while hi - lo > cfg.resolution + 1e-9:
-        mid = round(0.5 * (lo + hi) / cfg.resolution) * cfg.resolution
-        if mid <= lo or mid >= hi:
-            mid = 0.5 * (lo + hi)
-        if tolerated(name, mid, cfg, replan, criterion, **kw):
-            lo = mid
-        else:
-            hi = mid
-    return round(lo, 6)
-
-
-def _violations(res: WalkResult) -> dict:
+def _counts(res: WalkResult, kinds=None) -> dict:
     v = res.violation_counts()
-    return {k: n for k, n in v.items() if n}
+    return {k: n for k, n in v.items() if n and (kinds is None or k in kinds)}
 
 
-def _row(res: WalkResult) -> dict:
+def _tail(res: WalkResult, n: int) -> dict:
+    """Ranges of q_{i,0} and T_i over the last ``n`` completed steps (what "settled" judges)."""
+    c = res.completed_steps[-n:]
+    if not c:
+        return {}
+    return {"q0_m": [min(s.q0 for s in c), max(s.q0 for s in c)],
+            "T_s": [min(s.T for s in c), max(s.T for s in c)],
+            "steps": [c[0].i, c[-1].i],
+            "hard_violations": sorted({v for s in c for v in s.hard_violations})}
+
+
+def summarize_run(res: WalkResult, cfg: ReproduceConfig) -> dict:
+    """What the report needs of one run (JSON-ready, small enough to send between
+    processes)."""
     s = res.summary()
-    return {"fell": s["fell"], "fall_reason": s["fall_reason"],
-            "steps_to_converge": s["steps_to_converge"],
-            "steps_to_recover": s["steps_to_recover"], "violations": _violations(res),
-            "max_abs": s["max_abs"], "min_T_s": s["min_T"]}
+    fy = [s_.info.get("F_y_min_N", math.inf) for s_ in res.completed_steps]
+    return {"recovered": res.recovered, "fell": res.fell, "fall_reason": res.fall_reason,
+            "fall_step": res.fall_step, "steps_to_converge": res.steps_to_converge,
+            "steps_to_recover": res.steps_to_recover, "violations": _counts(res),
+            "delivered_impulse_Ns": list(res.delivered_impulse_Ns),
+            "push_impulse_Ns": s["push_impulse_Ns"],
+            "optimal_fallbacks": s["optimal_fallbacks"],
+            "degenerate_plans": s["degenerate_plans"],
+            "contact_steps": res.violation_counts().get("contact", 0),
+            "F_y_min_N": min(fy, default=math.nan),
+            "tail": _tail(res, cfg.settle_steps),
+            "max_abs": s["max_abs"], "min_T_s": s["min_T"],
+            "steps": [{"i": r.i, "p0": r.p0, "q0": r.q0, "L": r.L, "T": r.T}
+                      for r in res.steps]}
+
+
+def _task(args) -> tuple:
+    """Worker: one run, summarised (top level, so a process pool can call it)."""
+    tag, key, clock, ratio, cfg, start, kw = args
+    return tag, summarize_run(run_case(key, clock, ratio, cfg, start, **kw), cfg)
+
+
+def _map(tasks: list, cfg: ReproduceConfig, bar: Progress, done0: int = 0) -> dict:
+    """Run ``tasks`` (in a process pool if ``cfg.workers`` > 1); {tag: summary}."""
+    out = {}
+    if cfg.workers == 1:
+        for n, t in enumerate(tasks):
+            tag, r = _task(t)
+            out[tag] = r
+            bar.update(done0 + n + 1)
+        return out
+    # the online optimal controller's walks cost several times the others: start them first
+    order = sorted(tasks, key=lambda t: CONTROLLERS[t[1]][1] != "continuous")
+    with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
+        for n, (tag, r) in enumerate(pool.map(_task, order, chunksize=2)):
+            out[tag] = r
+            bar.update(done0 + n + 1)
+    return out
+
+
+def max_push_ratio(ratios: list[float], recovered: list[bool]) -> float | None:
+    """Largest ratio r of the scan such that every grid ratio in [0, r] was recovered; None if
+    even the first (no push) was not."""
+    best = None
+    for r, ok in zip(ratios, recovered, strict=True):
+        if not ok:
+            break
+        best = r
+    return best
+
+
+def scan(key: str, clock: str, cfg: ReproduceConfig = ReproduceConfig(),
+         progress: bool = False) -> dict:
+    """The push scan of one controller on one clock: ``{"ratios", "recovered", "fell",
+    "max_push_ratio", "pattern"}`` (pattern: one character per ratio, ``#`` recovered,
+    ``.`` not settled, ``x`` fell)."""
+    ratios = cfg.ratios
+    tasks = [((key, clock, r), key, clock, r, cfg, "benchmark", {}) for r in ratios]
+    with Progress(len(tasks), f"scan {key}/{clock}", enabled=progress) as bar:
+        res = _map(tasks, cfg, bar)
+    rows = [res[(key, clock, r)] for r in ratios]
+    return _scan_entry(ratios, rows)
+
+
+def _scan_entry(ratios: list[float], rows: list[dict]) -> dict:
+    rec = [r["recovered"] for r in rows]
+    return {"ratios": ratios, "recovered": rec, "fell": [r["fell"] for r in rows],
+            "max_push_ratio": max_push_ratio(ratios, rec),
+            "pattern": "".join("#" if r["recovered"] else "x" if r["fell"] else "."
+                               for r in rows),
+            "optimal_fallbacks": sum(r["optimal_fallbacks"] for r in rows),
+            "degenerate_plans": sum(r["degenerate_plans"] for r in rows)}
+
+
+# -- the report -------------------------------------------------------------------------------
+def _pct(r: float | None) -> str:
+    return "—" if r is None else f"{100 * r:.0f} %"
+
+
+def _why_not_settled(row: dict, cfg: ReproduceConfig, what: str) -> str:
+    """One sentence: why a run did not end settled, from its own numbers."""
+    if row["fell"]:
+        return f"{what} falls in step {row['fall_step']} ({row['fall_reason']})."
+    t = row["tail"]
+    q_lo, q_hi = t["q0_m"]
+    msg = (f"{what} does not settle: over steps {t['steps'][0]}–{t['steps'][1]} q_i,0 spans "
+           f"{q_lo:.3f}–{q_hi:.3f} m and T_i {t['T_s'][0]:.3f}–{t['T_s'][1]:.3f} s "
+           f"(settled: all within ±{cfg.tol_cycle_m:g} m of q_c = 0.200 m")
+    if t["hard_violations"]:
+        msg += f", no hard-limit violation; these break {', '.join(t['hard_violations'])}"
+    return msg + ")."
+
+
+def _first_failure(entry: dict) -> int | None:
+    for k, ok in enumerate(entry["scan"]["recovered"]):
+        if not ok:
+            return k
+    return None
+
+
+def _optimal_miss_120(row: dict, cfg: ReproduceConfig, clock: str) -> str | None:
+    """Why the thesis-mode optimal controller misses Scenario A: the post-push state."""
+    if row["recovered"] and not _counts_kin(row):
+        return None
+    steps = {s["i"]: s for s in row["steps"]}
+    nxt = steps.get(cfg.push_step + 1)
+    if nxt is None or row["fell"] and row["fall_step"] <= cfg.push_step:
+        return _why_not_settled(row, cfg, f"Scenario A ({clock} clock)")
+    prev = steps[cfg.push_step]
+    c = _stab("optimal", "touchdown")
+    q_low = c.lowest_next_q(nxt["p0"], nxt["q0"], prev["L"])
+    if q_low is not None and q_low < nxt["q0"]:
+        return (f"Scenario A ({clock} clock): after the 120 % push, step {nxt['i']} starts at "
+                f"q = {nxt['q0']:.3f} m, from which plans within every limit can still lower q "
+                f"(to {q_low:.3f} m), but " + _why_not_settled(row, cfg, "the run"))
+    best = "none exists" if q_low is None else f"the best gives {q_low:.3f} m"
+    return (f"Scenario A ({clock} clock): after the 120 % push, step {nxt['i']} starts at "
+            f"q = {nxt['q0']:.3f} m, and no (T, L) within L_max, T_min, D1, D2 and V_max "
+            f"lowers q ({best} on the controller's fallback grid), so no once-per-step plan "
+            "can recover; the online mode re-plans inside the push step.")
+
+
+def _counts_kin(row: dict) -> dict:
+    return {k: v for k, v in row["violations"].items() if k in KINEMATIC}
 
 
 def reproduce(cfg: ReproduceConfig = ReproduceConfig(), out: Path | None = None,
               progress: bool = True) -> dict:
-    """Run every scenario; write report.md, report.json and figures into ``out`` if given."""
+    """Run every scenario on every clock; write report.md, report.json and figures into
+    ``out`` if given. Returns the report (JSON-ready)."""
     t0 = time.perf_counter()
-    names = ["s1", "s2", "s3", "s4", "optimal"]
-    report: dict = {"config": cfg.__dict__, "stabilizers": {}, "backward": {}, "figures": {}}
-    runs: dict[str, WalkResult] = {}
-    with Progress(len(names) + 2, "reproduce", enabled=progress) as bar:
-        for k, name in enumerate(names):
-            init = benchmark_initial_state(name, physical=True)
-            free = _run(name, init, None, cfg, record=True)
-            r_max = max_push_ratio(name, cfg)
-            pushed = _run(name, init, PushSpec(ratio=r_max, step=cfg.push_step), cfg,
-                          record=True)
-            runs[f"{name}_push"] = pushed
-            entry = {"initial_state": {"x0": init.x0, "xd0": init.xd0,
-                                       "p0": free.steps[0].p0, "q0": free.steps[0].q0},
-                     "max_push_ratio": r_max,
-                     "steps_to_converge": free.steps_to_converge,
-                     "violations_no_push": _violations(free),
-                     "steps_to_recover": pushed.steps_to_recover,
-                     "violations": _violations(pushed), "at_max_push": _row(pushed),
-                     "thesis": THESIS[name]}
-            entry["max_push_ratio_bounded"] = max_push_ratio(name, cfg, criterion="bounded")
-            entry["replan"] = _replan(name, cfg)
-            entry["max_push_capped"] = r_max >= cfg.max_ratio
-            if name == "optimal":
-                a = _run(name, init, PushSpec(ratio=1.2, step=cfg.push_step), cfg, record=True)
-                runs["scenario_A"] = a
-                entry["scenario_A"] = dict(_row(a), push_ratio=1.2,
-                                           thesis={"steps_to_converge": 5,
-                                                   "steps_to_recover": 8,
-                                                   "violations": "none"})
-                other = "touchdown" if cfg.optimal_replan == "continuous" else "continuous"
-                a2 = _run(name, init, PushSpec(ratio=1.2, step=cfg.push_step), cfg,
-                          replan=other)
-                entry["other_replan"] = {"replan": other,
-                                         "max_push_ratio": max_push_ratio(name, cfg, other),
-                                         "scenario_A": dict(_row(a2), push_ratio=1.2)}
-            report["stabilizers"][name] = entry
-            bar.update(k + 1)
-        back = backward_initial_state(physical=True)
-        for name, kw, label in (("s2", {}, "s2"), ("s2", {"enforce_L_max": False},
-                                                      "s2_no_L_max"),
-                                ("s4", {}, "s4"), ("optimal", {}, "optimal (scenario B)")):
-            res = _run(name, back, None, cfg, record=True, **kw)
-            runs[f"backward_{label}"] = res
-            report["backward"][label] = dict(
-                _row(res), thesis=THESIS_BACKWARD.get(name),
-                first_steps_L=[round(s.L, 4) for s in res.completed_steps[:4]])
-        bar.update(len(names) + 1)
-        r = report["stabilizers"]
-        report["ranking"] = {
-            "thesis": "S4 > S3 > S1 > S2",
-            "pinwalk": " > ".join(n.upper() for n in sorted(("s1", "s2", "s3", "s4"),
-                                                             key=lambda n: -r[n]
-                                                             ["max_push_ratio"])),
-            "holds": (r["s4"]["max_push_ratio"] >= r["s3"]["max_push_ratio"]
-                      >= r["s1"]["max_push_ratio"] >= r["s2"]["max_push_ratio"]),
-        }
-        opt = r["optimal"]["scenario_A"]
-        order = sorted(("s1", "s2", "s3", "s4"), key=lambda n: -r[n]["max_push_ratio_bounded"])
-        report["ranking_bounded"] = {
-            "pinwalk": " > ".join(n.upper() for n in order),
-            "holds": (r["s4"]["max_push_ratio_bounded"] >= r["s3"]["max_push_ratio_bounded"]
-                      >= r["s1"]["max_push_ratio_bounded"]
-                      >= r["s2"]["max_push_ratio_bounded"]),
-        }
-        report["optimal_checks"] = {
-            "tolerates_1.2": not opt["fell"] and opt["steps_to_recover"] is not None,
-            "scenario_A_kinematic_violations": {k: v for k, v in opt["violations"].items()
-                                                if k in KINEMATIC},
-        }
-        report["runtime_s"] = time.perf_counter() - t0
-        if out is not None:
-            report["figures"] = _figures(runs, out)
-            (out / "report.json").write_text(json.dumps(_jsonable(report), indent=2))
-            (out / "report.md").write_text(markdown(report))
-        bar.update(len(names) + 2)
+    ratios = cfg.ratios
+    tasks = []
+    for clock in cfg.clocks:
+        for key in cfg.controllers:
+            tasks += [(("scan", clock, key, r), key, clock, r, cfg, "benchmark", {})
+                      for r in ratios]
+            if key.startswith("optimal") and 1.2 not in ratios:
+                tasks.append((("scan", clock, key, 1.2), key, clock, 1.2, cfg, "benchmark",
+                              {}))
+        for label, key, kw in _backward_runs(cfg):
+            tasks.append((("backward", clock, label), key, clock, 0.0, cfg, "backward", kw))
+    with Progress(len(tasks), "reproduce", enabled=progress) as bar:
+        rows = _map(tasks, cfg, bar)
+    report: dict = {"config": asdict(cfg), "criterion": _criterion(cfg), "ratios": ratios,
+                    "thesis": THESIS, "thesis_backward": THESIS_BACKWARD, "clocks": {}}
+    for clock in cfg.clocks:
+        report["clocks"][clock] = _clock_report(clock, cfg, rows)
+    report["claims"] = _claims(report, cfg)
+    report["degenerate_plans_total"] = sum(r["degenerate_plans"] for r in rows.values())
+    report["optimal_fallbacks_total"] = sum(r["optimal_fallbacks"] for r in rows.values())
+    report["walks"] = len(rows)
+    report["walk_s"] = time.perf_counter() - t0
+    if out is not None:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        report["figures"] = _figures(report, cfg, out)
+    report["runtime_s"] = time.perf_counter() - t0
+    if out is not None:
+        _write(out / "report.json", json.dumps(_jsonable(report), indent=2))
+        _write(out / "report.md", markdown(report))
     return report
+
+
+def _write(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _backward_runs(cfg: ReproduceConfig) -> list[tuple[str, str, dict]]:
+    runs = [("s2", "s2", {}), ("s2_no_L_max", "s2", {"enforce_L_max": False}),
+            ("s4", "s4", {}), ("optimal", "optimal", {}), ("optimal_online", "optimal_online",
+                                                          {})]
+    return [r for r in runs if r[1] in cfg.controllers]
+
+
+def _criterion(cfg: ReproduceConfig) -> dict:
+    return {"settled": f"no fall, and the last {cfg.settle_steps} steps all start within "
+                       f"{cfg.tol_cycle_m:g} m of q_c and violate no hard limit "
+                       f"({', '.join(HARD_LIMITS)})",
+            "tol_cycle_m": cfg.tol_cycle_m, "settle_steps": cfg.settle_steps,
+            "recovered": "settled at the end of the run after the push; steps to recover "
+                         "count from the push step to the first step after which it stays "
+                         "settled",
+            "max_push_ratio": f"largest r such that every ratio of the grid 0 … "
+                              f"{cfg.ratio_max:g} in {cfg.ratio_step:g} up to r is recovered"}
+
+
+def _clock_report(clock: str, cfg: ReproduceConfig, rows: dict) -> dict:
+    ratios = cfg.ratios
+    st = {}
+    for key in cfg.controllers:
+        scan_rows = [rows[("scan", clock, key, r)] for r in ratios]
+        e = _scan_entry(ratios, scan_rows)
+        free = scan_rows[0]
+        r_max = e["max_push_ratio"]
+        at = scan_rows[ratios.index(r_max)] if r_max is not None else None
+        entry = {"replan": CONTROLLERS[key][1], "max_push_ratio": r_max, "scan": e,
+                 "max_push_capped": r_max is not None and r_max >= ratios[-1],
+                 "steps_to_converge": free["steps_to_converge"],
+                 "violations_no_push": free["violations"],
+                 "contact_steps_no_push": free["contact_steps"],
+                 "F_y_min_no_push_N": free["F_y_min_N"],
+                 "steps_to_recover": at["steps_to_recover"] if at and r_max else None,
+                 "violations": at["violations"] if at else None,
+                 "delivered_impulse_Ns": at["delivered_impulse_Ns"] if at else None,
+                 "optimal_fallbacks": at["optimal_fallbacks"] if at else None,
+                 "at_max_push": at, "no_push": free, "thesis": THESIS[key]}
+        if key.startswith("optimal"):
+            a = rows[("scan", clock, key, 1.2)]
+            entry["scenario_A"] = dict(a, push_ratio=1.2,
+                                       thesis={"steps_to_converge": 5, "steps_to_recover": 8,
+                                               "violations": "none"})
+        st[key] = entry
+    back = {}
+    for label, key, _ in _backward_runs(cfg):
+        b = rows[("backward", clock, label)]
+        back[label] = dict(b, thesis=THESIS_BACKWARD.get(CONTROLLERS[key][0]),
+                           first_steps_L=[round(s["L"], 4) for s in b["steps"][:4]])
+    rep = {"stabilizers": st, "backward": back}
+    have = [k for k in ("s1", "s2", "s3", "s4") if k in st]
+    if len(have) == 4:
+        val = {k: (st[k]["max_push_ratio"] if st[k]["max_push_ratio"] is not None else -1.0)
+               for k in have}
+        order = sorted(have, key=lambda k: -val[k])
+        rep["ranking"] = {"thesis": " > ".join(k.upper() for k in THESIS_RANKING),
+                          "pinwalk": " > ".join(k.upper() for k in order),
+                          "holds": all(val[a] > val[b] for a, b in
+                                       zip(THESIS_RANKING, THESIS_RANKING[1:]))}
+    return rep
+
+
+def _claims(report: dict, cfg: ReproduceConfig) -> list[dict]:
+    """The thesis's claims, each judged per clock, with a sentence per miss."""
+    claims = []
+    clocks = report["clocks"]
+
+    def add(claim: str, judge) -> None:
+        c = {"claim": claim}
+        for clock, rep in clocks.items():
+            ok, why = judge(clock, rep)
+            c[clock] = {"holds": ok, "why": why}
+        claims.append(c)
+
+    if all("ranking" in r for r in clocks.values()):
+        add("push-tolerance ranking S4 > S3 > S1 > S2 (Table 3-2 benchmark)",
+            lambda clock, rep: (rep["ranking"]["holds"],
+                                None if rep["ranking"]["holds"] else
+                                f"pinwalk ranks {rep['ranking']['pinwalk']}."))
+    for key in ("s1", "s2", "s3", "s4"):
+        if key not in cfg.controllers:
+            continue
+
+        def judge(clock, rep, key=key):
+            e = rep["stabilizers"][key]
+            th = 100 * THESIS[key]["max_push_ratio"]
+            r = e["max_push_ratio"]
+            if r is None:
+                return False, _why_not_settled(e["no_push"], cfg,
+                                               f"{key.upper()} without a push")
+            d = 100 * r - th
+            if abs(d) <= POINTS_TOLERANCE + 1e-9:
+                return True, None
+            k = _first_failure(e)
+            if k is None:
+                return False, (f"{key.upper()} recovers every ratio up to the scan's end "
+                               f"({_pct(r)}).")
+            row_ratio = e["scan"]["ratios"][k]
+            return False, (f"{key.upper()} tolerates {_pct(r)}, {abs(d):.0f} points from the "
+                           f"thesis's {th:.0f} %; at {_pct(row_ratio)}: scan says "
+                           f"{'fell' if e['scan']['fell'][k] else 'not settled'}.")
+
+        add(f"{key.upper()} tolerates {100 * THESIS[key]['max_push_ratio']:.0f} % "
+            f"(within {POINTS_TOLERANCE:.0f} points)", judge)
+    for key, mode in (("optimal", "once per step (thesis)"), ("optimal_online", "online")):
+        if key not in cfg.controllers:
+            continue
+
+        def judge_a(clock, rep, key=key):
+            a = rep["stabilizers"][key]["scenario_A"]
+            kin = _counts_kin(a)
+            if a["recovered"] and not kin:
+                return True, None
+            if key == "optimal":
+                return False, _optimal_miss_120(a, cfg, clock)
+            return False, (_why_not_settled(a, cfg, "Scenario A") if not a["recovered"]
+                           else f"recovers but violates {kin}.")
+
+        def judge_b(clock, rep, key=key):
+            b = rep["backward"][key]
+            kin = _counts_kin(b)
+            ok = b["steps_to_converge"] is not None and not kin
+            if ok:
+                return True, None
+            if b["steps_to_converge"] is None:
+                return False, _why_not_settled(b, cfg, "Scenario B")
+            return False, f"converges but violates {kin}."
+
+        add(f"optimal controller, {mode}: Scenario A (120 % push) recovered with zero "
+            "constraint violations", judge_a)
+        add(f"optimal controller, {mode}: Scenario B (backward start) converges with zero "
+            "constraint violations", judge_b)
+    return claims
 
 
 def _jsonable(o):
@@ -247,22 +492,82 @@ def _jsonable(o):
     return _clean(json.loads(json.dumps(o, default=_json_default)))
 
 
-def _figures(runs: dict[str, WalkResult], out: Path) -> dict:
+# -- figures ----------------------------------------------------------------------------------
+def _figures(report: dict, cfg: ReproduceConfig, out: Path) -> dict:
+    """The scan strip plot, and thesis-style figures of the runs the report names (re-walked
+    with every signal; the walks are deterministic)."""
     from . import plots
 
-    figs = {}
-    for key, res in runs.items():
-        figs[key] = {
-            "phase_plane": str(plots.save(plots.walk_phase_plane(res, f"torso / {key}"),
-                                          out / f"{key}_phase_plane.png")),
-            "discrete": str(plots.save(plots.walk_discrete(res, title=f"torso / {key}"),
-                                       out / f"{key}_discrete.png")),
-            "continuous": str(plots.save(plots.walk_continuous(res, f"torso / {key}"),
-                                         out / f"{key}_continuous.png")),
-        }
+    figs = {"scan": str(plot_scan(report, out / "push_scan.png"))}
+    for clock in (cfg.clocks if cfg.figures else ()):
+        rep = report["clocks"][clock]
+        runs = []
+        for key, e in rep["stabilizers"].items():
+            r = e["max_push_ratio"] or 0.0
+            runs.append((f"{clock}_{key}_max_push", key, r, "benchmark", {}))
+            if "scenario_A" in e:
+                runs.append((f"{clock}_{key}_scenario_A", key, 1.2, "benchmark", {}))
+        for label, key, kw in _backward_runs(cfg):
+            runs.append((f"{clock}_backward_{label}", key, 0.0, "backward", kw))
+        for name, key, r, start, kw in runs:
+            res = run_case(key, clock, r, cfg, start, record=True, **kw)
+            title = f"torso, {clock} clock / {LABELS[key]}, push {_pct(r)}"
+            figs[name] = {
+                "phase_plane": str(plots.save(plots.walk_phase_plane(res, title),
+                                              out / f"{name}_phase_plane.png")),
+                "discrete": str(plots.save(plots.walk_discrete(res, title=title),
+                                           out / f"{name}_discrete.png"))}
     return figs
 
 
+def plot_scan(report: dict, path: Path) -> Path:
+    """Strip plot of the push scans: one row per (clock, controller), one cell per push ratio
+    (recovered / not settled / fell), the maximum tolerated push marked, the thesis's value as
+    a tick."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    from . import plots
+
+    ratios = np.asarray(report["ratios"])
+    rows, labels, marks = [], [], []
+    for clock, rep in report["clocks"].items():
+        for key, e in rep["stabilizers"].items():
+            s = e["scan"]
+            rows.append([0 if ok else 2 if f else 1
+                         for ok, f in zip(s["recovered"], s["fell"], strict=True)])
+            labels.append(f"{clock} clock · {LABELS[key]}")
+            marks.append((e["max_push_ratio"], THESIS[key]["max_push_ratio"]))
+    code = np.asarray(rows, dtype=float)
+    d = ratios[1] - ratios[0] if len(ratios) > 1 else 1.0
+    edges = np.append(ratios - d / 2, ratios[-1] + d / 2)
+    fig, ax = plt.subplots(figsize=(10, 0.42 * len(rows) + 1.6), dpi=110)
+    cmap = ListedColormap(["#4caf50", "#ff9800", "#d32f2f"])
+    ax.pcolormesh(edges * 100, np.arange(len(rows) + 1), code, cmap=cmap, vmin=-0.5,
+                  vmax=2.5, shading="flat", edgecolors="white", linewidth=0.3)
+    for k, (r_max, th) in enumerate(marks):
+        ax.plot([100 * th] * 2, [k + 0.05, k + 0.95], color="black", lw=2.2)
+        if r_max is not None:
+            ax.plot(100 * (r_max + d / 2), k + 0.5, marker="<", color="white", ms=7,
+                    mec="black")
+    ax.set_yticks(np.arange(len(rows)) + 0.5, labels, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel("push, % of the Table 3-2 impulse (10 N·s, −10 N·s, −10 N·m·s over 0.05 s)")
+    ax.set_title("push scan on the torso walker: recovered at every ratio up to ◁ = the "
+                 "maximum tolerated push; | = thesis", fontsize=9)
+    handles = [Patch(color=c, label=t) for c, t in
+               zip(cmap.colors, ("recovered", "not settled", "fell"), strict=True)]
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12 - 0.6 /
+              max(len(rows), 1)), ncol=3, fontsize=8, frameon=False)
+    return plots.save(fig, path)
+
+
+# -- Markdown ---------------------------------------------------------------------------------
 def _fmt(v) -> str:
     if v is None:
         return "—"
@@ -274,85 +579,136 @@ def _fmt(v) -> str:
 
 
 def markdown(rep: dict) -> str:
-    """The report as Markdown (tables of pinwalk beside the thesis, and the assumptions)."""
+    """The report as Markdown: both clocks beside the thesis, the claims, the patterns."""
+    cfg = rep["config"]
+    clocks = list(rep["clocks"])
     L = ["# pinwalk reproduction of the thesis push benchmark (torso walker, §3-3-5, §4-5)", ""]
     L.append("Plant: rigid torso 50 kg / 4 kg·m², massless legs, momentum controller (3-34) with "
-             "k_p = 400 s⁻², k_v = 40 s⁻¹; Table 3-2 references; 20 steps; push at t = 0.15 s of "
-             "step 7 for 0.05 s, (+10 N·s, −10 N·s, −10 N·m·s) × ratio.")
+             "k_p = 400 s⁻², k_v = 40 s⁻¹; Table 3-2 references on two clocks: **printed** "
+             "(period T_c on the local step time, as written) and **step** (period T_i, the "
+             f"references stretched to the planned step). {cfg['n_steps']} steps; push "
+             f"0.15 s after step {cfg['push_step']} starts, for 0.05 s of time (across a "
+             "touchdown if the step ends first), (+10 N·s, −10 N·s, −10 N·m·s) × ratio.")
     L.append("")
-    L.append("| stabilizer | max push, settled (pinwalk) | max push, bounded (pinwalk) | "
-             "max push (thesis) | steps to converge (pinwalk / thesis) | steps to recover at "
-             "max push (pinwalk / thesis) | violations at max push | thesis on constraints |")
-    L.append("|---|---|---|---|---|---|---|---|")
-    for n, e in rep["stabilizers"].items():
-        t = e["thesis"]
-        cap = "≥ " if e.get("max_push_capped") else ""
-        L.append(f"| {n.upper()} ({e['replan']}) | {cap}{100 * e['max_push_ratio']:.0f} % | "
-                 f"{100 * e['max_push_ratio_bounded']:.0f} % | "
-                 f"{100 * t['max_push_ratio']:.0f} % | {_fmt(e['steps_to_converge'])} / "
-                 f"{t['steps_to_converge']} | {_fmt(e['steps_to_recover'])} / "
-                 f"{t['steps_to_recover']} | {_fmt(e['violations'])} | {t['constraints']} |")
+    c = rep["criterion"]
+    L.append(f"*Recovered*: {c['settled']}. *Max push*: {c['max_push_ratio']}. "
+             "Violations do not count against a push outside the settled window (the thesis "
+             "reports S2/S4 as tolerating pushes while violating constraints).")
     L.append("")
-    rk, rb = rep["ranking"], rep["ranking_bounded"]
-    L.append(f"Push-tolerance ranking (S1–S4), thesis {rk['thesis']}: pinwalk settled "
-             f"{rk['pinwalk']} ({'holds' if rk['holds'] else 'does NOT hold'}); pinwalk "
-             f"bounded {rb['pinwalk']} ({'holds' if rb['holds'] else 'does NOT hold'}).")
+    head = " | ".join(f"{k} clock" for k in clocks)
+    L.append(f"| controller | thesis | {head} | steps to converge (thesis; "
+             f"{'; '.join(clocks)}) | steps to recover at max (thesis; {'; '.join(clocks)}) | "
+             f"violations at max push ({'; '.join(clocks)}) | thesis on constraints |")
+    L.append("|" + "---|" * (6 + len(clocks)))
+    keys = list(next(iter(rep["clocks"].values()))["stabilizers"])
+    for key in keys:
+        th = rep["thesis"][key]
+        es = [rep["clocks"][k]["stabilizers"][key] for k in clocks]
+        cells = " | ".join(("≥ " if e["max_push_capped"] else "") + _pct(e["max_push_ratio"])
+                           for e in es)
+        L.append(f"| {LABELS[key]} | {_pct(th['max_push_ratio'])} | {cells} | "
+                 f"{th['steps_to_converge']}; "
+                 + "; ".join(_fmt(e["steps_to_converge"]) for e in es)
+                 + f" | {th['steps_to_recover']}; "
+                 + "; ".join(_fmt(e["steps_to_recover"]) for e in es)
+                 + " | " + "; ".join(_fmt(e["violations"]) for e in es)
+                 + f" | {th['constraints']} |")
     L.append("")
-    L.append("*Settled*: no fall and steady near the cycle again before step 20. *Bounded*: no "
-             f"fall and the last {rep['config']['bounded_last_steps']} step starts within "
-             f"{rep['config']['bounded_band_m']} m of q_c. The thesis does not define "
-             "\"tolerable\" (spec ch3 §7.1).")
-    o = rep["stabilizers"]["optimal"]
-    a = o.get("scenario_A")
-    if a:
-        L += ["", "## Chapter 4 Scenario A: optimal controller, 120 % push", "",
-              f"pinwalk ({o['replan']} replanning): converged after "
-              f"{_fmt(a['steps_to_converge'])} steps, recovered {_fmt(a['steps_to_recover'])} "
-              f"steps after the push, violations {_fmt(a['violations'])}, fell: {a['fell']}. "
-              "Thesis: 5, 8, none."]
-        oo = o.get("other_replan")
-        if oo:
-            b = oo["scenario_A"]
-            L += ["", f"The same controller with {oo['replan']} replanning: max push "
-                  f"{100 * oo['max_push_ratio']:.0f} %; Scenario A: fell {b['fell']}, converged "
-                  f"after {_fmt(b['steps_to_converge'])}, recovered after "
-                  f"{_fmt(b['steps_to_recover'])}, violations {_fmt(b['violations'])}."]
-    L += ["", "## Far backward start (p, q) ≈ (0.57, −0.37), §3-3-5 and Ch. 4 Scenario B", "",
-          "| run | fell | steps to converge | violations | first L_i | thesis |",
-          "|---|---|---|---|---|---|"]
-    for k, b in rep["backward"].items():
-        th = b.get("thesis") or {}
-        L.append(f"| {k} | {b['fell']} | {_fmt(b['steps_to_converge'])} | "
-                 f"{_fmt(b['violations'])} | {b['first_steps_L']} | "
-                 f"{th.get('steps_to_converge', '—')} steps; {th.get('constraints', '')} |")
-    L += ["", "## Assumptions that explain the differences", "",
-          "* **Convergence** (\"full stability\") is not quantified in the thesis (spec ch3 A13). "
-          f"pinwalk: every later step start within {rep['config']['tol_m']} m (p and q) of the "
-          f"settled gait, which must be within {rep['config']['tol_cycle_m']} m of q_c. The "
-          "Table 3-2 height/angular-momentum oscillation biases q by ≈ −3 cm per step, so the "
-          "stepping stabilizers settle on a gait near, not on, the cycle.",
-          "* **Tolerated push**: re-converged before step 20, no fall; violations do not count "
-          "(the thesis reports S2/S4 as tolerating pushes while violating constraints).",
-          "* **Momentum-controller gains** are not given (spec A8): k_p = 400, k_v = 40 for both "
-          "loops.",
-          "* **References at touchdown** use the phase 2π t_i / T_c as printed (spec A9): when "
-          "T_i ≠ T_c they jump, and S3/S4 then briefly ask the stance leg to pull (F_y < 0). "
-          "The thesis's model assumes contact persists, so this is flagged as the violation "
-          "`contact`, not a fall.",
+    for clock in clocks:
+        rk = rep["clocks"][clock].get("ranking")
+        if rk:
+            L.append(f"Ranking on the {clock} clock: {rk['pinwalk']} "
+                     f"({'the thesis’s ' + rk['thesis'] if rk['holds'] else 'thesis ' + rk['thesis'] + ': not reproduced'}).")
+    L += ["", "## Which clock reproduces which claim", "",
+          "| claim | " + " | ".join(clocks) + " |", "|---|" + "---|" * len(clocks)]
+    for cl in rep["claims"]:
+        L.append(f"| {cl['claim']} | " + " | ".join(
+            "yes" if cl[k]["holds"] else "no" for k in clocks) + " |")
+    L += ["", "Why each miss (numbers from the runs themselves):", ""]
+    for cl in rep["claims"]:
+        for k in clocks:
+            if not cl[k]["holds"]:
+                L.append(f"* *{cl['claim']}*, {k} clock: {cl[k]['why']}")
+    L += ["", "## The physical cost of each clock", ""]
+    L.append("Steps in which the stance leg would have had to pull on the ground (F_y ≤ 0: the "
+             "thesis's model keeps contact, so this is flagged `contact`, not a fall), without "
+             "a push / at the maximum push, and the lowest F_y without a push:")
+    L.append("")
+    L.append("| controller | " + " | ".join(clocks) + " |")
+    L.append("|---|" + "---|" * len(clocks))
+    for key in keys:
+        cells = []
+        for k in clocks:
+            e = rep["clocks"][k]["stabilizers"][key]
+            at = e["at_max_push"]
+            cells.append(f"{e['contact_steps_no_push']} / "
+                         f"{at['contact_steps'] if at else '—'} "
+                         f"(F_y ≥ {e['F_y_min_no_push_N']:.0f} N)")
+        L.append(f"| {LABELS[key]} | " + " | ".join(cells) + " |")
+    L += ["", "## Pass/fail pattern of the push scans", "",
+          f"One character per push ratio 0, {cfg['ratio_step']:g}, …, {cfg['ratio_max']:g} "
+          "(`#` recovered, `.` not settled, `x` fell); see also `push_scan.png`.", "", "```"]
+    ratios = rep["ratios"]
+    ruler = "".join("|" if abs(r * 2 - round(r * 2)) < 1e-9 else " " for r in ratios)
+    L.append(f"{'':34s}{ruler}  (| every 0.5)")
+    for clock in clocks:
+        for key, e in rep["clocks"][clock]["stabilizers"].items():
+            L.append(f"{clock + ' ' + key:34s}{e['scan']['pattern']}  max {_pct(e['max_push_ratio'])}")
+    L += ["```", "", "## Chapter 4: the optimal controller, thesis mode first", ""]
+    L.append("| mode | clock | max push | Scenario A: recovered, steps to converge / recover, "
+             "violations, delivered impulse [N·s], safe-fallback steps | Scenario B: steps to "
+             "converge, violations |")
+    L.append("|---|---|---|---|---|")
+    for key in ("optimal", "optimal_online"):
+        for clock in clocks:
+            e = rep["clocks"][clock]["stabilizers"].get(key)
+            if not e:
+                continue
+            a = e["scenario_A"]
+            b = rep["clocks"][clock]["backward"].get(key, {})
+            J = ", ".join(f"{x:.2f}" for x in a["delivered_impulse_Ns"])
+            L.append(f"| {LABELS[key]} | {clock} | {_pct(e['max_push_ratio'])} | "
+                     f"{'yes' if a['recovered'] else 'no'} ({'fell, ' if a['fell'] else ''}"
+                     f"{_fmt(a['steps_to_converge'])} / {_fmt(a['steps_to_recover'])}), "
+                     f"{_fmt(a['violations'])}, ({J}), {a['optimal_fallbacks']} | "
+                     f"{_fmt(b.get('steps_to_converge'))}, {_fmt(b.get('violations'))} |")
+    L.append("")
+    L.append("Thesis: Scenario A converges in 5, recovers in 8, no violation; Scenario B "
+             "converges in 9, no violation.")
+    L += ["", "## Far backward start (p, q) ≈ (0.57, −0.37), §3-3-5 and Scenario B", "",
+          "| run | clock | fell | steps to converge | violations | first L_i | thesis |",
+          "|---|---|---|---|---|---|---|"]
+    for clock in clocks:
+        for k, b in rep["clocks"][clock]["backward"].items():
+            th = b.get("thesis") or {}
+            L.append(f"| {k} | {clock} | {b['fell']} | {_fmt(b['steps_to_converge'])} | "
+                     f"{_fmt(b['violations'])} | {b['first_steps_L']} | "
+                     f"{th.get('steps_to_converge', '—')} steps; {th.get('constraints', '')} |")
+    L += ["", "## Assumptions", "",
+          "* **Clocks** (spec ch3 A9): *printed* runs the Table 3-2 references on the local "
+          "step time with period T_c, so they jump at a touchdown when T_i ≠ T_c and S3's only "
+          "input T_i changes the disturbance every step; *step* runs one period per planned "
+          "step T_i, amplitudes as printed, so at T_i = T_min ≈ 0.22 s the height reference "
+          "asks ÿ = 0.025 (2π/T_i)² ≈ 21 m/s² > g and the stance leg pulls (counted above).",
+          "* **Convergence** (\"full stability\") is not quantified in the thesis (spec ch3 "
+          f"A13): pinwalk's criterion is the one above, ±{cfg['tol_cycle_m']:g} m of q_c over "
+          f"{cfg['settle_steps']} steps.",
+          "* **Momentum-controller gains** are not given (spec A8): k_p = 400, k_v = 40 for "
+          "both loops. The stance foot never leaves the ground (§3-3-1): a pull is flagged.",
           "* **S1** uses a constant k = 5 with CoP saturation at ±0.11 m (spec A4).",
           "* **S2 backward start**: q_{1,0} = −0.37 lies outside S2's region |q| < 0.300 "
           "(3-24), so with the L_max gain limit S2 provably diverges; the thesis's 7-step "
-          "convergence needs the limit disabled (`s2_no_L_max`), which violates L_max (spec A7).",
-          "* **Replanning**: S1–S4 once per step at touchdown (spec ch3 A10); the optimal "
-          "controller continuously, re-solving U(T, L, t) every tick from the estimated initial "
-          "conditions (2-21) — its index is time-dependent by definition (4-12); run once per "
-          "step it cannot respect D1/D2/V_swing after the 120 % push (row above). "
-          "ω = √(g/h) constant in the stabilizers (spec A11).",
-          "* **S3** does not settle on the torso walker with the printed reference clock: its "
-          "only input T_i changes the Table 3-2 reference jump at every touchdown (spec A9), so "
-          "the per-step disturbance depends on T_i and the deadbeat loop wanders around q_c "
-          "(±7 cm) instead of settling; this is why its tolerated push is far below the "
-          "thesis's 130 % and the ranking differs.",
-          "* **Optimal controller** weights and margins: see `pinwalk/stabilizers/optimal.py`.",
-          "", f"Runtime: {rep['runtime_s']:.1f} s.", ""]
+          "convergence needs the limit disabled (`s2_no_L_max`), which violates L_max (A7).",
+          "* **Replanning**: S1–S4 and the optimal controller's thesis mode decide (L_i, T_i) "
+          "once per step at touchdown (spec ch3 A10, ch4 §1.6: (4-12) with t held fixed); the "
+          "online mode re-solves U(T, L, t) every tick from (2-21), the thesis's future work "
+          "(Ch. 5 item 9). ω = √(g/h) constant in the stabilizers (spec A11).",
+          "* **Safe fallback** of the optimal controller: when its line search fails or its "
+          "answer breaks a hard limit it executes the best hard-feasible point of a (T, L) "
+          "grid (see `pinwalk/stabilizers/optimal.py`), flagged `optimal_fallback`; "
+          f"{rep['optimal_fallbacks_total']} steps of the {rep['walks']} walks used one, and "
+          f"**{rep['degenerate_plans_total']} degenerate plans** (T < T_min(L), "
+          "|V̄_swing| > V_max or |L| > L_max) were executed.",
+          "", f"{rep['walks']} walks in {rep['walk_s']:.1f} s (workers: {cfg['workers']}); "
+          f"total {rep['runtime_s']:.1f} s.", ""]
     return "\n".join(L)

@@ -1,73 +1,121 @@
-"""`pinwalk reproduce`: the thesis push benchmark on the torso walker."""
+"""`pinwalk reproduce`: the thesis push benchmark on the torso walker, both reference clocks."""
 
 import json
+import math
 import subprocess
 import sys
 
 import pytest
 
 from pinwalk.cli import main
-from pinwalk.params import PushSpec
-from pinwalk.reproduce import KINEMATIC, ReproduceConfig, _run, max_push_ratio, reproduce
-from pinwalk.scenarios import backward_initial_state, benchmark_initial_state
+from pinwalk.reproduce import (
+    KINEMATIC,
+    ReproduceConfig,
+    markdown,
+    max_push_ratio,
+    reproduce,
+    run_case,
+)
 
 
-def test_scenario_A_optimal_respects_every_constraint():
-    """Ch. 4 Scenario A: S4's start, 120 % push in step 7: the optimal controller (online, as its
-    index U(T, L, t) is defined) recovers and violates none of |L| < L_max, |D1|, |D2| < L_max/2,
-    |V̄_swing| < V_max, T > T_min(L) at any of the 20 steps, measured on the torso walker."""
-    cfg = ReproduceConfig()
-    r = _run("optimal", benchmark_initial_state("optimal", physical=True), PushSpec(1.2), cfg)
-    assert not r.fell
-    assert r.steps_to_recover is not None
-    assert r.violation_counts() == {"L_max": 0, "T_min": 0, "D1": 0, "D2": 0, "V_swing": 0}
+def test_max_push_ratio_is_the_recovered_prefix_of_the_scan():
+    """The tolerance is the largest r with every grid ratio in [0, r] recovered: a pass after
+    a failure does not extend it (tolerance is not monotone in the push), and a run that does
+    not settle even without a push tolerates nothing (None)."""
+    r = [0.0, 0.05, 0.1, 0.15, 0.2]
+    assert max_push_ratio(r, [True, True, False, True, True]) == 0.05
+    assert max_push_ratio(r, [True] * 5) == 0.2
+    assert max_push_ratio(r, [True, False, False, False, False]) == 0.0
+    assert max_push_ratio(r, [False, True, True, True, True]) is None
 
 
-def test_scenario_B_optimal_backward_start_without_violations():
-    """Ch. 4 Scenario B: from (p, q) ≈ (0.57, −0.37) the optimal controller reaches the forward
-    cycle, stepping backward first, with every kinematic constraint respected."""
-    r = _run("optimal", backward_initial_state(physical=True), None, ReproduceConfig())
-    assert not r.fell and r.steps_to_converge is not None
-    assert r.steps[0].L < 0
-    v = r.violation_counts()
-    assert all(v[k] == 0 for k in KINEMATIC), v
-
-
-def test_max_push_bisection_brackets_the_answer():
-    """The bisection result r is tolerated and r + resolution is not (monotone bracket)."""
-    from pinwalk.reproduce import tolerated
+def test_config_grid_and_bad_input():
+    from pinwalk.errors import ParameterError
 
     cfg = ReproduceConfig()
-    r = max_push_ratio("s2", cfg)
-    assert tolerated("s2", r, cfg)
-    assert not tolerated("s2", r + cfg.resolution + 1e-9, cfg)
+    assert cfg.ratios[0] == 0.0 and cfg.ratios[-1] == 3.0 and len(cfg.ratios) == 61
+    assert all(abs(b - a - 0.05) < 1e-9 for a, b in zip(cfg.ratios, cfg.ratios[1:]))
+    with pytest.raises(ParameterError, match="clock = 'tick'"):
+        ReproduceConfig(clocks=("tick",))
+    with pytest.raises(ParameterError, match="controller = 's9'"):
+        ReproduceConfig(controllers=("s9",))
+    with pytest.raises(ParameterError, match="ratio_step"):
+        ReproduceConfig(ratio_step=0.0)
+
+
+@pytest.mark.parametrize("clock", ["printed", "step"])
+def test_online_optimal_scenarios_respect_every_kinematic_constraint(clock):
+    """Ch. 4 Scenario A (S4's start, 120 % push, delivered in full) and Scenario B (backward
+    start) with the controller re-solving U(T, L, t) online: recovered / converged, and none of
+    |L| ≤ L_max, T ≥ T_min(L), |D1|, |D2| ≤ L_max/2, |V̄_swing| ≤ V_max is broken at any step,
+    measured on the torso walker."""
+    a = run_case("optimal_online", clock, 1.2)
+    assert a.recovered and not a.fell
+    assert not {k: n for k, n in a.violation_counts().items() if n and k in KINEMATIC}
+    assert a.delivered_impulse_Ns == pytest.approx((12.0, -12.0, -12.0), rel=1e-12)
+    b = run_case("optimal_online", clock, 0.0, start="backward")
+    assert b.steps_to_converge is not None and b.steps[0].L < 0
+    assert not {k: n for k, n in b.violation_counts().items() if n and k in KINEMATIC}
+
+
+def test_thesis_mode_optimal_cannot_lower_q_after_the_120_percent_push():
+    """Once per step, the 120 % push leaves step 8 at a q from which no (T, L) inside every
+    hard limit lowers q (SWM prediction (2-19) on the controller's fallback grid), so the
+    thesis-mode controller cannot recover it — the reason reproduce gives for the miss — and
+    it still executes no degenerate plan."""
+    from pinwalk.stabilizers import make_stabilizer
+
+    res = run_case("optimal", "printed", 1.2)
+    s8, s7 = res.steps[7], res.steps[6]
+    assert s8.i == 8
+    low = make_stabilizer("optimal").lowest_next_q(s8.p0, s8.q0, s7.L)
+    assert low is None or low > s8.q0
+    assert not res.recovered
+    assert res.summary()["degenerate_plans"] == 0
+
+
+def test_small_scan_report(tmp_path):
+    """A coarse scan through the whole report path: per clock and controller the scan's
+    pattern, the scan-based maximum and the numbers at it; the report files."""
+    cfg = ReproduceConfig(ratio_step=0.5, ratio_max=1.0, clocks=("step",),
+                          controllers=("s2", "s4"), workers=1, figures=False)
+    rep = reproduce(cfg, out=tmp_path, progress=False)
+    st = rep["clocks"]["step"]["stabilizers"]
+    for key in ("s2", "s4"):
+        e = st[key]
+        assert len(e["scan"]["pattern"]) == 3
+        assert e["max_push_ratio"] == max_push_ratio(cfg.ratios, e["scan"]["recovered"])
+        if e["max_push_ratio"]:
+            r = e["max_push_ratio"]
+            assert e["delivered_impulse_Ns"] == pytest.approx([10 * r, -10 * r, -10 * r],
+                                                              rel=1e-12)
+    assert rep["degenerate_plans_total"] == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "step clock" in md and "Pass/fail pattern" in md
+    assert json.loads((tmp_path / "report.json").read_text())["clocks"]["step"]
+    assert (tmp_path / "push_scan.png").stat().st_size > 5_000
+    assert markdown(rep) == md
 
 
 @pytest.mark.slow
-def test_reproduce_report(tmp_path):
-    """The full report: JSON fields, the thesis numbers beside ours, the orderings that hold.
-
-    The thesis ranks S4 > S3 > S1 > S2. pinwalk reproduces S4 > S1 > S2 and the optimal
-    controller's ≥ 120 % without violations; S3 falls out of the ranking (see the report's
-    assumptions: spec ch3 A9), which this test pins so a change in that finding is noticed.
-    """
-    out = tmp_path / "rep"
-    out.mkdir()
-    rep = reproduce(out=out, progress=False)
-    st = rep["stabilizers"]
-    for name in ("s1", "s2", "s3", "s4", "optimal"):
-        e = st[name]
-        for key in ("max_push_ratio", "steps_to_converge", "steps_to_recover", "violations",
-                    "thesis"):
-            assert key in e
-    assert st["s4"]["max_push_ratio"] > st["s1"]["max_push_ratio"] > st["s2"]["max_push_ratio"]
-    assert st["optimal"]["max_push_ratio"] >= 1.2
-    assert st["optimal"]["scenario_A"]["violations"] == {}
-    assert rep["ranking"]["holds"] is False
-    assert rep["runtime_s"] < 120
-    assert (out / "report.md").read_text().count("|") > 50
-    assert json.loads((out / "report.json").read_text())["stabilizers"]["s1"]["thesis"]
-    assert (out / "scenario_A_phase_plane.png").stat().st_size > 10_000
+def test_reproduce_full(tmp_path):
+    """The full report (both clocks, 0 … 3 in 0.05, every controller). What it pins, from the
+    issue's goals: on the step clock the thesis's ranking S4 > S3 > S1 > S2 holds and S1–S4 are
+    each within 25 points of 90/50/130/140 %; on the printed clock S3 never settles, so the
+    ranking does not hold; no degenerate plan is executed; every miss has a reason."""
+    rep = reproduce(ReproduceConfig(), out=tmp_path, progress=False)
+    step, printed = rep["clocks"]["step"], rep["clocks"]["printed"]
+    assert step["ranking"]["holds"] is True
+    for key, th in (("s1", 0.9), ("s2", 0.5), ("s3", 1.3), ("s4", 1.4)):
+        assert abs(step["stabilizers"][key]["max_push_ratio"] - th) <= 0.25 + 1e-9, key
+    assert printed["stabilizers"]["s3"]["max_push_ratio"] is None
+    assert printed["ranking"]["holds"] is False
+    assert rep["degenerate_plans_total"] == 0
+    for c in rep["claims"]:
+        for clock in ("printed", "step"):
+            assert c[clock]["holds"] or c[clock]["why"], c
+    assert rep["walk_s"] < 120
+    assert (tmp_path / "push_scan.png").stat().st_size > 10_000
 
 
 def test_reproduce_refuses_existing_output(tmp_path, capsys):
@@ -77,6 +125,13 @@ def test_reproduce_refuses_existing_output(tmp_path, capsys):
     assert main(["reproduce", "--out", str(d)]) == 2
     assert "exists" in capsys.readouterr().err
     assert (d / "x").read_text() == "keep me"
+
+
+def test_reproduce_cli_bad_clock(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--clock", "tick"]) == 2
+    assert "--clock = 'tick'" in capsys.readouterr().err
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--workers", "0"]) == 2
+    assert "--workers" in capsys.readouterr().err
 
 
 def test_walk_cli_bad_push_and_step(capsys):
@@ -92,3 +147,4 @@ def test_walk_cli_json_only_stdout():
                        capture_output=True, text=True, check=True)
     data = json.loads(p.stdout)
     assert data["summary"]["steps"] == 8 and len(data["steps"]) == 8
+    assert math.isfinite(data["summary"]["delivered_impulse_Ns"][0])
