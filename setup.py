@@ -2,9 +2,10 @@
 
 ``pinwalk._wbc_kernel`` is the compiled assembly of the whole-body controller's reduced QP
 (:mod:`pinwalk.wbc`); ``pinwalk._sim_kernel`` the compiled numerics of a simulator step after
-its Pinocchio pass (:mod:`pinwalk.sim`). They need only a C compiler and the Python headers;
-without them the build skips them (``optional=True``) and the controller and the simulator use
-their NumPy paths, which compute the same quantities.
+its Pinocchio pass (:mod:`pinwalk.sim`); ``pinwalk._cwm_kernel`` the tick of the CWM / torso
+walker plant (:mod:`pinwalk.plants.cwm`). They need only a C compiler and the Python headers;
+without them the build skips them (``optional=True``) and the controller, the simulator and the
+CWM plant use their NumPy / Python paths, which compute the same quantities.
 """
 
 from setuptools import Extension, setup
@@ -12,4 +13,4 @@ from setuptools import Extension, setup
 setup(ext_modules=[Extension(f"pinwalk._{name}_kernel", [f"pinwalk/_{name}_kernel.c"],
                              depends=["pinwalk/_dense.h"], extra_compile_args=["-O2", "-std=c99"],
                              optional=True)
-                   for name in ("wbc", "sim")])
+                   for name in ("wbc", "sim", "cwm")])

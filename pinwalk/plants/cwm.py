@@ -22,7 +22,10 @@ to the SWM (property P23). The Ch. 3 torso walker (:mod:`pinwalk.plants.torso`) 
 with the Table 3-2 initial posture, the massless legs and their constraints and joint torques.
 
 Integration: classical RK4 on a fixed tick (1 ms default), CoP reference and disturbance held
-constant over the tick, the reference trajectories evaluated at the RK4 stage times.
+constant over the tick, the reference trajectories evaluated at the RK4 stage times. The tick
+runs in the optional C extension :mod:`pinwalk._cwm_kernel` (``pinwalk/_cwm_kernel.c``: the
+same operations in the same order, so the same bits; ``tests/test_cwm_kernel.py``) when it is
+built, else in Python (``kernel="python"`` forces that path).
 """
 
 from __future__ import annotations
@@ -31,13 +34,22 @@ import math
 
 import numpy as np
 
-from ..errors import ParameterError, check_range
+from ..errors import ParameterError, check_choice, check_range
 from ..lipm.cwm import MomentumReferences, physical_rates_floats, rk4_step_floats
 from ..momentum import MomentumGains, momentum_forces
 from ..params import WalkerParams
 from .base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 
-__all__ = ["MomentumGains", "CwmPlant"]
+try:  # the optional compiled tick (setup.py); the Python path computes the same bits
+    from .. import _cwm_kernel
+except ImportError:  # pragma: no cover - built without a C compiler
+    _cwm_kernel = None
+
+__all__ = ["MomentumGains", "CwmPlant", "KERNELS"]
+
+#: where a tick runs: "auto" (compiled if built), "compiled" (required), "python"
+KERNELS = ("auto", "compiled", "python")
+_CLOCK_CODE = {"printed": 0, "step": 1, "stretch": 2, "global": 3}
 
 
 def _refs_with_clock(refs: MomentumReferences | None, clock: str | None,
@@ -66,6 +78,7 @@ class CwmPlant(Plant):
             contact persists (§3-3-1) is kept: the force is applied, and every step in which it
             happened is flagged with the violation ``"contact"`` (``F_y_min_N`` per step).
         dt: tick [s].
+        kernel: where the tick runs (:data:`KERNELS`; see the module docstring).
     """
 
     name = "cwm"
@@ -73,8 +86,15 @@ class CwmPlant(Plant):
     def __init__(self, walker: WalkerParams | None = None, mass_kg: float = 50.0,
                  inertia_kgm2: float = 4.0, refs: MomentumReferences | None = None,
                  gains: MomentumGains | None = None, unilateral: bool = True,
-                 dt: float = 1e-3, clock: str | None = None) -> None:
+                 dt: float = 1e-3, clock: str | None = None, kernel: str = "auto") -> None:
         super().__init__(dt)
+        check_choice("kernel", kernel, KERNELS)
+        if kernel == "compiled" and _cwm_kernel is None:
+            raise ParameterError("kernel = 'compiled' but the extension pinwalk._cwm_kernel is "
+                                 "not built (reinstall with a C compiler); allowed: auto, "
+                                 "python")
+        self.kernel = kernel
+        self._kpar_key = None
         self.unilateral = bool(unilateral)
         self._fy_min = math.inf
         self._T_i: float | None = None  # planned duration of the current step
@@ -164,13 +184,40 @@ class CwmPlant(Plant):
                                      (wrench.fx / self.M, wrench.fy / self.M,
                                       wrench.tau / self.M))
 
+    def _kernel_params(self) -> tuple | None:
+        """The compiled tick's parameter tuple (see ``pinwalk/_cwm_kernel.c``), or None when the
+        tick must run in Python (no extension, ``kernel="python"``, or a subclass that
+        overrides the dynamics)."""
+        if (self.kernel == "python" or _cwm_kernel is None
+                or type(self)._rates is not CwmPlant._rates
+                or type(self).control_forces is not CwmPlant.control_forces):
+            return None
+        r, k, wk = self.refs, self.gains, self.walker
+        t_off = self._t_step_start if r.clock == "global" else 0.0
+        kk = self._kpar_key  # the objects themselves are kept, so `is` cannot see a reused id
+        if (kk is None or kk[0] is not r or kk[1] is not k or kk[2] is not wk
+                or kk[3] != (self.M, self.I, self.theta0, t_off)):
+            self._kpar_key = (r, k, wk, (self.M, self.I, self.theta0, t_off))
+            self._kpar = tuple(float(v) for v in (
+                r.A_y, r.phi_y, r.A_H_ratio, r.phi_H, r.T_ref, r.V_c, _CLOCK_CODE[r.clock],
+                k.kp_y, k.kv_y, k.kp_theta, k.kv_theta, self.M, self.I, self.walker.h,
+                self.walker.g, self.theta0, t_off))
+        return self._kpar
+
     def advance(self, z_cop_ref: float, z_i: float, t_i: float, h: float,
                 wrench: Wrench = ZERO_WRENCH, plan=None) -> None:
         self._T_i = plan.T if plan is not None else None
-        self.s = rk4_step_floats(lambda t, s: self._rates(t, s, z_cop_ref, wrench), t_i, self.s,
-                                 h)
+        par = self._kernel_params()
+        if par is not None:
+            out = _cwm_kernel.tick(self.s, z_cop_ref, t_i,
+                                   math.nan if self._T_i is None else self._T_i, h, wrench.fx,
+                                   wrench.fy, wrench.tau, par)
+            self.s, self._forces = out[:6], out[6:]
+        else:
+            self.s = rk4_step_floats(lambda t, s: self._rates(t, s, z_cop_ref, wrench), t_i,
+                                     self.s, h)
+            self._forces = self.control_forces(self.s, z_cop_ref, t_i + h)
         self._t += h
-        self._forces = self.control_forces(self.s, z_cop_ref, t_i + h)
         self._acc = self._accelerations(self.s, self._forces, wrench)
         self._fy_min = min(self._fy_min, self._forces[1])
         if not math.isfinite(sum(self.s)):

@@ -73,6 +73,7 @@ class TorsoWalker(CwmPlant):
         clock: the Table 3-2 references' clock when ``refs`` is not given: "printed" (as
             written, period T_c on the local step time; default) or "step" (period T_i, the
             references stretched to the planned step), spec ch3 A9.
+        kernel: where the tick runs (:data:`pinwalk.plants.cwm.KERNELS`).
         unilateral: default False — the thesis's model assumes the stance foot never leaves
             the ground (§3-3-1), so a pulling leg is flagged (violation ``"contact"``), not a
             fall. The Table 3-2 references jump at touchdown when T_i ≠ T_c (spec ch3 A9),
@@ -85,14 +86,14 @@ class TorsoWalker(CwmPlant):
                  cycle: Cycle | None = None, mass_kg: float = 50.0, inertia_kgm2: float = 4.0,
                  shank_m: float | None = None, refs: MomentumReferences | None = None,
                  gains: MomentumGains | None = None, unilateral: bool = False,
-                 dt: float = 1e-3, clock: str | None = None) -> None:
+                 dt: float = 1e-3, clock: str | None = None, kernel: str = "auto") -> None:
         walker = walker or WalkerParams()
         limits = limits or Limits()
         cycle = cycle or Cycle()
         refs = _refs_with_clock(refs, clock, partial(MomentumReferences, T_ref=cycle.T_c,
                                                      V_c=cycle.V_c))
         super().__init__(walker, mass_kg, inertia_kgm2, refs, gains or MomentumGains(),
-                         unilateral, dt)
+                         unilateral, dt, kernel=kernel)
         self.leg_m = math.sqrt(walker.h**2 + (limits.L_max / 2) ** 2)
         self.l1 = check_range("shank_m", shank_m if shank_m is not None else self.leg_m / 2,
                               0.0, self.leg_m, lo_open=True, hi_open=True, unit="m")
