@@ -24,6 +24,7 @@ the constraint violations. A run that diverges or falls is a result (``fell``, `
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import asdict, dataclass, field
 
@@ -36,8 +37,8 @@ from .plants.base import ZERO_WRENCH, InitialState, Plant, Wrench
 from .progress import Progress
 from .stabilizers.base import StepDecision, StepPlan, StepStabilizer, StepState
 
-__all__ = ["StepRecord", "WalkResult", "walk", "push_wrench", "unexecutable", "HARD_LIMITS",
-           "SETTLE_STEPS"]
+__all__ = ["StepRecord", "WalkResult", "WalkSnapshot", "walk", "resume", "push_wrench",
+           "unexecutable", "HARD_LIMITS", "SETTLE_STEPS"]
 
 #: a point-mass CoM farther than this from its stance foot, or faster than this, has diverged
 DIVERGED_DISTANCE_M = 3.0
@@ -88,6 +89,26 @@ class StepRecord:
 
 
 @dataclass
+class WalkSnapshot:
+    """The walking loop's whole state at the start of step ``i``, before its first plan:
+    deep copies of the plant and the stabilizer and the steps so far (:func:`resume` continues
+    from it; the walks are deterministic, so a resumed walk equals the walk it was taken
+    from). Used to share the common part of walks that differ only from step ``i`` on, e.g.
+    a push scan."""
+
+    plant: Plant
+    stabilizer: StepStabilizer
+    init: InitialState
+    i: int
+    t: float
+    z_i: float
+    L_prev: float
+    steps: list
+    rows: list | None
+    extra_keys: tuple | None
+
+
+@dataclass
 class WalkResult:
     """Outcome of :func:`walk`: per-step records, continuous signals and the verdict."""
 
@@ -111,6 +132,8 @@ class WalkResult:
     settle_steps: int = SETTLE_STEPS
     #: impulse the plant received (ΔL_x [N·s], ΔL_y [N·s], ΔH [N·m·s]), channels it models
     delivered_impulse_Ns: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: the loop's state at the start of step ``snapshot_step`` when :func:`walk` was asked
+    snapshot: WalkSnapshot | None = field(default=None, repr=False)
 
     @property
     def completed_steps(self) -> list[StepRecord]:
@@ -261,6 +284,16 @@ def push_wrench(push: PushSpec | None, tau: float | None, h: float) -> Wrench:
     return Wrench(f * push.force_x_N, f * push.force_z_N, f * push.torque_Nm)
 
 
+def resume(snapshot: WalkSnapshot, n_steps: int = 20, push: PushSpec | None = None,
+           **kwargs) -> WalkResult:
+    """Continue a walk from ``snapshot`` (the start of its step ``snapshot.i``) to ``n_steps``
+    with ``push`` (whose step must not come before the snapshot's); ``kwargs`` as
+    :func:`walk` (``record_signals`` as when the snapshot was taken). The snapshot is left
+    unchanged, so it can be resumed again: a push scan walks the common part once."""
+    return walk(snapshot.plant, snapshot.stabilizer, snapshot.init, n_steps, push,
+                _resume=snapshot, **kwargs)
+
+
 def unexecutable(d: StepDecision, L_prev: float, limits: Limits, omega: float) -> bool:
     """True when the swing leg cannot carry out the plan (T_i, L_i) of ``d`` from the state it
     was made for: T_i ≤ T_0, |L_i| > L_max, T_i < T_min(L_i) (2-27) or a predicted
@@ -292,7 +325,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
          push: PushSpec | None = None, *, tol_m: float | None = None, tol_cycle_m: float = 0.05,
          settle_steps: int = SETTLE_STEPS, record_signals: bool = True,
          progress: bool = False, max_step_s: float = 5.0, stop_s: float = 0.0,
-         stop_gain: float = 1.0) -> WalkResult:
+         stop_gain: float = 1.0, snapshot_step: int | None = None,
+         _resume: WalkSnapshot | None = None) -> WalkResult:
     """Walk ``plant`` under ``stabilizer`` for ``n_steps`` steps from ``init``.
 
     Args:
@@ -317,6 +351,8 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
             length 0, then ``stop_s`` seconds of standing, the CoP driven by divergent-component
             feedback z = ξ + k(ξ − z_i) clipped to the foot. These two steps are recorded.
         stop_gain: the feedback gain k (> 0) of the closing step and the standing phase.
+        snapshot_step: keep a :class:`WalkSnapshot` of the start of this step in
+            ``result.snapshot`` (for :func:`resume`).
     """
     check_range("n_steps", n_steps, 1, 1e6)
     check_range("stop_s", stop_s, 0.0, 60.0, unit="s")
@@ -334,13 +370,36 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     w = stabilizer.omega
     stab0 = stabilizer
     stopping = False
-    plant.record_signals = record_signals
-    plant.reset(init)
-    stabilizer.reset()
-    z_i = init.z_stance
-    L_prev = init.L_prev
-    i, t, t_i = 1, 0.0, 0.0
-    steps: list[StepRecord] = []
+    if snapshot_step is not None and push is not None and push.ratio > 0 \
+            and push.step < snapshot_step:
+        raise ParameterError(f"snapshot_step = {snapshot_step} is after the push step "
+                             f"{push.step}; allowed: snapshot_step <= push step")
+    if _resume is None:
+        plant.record_signals = record_signals
+        plant.reset(init)
+        stabilizer.reset()
+        z_i = init.z_stance
+        L_prev = init.L_prev
+        i, t, t_i = 1, 0.0, 0.0
+        steps: list[StepRecord] = []
+        rows: list[tuple] = []
+        extra_keys: tuple[str, ...] | None = None
+    else:
+        snap = _resume
+        if record_signals != (snap.rows is not None):
+            raise ParameterError(f"record_signals = {record_signals} differs from the "
+                                 f"snapshot's ({snap.rows is not None}); allowed: the same")
+        if push is not None and push.ratio > 0 and push.step < snap.i:
+            raise ParameterError(f"push step = {push.step} is before the snapshot's step "
+                                 f"{snap.i}; allowed: push step >= {snap.i}")
+        if n_steps < snap.i:
+            raise ParameterError(f"n_steps = {n_steps} is before the snapshot's step {snap.i}")
+        plant, stabilizer, steps = copy.deepcopy((snap.plant, snap.stabilizer, snap.steps))
+        stab0 = stabilizer
+        z_i, L_prev, i, t, t_i = snap.z_i, snap.L_prev, snap.i, snap.t, 0.0
+        rows = list(snap.rows) if snap.rows is not None else []
+        extra_keys = snap.extra_keys
+    snapshot = None
     pushing = push is not None and push.ratio > 0
     tau: float | None = None   # push clock: time since the push step started (None before)
     # impulse received, per channel the plant models (the SWM ignores the vertical/angular ones)
@@ -348,12 +407,15 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     J_got = [0.0, 0.0, 0.0]
     last_d = None
     # signals: one row per tick (the loop's signals, then the plant's extra ones), split into
-    # arrays per signal at the end
-    rows: list[tuple] = []
-    extra_keys: tuple[str, ...] | None = None
+    # arrays per signal at the end (rows, extra_keys above)
     fall_reason = None
 
     def start_step(m) -> StepRecord:
+        nonlocal snapshot
+        if i == snapshot_step:
+            snapshot = WalkSnapshot(*copy.deepcopy((plant, stabilizer)), init, i, t, z_i,
+                                    L_prev, copy.deepcopy(steps),
+                                    list(rows) if record_signals else None, extra_keys)
         s = m.x - z_i
         rec = StepRecord(i=i, z_i=z_i, t_start_s=t, p0=s - m.xd / w, q0=s + m.xd / w, x0=m.x)
         steps.append(rec)
@@ -418,10 +480,10 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
     # state (reset, advance, touchdown) and used until the next one
     m = plant.measure()
     rec = start_step(m)
-    if pushing and push.step == 1:
-        tau = 0.0
-    if record_signals:
+    if record_signals and i == 1:
         log(m, 0.0, ZERO_WRENCH)
+    if pushing and push.step == i:
+        tau = 0.0
     bar_total = n_steps
     with Progress(bar_total, f"walk {plant.name}/{stabilizer.name}", enabled=progress) as bar:
         while True:
@@ -528,6 +590,6 @@ def walk(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_steps: 
                       T_c=stabilizer.T_c, steps=steps, signals=signals, fell=fell,
                       fall_reason=fall_reason, fall_step=i if fell else None, push=push,
                       tol_m=tol_m, tol_cycle_m=tol_cycle_m, stop_speed_mps=stop_speed,
-                      n_steps=n_steps, settle_steps=settle_steps,
+                      n_steps=n_steps, settle_steps=settle_steps, snapshot=snapshot,
                       delivered_impulse_Ns=tuple(0.0 if c in ignored else v for c, v in
                                                  zip(("fx", "fy", "tau"), J_got, strict=True)))

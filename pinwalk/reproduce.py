@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from .errors import ParameterError, check_choice, check_range
-from .gait import HARD_LIMITS, WalkResult, walk
+from .gait import HARD_LIMITS, WalkResult, resume, walk
 from .params import Cycle, Limits, PushSpec, WalkerParams
 from .plants.torso import TorsoWalker
 from .progress import Progress
@@ -145,19 +145,37 @@ def _stab(name: str, replan: str, **kw):
 
 
 def run_case(key: str, clock: str, ratio: float, cfg: ReproduceConfig = ReproduceConfig(),
-             start: str = "benchmark", record: bool = False, **kw) -> WalkResult:
+             start: str = "benchmark", record: bool = False, shared: bool = False,
+             **kw) -> WalkResult:
     """One 20-step walk of controller ``key`` (:data:`CONTROLLERS`) on the torso walker with
     the ``clock`` references, a Table 3-2 push of ``ratio`` in step ``cfg.push_step`` (none
     for 0), from the benchmark start of the stabilizer (``start="benchmark"``; the optimal
     controller uses S4's) or the far backward one (``"backward"``); ``kw`` go to the
-    stabilizer (e.g. ``enforce_L_max=False``)."""
+    stabilizer (e.g. ``enforce_L_max=False``).
+
+    ``shared``: walk the steps before the push step once per (controller, clock, start) in
+    this process and continue every ratio from a snapshot of it (:func:`pinwalk.gait.resume`;
+    the same walk, bit for bit — a push scan's common part walked once)."""
     name, replan = CONTROLLERS[key]
     init = (backward_initial_state(physical=True) if start == "backward"
             else benchmark_initial_state(name, physical=True))
     push = PushSpec(ratio=ratio, step=cfg.push_step) if ratio > 0 else None
+    opts = {"tol_cycle_m": cfg.tol_cycle_m, "settle_steps": cfg.settle_steps,
+            "record_signals": record}
+    if shared:
+        ck = (key, clock, start, tuple(sorted(kw.items())), cfg.push_step, record)
+        if ck not in _SNAPSHOTS:
+            _SNAPSHOTS[ck] = walk(TorsoWalker(clock=clock), _stab(name, replan, **kw), init,
+                                  cfg.push_step, None, snapshot_step=cfg.push_step,
+                                  **opts).snapshot
+        if _SNAPSHOTS[ck] is not None:   # None: the walk fell before the push step
+            return resume(_SNAPSHOTS[ck], cfg.n_steps, push, **opts)
     return walk(TorsoWalker(clock=clock), _stab(name, replan, **kw), init, cfg.n_steps, push,
-                tol_cycle_m=cfg.tol_cycle_m, settle_steps=cfg.settle_steps,
-                record_signals=record)
+                **opts)
+
+
+#: snapshots at the push step of the walks before it, per process (run_case(shared=True))
+_SNAPSHOTS: dict = {}
 
 
 def _counts(res: WalkResult, kinds=None) -> dict:
@@ -199,7 +217,7 @@ def summarize_run(res: WalkResult, cfg: ReproduceConfig) -> dict:
 def _task(args) -> tuple:
     """Worker: one run, summarised (top level, so a process pool can call it)."""
     tag, key, clock, ratio, cfg, start, kw = args
-    return tag, summarize_run(run_case(key, clock, ratio, cfg, start, **kw), cfg)
+    return tag, summarize_run(run_case(key, clock, ratio, cfg, start, shared=True, **kw), cfg)
 
 
 def _map(tasks: list, cfg: ReproduceConfig, bar: Progress, done0: int = 0) -> dict:
