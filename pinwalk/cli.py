@@ -220,8 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "Table 3-2 value)")
     p.add_argument("--push", type=float, default=0.0, metavar="RATIO",
                    help="push as a multiple of the Table 3-2 benchmark impulse (10 N s forward, "
-                        "-10 N s vertical, -10 N m s pitch, over 0.05 s from 0.15 s into the "
-                        "step), 0..1000 (default 0 = no push). On the robot plant the impulses "
+                        "-10 N s vertical, -10 N m s pitch, for 0.05 s of time from 0.15 s "
+                        "after the push step starts, across a touchdown if the step ends "
+                        "first), 0..1000 (default 0 = no push). On the robot plant the impulses "
                         "are scaled by robot mass / 50 kg (the thesis's torso model mass)")
     p.add_argument("--push-step", type=int, default=7, metavar="K",
                    help="step in which the push acts, 1..--steps (default 7, thesis)")
@@ -229,6 +230,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="touchdown | continuous (default: touchdown; continuous for optimal)")
     p.add_argument("--dt", type=float, default=1e-3,
                    help="tick [s], 1e-4..1e-2 (default 0.001)")
+    p.add_argument("--clock", default="printed",
+                   help="clock of the Table 3-2 height/angular-momentum references (torso, cwm; "
+                        "the robot tracks the SWM references, alike on both): printed "
+                        "(default; period T_c on the local step time, as Table 3-2 writes it) "
+                        "| step (period = the planned step time T_i), spec ch3 A9")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="run directory; refused if it exists and is not empty, unless --force "
                         "(default runs/walk-<plant>-<stabilizer>; if that is taken, the next "

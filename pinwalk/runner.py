@@ -44,6 +44,9 @@ ROBOT_STANDING = InitialState(x0=0.0, xd0=0.0, z_swing=0.15, z_stance=-0.15)
 #: mass of the thesis's Ch. 3 torso model, for which Table 3-2's impulses are given [kg]
 PUSH_REFERENCE_MASS_KG = 50.0
 VIZ_MODES = ("html", "live", "none")
+#: the reference clocks a walk can name, and the plants that have references
+CLOCK_CHOICES = ("printed", "step")
+CLOCKED_PLANTS = ("cwm", "torso", "robot")
 
 
 @dataclass(frozen=True)
@@ -66,6 +69,10 @@ class WalkSpec:
         robot: for ``plant="robot"``, a :data:`pinwalk.robots.ROBOTS` name. Robots other than
             the seven-link one walk their own Froude-scaled cycle, CoM height and limits
             (:func:`pinwalk.robots.walker_for`, ``cycle_for``, ``limits_for``).
+        clock: the momentum references' clock (:data:`CLOCK_CHOICES`): "printed" (Table 3-2
+            as written, period T_c) or "step" (period T_i), spec ch3 A9; for the plants with
+            references (cwm, torso, robot — whose references are the SWM's, the same on every
+            clock).
     """
 
     plant: str = "swm"
@@ -80,6 +87,7 @@ class WalkSpec:
     walker: WalkerParams = field(default_factory=WalkerParams)
     limits: Limits = field(default_factory=Limits)
     robot: str = "seven_link"
+    clock: str = "printed"
 
     def validate(self) -> None:
         """Check names and numbers without building anything (cheap, before any output)."""
@@ -90,6 +98,11 @@ class WalkSpec:
         check_choice("robot", self.robot, ROBOTS)
         check_choice("plant", self.plant, PLANTS)
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
+        check_choice("--clock", self.clock, CLOCK_CHOICES)
+        if self.clock != "printed" and self.plant not in CLOCKED_PLANTS:
+            raise ParameterError(f"--clock {self.clock} needs a plant with momentum references; "
+                                 f"allowed plants: {', '.join(CLOCKED_PLANTS)} (got "
+                                 f"{self.plant})")
         if self.replan is not None:
             check_choice("--replan", self.replan, REPLAN_MODES)
         check_range("--steps", self.steps, 1, 10000)
@@ -128,6 +141,7 @@ class WalkRun:
         s["initial_state"] = {"x0": self.init.x0, "xd0": self.init.xd0,
                               "z_swing": self.init.z_swing, "z_stance": self.init.z_stance}
         s["replan"] = self.spec.replan_mode
+        s["clock"] = self.spec.clock if self.spec.plant in CLOCKED_PLANTS else None
         s["timing"] = {"walk_wall_s": round(self.walk_s, 4),
                        "simulated_s": float(sig["t"][-1]) if sig else None,
                        "dt_s": self.spec.dt}
@@ -163,7 +177,7 @@ def prepare(spec: WalkSpec):
 
     spec.validate()
     walker, limits, cycle = spec.walker, spec.limits, Cycle()
-    plant_kw = {}
+    plant_kw = {"clock": spec.clock} if spec.plant in CLOCKED_PLANTS else {}
     if spec.plant == "robot" and spec.robot != "seven_link":
         from .robot import load_robot
         from .robots import cycle_for, limits_for, walker_for
@@ -339,6 +353,13 @@ def _table(wr: WalkRun) -> None:
     if wr.push is not None and not res.fell:
         print(f"recovered {summary['steps_to_recover']} steps after the push"
               if summary["steps_to_recover"] is not None else "did not recover from the push")
+    if wr.push is not None:
+        got, full = summary["delivered_impulse_Ns"], summary["push_impulse_Ns"]
+        print("push impulse delivered (x, z [N s], pitch [N m s]): "
+              + ", ".join(f"{a:+.3g}" for a in got) + " of " + ", ".join(f"{b:+.3g}" for b in full))
+    if summary["optimal_fallbacks"]:
+        print(f"{summary['optimal_fallbacks']} steps executed the optimal controller's safe "
+              "fallback plan (optimal_fallback in steps.json)")
 
 
 def run_walk(args) -> int:
@@ -351,7 +372,8 @@ def run_walk(args) -> int:
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
                     xd0=args.xd0, push_ratio=args.push, push_step=args.push_step,
                     replan=args.replan, dt=args.dt, walker=walker, limits=limits,
-                    robot=getattr(args, "robot", "seven_link"))
+                    robot=getattr(args, "robot", "seven_link"),
+                    clock=getattr(args, "clock", "printed"))
     spec.validate()  # before touching the disk
     if args.out is None:
         out = default_out_dir(args.plant, args.stabilizer)
