@@ -150,3 +150,20 @@ def test_robot_run_has_torque_and_contact_force_plots(tmp_path):
     assert log["robot_q"].shape[1] == 9 and log["contact_forces"].shape[1:] == (4, 2)
     s = json.loads((out / "summary.json").read_text())
     assert s["fell"] in (True, False) and "qp" in s  # a fall is a result, not an error
+
+
+def test_walk_clock_option(tmp_path, capsys):
+    """--clock names the references' clock; a plant without references refuses a non-default
+    clock in one line."""
+    from pinwalk.cli import main
+
+    assert main(["walk", "--plant", "swm", "--clock", "step", "--out", str(tmp_path / "a")]) == 2
+    assert "--clock step needs a plant with momentum references" in capsys.readouterr().err
+    assert main(["walk", "--plant", "torso", "--clock", "tick", "--out",
+                 str(tmp_path / "b")]) == 2
+    assert "--clock = 'tick'" in capsys.readouterr().err
+    out = tmp_path / "c"
+    assert main(["walk", "--plant", "torso", "--stabilizer", "s3", "--clock", "step",
+                 "--steps", "3", "--viz", "none", "--out", str(out), "--json"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["clock"] == "step" and s["delivered_impulse_Ns"] == [0.0, 0.0, 0.0]

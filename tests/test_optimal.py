@@ -247,3 +247,70 @@ def test_bad_options():
         OptimalStabilityController(eig_mode="flip")
     with pytest.raises(ParameterError, match="L_min"):
         OptimalStabilityController(L_min=0.6)
+
+
+def _post_push_line_search_failure():
+    """Walk the Table 3-2 benchmark with the 120 % push, controller once per step (the thesis's
+    mode, printed clock), and return the first post-push step state (p0, q0, L_prev) at which
+    the modified-Newton solve from (T_c, L_c) fails its line search."""
+    from pinwalk.reproduce import run_case
+
+    res = run_case("optimal", "printed", 1.2)
+    for s, prev in zip(res.steps[7:], res.steps[6:], strict=False):
+        c = OptimalStabilityController()
+        T, L, info = c.solve(s.p0, s.q0, prev.L)
+        if info["reason"] == "line_search":
+            return s.p0, s.q0, prev.L, (T, L)
+    raise AssertionError("no line-search failure after the 120 % push")
+
+
+def test_fallback_plan_after_the_120_percent_push_is_executable():
+    """Issue 17, item 5: after the 120 % push the solver's line search fails and its iterate
+    is a degenerate plan (T at T_0, an impossible swing speed); decide() returns instead a safe
+    plan with T ≥ T_min(L) = |L|/V_max + T_0 (2-27) and |V̄_swing| ≤ V_max (3-41), flagged."""
+    from pinwalk.lipm.step import swing_speed
+
+    p0, q0, L_prev, (T_raw, L_raw) = _post_push_line_search_failure()
+    c = OptimalStabilityController()
+    assert not c.executable(T_raw, L_raw, p0, q0, L_prev)     # what used to be walked
+    d = c.decide(p0, q0, L_prev)
+    assert d.info["optimal_fallback"] and d.info["fallback_rule"] in ("hard_feasible",
+                                                                      "executable")
+    assert d.T >= abs(d.L) / c.V_max + c.T_0
+    assert abs(float(swing_speed(p0, q0, L_prev, d.L, d.T, c.omega, c.T_0))) <= c.V_max
+    assert abs(d.L) <= c.L_max and not d.info.get("degenerate")
+
+
+def test_safe_plan_is_the_best_hard_feasible_grid_point():
+    """When hard-feasible points exist the safe plan is one of them, and no point of the
+    fallback grid that satisfies every hard constraint has a lower goal part of U."""
+    c = OptimalStabilityController()
+    p0, q0, L_prev = -0.677, 0.549, 0.461        # a post-push state (no plan lowers q)
+    T, L, rule = c.safe_plan(p0, q0, L_prev)
+    assert rule == "hard_feasible" and c.hard_feasible(T, L, p0, q0, L_prev)
+    G = c._grid(p0, q0, L_prev)
+    W1, W2, W3 = c.weights(p0, q0)
+    goal = 0.5 * W1 * (q0 * math.exp(c.omega * T) - L - c.q_c) ** 2
+    assert goal <= G["goal"][G["hard"]].min() + 1e-12
+    assert c.lowest_next_q(p0, q0, L_prev) > q0   # beyond once-per-step recovery
+
+
+def test_a_degenerate_plan_is_never_walked():
+    """From a state where no (T, L) is executable (the body at ~5 m/s ahead of a short last
+    step: V̄_swing ≤ V_max needs the foot faster than T ≥ T_min(L) allows), the controller flags
+    its plan degenerate and the walking loop ends the walk as a fall instead of walking it."""
+    from pinwalk.gait import walk
+    from pinwalk.plants.base import InitialState
+    from pinwalk.plants.swm import SwmPlant
+
+    c = OptimalStabilityController()
+    p0, q0, L_prev = -0.646, 2.472, 0.09
+    d = c.decide(p0, q0, L_prev)
+    assert d.info["degenerate"] and not c.executable(d.T, d.L, p0, q0, L_prev)
+    init = InitialState(x0=0.5 * (p0 + q0), xd0=0.5 * W * (q0 - p0), z_swing=-L_prev,
+                        z_stance=0.0)
+    r = walk(SwmPlant(), OptimalStabilityController(), init, 3)
+    assert r.fell and "no executable step" in r.fall_reason
+    s = r.summary()
+    assert s["degenerate_plans"] == 0 and s["degenerate_plans_refused"] == 1
+    assert r.steps[0].degenerate_plan

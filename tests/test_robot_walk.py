@@ -49,6 +49,9 @@ def test_optimal_recovers_the_scaled_table_3_2_push_and_stops():
     assert not r.fell, r.fall_reason
     assert r.steps_to_recover is not None
     assert r.summary()["stopped"]
+    # the pulse is 0.05 s of time from 0.15 s into step 7: all of its impulse reaches the robot
+    # (the loop's accounting of the wrench it hands the simulator, to summing round-off)
+    assert r.delivered_impulse_Ns == pytest.approx(push.impulse_Ns, rel=1e-12)
 
 
 @pytest.mark.slow

@@ -216,3 +216,41 @@ def test_cli(tmp_path, capsys):
     with pytest.raises(ParameterError, match="different parameters"):
         _cli(["--stabilizer", "s2", "--grid=-20:20:5,0:0.3:4", "--steps", "6",
               "--push-step", "2", "--out", str(tmp_path)])
+
+
+@pytest.mark.parametrize("name", ["s1", "s2", "s3", "s4"])
+def test_vector_engine_carries_the_push_across_the_touchdown(name):
+    """Pushes that start late in the push step run on into the next one (the pulse is 0.05 s
+    of time): the vectorised engine gives walk()'s verdicts on them, and every case receives
+    its whole impulse (applied = 1)."""
+    cfg = SweepConfig(stabilizer=name, grid=Grid(-40, 40, 9, 0.18, 0.42, 7), n_steps=10,
+                      push_step=3)
+    J, t0 = cfg.grid.cases()
+    t0 = t0 + 3.7e-4                                   # off the tick grid
+    r = simulate_swm_batch(cfg, J, t0)
+    assert np.all(r["applied"][~r["fell"]] == pytest.approx(1.0, abs=1e-9))
+    plant, stab, init = cfg.make_plant(), cfg.make_stabilizer(), cfg.initial_state()
+    T3 = walk(plant, stab, init, 3, record_signals=False).steps[2].T
+    crossing = np.flatnonzero(t0 + cfg.duration_s > T3)
+    assert crossing.size >= 9
+    for i in np.concatenate([crossing[::3], RNG.choice(J.size, 6, replace=False)]):
+        res = walk(plant, stab, init, cfg.n_steps, cfg.push(J[i], t0[i]), record_signals=False)
+        assert res.recovered == r["recovered"][i], (J[i], t0[i])
+        assert res.fell == r["fell"][i], (J[i], t0[i])
+        if not res.fell:
+            assert res.delivered_impulse_Ns[0] == pytest.approx(J[i], rel=1e-12, abs=1e-12)
+
+
+def test_walk_engine_counts_fallback_and_degenerate_plans(tmp_path):
+    """The walk engine stores, per case, the optimal controller's safe-fallback steps and its
+    degenerate plans (executed: 0 — the loop refuses them), and the summary adds them up."""
+    from pinwalk.sweep import summarize
+
+    cfg = SweepConfig(stabilizer="optimal", grid=Grid(0, 60, 3, 0.1, 0.1, 1), n_steps=9,
+                      push_step=3, engine="walk")
+    run = run_sweep(cfg, tmp_path, workers=1, progress=False)
+    s = summarize(run, cfg.grid)
+    assert s["degenerate_plans"] == 0
+    assert s["optimal_fallbacks"] is not None and s["degenerate_plans_refused"] is not None
+    rows = [json.loads(x) for x in (tmp_path / "swm__optimal.jsonl").read_text().splitlines()[1:]]
+    assert all({"optimal_fallbacks", "degenerate_plans"} <= set(r) for r in rows)

@@ -132,3 +132,29 @@ def test_swm_step_map_consistency_of_torso_free_run():
     p1, q1 = step_map(s0.p0, s0.q0, s0.L, s0.T, r.omega)
     assert r.steps[1].p0 == pytest.approx(float(p1), abs=1e-9)
     assert r.steps[1].q0 == pytest.approx(float(q1), abs=1e-9)
+
+
+def test_clock_option():
+    """The torso walker's Table 3-2 references on a named clock (spec ch3 A9): printed by
+    default, step on request, with T_ref = T_c either way; given references and a different
+    clock contradict each other (one clear error)."""
+    from pinwalk.errors import ParameterError
+
+    assert TorsoWalker().refs.clock == "printed"
+    tw = TorsoWalker(clock="step")
+    assert tw.refs.clock == "step" and tw.refs.T_ref == 0.4
+    with pytest.raises(ParameterError, match="contradicts"):
+        TorsoWalker(refs=MomentumReferences(clock="printed"), clock="step")
+
+
+def test_s3_settles_on_the_step_clock_only():
+    """Spec ch3 A9 / issue 17: S3's only input is T_i. With the printed clock the reference
+    phase at touchdown depends on T_i, so the per-step disturbance changes with S3's own choice
+    and its deadbeat loop wanders (never five step starts within ±5 cm of q_c); with the step
+    clock every step runs one reference period and S3 settles without a push."""
+    init = benchmark_initial_state("s3", physical=True)
+    printed = walk(TorsoWalker(), make_stabilizer("s3"), init, 20, record_signals=False)
+    step = walk(TorsoWalker(clock="step"), make_stabilizer("s3"), init, 20,
+                record_signals=False)
+    assert not printed.fell and not printed.recovered
+    assert step.recovered

@@ -1,0 +1,131 @@
+"""The push as a physical event, the settled window, and resuming a walk from a snapshot."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pinwalk.errors import ParameterError
+from pinwalk.gait import StepRecord, WalkResult, resume, walk
+from pinwalk.params import PushSpec
+from pinwalk.plants.swm import SwmPlant
+from pinwalk.plants.torso import TorsoWalker
+from pinwalk.scenarios import benchmark_initial_state, cycle_initial_state
+from pinwalk.stabilizers import make_stabilizer
+
+
+def _pushed_ticks(res, step):
+    s = res.signals
+    return int(np.sum(s["push"][s["step"] == step]))
+
+
+@pytest.mark.parametrize("replan,kw,ticks", [("touchdown", {"E": 0.5}, (2, 49)),
+                                             ("continuous", {}, (44, 6))])
+def test_a_push_cannot_be_dodged_by_ending_the_step(replan, kw, ticks):
+    """Issue 17, item 4: the optimal controller ends step 7 before the Table 3-2 pulse does
+    (once per step with E = 0.5: T_7 = 0.151 s; online at 400 %: T_7 = 0.194 s). The pulse is
+    0.05 s of *time* from 0.15 s into step 7, so it continues into step 8 and the whole
+    impulse 4 × (10, −10, −10) is delivered — to the round-off of summing ~50 ticks (1e-12)."""
+    r = walk(TorsoWalker(), make_stabilizer("optimal", replan=replan, **kw),
+             benchmark_initial_state("optimal", physical=True), 9, PushSpec(4.0))
+    assert r.steps[6].T < 0.2                 # step 7 ends inside the pulse
+    assert r.delivered_impulse_Ns == pytest.approx((40.0, -40.0, -40.0), rel=1e-12)
+    assert (_pushed_ticks(r, 7), _pushed_ticks(r, 8)) == ticks
+    assert r.summary()["delivered_impulse_Ns"] == pytest.approx([40.0, -40.0, -40.0],
+                                                                rel=1e-12)
+
+
+def test_pulse_across_a_touchdown_and_off_the_tick_grid():
+    """On the SWM (S2, T_i = T_c = 0.4 s), a pulse from 0.3803 s to 0.4303 s: its first tick
+    and its last are partial, 20 ticks fall in the push step and the rest in the next; the
+    plant receives the whole horizontal impulse, and none of the vertical and angular ones,
+    which the SWM does not model (``ignored_channels``)."""
+    st = make_stabilizer("s2")
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    push = PushSpec(1.0, step=3, t_start_s=0.3803)
+    r = walk(SwmPlant(), st, init, 6, push)
+    assert r.steps[2].T == pytest.approx(0.4, abs=1e-12)
+    assert (_pushed_ticks(r, 3), _pushed_ticks(r, 4)) == (20, 31)
+    assert r.delivered_impulse_Ns == pytest.approx((10.0, 0.0, 0.0), rel=1e-12, abs=1e-15)
+
+
+def test_overlap_fractions_sum_to_the_pulse():
+    """PushSpec.overlap_s over any tick partition of the push clock sums to the duration."""
+    p = PushSpec(1.0, t_start_s=0.1503, duration_s=0.05)
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        h = rng.uniform(1e-4, 2e-3, 600)
+        tau = np.concatenate([[0.0], np.cumsum(h)[:-1]])
+        assert sum(p.overlap_s(a, b) for a, b in zip(tau, h, strict=True)) == \
+            pytest.approx(0.05, abs=1e-12)
+    assert p.overlap_s(0.0, 0.1) == 0.0 and p.overlap_s(0.16, 0.001) == 0.001
+
+
+def _result(q0s, viol=None, push_step=None, n=None):
+    steps = []
+    for i, q in enumerate(q0s, start=1):
+        steps.append(StepRecord(i=i, z_i=0.0, t_start_s=0.4 * i, p0=-0.7, q0=q, L=0.5, T=0.4,
+                                violations=list((viol or {}).get(i, [])), complete=True))
+    return WalkResult(plant="swm", stabilizer="x", omega=3.13, p_c=-0.7, q_c=0.2, L_c=0.5,
+                      T_c=0.4, steps=steps, signals={}, fell=False, fall_reason=None,
+                      fall_step=None,
+                      push=PushSpec(1.0, step=push_step) if push_step else None,
+                      n_steps=n or len(steps))
+
+
+def test_settled_needs_a_window_of_steps_near_q_c():
+    """Issue 17, item 3: a gait that wanders and passes near q_c only at the last steps is not
+    settled; five last step starts within ±5 cm of q_c are, and the steps to recover count from
+    the push step to the first step after which it stays so."""
+    wander = [0.2, 0.35, 0.1, 0.3, 0.12, 0.28, 0.14, 0.3, 0.21, 0.22]
+    assert not _result(wander).recovered
+    assert not _result(wander[:6] + [0.2] * 4).recovered          # 4 settled steps: too few
+    r = _result(wander[:5] + [0.2] * 5)
+    assert r.recovered and r.steps_to_converge == 5
+    p = _result([0.2] * 4 + [0.6, 0.4, 0.3] + [0.23, 0.18, 0.2, 0.21, 0.19, 0.2], push_step=4)
+    assert p.recovered and p.steps_to_recover == 4 and p.steps_to_converge == 0
+
+
+def test_settled_window_excludes_hard_limit_violations():
+    """A hard-limit violation (L_max, T_min, D1, D2, V_swing) in the settled window breaks it;
+    a stance-leg pull ("contact", a flag of the thesis's persistent-contact model) does not."""
+    q = [0.2] * 10
+    assert not _result(q, viol={8: ["D2"]}).recovered
+    assert _result(q, viol={8: ["D2"]}, push_step=None).steps_to_converge is None
+    assert _result(q, viol={8: ["contact"]}).recovered
+    assert _result(q, viol={4: ["V_swing"]}).steps_to_converge == 4      # before the window
+
+
+def test_resume_equals_the_whole_walk():
+    """A walk resumed from a snapshot at the push step equals the walk it stands for, bit for
+    bit (records, verdict, delivered impulse, every signal), for a held and an online plan."""
+    for name, replan in (("s4", "touchdown"), ("optimal", "continuous")):
+        init = benchmark_initial_state(name, physical=True)
+        base = walk(TorsoWalker(clock="step"), make_stabilizer(name, replan=replan), init, 7,
+                    snapshot_step=7)
+        for ratio in (0.0, 1.1):
+            push = PushSpec(ratio) if ratio else None
+            a = walk(TorsoWalker(clock="step"), make_stabilizer(name, replan=replan), init, 12,
+                     push)
+            b = resume(base.snapshot, 12, push)
+            assert a.summary() == b.summary()
+            assert [(s.p0, s.q0, s.L, s.T) for s in a.steps] == \
+                [(s.p0, s.q0, s.L, s.T) for s in b.steps]
+            for k in a.signals:
+                assert np.array_equal(a.signals[k], b.signals[k], equal_nan=True), k
+
+
+def test_snapshot_and_resume_bad_input():
+    init = benchmark_initial_state("s2")
+    with pytest.raises(ParameterError, match="snapshot_step = 5 is after the push step 3"):
+        walk(SwmPlant(), make_stabilizer("s2"), init, 8, PushSpec(1.0, step=3),
+             snapshot_step=5)
+    snap = walk(SwmPlant(), make_stabilizer("s2"), init, 5, snapshot_step=5,
+                record_signals=False).snapshot
+    with pytest.raises(ParameterError, match="push step = 2 is before the snapshot's step 5"):
+        resume(snap, 8, PushSpec(1.0, step=2), record_signals=False)
+    with pytest.raises(ParameterError, match="record_signals"):
+        resume(snap, 8, None, record_signals=True)
+    assert not math.isnan(resume(snap, 8, None, record_signals=False).steps[-1].T)
