@@ -210,8 +210,8 @@ def summarize_run(res: WalkResult, cfg: ReproduceConfig) -> dict:
             "F_y_min_N": min(fy, default=math.nan),
             "tail": _tail(res, cfg.settle_steps),
             "max_abs": s["max_abs"], "min_T_s": s["min_T"],
-            "steps": [{"i": r.i, "p0": r.p0, "q0": r.q0, "L": r.L, "T": r.T}
-                      for r in res.steps]}
+            "steps": [{"i": r.i, "p0": r.p0, "q0": r.q0, "L": r.L, "T": r.T, "D1": r.D1,
+                       "D2": r.D2, "violations": r.violations} for r in res.steps]}
 
 
 def _task(args) -> tuple:
@@ -318,6 +318,25 @@ def _optimal_miss_120(row: dict, cfg: ReproduceConfig, clock: str) -> str | None
             f"q = {nxt['q0']:.3f} m, and no (T, L) within L_max, T_min, D1, D2 and V_max "
             f"lowers q ({best} on the controller's fallback grid), so no once-per-step plan "
             "can recover; the online mode re-plans inside the push step.")
+
+
+def _why_violations(row: dict, what: str) -> str:
+    """One sentence: which leg-distance limits a run broke, measured against predicted."""
+    from .lipm.step import leg_distances
+
+    c = _stab("optimal", "touchdown")
+    bad = [s for s in row["steps"] if any(v in ("D1", "D2") for v in s["violations"])]
+    if not bad:
+        return f"{what} breaks {_fmt(_counts_kin(row))}."
+    parts = []
+    for s in bad[:3]:
+        d1, d2 = (float(v) for v in leg_distances(s["p0"], s["q0"], s["L"], s["T"], c.omega))
+        parts.append(f"step {s['i']}: D1 = {s['D1']:.3f}, D2 = {s['D2']:.3f} m measured, "
+                     f"{d1:.3f}, {d2:.3f} m predicted by (3-41)")
+    return (f"{what} breaks {_fmt(_counts_kin(row))} (limit ±{c.L_max / 2:g} m; "
+            + "; ".join(parts) + "): its plans keep the SWM prediction within the limits; "
+            "the torso walker's height and angular-momentum motion (the Table 3-2 references "
+            "and its 0.95 m / −10° start) moves the CoM away from that prediction.")
 
 
 def _counts_kin(row: dict) -> dict:
@@ -485,7 +504,7 @@ def _claims(report: dict, cfg: ReproduceConfig) -> list[dict]:
             if key == "optimal":
                 return False, _optimal_miss_120(a, cfg, clock)
             return False, (_why_not_settled(a, cfg, "Scenario A") if not a["recovered"]
-                           else f"recovers but violates {kin}.")
+                           else _why_violations(a, "Scenario A recovers but"))
 
         def judge_b(clock, rep, key=key):
             b = rep["backward"][key]
@@ -495,7 +514,8 @@ def _claims(report: dict, cfg: ReproduceConfig) -> list[dict]:
                 return True, None
             if b["steps_to_converge"] is None:
                 return False, _why_not_settled(b, cfg, "Scenario B")
-            return False, f"converges but violates {kin}."
+            return False, _why_violations(b, f"Scenario B converges in {b['steps_to_converge']}"
+                                             " steps but")
 
         add(f"optimal controller, {mode}: Scenario A (120 % push) recovered with zero "
             "constraint violations", judge_a)
@@ -512,7 +532,8 @@ def _jsonable(o):
 
 # -- figures ----------------------------------------------------------------------------------
 def _figures(report: dict, cfg: ReproduceConfig, out: Path) -> dict:
-    """The scan strip plot, and thesis-style figures of the runs the report names (re-walked
+    """The scan strip plot, and thesis-style figures (phase plane, per-step plots) of S1–S4 at
+    their maximum push and of the optimal controller's Scenarios A and B, per clock (re-walked
     with every signal; the walks are deterministic)."""
     from . import plots
 
@@ -521,12 +542,12 @@ def _figures(report: dict, cfg: ReproduceConfig, out: Path) -> dict:
         rep = report["clocks"][clock]
         runs = []
         for key, e in rep["stabilizers"].items():
-            r = e["max_push_ratio"] or 0.0
-            runs.append((f"{clock}_{key}_max_push", key, r, "benchmark", {}))
-            if "scenario_A" in e:
+            if "scenario_A" in e:      # the optimal controller: Scenarios A and B
                 runs.append((f"{clock}_{key}_scenario_A", key, 1.2, "benchmark", {}))
-        for label, key, kw in _backward_runs(cfg):
-            runs.append((f"{clock}_backward_{label}", key, 0.0, "backward", kw))
+                runs.append((f"{clock}_{key}_scenario_B", key, 0.0, "backward", {}))
+            else:                      # S1-S4 at their maximum push (unpushed if none)
+                runs.append((f"{clock}_{key}_max_push", key, e["max_push_ratio"] or 0.0,
+                             "benchmark", {}))
         for name, key, r, start, kw in runs:
             res = run_case(key, clock, r, cfg, start, record=True, **kw)
             title = f"torso, {clock} clock / {LABELS[key]}, push {_pct(r)}"
@@ -580,8 +601,8 @@ def plot_scan(report: dict, path: Path) -> Path:
                  "maximum tolerated push; | = thesis", fontsize=9)
     handles = [Patch(color=c, label=t) for c, t in
                zip(cmap.colors, ("recovered", "not settled", "fell"), strict=True)]
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12 - 0.6 /
-              max(len(rows), 1)), ncol=3, fontsize=8, frameon=False)
+    fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
     return plots.save(fig, path)
 
 
@@ -642,6 +663,22 @@ def markdown(rep: dict) -> str:
     for cl in rep["claims"]:
         L.append(f"| {cl['claim']} | " + " | ".join(
             "yes" if cl[k]["holds"] else "no" for k in clocks) + " |")
+    L.append("")
+    for k in clocks:
+        yes = [cl["claim"] for cl in rep["claims"] if cl[k]["holds"]]
+        no = [cl["claim"] for cl in rep["claims"] if not cl[k]["holds"]]
+        st = rep["clocks"][k]["stabilizers"]
+        pulls = [(st[n]["contact_steps_no_push"], st[n]["F_y_min_no_push_N"], n)
+                 for n in ("s1", "s2", "s3", "s4") if n in st]
+        cost = ", ".join(f"{c} of {n.upper()}'s (F_y down to {f:.0f} N)"
+                         for c, f, n in pulls if c)
+        L.append("")
+        L.append(f"**{k} clock** reproduces {len(yes)} of {len(rep['claims'])} claims"
+                 + (f"; misses: {'; '.join(no)}" if no else "") + ". Physical cost: "
+                 + (f"the stance leg would pull on the ground in {cost} "
+                    f"{cfg['n_steps']} unpushed steps" if cost
+                    else "no stance-leg pull in the unpushed S1–S4 runs")
+                 + ".")
     L += ["", "Why each miss (numbers from the runs themselves):", ""]
     for cl in rep["claims"]:
         for k in clocks:
