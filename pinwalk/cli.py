@@ -130,9 +130,8 @@ def cmd_walk(args) -> int:
 
 
 def cmd_reproduce(args) -> int:
-    from .reproduce import ReproduceConfig, reproduce
-
     from .errors import check_choice
+    from .reproduce import ReproduceConfig, reproduce
 
     check_choice("--clock", args.clock, ("both", "printed", "step"))
     check_range("--workers", args.workers, 1, 64)

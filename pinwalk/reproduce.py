@@ -32,7 +32,7 @@ import math
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from .errors import ParameterError, check_choice, check_range
@@ -415,7 +415,8 @@ def _clock_report(clock: str, cfg: ReproduceConfig, rows: dict) -> dict:
         free = scan_rows[0]
         r_max = e["max_push_ratio"]
         at = scan_rows[ratios.index(r_max)] if r_max is not None else None
-        entry = {"replan": CONTROLLERS[key][1], "max_push_ratio": r_max, "scan": e,
+        entry = {"replan": CONTROLLERS[key][1], "max_push_ratio": r_max,
+                 "pattern": e["pattern"], "scan": e,
                  "max_push_capped": r_max is not None and r_max >= ratios[-1],
                  "steps_to_converge": free["steps_to_converge"],
                  "violations_no_push": free["violations"],
@@ -446,7 +447,8 @@ def _clock_report(clock: str, cfg: ReproduceConfig, rows: dict) -> dict:
         rep["ranking"] = {"thesis": " > ".join(k.upper() for k in THESIS_RANKING),
                           "pinwalk": " > ".join(k.upper() for k in order),
                           "holds": all(val[a] > val[b] for a, b in
-                                       zip(THESIS_RANKING, THESIS_RANKING[1:]))}
+                                       zip(THESIS_RANKING, THESIS_RANKING[1:],
+                                           strict=False))}
     return rep
 
 
@@ -656,8 +658,9 @@ def markdown(rep: dict) -> str:
     for clock in clocks:
         rk = rep["clocks"][clock].get("ranking")
         if rk:
-            L.append(f"Ranking on the {clock} clock: {rk['pinwalk']} "
-                     f"({'the thesis’s ' + rk['thesis'] if rk['holds'] else 'thesis ' + rk['thesis'] + ': not reproduced'}).")
+            verdict = ("the thesis's, reproduced" if rk["holds"]
+                       else f"thesis {rk['thesis']}: not reproduced")
+            L.append(f"Ranking on the {clock} clock: {rk['pinwalk']} ({verdict}).")
     L += ["", "## Which clock reproduces which claim", "",
           "| claim | " + " | ".join(clocks) + " |", "|---|" + "---|" * len(clocks)]
     for cl in rep["claims"]:
@@ -708,7 +711,8 @@ def markdown(rep: dict) -> str:
     L.append(f"{'':34s}{ruler}  (| every 0.5)")
     for clock in clocks:
         for key, e in rep["clocks"][clock]["stabilizers"].items():
-            L.append(f"{clock + ' ' + key:34s}{e['scan']['pattern']}  max {_pct(e['max_push_ratio'])}")
+            L.append(f"{clock + ' ' + key:34s}{e['scan']['pattern']}  "
+                     f"max {_pct(e['max_push_ratio'])}")
     L += ["```", "", "## Chapter 4: the optimal controller, thesis mode first", ""]
     L.append("| mode | clock | max push | Scenario A: recovered, steps to converge / recover, "
              "violations, delivered impulse [N·s], safe-fallback steps | Scenario B: steps to "

@@ -34,7 +34,7 @@ def test_config_grid_and_bad_input():
 
     cfg = ReproduceConfig()
     assert cfg.ratios[0] == 0.0 and cfg.ratios[-1] == 3.0 and len(cfg.ratios) == 61
-    assert all(abs(b - a - 0.05) < 1e-9 for a, b in zip(cfg.ratios, cfg.ratios[1:]))
+    assert all(abs(b - a - 0.05) < 1e-9 for a, b in zip(cfg.ratios, cfg.ratios[1:], strict=False))
     with pytest.raises(ParameterError, match="clock = 'tick'"):
         ReproduceConfig(clocks=("tick",))
     with pytest.raises(ParameterError, match="controller = 's9'"):
