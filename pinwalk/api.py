@@ -85,7 +85,9 @@ class Push:
             about +y (positive pitches the body forward, i.e. clockwise in the thesis's plane).
         step: 1-based index of the step in which the push starts, ≥ 1.
         start_s: time after that step's touchdown at which the push starts [s], ≥ 0.
-        duration_s: pulse length [s], > 0.
+        duration_s: pulse length [s] of time, > 0: a pulse that outlasts its step continues
+            across the touchdown, so the whole impulse is delivered unless the walk ends first
+            (``WalkResult.delivered_impulse_Ns``).
         body: for the robot, the model frame the force acts at (its origin; default None = the
             plant's ``params.push_frame``, "torso"); point-mass plants are pushed at the CoM
             (body must be None).

@@ -81,6 +81,19 @@ class SignalStore:
         self._shapes: list[tuple[int, ...]] = []
         self.n_rows = 0
 
+    def copy(self) -> SignalStore:
+        """An independent copy of an in-memory store (for :class:`pinwalk.gait.WalkSnapshot`):
+        appending to either leaves the other unchanged. A streaming store (with a sink) cannot
+        be copied: its blocks are in files another walk would append to."""
+        if self.sink is not None:
+            raise ValueError(f"a store streaming to {self.sink} cannot be copied")
+        new = SignalStore(None, self.block_ticks)
+        new.names = self.names
+        new._rows = list(self._rows)  # rows are tuples, never changed
+        new._blocks = [[c.copy() for c in b] for b in self._blocks]
+        new.n_rows = self.n_rows
+        return new
+
     def start(self, names: tuple[str, ...]) -> None:
         """Name the signals (the order of a row's entries)."""
         self.names = tuple(names)
