@@ -133,7 +133,7 @@ def _add_compare(sub) -> None:
     p.add_argument("--perturb-xd", dest="perturb_xd", type=float, default=0.10,
                    help="perturbed start: cycle start + this CoM velocity [m/s] (default 0.1)")
     p.add_argument("--push", action="store_true",
-                   help="also bisect the max tolerated push ratio (slow: minutes)")
+                   help="also scan for the max tolerated push ratio (slow: minutes)")
     p.add_argument("--out", default=None, help="directory for compare.json and the figure")
     p.add_argument("--force", action="store_true", help="write into an existing --out")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
