@@ -12,12 +12,12 @@ import sys
 from collections.abc import Sequence
 
 from pinwalk.arguments import USER_ERRORS, Parser, add_viz_args, add_walker_args, walker_limits
-from pinwalk.errors import CliError, check_choice
+from pinwalk.errors import CliError, check_choice, check_range
 from pinwalk.lipm.cycles import describe_cycle
 from pinwalk.multibody.catalogue import robot_names
 from pinwalk.output.files import check_out_file, ensure_out_dir, print_json
 from pinwalk.plants import PLANTS
-from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS
+from pinwalk.stabilizers import STABILIZERS
 from pinwalk.studies.sweep import Grid
 
 __all__ = ["main", "build_parser"]
@@ -73,11 +73,12 @@ def cmd_reproduce(args) -> int:
     # lazy: the study and matplotlib load only for its command
     from pinwalk.studies.reproduce import ReproduceConfig, markdown, reproduce
 
-    check_choice("--replan", args.replan, REPLAN_MODES)
-    check_choice("--optimal-replan", args.optimal_replan, REPLAN_MODES)
+    check_choice("--clock", args.clock, ("both", "printed", "step"))
+    check_range("--workers", args.workers, 1, 64)
+    clocks = ("printed", "step") if args.clock == "both" else (args.clock,)
+    cfg = ReproduceConfig(clocks=clocks, workers=args.workers, figures=not args.no_figures)
     out = ensure_out_dir(args.out, args.force)
-    rep = reproduce(ReproduceConfig(replan=args.replan, optimal_replan=args.optimal_replan),
-                    out=out, progress=not args.json)
+    rep = reproduce(cfg, out=out, progress=not args.json)
     if args.json:
         print_json(rep)
         return 0
@@ -132,7 +133,7 @@ def _add_compare(sub) -> None:
     p.add_argument("--perturb-xd", dest="perturb_xd", type=float, default=0.10,
                    help="perturbed start: cycle start + this CoM velocity [m/s] (default 0.1)")
     p.add_argument("--push", action="store_true",
-                   help="also bisect the max tolerated push ratio (slow: minutes)")
+                   help="also scan for the max tolerated push ratio (slow: minutes)")
     p.add_argument("--out", default=None, help="directory for compare.json and the figure")
     p.add_argument("--force", action="store_true", help="write into an existing --out")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
@@ -228,8 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "Table 3-2 value)")
     p.add_argument("--push", type=float, default=0.0, metavar="RATIO",
                    help="push as a multiple of the Table 3-2 benchmark impulse (10 N s forward, "
-                        "-10 N s vertical, -10 N m s pitch, over 0.05 s from 0.15 s into the "
-                        "step), 0..1000 (default 0 = no push). On the robot plant the impulses "
+                        "-10 N s vertical, -10 N m s pitch, for 0.05 s of time from 0.15 s "
+                        "after the push step starts, across a touchdown if the step ends "
+                        "first), 0..1000 (default 0 = no push). On the robot plant the impulses "
                         "are scaled by robot mass / 50 kg (the thesis's torso model mass)")
     p.add_argument("--push-step", type=int, default=7, metavar="K",
                    help="step in which the push acts, 1..--steps (default 7, thesis)")
@@ -237,6 +239,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="touchdown | continuous (default: touchdown; continuous for optimal)")
     p.add_argument("--dt", type=float, default=1e-3,
                    help="tick [s], 1e-4..1e-2 (default 0.001)")
+    p.add_argument("--clock", default="printed",
+                   help="clock of the Table 3-2 height/angular-momentum references (torso, cwm; "
+                        "the robot tracks the SWM references, alike on both): printed "
+                        "(default; period T_c on the local step time, as Table 3-2 writes it) "
+                        "| step (period = the planned step time T_i), spec ch3 A9")
     p.add_argument("--out", default=None, metavar="DIR",
                    help="run directory; refused if it exists and is not empty, unless --force "
                         "(default runs/walk-<plant>-<stabilizer>; if that is taken, the next "
@@ -250,17 +257,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_walk)
 
     p = sub.add_parser("reproduce", help="the thesis push benchmark beside the thesis's numbers",
-                       description="Reproduce Table 3-2 / Ch. 4 scenarios on the torso walker: "
-                                   "max tolerated push (bisection to 0.05), steps to converge "
-                                   "and recover, constraint violations; writes report.md, "
-                                   "report.json and figures.")
+                       description="Reproduce Table 3-2 / Ch. 4 scenarios on the torso walker "
+                                   "on both reference clocks (printed: period T_c as Table 3-2 "
+                                   "writes it; step: period T_i): for S1-S4 and the optimal "
+                                   "controller (once per step, the thesis's mode, and online) "
+                                   "a push scan over ratios 0..3 in 0.05 (max tolerated push = "
+                                   "largest ratio up to which every ratio is recovered, with "
+                                   "the pass/fail pattern), steps to converge and recover, "
+                                   "constraint violations, delivered impulse [N s], "
+                                   "safe-fallback plans; which clock reproduces which claim. "
+                                   "Writes report.md, report.json and figures.")
     p.add_argument("--out", default="runs/reproduce", help="output directory "
                    "(default runs/reproduce; refused if it exists, unless --force)")
     p.add_argument("--force", action="store_true", help="write into an existing --out")
-    p.add_argument("--replan", default="touchdown",
-                   help="replanning of S1-S4: touchdown (default) | continuous")
-    p.add_argument("--optimal-replan", dest="optimal_replan", default="continuous",
-                   help="replanning of the optimal controller: continuous (default) | touchdown")
+    p.add_argument("--clock", default="both",
+                   help="reference clock(s): both (default) | printed | step")
+    p.add_argument("--workers", type=int, default=2,
+                   help="processes for the walks, 1..64 (default 2)")
+    p.add_argument("--no-figures", dest="no_figures", action="store_true",
+                   help="skip the PNG figures (the report and JSON only)")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_reproduce)
 

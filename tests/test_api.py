@@ -43,8 +43,11 @@ def test_push_is_absolute_in_code_axes():
     # force = impulse / duration; the pitch moment about +y is the thesis's clockwise sense
     assert (s.force_x_N, s.force_z_N, s.torque_Nm) == pytest.approx((500.0, -125.0, -75.0),
                                                                      rel=1e-15)
-    assert s.active(2, 0.1) and s.active(2, 0.139) and not s.active(2, 0.14)
-    assert not s.active(1, 0.12)
+    # a pulse in time on the push clock (time since step 2 started): [0.1, 0.14) s
+    assert s.step == 2 and s.t_start_s == 0.1 and s.t_end_s == pytest.approx(0.14, rel=1e-15)
+    assert s.overlap_s(0.1, 1e-3) == 1e-3 and s.overlap_s(0.139, 1e-3) == 1e-3
+    assert s.overlap_s(0.14, 1e-3) == 0.0 and s.overlap_s(0.099, 1e-3) == 0.0
+    assert s.impulse_Ns == pytest.approx((20.0, -5.0, -3.0), rel=1e-15)
     assert pinwalk.Push(impulse_Ns=(0.0, 0.0, 0.0)).spec() is None
 
 
