@@ -1278,9 +1278,15 @@ class LiveWalkView:
             self._new_step(i, plant)
         if plan is not None:
             self._plan = plan
-        if self.push is not None and self.push.active(i, t_i - 0.5 * self.dt):
-            self._push = (self.push.force_x_N, self.push.force_z_N)
-            self._push_until = t + self.push_hold_s
+        if self.push is not None:
+            # the pulse runs on the push clock: from t_start_s after the push step began, for
+            # duration_s of time, across a touchdown (pinwalk.params.PushSpec)
+            if i == self.push.step and getattr(self, "_push_step_t0", None) is None:
+                self._push_step_t0 = t - t_i
+            t0 = getattr(self, "_push_step_t0", None)
+            if t0 is not None and self.push.overlap_s(t - t0 - self.dt, self.dt) > 0.0:
+                self._push = (self.push.force_x_N, self.push.force_z_N)
+                self._push_until = t + self.push_hold_s
         if t < self._next_t:
             return self._stop()
         now = time.perf_counter()
