@@ -757,25 +757,23 @@ class Simulator:
         ql, vl = q.tolist(), v_free.tolist()
         cl: list[float] = []
         lim: list[int] = []
-        for r, c, lo, hi, vmax in self._lim_data:
-            qc, vc = ql[c], vl[c]
-            ph = qc - lo  # lower side, row r
+        def bias(ph: float, vmax: float) -> float:
+            """c_l of a row at signed distance ``ph`` from its stop (speculative when ph >= 0,
+            Baumgarte push-out beyond it), bounded by the speed limit."""
             if ph >= 0.0:
                 cp = ph / dt
             else:
                 cp = beta * ph / dt
                 cp = cp if cp > -vmax else -vmax
-            cb = cp if cp < vmax else vmax
+            return cp if cp < vmax else vmax
+
+        for r, c, lo, hi, vmax in self._lim_data:
+            qc, vc = ql[c], vl[c]
+            cb = bias(qc - lo, vmax)  # lower side, row r: s = +1
             cl.append(cb)
             if vc + cb < 0.0:
                 lim.append(r)
-            ph = hi - qc  # upper side, row r + 1
-            if ph >= 0.0:
-                cp = ph / dt
-            else:
-                cp = beta * ph / dt
-                cp = cp if cp > -vmax else -vmax
-            cb = cp if cp < vmax else vmax
+            cb = bias(hi - qc, vmax)  # upper side, row r + 1: s = -1
             cl.append(cb)
             if cb < vc:
                 lim.append(r + 1)
