@@ -1326,15 +1326,16 @@ class LiveWalkView:
         """Send the scene's objects (done at the walk's first call)."""
         v = self.viewer
         v.reset()
+        # hidden before their objects exist (in the commands' order), so that a browser never
+        # draws them at the origin before the first frame
+        R = self.scene.ROOT
+        for path in (f"{R}/push", f"{R}/plan", f"{R}/cop", f"{R}/dcm", "/meshcat/labels/push"):
+            v.vis[path].set_transform(_node_matrix(_Pose(visible=False)))
         x0 = float(self._init.x0)
         self.scene.build(v.vis, x0 - 4.0, x0 + 12.0)
         for x in (self._init.z_stance, self._init.z_swing):
             self._add("taken", x)
         self._text("push", "PUSH")
-        # hidden until a frame shows them (objects are drawn at the origin until posed)
-        R = self.scene.ROOT
-        v.send({f"{R}/push": _Pose(visible=False), f"{R}/plan": _Pose(visible=False),
-                "/meshcat/labels/push": _Pose(visible=False)})
 
     def _text(self, name: str, text: str) -> None:
         """A text label at a fixed place in the view (outside the followed world; Meshcat
