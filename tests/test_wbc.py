@@ -1,6 +1,10 @@
 """The centroidal-momentum QP (ProxSuite) on the seven-link robot: physical properties."""
 
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +16,7 @@ from pinwalk.plants.base import InitialState, Wrench
 from pinwalk.plants.robot import RobotPlant
 from pinwalk.stabilizers.base import StepDecision, StepPlan
 
+ROOT = Path(__file__).resolve().parent.parent
 STAND = StepPlan(StepDecision(L=0.0, T=math.inf, p0=math.nan, q0=math.nan))
 
 
@@ -146,3 +151,55 @@ def test_wbc_params_validation():
         WholeBodyController(r).solve(r.q_walking, np.zeros(9),
                                      WbcTask(np.zeros(3), {"left": FootTask("fly"),
                                                            "right": FootTask()}))
+
+
+# ------------------------------------------------------------------ fallback 1: the cold start
+# A hard QP of fallback 1 (the warm-started solve failed), stored from a sweep case: S4, push
+# +40 N s at 0.25 s of step 2, joint-limit rows off (8 rows: friction and unilateral contact);
+# the cold solve ends at the iteration cap (1166 iterations here, 1387 with the native build).
+HARD_QP = Path(__file__).parent / "data" / "hard_qp.npz"
+
+COLD = """
+import sys, types
+pad = bytearray(int(sys.argv[1]))  # another heap layout
+import numpy as np
+from pinwalk.multibody import wbc
+from pinwalk.multibody.model import load_robot
+d = np.load(sys.argv[2])
+ctrl = wbc.WholeBodyController(load_robot(), wbc.WbcParams(joint_limits=False, eps_rel=0.0))
+ctrl.tau_max = d["tau_max"]
+lay = types.SimpleNamespace(**{k: d[k] for k in ("H", "g", "C", "lo", "up")})
+junk, out = [], set()
+for k in range(12):
+    junk += [np.empty(7 * k + 1), bytearray(13 * k + 5)]  # each object on other addresses
+    qp = ctrl._cold_qp(lay)
+    qp.solve()
+    r = qp.results
+    out.add((int(r.info.iter), str(r.info.status), r.x.tobytes(), r.z.tobytes()))
+print(wbc.PROXSUITE_BUILD, len(out), min(o[0] for o in out), min(o[1] for o in out))
+"""
+
+
+@pytest.mark.parametrize("build", ["default", "native"])
+def test_cold_start_of_fallback_1_is_reproducible(build):
+    """The same stored hard QP, solved cold in 12 fresh QP objects (each allocated on other
+    heap addresses) in each of two fresh processes, gives one result: the same iteration
+    count, x and z to the bit. ``native``: ProxSuite's vectorised build, whose arithmetic
+    depends on the heap alignment; from ProxSuite's default EQUALITY_CONSTRAINED_INITIAL_GUESS
+    it gave two results (1144 or 1235 iterations) on this QP, from NO_INITIAL_GUESS one."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    env.pop("PINWALK_PROXSUITE", None)
+    if build == "native":
+        env["PINWALK_PROXSUITE"] = "native"
+    outs = []
+    for pad in (1, 100003):
+        r = subprocess.run([sys.executable, "-c", COLD, str(pad), str(HARD_QP)], env=env,
+                           capture_output=True, text=True, timeout=300, check=True)
+        outs.append(r.stdout.split())
+    for built, n_results, iters, status in outs:
+        assert n_results == "1", (built, outs)
+        # a hard QP: the solve runs to the cap, over the many iterations where
+        # the alignment-dependent arithmetic of the vectorised build diverged
+        assert status.endswith("MAX_ITER_REACHED") and int(iters) > 200, outs
+    assert outs[0] == outs[1]

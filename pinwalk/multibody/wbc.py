@@ -92,9 +92,10 @@ dual residual is below what double precision resolves: those solves used to end 
 iteration cap). Fallbacks, each flagged ``fallback=True`` except the first:
 
 1. the warm-started solve failed: a new ProxSuite QP is initialised on this tick's problem
-   (its own preconditioner) and solved cold — the state a failed solve leaves behind is
-   dropped (it made the next solves fail too, and ProxSuite's vectorised builds compute it
-   differently from run to run, see ``pinwalk._use_generic_proxsuite``);
+   (its own preconditioner) and solved cold from zero (``_cold_qp``) — the state a failed
+   solve leaves behind is dropped (it made the next solves fail too, and ProxSuite's
+   vectorised builds compute it differently from run to run, see
+   ``pinwalk._use_generic_proxsuite``);
 2. the tick is infeasible: the rows are relaxed by the least amount that makes it feasible
    with the torque limits held (:meth:`WholeBodyController._least_violation`) — the
    joint-limit rows alone (``solved_relaxed_joint_limits``), else every row
@@ -775,6 +776,21 @@ class WholeBodyController:
         s.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         return qp
 
+    def _cold_qp(self, lay: _Layout) -> proxqp.dense.QP:
+        """Fallback 1's fresh QP, initialised on the tick's problem ``lay`` for a cold solve
+        from ``NO_INITIAL_GUESS`` (x = y = z = 0). Not ProxSuite's default
+        ``EQUALITY_CONSTRAINED_INITIAL_GUESS``: with the vectorised (AVX2) build, that start's
+        solve of one stored hard QP took 1144 or 1235 iterations in fresh objects of one process
+        (heap alignment), the zero start always the same; with the generic build pinwalk loads
+        both are reproducible (``tests/test_wbc.py``). Measured on 444 fallback-1 QPs of four
+        pushed walks: the same 23 solved with either start, median iterations 1960 (zero start)
+        vs 2062."""
+        qp = self._new_qp()
+        qp.settings.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
+        qp.init(lay.H, lay.g, None, None, lay.C, lay.lo, lay.up, self._neg_tau_max,
+                self._tau_max)
+        return qp
+
     def _run_qp(self) -> tuple[str, int]:
         self.qp.solve()
         info = self.qp.results.info
@@ -805,9 +821,7 @@ class WholeBodyController:
             # (its own preconditioner; the warm start and the proximal parameters of earlier
             # ticks, which a failed solve leaves behind, are dropped), solved cold
             self.reinits += 1
-            qp = self.qp = self._new_qp()
-            qp.settings.initial_guess = proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
-            qp.init(H, g, None, None, C, lo, up, self._neg_tau_max, self._tau_max)
+            qp = self.qp = self._cold_qp(lay)
             status, it = self._run_qp()
             iters += it
             # fallback 2: the tick is infeasible — relax the inequality rows by the least
