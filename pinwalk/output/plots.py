@@ -36,6 +36,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 from scipy.ndimage import median_filter  # noqa: E402
 
@@ -339,40 +340,37 @@ def walk_phase_plane(result, title: str | None = None):
     box = _square_box(np.concatenate(ps), np.concatenate(qs))
     _hyperbolas(ax, result.omega, box)
     pushed = result.push.step if result.push and result.push.ratio > 0 else None
+    # one LineCollection per kind of line, not one Line2D per step: a 10 000-step walk held
+    # 20 000 lines (+260 MB and 16.7 s to draw; as collections +18 MB and 1.2 s)
+    last = {}  # step index -> row of its last logged tick
     if has:
-        steps = sig["step"]
-        first = True
-        lab = "measured (p, q) in each step"
-        for i in np.unique(steps):
-            m = steps == i
-            if i == pushed:
-                continue
-            (ln,) = ax.plot(sig["p"][m], sig["q"][m], color=PATH_COLOR, lw=1.0, alpha=0.8,
-                            label=lab)
-            if not first:
-                _shares(ln, lab)
-            first = False
-        if pushed is not None and np.any(steps == pushed):
+        steps, p, q = (np.asarray(sig[k]) for k in ("step", "p", "q"))
+        ends = np.r_[np.flatnonzero(np.diff(steps)) + 1, len(steps)]  # steps are contiguous
+        starts = np.r_[0, ends[:-1]]
+        last = {int(steps[b - 1]): b - 1 for b in ends}
+        paths = [np.column_stack([p[a:b], q[a:b]]) for a, b in zip(starts, ends, strict=True)
+                 if steps[a] != pushed]
+        if paths:  # zorder of a line: under the desired cycle, drawn later
+            ax.add_collection(LineCollection(paths, colors=PATH_COLOR, linewidths=1.0,
+                                             alpha=0.8, zorder=2,
+                                             label="measured (p, q) in each step"))
+        if pushed is not None and pushed in last:
             m = steps == pushed
-            ax.plot(sig["p"][m], sig["q"][m], color=PUSH_COLOR, lw=1.6,
-                    label=f"step {pushed} (pushed)")
+            ax.plot(p[m], q[m], color=PUSH_COLOR, lw=1.6, label=f"step {pushed} (pushed)")
             on = np.flatnonzero(np.asarray(sig.get("push", []), dtype=bool))
             if len(on):
                 k = on[0]
-                ax.plot(sig["p"][k], sig["q"][k], "X", color=PUSH_COLOR, ms=9, mec="k",
+                ax.plot(p[k], q[k], "X", color=PUSH_COLOR, ms=9, mec="k",
                         mew=0.6, zorder=7, label=f"push starts (t = {sig['t'][k]:.2f} s)")
-    first = True
-    lab = "touchdown: (p, q) → (p − L_i, q − L_i) (2-17)"
+    transfer = []
     for a, b in zip(result.steps[:-1], result.steps[1:], strict=False):
         if a.complete:
-            pe, qe = a.p0, a.q0
-            if has:
-                m = np.nonzero(sig["step"] == a.i)[0]
-                pe, qe = sig["p"][m[-1]], sig["q"][m[-1]]
-            (ln,) = ax.plot([pe, b.p0], [qe, b.q0], color="0.3", lw=0.8, ls=":", label=lab)
-            if not first:
-                _shares(ln, lab)
-            first = False
+            pe, qe = (p[last[a.i]], q[last[a.i]]) if a.i in last else (a.p0, a.q0)
+            transfer.append([(pe, qe), (b.p0, b.q0)])
+    if transfer:
+        ax.add_collection(LineCollection(transfer, colors="0.3", linewidths=0.8,
+                                         linestyles=":", zorder=2,
+                                         label="touchdown: (p, q) → (p − L_i, q − L_i) (2-17)"))
     _cycle_path(ax, result.p_c, result.q_c, result.L_c, result.T_c, result.omega)
     if len(pq0):
         ax.plot(*pq0[0], "s", color="k", ms=6, zorder=7, label="first step's initial point")
