@@ -195,6 +195,37 @@ def test_contact_forces_are_per_foot_and_within_the_friction_cone(robot_run):
     plt.close(fig)
 
 
+def _beyond_axis(ax) -> np.ndarray:
+    """The samples of ``ax``'s drawn data lines (3 or more points; not the off-scale
+    markers) that lie outside its y limits."""
+    lo, hi = ax.get_ylim()
+    out = []
+    for ln in ax.get_lines():
+        if "off scale" in ln.get_label() + (ln.get_gid() or "") or len(ln.get_ydata()) < 3:
+            continue
+        y = np.asarray(ln.get_ydata(), dtype=float)
+        out.append(y[(y > hi) | (y < lo)])
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def _off_scale_label_is_true(ax) -> None:
+    """An "N samples off scale ... extreme V" entry iff drawn samples lie beyond the axis:
+    N of them, V the largest in magnitude (to its 4 printed digits), its marker pointing
+    towards it; no entry otherwise."""
+    beyond = _beyond_axis(ax)
+    labels = [t for t in _legend_texts(ax) if "off scale" in t and "samples" in t]
+    if not len(beyond):
+        assert labels == [], (ax.get_ylabel(), labels)
+        return
+    assert len(labels) == 1, (ax.get_ylabel(), labels)
+    n = int(labels[0].split()[0])
+    assert n == len(beyond), (ax.get_ylabel(), labels[0], len(beyond))
+    worst = beyond[np.argmax(np.abs(beyond))]
+    assert f"extreme {plots._si(float(worst), '').strip()}" in labels[0], (labels[0], worst)
+    (entry,) = [ln for ln in ax.get_lines() if ln.get_label() == labels[0]]
+    assert entry.get_marker() == ("^" if worst > 0 else "v")
+
+
 def test_impact_spikes_do_not_set_the_contact_force_scale(robot_run):
     res = robot_run.result
     f = np.asarray(res.signals["contact_forces"], dtype=float)
@@ -205,7 +236,30 @@ def test_impact_spikes_do_not_set_the_contact_force_scale(robot_run):
     assert hi >= 0.5 * weight
     # ...and the scale is robust: not set by the largest sample (an impact)
     assert hi < f[:, :, 1].max() or f[:, :, 1].max() < 1.5 * weight
-    plt.close(fig)
+    # the touchdown impacts (normal at the toe or heel, tangential per foot) are off the
+    # scale and counted truthfully in the legend, on each foot's panel and the momentum rates
+    for ax in fig.axes[:2]:
+        assert len(_beyond_axis(ax)), ax.get_ylabel()
+    for ax in [*fig.axes, *plots.robot_momentum(res).axes]:
+        _off_scale_label_is_true(ax)
+    plt.close("all")
+
+
+def test_off_scale_label_only_for_samples_beyond_the_axis():
+    t = np.arange(0.0, 1.0, 1e-3)
+    y = 100.0 + 10.0 * np.sin(2 * np.pi * t)
+    for spike, n in ((0.0, 0), (-5000.0, 3), (+5000.0, 3)):
+        ys = y.copy()
+        ys[400: 400 + n] = spike
+        fig, ax = plt.subplots()
+        ax.plot(t, ys, label="signal")
+        lims = plots.robust_limits(t, [ys])
+        ax.set_ylim(*lims)
+        plots._clip_markers(ax, t, [ys], lims, "N")
+        ax.legend()
+        assert len(_beyond_axis(ax)) == n
+        _off_scale_label_is_true(ax)
+        plt.close(fig)
 
 
 # ------------------------------------------------------------------ the robust scale

@@ -186,8 +186,9 @@ def robust_limits(t, ys, window_s: float = SPIKE_WINDOW_S, pad: float = 0.12
 
 
 def _clip_markers(ax, t, ys, lims, unit: str, color: str = "k") -> None:
-    """Samples of ``ys`` beyond ``lims``: triangles on the axis edge, the extreme in the
-    legend (one entry for the panel)."""
+    """Samples of ``ys`` beyond ``lims``: triangles on the axis edge, their number and the
+    extreme in the legend (one entry for the panel, its triangle pointing to the extreme's
+    side); no entry if every sample is inside."""
     lo, hi = lims
     t = np.asarray(t, dtype=float)
     worst, tw, n_out, marks = 0.0, math.nan, 0, []
@@ -209,7 +210,7 @@ def _clip_markers(ax, t, ys, lims, unit: str, color: str = "k") -> None:
     if n_out:
         label = (f"{n_out} samples off scale (spikes < {1e3 * SPIKE_WINDOW_S / 2:g} ms); "
                  f"extreme {_si(worst, unit)} at t = {tw:.2f} s")
-        ax.plot([], [], "^", color=color, ms=3.5, label=label)
+        ax.plot([], [], "^" if worst > 0 else "v", color=color, ms=3.5, label=label)
         for m in marks:
             _shares(m, label)
 
