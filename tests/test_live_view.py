@@ -118,6 +118,11 @@ def test_late_join_receives_the_current_state_not_a_history(viewer):
     # two taken footholds at the start, then one taken and one planned per completed step
     assert sum("/steps/taken" in p for p in objects) == 2 + len(res.completed_steps)
     assert sum("/steps/planned" in p for p in objects) == len(res.completed_steps)
+    # the robot first: its objects come before every marker and footstep, so a browser
+    # joining a long walk draws it before it parses the footsteps (their number grows)
+    order = [c["path"] for c in cmds if c["type"] == "set_object"]
+    n_robot = len(names)
+    assert sorted(order[:n_robot]) == sorted("/meshcat/" + n for n in names), order[:n_robot + 2]
 
 
 def test_late_join_message_count_does_not_grow_with_the_walk(viewer):

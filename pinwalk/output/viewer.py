@@ -1326,6 +1326,12 @@ class LiveWalkView:
         """Send the scene's objects (done at the walk's first call)."""
         v = self.viewer
         v.reset()
+        # the server sends a joining browser its scene tree in the order its nodes were first
+        # named: the robot's node first, so that it comes before the markers and the footsteps
+        # (which grow with the walk; a browser joining step 40 of a walk drew the robot after
+        # ~120 messages, 1.2 s, instead of ~20)
+        if self.scene.robot is not None:
+            v.vis[f"{self.scene.WORLD}/robot"].set_transform(np.eye(4))
         # hidden before their objects exist (in the commands' order), so that a browser never
         # draws them at the origin before the first frame
         R = self.scene.ROOT
