@@ -95,11 +95,25 @@ rows, a limit row's mode being inactive / active):
   local solve is the projection ``lambda_l = max(0, -r_l / W_ll)``.
 
 A tiny Tikhonov term ``eps = regularization * mean(diag W)`` makes ``W`` positive definite: with
-two points per flat foot the two tangential rows of a foot are identical, so ``W`` is singular
-and the heel/toe split of the friction impulse is otherwise indeterminate (regularisation picks
-the least-norm, equal split; the residual velocity is ``eps |lambda|`` ~ 1e-10 m/s). Compared to
-the 3-d ADMM route of Pinocchio 4 (shared notes §10: degenerate lateral rows, 34 iterations,
-~20 us per solve), this is exact, branch-for-branch deterministic, and cheaper. Everything is
+two points per flat foot the two tangential rows of a foot are (nearly) identical, so ``W`` is
+(nearly) singular; the residual velocity is ``eps |lambda|`` ~ 1e-10 m/s. The heel/toe split
+of a foot's friction impulse is then *not* the least-norm one: the mode solve accepts the first
+mode whose solution satisfies the NCP, and a mode with the heel and the toe sliding on
+opposite edges of their cones is one: the two rows differ only through the points' height
+difference (the pitch rate's lever ``dz``; on a flat foot a difference of penetration), so the
+pair is determined only through that small difference — ill-conditioned, and its moment is
+``dz`` times the pair.
+Measured: standing at rest on both feet, heel and toe carry opposite ±5e-6 N; in staggered stance
+under the whole-body controller one foot carries +98.7 N / -154.6 N, each on its cone
+(mu = 0.8), on every tick; in a 5-step walk 40-80 % of the ticks with both points of a foot
+loaded. What the motion fixes, and what is meaningful, is each foot's total tangential impulse
+(and the reported impulses reproduce the momentum rate, ``tests/test_sim.py``); the per-point
+tangential impulses and per-point friction margins are not, so the figures draw the per-foot
+sum (:func:`pinwalk.output.plots.robot_contact_forces`). Re-reporting a least-norm split was
+tried and dropped: it moved the CoP off the momentum's (2-2) by 5e-6 m where the foot rolls.
+
+Compared to the 3-d ADMM route of Pinocchio 4 (shared notes §10: degenerate lateral rows, 34
+iterations, ~20 us per solve), this is exact, branch-for-branch deterministic, and cheaper. Everything is
 plain floating-point arithmetic in a fixed order, so the same inputs give bit-identical outputs.
 (Precisely: ``eps = regularization * W_11``, the first normal diagonal, on the contact rows, and
 ``regularization * W_ll`` on a limit row; many limit rows and two flat feet can also exceed the
@@ -343,7 +357,8 @@ class StepResult:
             and the step was refused or ended it.
         fall_reason: why, in one line, or None.
         impulses: (4, 2) contact impulses (lambda_x, lambda_z) [N s], rows in
-            :data:`CONTACT_POINTS` order.
+            :data:`CONTACT_POINTS` order (of a foot's lambda_x only the heel + toe sum is
+            meaningful, see the module docstring).
         positions: (4, 3) world positions of the contact points at the start of the step [m].
         active_mask: (4,) candidate points (within the gap) of this step.
         tau: (6,) applied actuated torques [N m] (after clipping), :data:`ACTUATED_JOINTS` order.

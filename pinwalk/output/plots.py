@@ -599,7 +599,8 @@ def robot_contact_forces(result, point_names, title: str | None = None,
 
     The tangential force is drawn per foot, not per point: on a rigid foot only the sum of
     the heel and toe tangential forces is determined by the motion (a pair of opposite
-    tangential forces cancels), and the simulator's split of it is not a least-norm one, so the
+    tangential forces cancels), and the simulator's split of it is not a least-norm one
+    (:mod:`pinwalk.multibody.simulator`: heel and toe often on opposite cone edges), so the
     per-point tangential forces (and per-point friction margins) carry no information.
 
     Args:
