@@ -101,6 +101,9 @@ class StepRecord:
     complete: bool = False
     optimal_fallback: bool = False  # a plan of this step came from the optimal's safe fallback
     degenerate_plan: bool = False   # the stabilizer had no executable plan (the walk fell)
+    #: the motion constraints this step broke with the plant's own numbers (``Plant.
+    #: step_limits``, a robot's reach and swing speed): "D1", "D2", "V_swing"; flags only
+    robot_limits: list = field(default_factory=list)
 
     @property
     def hard_violations(self) -> list[str]:
@@ -266,6 +269,15 @@ class WalkResult:
                 out[v] = out.get(v, 0) + 1
         return out
 
+    def robot_limit_counts(self) -> dict[str, int]:
+        """Completed steps beyond the plant's own reach / swing speed, per constraint
+        (:attr:`StepRecord.robot_limits`; all 0 for a plant without ``step_limits``)."""
+        out = {"D1": 0, "D2": 0, "V_swing": 0}
+        for s in self.completed_steps:
+            for v in s.robot_limits:
+                out[v] += 1
+        return out
+
     def summary(self) -> dict:
         c = self.completed_steps
         mx = (lambda key: max((abs(getattr(s, key)) for s in c), default=math.nan))
@@ -298,7 +310,7 @@ class WalkResult:
     def step_table(self) -> list[dict]:
         keys = ("i", "z_i", "p0", "q0", "L", "T", "V_avg", "D1", "D2", "V_swing", "p_star",
                 "alpha", "saturated", "feasible", "violations", "optimal_fallback",
-                "degenerate_plan")
+                "degenerate_plan", "robot_limits")
         return [{k: getattr(s, k) for k in keys} for s in self.steps]
 
 
@@ -352,6 +364,20 @@ def _violations(rec: StepRecord, limits: Limits) -> list[str]:
     if abs(rec.D2) > limits.L_max / 2:
         v.append("D2")
     if abs(rec.V_swing) > limits.V_max:
+        v.append("V_swing")
+    return v
+
+
+def robot_limit_flags(rec: StepRecord, lim) -> list[str]:
+    """The thesis's motion constraints with a robot's own numbers (``lim``: a
+    :class:`~pinwalk.plants.base.StepLimits`): |D1|, |D2| (3-38, 3-39) against the leg's
+    reach ``D_max_m``, |V̄_swing| (3-40) against the swing speed its joints allow."""
+    v = []
+    if abs(rec.D1) > lim.D_max_m:
+        v.append("D1")
+    if abs(rec.D2) > lim.D_max_m:
+        v.append("D2")
+    if not abs(rec.V_swing) <= lim.V_swing_max_mps:
         v.append("V_swing")
     return v
 
@@ -599,6 +625,8 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
                 close_counts()
                 extra = plant.step_extra()
                 rec.violations = _violations(rec, limits) + list(extra.pop("violations", []))
+                if plant.step_limits is not None:
+                    rec.robot_limits = robot_limit_flags(rec, plant.step_limits)
                 rec.info.update(extra)
                 rec.complete = True
                 bar.update(i)

@@ -37,7 +37,7 @@ from pinwalk.multibody.simulator import SimParams, Simulator
 from pinwalk.multibody.swing import SwingTrajectory
 from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 from pinwalk.params import WalkerParams
-from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
+from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, StepLimits, Wrench
 
 __all__ = ["RobotPlantParams", "RobotPlant", "QP_STATUS_CODES"]
 
@@ -130,6 +130,7 @@ class RobotPlant(Plant):
                                                              "gravity_mps2": self.walker.g}))
         self.wbc = WholeBodyController(self.robot, wbc, dt_s=dt)
         self._leg_joints, self._leg_reach = self._stance_leg_reach()
+        self.step_limits = self._step_limits()
         self.M = self.robot.mass
         self.refs = MomentumReferences.zero(clock=clock)
         self._data = self.robot.model.createData()
@@ -206,6 +207,36 @@ class RobotPlant(Plant):
                                                       - d.oMi[ja].translation)))
             joints[side], reach[side] = (jh, ja), best
         return joints, reach
+
+    #: peak / mean speed of the swing's quintic rest-to-rest x profile (15/8)
+    QUINTIC_PEAK_FACTOR = 1.875
+
+    def _step_limits(self) -> StepLimits:
+        """The thesis's motion constraints with this robot's numbers (spec ch3 §6.4).
+
+        * Reach (3-37)–(3-39): |D1|, |D2| < √(ℓ² − z_hip²) = ``robot.step_reach_m`` / 2, the
+          straight leg's horizontal reach from the hip at its walking height (ℓ hip–sole).
+        * Swing speed (3-40): the swing foot at its apex (``clearance_m`` above the ground,
+          under the hip, sole flat) moving horizontally relative to the still pelvis at u
+          needs the leg's joint rates q̇ = J⁻¹ (u, 0, 0) (sole x, z, pitch; J over hip, knee,
+          ankle); the quintic's peak speed is 15/8 of its mean, so the mean relative speed
+          the joints allow is min_j v_max,j / (15/8 · |q̇_j / u|). This is the plan's need
+          alone: the executed swing also carries the torso's counter-rotation and the knee's
+          flexion for clearance, which the bound leaves out (it is an upper bound).
+        """
+        r = self.robot
+        q = r.solve_posture(PostureTargets(step_length_m=0.0, com_height_m=self.walker.h))
+        side = "left"
+        q = self._lift_foot(q, side, self.params.clearance_m)
+        names = [f"{side}_{j}" for j in ("hip", "knee", "ankle")]
+        J = r.frame_jacobian_planar(q, f"{side}_sole")[:, [r.idx_v[n] for n in names]]
+        rate = np.abs(np.linalg.solve(J, np.array([1.0, 0.0, 0.0])))
+        vmax = np.array([r.v_max[list(r.actuated_v).index(r.idx_v[n])] for n in names])
+        with np.errstate(divide="ignore"):
+            allowed = vmax / (self.QUINTIC_PEAK_FACTOR * rate)
+        k = int(np.argmin(allowed))
+        return StepLimits(D_max_m=0.5 * r.step_reach_m, V_swing_max_mps=float(allowed[k]),
+                          limiting_joint=names[k].split("_", 1)[1])
 
     def _height_cap(self, y: float, yd: float) -> tuple[float, float] | None:
         """The highest CoM height the stance leg reaches now, and its rate: with the hip at

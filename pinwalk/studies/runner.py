@@ -216,6 +216,12 @@ class WalkRun:
                        "status_ticks": {names.get(int(c), "none" if c < 0 else str(int(c))):
                                         int(n) for c, n in zip(codes, counts, strict=True)}}
             s["joint_limits"] = limit_violations(sig, self.plant.robot)
+        sl = getattr(self.plant, "step_limits", None)
+        if sl is not None:
+            # steps beyond the robot's own reach / swing speed (flags; the robot walks them)
+            s["robot_limits"] = {"steps": self.result.robot_limit_counts(),
+                                 "D_max_m": sl.D_max_m, "V_swing_max_mps": sl.V_swing_max_mps,
+                                 "limiting_joint": sl.limiting_joint}
         return s
 
 
