@@ -148,11 +148,12 @@ def test_talos_walks_without_falling():
 
 # ----------------------------------------------------------------------------- full Talos
 TALOS_DIR = "example-robot-data/robots/talos_data"
-TALOS_TOO_FAST = ("Talos's Froude-scaled thesis gait (L_c 0.44 m, T_c 0.375 s) needs its hips at "
-                  "up to 2.3 x their 5.8 rad/s limit (S2 from the cycle without the controller's "
-                  "joint-limit rows: 58 % of the ticks above a velocity limit); honouring the "
-                  "limits it cannot follow that gait (q error vs (2-19) 6.7 cm mean). Needs a "
-                  "slower Talos gait, not a tolerance.")
+TALOS_PUSH_TOO_HARD = (
+    "On Talos's slower gait (catalogue: 0.7 x the Froude-scaled step in 1.3 x the time) the "
+    "optimal controller walks the mass-scaled Table 3-2 push x 1.0 for 20 steps without falling "
+    "but does not recover it within them, with 92 ticks outside touchdowns more than 1 % above "
+    "a velocity limit (ankle up to 1.42 x); x 0.5 is recovered, with 22 such ticks (hip 1.01 x)"
+    " (measured on this tree)")
 
 
 @pytest.fixture(scope="module")
@@ -236,8 +237,14 @@ def test_full_talos_frames_and_gait(talos_full):
     assert r.com_height == pytest.approx(0.8767, abs=1e-3)
     assert r.com_height > z["pelvis"]
     cyc, lim = robots.cycle_for(r), robots.limits_for(r)
-    assert cyc.L_c == pytest.approx(0.5 * r.com_height)
-    assert lim.L_max == pytest.approx(r.step_reach_m)  # reach-limited: 0.631 < 0.75 h
+    # the slower gait: 0.7 x the Froude-scaled step in 1.3 x its time, V_max x 0.7 / 1.3
+    d = r.description
+    assert (d.gait_step_scale, d.gait_time_scale) == (0.7, 1.3)
+    assert cyc.L_c == pytest.approx(0.5 * r.com_height * 0.7)
+    assert cyc.T_c == pytest.approx(0.4 * math.sqrt(r.com_height) * 1.3)
+    assert lim.V_max == pytest.approx(3.0 * math.sqrt(r.com_height) * 0.7 / 1.3)
+    assert lim.T_0 == pytest.approx(0.05 * math.sqrt(r.com_height) * 1.3)
+    assert lim.L_max == pytest.approx(r.step_reach_m)  # reach-limited: 0.632 < 0.75 h
     cyc.check_feasible(lim)
 
 
@@ -267,12 +274,11 @@ def _walk_talos(name, stab, start, n_steps, push_ratio=None, stop_s=0.0):
 
 @needs_erd
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=TALOS_TOO_FAST + " (with the simulator's actuator speed "
-                   "model an ankle overshoots its limit by ~5 % outside touchdowns)")
-@pytest.mark.parametrize("stab", ["s2", "s4"])
+@pytest.mark.parametrize("stab", ["s1", "s2", "s3", "s4", "optimal"])
 def test_full_talos_walks_20_steps_from_standing(stab):
-    """S2 / S4 from standing (feet ±0.3 L_c): 20 steps, no fall (S1 and S3 fall from standing
-    in step 3, robots/README.md)."""
+    """Every stabilizer from standing (feet ±0.3 L_c) on Talos's slower gait (the Froude-scaled
+    one needs the hips at up to 2.3 x their 5.8 rad/s): 20 steps, no fall, no tick beyond a
+    position or velocity limit (``_walk_talos`` asserts them)."""
     res = _walk_talos("talos", stab, "standing", 20)
     assert not res.fell, res.fall_reason
     assert len(res.completed_steps) == 20
@@ -281,10 +287,9 @@ def test_full_talos_walks_20_steps_from_standing(stab):
 
 @needs_erd
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=TALOS_TOO_FAST)
 def test_full_talos_steady_walk_matches_the_swm():
-    """S2 from the cycle: the step-to-step error against (2-19) is below the seven-link's
-    (measured q error mean 0.34 cm, max 0.78 cm)."""
+    """S2 from the cycle of the slower gait: the step-to-step error against (2-19) within the
+    seven-link's bounds (measured q error mean 0.80 cm, max 1.55 cm; p 0.13 / 0.26 cm)."""
     from pinwalk.studies.compare import step_to_step_errors
 
     res = _walk_talos("talos", "s2", "cycle", 20)
@@ -297,7 +302,7 @@ def test_full_talos_steady_walk_matches_the_swm():
 
 @needs_erd
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=TALOS_TOO_FAST)
+@pytest.mark.xfail(strict=True, reason=TALOS_PUSH_TOO_HARD)
 def test_full_talos_optimal_recovers_the_mass_scaled_push():
     """Table 3-2 push x (90.3 kg / 50 kg) in step 7, the optimal controller replanning
     continuously, from standing (the seven-link push scenario): recovered. From the cycle it

@@ -137,6 +137,11 @@ class RobotDescription:
         ik_seed: posture-IK seed angles for hip, knee, ankle [rad].
         ik_seed_base_below_com_m: the IK seed puts the base this far below the CoM target;
             None = shift the base so that the seed's CoM is at the target height.
+        gait_step_scale, gait_time_scale: a slower gait than the Froude-scaled thesis one,
+            for a robot whose joint speed limits do not allow that (:func:`cycle_for`,
+            :func:`limits_for`): step length L_c × ``gait_step_scale``, times T_c and T_0 ×
+            ``gait_time_scale``, V_max × step / time scale (T_min(L_c) / T_c as the thesis's);
+            1, 1 = dynamically similar to the thesis walker.
         wbc: whole-body QP parameters of this robot that differ from the
             :class:`~pinwalk.multibody.wbc.WbcParams` defaults (tuned on the seven-link robot),
             as ``{field: value}``; applied by :class:`~pinwalk.plants.robot.RobotPlant`.
@@ -164,6 +169,8 @@ class RobotDescription:
     walking_step_m: float | None = None
     ik_seed: tuple[float, float, float] = (-0.3, 0.6, -0.3)
     ik_seed_base_below_com_m: float | None = None
+    gait_step_scale: float = 1.0
+    gait_time_scale: float = 1.0
     wbc: Mapping[str, float] = field(default_factory=dict)
     plant: Mapping[str, float] = field(default_factory=dict)
     notes: str = ""
@@ -181,6 +188,10 @@ class RobotDescription:
         if bad:
             raise ParameterError(f"robot {self.name!r}: joints maps unknown canonical names "
                                  f"{bad}; allowed: {', '.join(_CANONICAL_JOINTS)}")
+        for n in ("gait_step_scale", "gait_time_scale"):
+            if not 0.2 <= getattr(self, n) <= 5.0:
+                raise ParameterError(f"robot {self.name!r}: {n} = {getattr(self, n)}; allowed: "
+                                     "0.2..5")
         if self.reference_posture is None and self.com_height_m is None:
             raise ParameterError(f"robot {self.name!r}: give com_height_m or reference_posture")
 
@@ -358,6 +369,13 @@ def _talos() -> RobotDescription:
         wbc=MappingProxyType({}),
         plant=MappingProxyType({"kd_angular": 5.0, "clearance_m": 0.053,
                                 "v_touchdown": -0.234}),
+        # a slower gait than the Froude-scaled one (L_c 0.44 m in T_c 0.375 s needs the hips
+        # at up to 2.3 x their 5.8 rad/s): 0.7 x the step in 1.3 x the time, L_c 0.307 m,
+        # T_c 0.487 s — S1–S4 and the optimal controller walk 20 steps from standing with
+        # no tick beyond a position or velocity limit; of the two tried, 0.6 / 1.5 made S2
+        # and S4 fall and left the optimal controller without an executable step
+        gait_step_scale=0.7,
+        gait_time_scale=1.3,
         notes=("PAL Talos, whole model (example-robot-data talos_reduced.urdf, the file of its "
                "talos loader): torso, head and arms locked at the SRDF half_sitting (grippers "
                "0), lateral leg joints locked at 0; the upper-body mass stays in the "
@@ -393,24 +411,36 @@ def walker_for(robot: GaitScale) -> WalkerParams:
     return WalkerParams(g=robot.gravity, h=robot.com_height)
 
 
+def _gait_scales(robot: GaitScale) -> tuple[float, float]:
+    """(step, time) factors of the robot's description on top of the Froude scaling."""
+    d = getattr(robot, "description", None)
+    return (getattr(d, "gait_step_scale", 1.0), getattr(d, "gait_time_scale", 1.0))
+
+
 def cycle_for(robot: GaitScale) -> Cycle:
-    """Thesis cycle (0.5 m, 0.4 s) Froude-scaled to the robot's h: (0.5 h, 0.4 √h)."""
+    """Thesis cycle (0.5 m, 0.4 s) Froude-scaled to the robot's h: (0.5 h, 0.4 √h), times the
+    description's ``gait_step_scale`` / ``gait_time_scale`` (1 unless its joints need a
+    slower gait)."""
     h = robot.com_height
-    return Cycle(L_c=THESIS_CYCLE.L_c * h / THESIS_H_M, T_c=THESIS_CYCLE.T_c * froude_scale(h))
+    a, b = _gait_scales(robot)
+    return Cycle(L_c=THESIS_CYCLE.L_c * h / THESIS_H_M * a,
+                 T_c=THESIS_CYCLE.T_c * froude_scale(h) * b)
 
 
 def limits_for(robot: GaitScale) -> Limits:
     """Step limits of a robot: Froude-scaled thesis limits, the CoP range from its foot.
 
     ``L_max = min(0.75 m · h, straight-leg reach)`` (reach: :attr:`Robot.step_reach_m`),
-    ``V_max = 3 m/s · √h``, ``T_0 = 0.05 s · √h``, ``(dz_min, dz_max)`` = the heel/toe offsets
-    of the sole (the same for both feet).
+    ``V_max = 3 m/s · √h · a / b``, ``T_0 = 0.05 s · √h · b`` (a, b: the description's
+    ``gait_step_scale``, ``gait_time_scale``), ``(dz_min, dz_max)`` = the heel/toe offsets of
+    the sole (the same for both feet).
     """
     h = robot.com_height
+    a, b = _gait_scales(robot)
     s = froude_scale(h)
     lim = THESIS_LIMITS
     heel = max(robot.foot_offsets[side][0] for side in _SIDES)
     toe = min(robot.foot_offsets[side][1] for side in _SIDES)
     L_max = min(lim.L_max * h / THESIS_H_M, robot.step_reach_m)
-    return replace(lim, L_max=L_max, V_max=lim.V_max * s, T_0=lim.T_0 * s, dz_min=heel,
-                   dz_max=toe)
+    return replace(lim, L_max=L_max, V_max=lim.V_max * s * a / b, T_0=lim.T_0 * s * b,
+                   dz_min=heel, dz_max=toe)
