@@ -58,16 +58,13 @@ def test_compare_cli_has_a_robot_option():
 
 @needs_erd
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="Talos's Froude-scaled gait needs its hips beyond their "
-                   "5.8 rad/s limit; honouring the joint limits it falls (tests/test_talos.py)")
 def test_compare_on_talos_uses_its_gait_and_names_it():
-    """Talos's own gait and name in the comparison, its joints inside their limits. (How
-    closely it follows the SWM is test_talos.py's, an expected failure since the controller
-    honours Talos's joint velocity limits.)"""
+    """Talos's own (slower, joint-speed-limited: catalogue ``gait_step_scale`` 0.7,
+    ``gait_time_scale`` 1.3) gait and name in the comparison, its joints inside their limits."""
     res = compare(CompareConfig(robot="talos", stabilizers=("s2",), n_steps=10))
     rb = res["robot"]
     assert rb["name"] == "talos" and rb["mass_kg"] == pytest.approx(90.27, abs=0.01)
-    assert rb["cycle"]["L_c"] == pytest.approx(0.5 * rb["com_height_m"])
+    assert rb["cycle"]["L_c"] == pytest.approx(0.5 * rb["com_height_m"] * 0.7)
     assert rb["push_scale"] == pytest.approx(rb["mass_kg"] / 50.0)
     assert res["config"]["robot"] == "talos"
     s = res["step_to_step"]
