@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pytest
 
+from pinwalk.multibody import model as model_mod
 from pinwalk.multibody.model import limit_violations, load_robot
 from pinwalk.multibody.simulator import SimParams, Simulator
 from pinwalk.multibody.wbc import (
@@ -177,7 +178,7 @@ def _drive_into_limit(robot, params, n_ticks=400):
     return {"robot_q": np.array(qs), "robot_v": np.array(vs)}
 
 
-def test_an_unreachable_swing_target_does_not_drive_a_joint_past_its_limits(robot):
+def test_an_unreachable_swing_target_does_not_drive_a_joint_past_its_limits(robot, monkeypatch):
     """With the joint-limit rows the simulated joints stay within 1e-3 rad of their position
     limits and within 1 % of their velocity limits (the controller's bounds keep them at
     the 0.05 rad margin and at v_max; while the stance contact sticks and the swing foot is
@@ -191,8 +192,14 @@ def test_an_unreachable_swing_target_does_not_drive_a_joint_past_its_limits(robo
     assert max(lim["max_position_excess_rad"][f"right_{j}"] for j in ("hip", "knee", "ankle")
                ) > -0.06
     assert max(lim["max_velocity_ratio"].values()) > 0.99
-    free = limit_violations(_drive_into_limit(robot, WbcParams(joint_limits=False)), robot)
+    free_log = _drive_into_limit(robot, WbcParams(joint_limits=False))
+    free = limit_violations(free_log, robot)
     assert free["position_ticks"] > 0 or free["velocity_ticks"] > 0, free
+    # the log is checked by blocks of rows (bounded memory on long walks): blocks of 7 rows,
+    # which do not divide the 400, give the same counts and extremes to the bit
+    monkeypatch.setattr(model_mod, "LIMIT_CHECK_ROWS", 7)
+    assert limit_violations(log, robot) == lim
+    assert limit_violations(free_log, robot) == free
 
 
 def test_joint_limit_parameters_are_validated():

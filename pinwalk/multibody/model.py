@@ -473,6 +473,10 @@ class Robot:
         )
 
 
+#: rows of a log per block in :func:`limit_violations` (~2 MB per derived array)
+LIMIT_CHECK_ROWS = 1 << 15
+
+
 def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: float = 0.01,
                      impact_window_s: float = 0.02) -> dict:
     """Ticks of a robot walk's log outside the URDF joint limits.
@@ -496,16 +500,37 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
         and ``max_velocity_ratio`` (per joint, by canonical name: the largest excess beyond
         the position range, ≤ 0 if never reached, and the largest |v| / v_max).
     """
-    q = np.asarray(log["robot_q"], dtype=float)[:, robot.actuated_q]
-    v = np.asarray(log["robot_v"], dtype=float)[:, robot.actuated_v]
-    excess = np.maximum(q - robot.q_max, robot.q_min - q)
-    ratio = np.abs(v) / robot.v_max
-    fast = np.any(ratio > 1.0 + vel_tol, axis=1)
-    near_impact = np.zeros(len(q), dtype=bool)
+    # one signal at a time, its derived arrays by blocks of rows: a 2000-step walk's log has
+    # 8e5 rows, whole-log temporaries (q, v, excess, ratio, forces) took ~0.3 GB at once
+    rows = LIMIT_CHECK_ROWS
+    sig = np.asarray(log["robot_q"])
+    n = len(sig)
+    max_excess = np.full(len(ACTUATED_JOINTS), -np.inf)
+    position_ticks = 0
+    for a in range(0, n, rows):
+        q = np.asarray(sig[a:a + rows], dtype=float)[:, robot.actuated_q]
+        excess = np.maximum(q - robot.q_max, robot.q_min - q)
+        position_ticks += int(np.sum(np.any(excess > pos_tol_rad, axis=1)))
+        max_excess = np.maximum(max_excess, np.max(excess, axis=0))
+    del sig  # (before the next signal is read)
+    sig = np.asarray(log["robot_v"])
+    fast = np.zeros(n, dtype=bool)
+    max_ratio = np.full(len(ACTUATED_JOINTS), -np.inf)
+    for a in range(0, n, rows):
+        ratio = np.abs(np.asarray(sig[a:a + rows], dtype=float)[:, robot.actuated_v]) / robot.v_max
+        fast[a:a + rows] = np.any(ratio > 1.0 + vel_tol, axis=1)
+        max_ratio = np.maximum(max_ratio, np.max(ratio, axis=0))
+    del sig
+    near_impact = np.zeros(n, dtype=bool)
     n_impacts = 0
-    if "contact_forces" in log and "t" in log and len(q) > 1:
-        fz = np.asarray(log["contact_forces"], dtype=float)[:, :, 1]
-        loaded = np.stack([fz[:, 0] + fz[:, 1], fz[:, 2] + fz[:, 3]], axis=1) > 0.0
+    if "contact_forces" in log and "t" in log and n > 1:
+        cf = np.asarray(log["contact_forces"])
+        loaded = np.empty((n, 2), dtype=bool)
+        for a in range(0, n, rows):
+            fz = np.asarray(cf[a:a + rows, :, 1], dtype=float)
+            loaded[a:a + rows, 0] = fz[:, 0] + fz[:, 1] > 0.0
+            loaded[a:a + rows, 1] = fz[:, 2] + fz[:, 3] > 0.0
+        del cf
         starts = np.nonzero(np.any(loaded[1:] & ~loaded[:-1], axis=1))[0] + 1
         dt = float(np.median(np.diff(np.asarray(log["t"], dtype=float))))
         width = max(1, int(round(impact_window_s / dt)))
@@ -513,15 +538,13 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
             near_impact[k: k + width] = True
         n_impacts = int(len(starts))
     return {
-        "ticks": int(len(q)),
-        "position_ticks": int(np.sum(np.any(excess > pos_tol_rad, axis=1))),
+        "ticks": int(n),
+        "position_ticks": position_ticks,
         "velocity_ticks": int(np.sum(fast)),
         "velocity_ticks_outside_impacts": int(np.sum(fast & ~near_impact)),
         "impacts": n_impacts,
-        "max_position_excess_rad": dict(zip(ACTUATED_JOINTS, np.max(excess, axis=0).tolist(),
-                                            strict=True)),
-        "max_velocity_ratio": dict(zip(ACTUATED_JOINTS, np.max(ratio, axis=0).tolist(),
-                                       strict=True)),
+        "max_position_excess_rad": dict(zip(ACTUATED_JOINTS, max_excess.tolist(), strict=True)),
+        "max_velocity_ratio": dict(zip(ACTUATED_JOINTS, max_ratio.tolist(), strict=True)),
         "pos_tol_rad": pos_tol_rad, "vel_tol": vel_tol, "impact_window_s": impact_window_s,
     }
 
