@@ -88,7 +88,7 @@ def cmd_reproduce(args) -> int:
 def cmd_bench(args) -> int:
     from pinwalk.studies.bench import run_bench  # lazy: Pinocchio only for bench
 
-    res = run_bench(quick=args.quick)
+    res = run_bench(quick=args.quick, sim=args.sim)
     if args.json:
         print_json(res)
     else:
@@ -109,6 +109,15 @@ def cmd_compare(args) -> int:
     return cmd_compare(args)
 
 
+def _add_sim(p, both: bool = False) -> None:
+    """The ``--sim`` option: which simulator integrates the multibody robot."""
+    p.add_argument("--sim", default="project",
+                   help="simulator of the robot: project (default: the project's exact "
+                        "contact simulator) | mujoco (MuJoCo, pinwalk.multibody.mujoco_sim; "
+                        "needs the mujoco extra)" + (" | both (the same walks in each, side by "
+                                                     "side)" if both else ""))
+
+
 def _add_compare(sub) -> None:
     """Register ``pinwalk compare``."""
     p = sub.add_parser(
@@ -125,6 +134,7 @@ def _add_compare(sub) -> None:
     p.add_argument("--stabilizer", default="s2,s4,optimal",
                    help="comma list of stabilizers for the convergence/push comparisons "
                         f"({', '.join(STABILIZERS)}; default s2,s4,optimal)")
+    _add_sim(p, both=True)
     p.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
     p.add_argument("--perturb-xd", dest="perturb_xd", type=float, default=0.10,
                    help="perturbed start: cycle start + this CoM velocity [m/s] (default 0.1)")
@@ -150,6 +160,7 @@ def _add_sweep(subparsers) -> None:
                    help=f"plant: {' | '.join(PLANTS)} (default swm)")
     p.add_argument("--stabilizer", default="s1,s2,s3,s4",
                    help=f"comma list of {', '.join(STABILIZERS)}, or all (default s1,s2,s3,s4)")
+    _add_sim(p)
     p.add_argument("--grid", default=str(Grid()),
                    help="IMPULSE_MIN:IMPULSE_MAX:N,T_MIN:T_MAX:M — impulses [N s] (signed, "
                         "> 0 forward) and push start times in the step [s], both inclusive "
@@ -215,6 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "seven-link one walks its own Froude-scaled cycle")
     p.add_argument("--stabilizer", default="s4",
                    help=f"stabilizer: {' | '.join(STABILIZERS)} (default s4)")
+    _add_sim(p)
     p.add_argument("--steps", type=int, default=20,
                    help="number of steps, 1..10000 (default 20)")
     p.add_argument("--x0", type=float, default=None,
@@ -275,6 +287,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "10^6 states, and more as the project grows. Times are "
                                    "wall-clock seconds [s]; rates are per second [1/s].")
     p.add_argument("--quick", action="store_true", help="fewer repetitions")
+    p.add_argument("--sim", default="project",
+                   help="simulator of the control-loop walks: project (default) | mujoco (also "
+                        "times the project's simulator step on the same walk, for the ratio)")
     p.add_argument("--json", action="store_true", help="print only JSON on stdout")
     p.set_defaults(func=cmd_bench)
     return ap

@@ -15,7 +15,11 @@ from dataclasses import dataclass
 
 from pinwalk.errors import CycleInfeasibleError, ParameterError, check_range
 
-__all__ = ["WalkerParams", "Limits", "Cycle", "PushSpec"]
+__all__ = ["WalkerParams", "Limits", "Cycle", "PushSpec", "SIMULATORS"]
+
+#: simulators of the multibody robot (``--sim``): the project's exact contact simulator
+#: (:mod:`pinwalk.multibody.simulator`) and MuJoCo (:mod:`pinwalk.multibody.mujoco_sim`)
+SIMULATORS = ("project", "mujoco")
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,8 @@ from pinwalk.errors import ParameterError, check_range
 from pinwalk.lipm.cwm import MomentumReferences
 from pinwalk.lipm.momentum import MomentumGains, momentum_forces
 from pinwalk.multibody.model import PostureTargets, Robot, load_robot
-from pinwalk.multibody.simulator import SimParams, Simulator
+from pinwalk.multibody.mujoco_sim import MujocoParams, make_simulator
+from pinwalk.multibody.simulator import SimParams
 from pinwalk.multibody.swing import SwingTrajectory
 from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 from pinwalk.params import WalkerParams
@@ -87,7 +88,11 @@ class RobotPlant(Plant):
         walker: g (must equal the robot model's gravity) and the nominal CoM height h used by
             the stabilizers and the height reference.
         robot: a loaded :class:`~pinwalk.multibody.model.Robot` (default: the seven-link robot).
-        wbc: QP parameters. sim: simulator parameters. params: gait-execution parameters.
+        wbc: QP parameters. sim: the simulator: the project's (None, ``"project"`` or its
+            :class:`SimParams`) or MuJoCo (``"mujoco"`` or a
+            :class:`~pinwalk.multibody.mujoco_sim.MujocoParams`), behind one interface
+            (:func:`~pinwalk.multibody.mujoco_sim.make_simulator`). params: gait-execution
+            parameters.
             ``wbc`` and ``params`` default to the robot description's (``robot.description``,
             :mod:`pinwalk.multibody.catalogue`), else to the :class:`WbcParams` / :class:`RobotPlantParams`
             defaults.
@@ -99,7 +104,8 @@ class RobotPlant(Plant):
     time_triggered = False
 
     def __init__(self, walker: WalkerParams | None = None, robot: Robot | None = None,
-                 wbc: WbcParams | None = None, sim: SimParams | None = None,
+                 wbc: WbcParams | None = None,
+                 sim: SimParams | MujocoParams | str | None = None,
                  params: RobotPlantParams | None = None, dt: float = 1e-3) -> None:
         super().__init__(dt)
         self.walker = walker or WalkerParams()
@@ -112,9 +118,7 @@ class RobotPlant(Plant):
         self.params = params or replace(RobotPlantParams(), **getattr(desc, "plant", {}))
         if wbc is None:
             wbc = replace(WbcParams(), **getattr(desc, "wbc", {}))
-        sp = sim or SimParams()
-        self.sim = Simulator(self.robot, params=SimParams(**{**sp.__dict__, "dt_s": dt,
-                                                             "gravity_mps2": self.walker.g}))
+        self.sim = make_simulator(self.robot, sim, dt, self.walker.g)
         self.wbc = WholeBodyController(self.robot, wbc)
         self.M = self.robot.mass
         self.refs = MomentumReferences.zero()

@@ -16,6 +16,13 @@ robot, ``--robot talos`` / ``talos_legs``) and reports, with plainly named figur
 * ``momentum_tracking``: RMS of the achieved (contact-force) minus the reference momentum rate
   on the ticks where no constraint is active (QP solved, CoP at least 1 cm inside the foot).
 
+The robot runs in the simulator of ``--sim``: the project's (``project``, default) or MuJoCo
+(``mujoco``, :mod:`pinwalk.multibody.mujoco_sim`). ``--sim both`` is the sim-to-sim comparison
+instead (:func:`sim_to_sim`): per stabilizer the same unpushed walk from the cycle in both
+simulators, step by step (T_i, L_i, the CoM at each touchdown, the ground force in single
+support) with the mean |ΔT_i|, |ΔL_i|, and with ``--push`` each stabilizer's push tolerance in
+each simulator and their ratio (MuJoCo / project).
+
 Every robot runs its own gait: the stabilizers, the SWM and the perturbed start use
 ``catalogue.walker_for/cycle_for/limits_for(robot)`` (the thesis values Froude-scaled to the robot's
 CoM height; for the seven-link robot exactly the thesis's), pushes are scaled by robot mass /
@@ -38,8 +45,9 @@ from pinwalk.gait import WalkResult, walk
 from pinwalk.lipm.step import step_map
 from pinwalk.multibody import catalogue
 from pinwalk.multibody.model import load_robot
+from pinwalk.multibody.mujoco_sim import simulator_summary
 from pinwalk.output.files import ensure_out_dir, jsonable, print_json
-from pinwalk.params import PushSpec
+from pinwalk.params import SIMULATORS, PushSpec
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.robot import RobotPlant
 from pinwalk.plants.swm import SwmPlant
@@ -48,7 +56,7 @@ from pinwalk.stabilizers import STABILIZERS, make_stabilizer
 from pinwalk.studies.scenarios import cycle_initial_state
 
 __all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking_rms",
-           "principal_equation_residual"]
+           "principal_equation_residual", "sim_to_sim", "step_by_step"]
 
 THESIS_PUSH = {"s1": 0.9, "s2": 0.5, "s3": 1.3, "s4": 1.4, "optimal": 1.2}
 
@@ -66,8 +74,9 @@ class CompareConfig:
         push: also bisect the maximum tolerated push ratio (expensive on the robot).
         resolution, max_ratio: of the push bisection.
         optimal_replan: replanning of the optimal controller (continuous: its U(T, L, t)).
-        robot: registered robot name (:data:`pinwalk.multibody.catalogue.ROBOTS`); its gait comes from
-            ``catalogue.walker_for/cycle_for/limits_for``.
+        robot: registered robot name (:data:`pinwalk.multibody.catalogue.ROBOTS`); its gait
+            comes from ``catalogue.walker_for/cycle_for/limits_for``.
+        sim: simulator of the robot, "project" or "mujoco"; "both" = :func:`sim_to_sim`.
     """
 
     stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
@@ -78,9 +87,11 @@ class CompareConfig:
     max_ratio: float = 3.0
     optimal_replan: str = "continuous"
     robot: str = "seven_link"
+    sim: str = "project"
 
     def __post_init__(self) -> None:
         check_choice("robot", self.robot, catalogue.robot_names())
+        check_choice("--sim", self.sim, (*SIMULATORS, "both"))
         for s in self.stabilizers:
             check_choice("stabilizer", s, STABILIZERS)
 
@@ -162,20 +173,122 @@ def _max_push(make_plant, name: str, cfg: CompareConfig, mass_kg: float,
     return round(lo, 3)
 
 
+def _gait(robot) -> dict:
+    return {"cycle": catalogue.cycle_for(robot), "walker": catalogue.walker_for(robot),
+            "limits": catalogue.limits_for(robot)}
+
+
+def step_by_step(a: WalkResult, b: WalkResult, ds_s: float) -> dict:
+    """Two walks of the same stabilizer from the same start compared step by step: per step
+    T_i [s], L_i [m], the CoM (x, z) [m] and velocity x [m/s] at the step's touchdown, the mean
+    ground force (f_x, f_z) [N] in single support (``t_i >= ds_s``); the mean and max |ΔT_i|,
+    |ΔL_i| over the steps both completed, and the RMS of the tick-by-tick ground-force
+    difference in single support (ticks aligned by the time in the step)."""
+    def touchdown_state(res: WalkResult) -> dict[int, tuple]:
+        s = res.signals
+        t = np.asarray(s["t"])
+        out = {}
+        for r in res.steps:
+            k = min(int(np.searchsorted(t, r.t_start_s - 1e-9)), len(t) - 1)
+            out[r.i] = (float(s["x"][k]), float(s["y"][k]), float(s["xd"][k]))
+        return out
+
+    def stance_forces(res: WalkResult) -> dict[int, np.ndarray]:
+        s = res.signals
+        f = np.asarray(s["contact_forces"]).sum(axis=1)
+        step, ti = np.asarray(s["step"]), np.asarray(s["t_i"])
+        return {r.i: f[(step == r.i) & (ti >= ds_s)] for r in res.steps}
+
+    rows, dT, dL, df = [], [], [], []
+    ca, cb = touchdown_state(a), touchdown_state(b)
+    fa, fb = stance_forces(a), stance_forces(b)
+    last = min(a.n_steps or a.steps[-1].i, b.n_steps or b.steps[-1].i)
+    sb = {r.i: r for r in b.steps}
+    for ra in a.steps:
+        rb = sb.get(ra.i)
+        if rb is None or ra.i > last:
+            continue
+        row = {"i": ra.i, "T_s": [ra.T, rb.T], "L_m": [ra.L, rb.L],
+               "com_touchdown": {"x_m": [ca[ra.i][0], cb[rb.i][0]],
+                                 "z_m": [ca[ra.i][1], cb[rb.i][1]],
+                                 "xd_mps": [ca[ra.i][2], cb[rb.i][2]]},
+               "single_support_force_N": [fa[ra.i].mean(axis=0).tolist() if len(fa[ra.i])
+                                          else None,
+                                          fb[rb.i].mean(axis=0).tolist() if len(fb[rb.i])
+                                          else None]}
+        rows.append(row)
+        if ra.complete and rb.complete:
+            dT.append(abs(ra.T - rb.T))
+            dL.append(abs(ra.L - rb.L))
+            n = min(len(fa[ra.i]), len(fb[rb.i]))
+            if n:
+                df.append(fa[ra.i][:n] - fb[rb.i][:n])
+    dT, dL = np.array(dT), np.array(dL)
+    e = np.concatenate(df) if df else np.zeros((0, 2))
+    return {"steps": rows, "compared_steps": len(dT),
+            "mean_abs_dT_s": float(dT.mean()) if len(dT) else math.nan,
+            "max_abs_dT_s": float(dT.max()) if len(dT) else math.nan,
+            "mean_abs_dL_m": float(dL.mean()) if len(dL) else math.nan,
+            "max_abs_dL_m": float(dL.max()) if len(dL) else math.nan,
+            "single_support_force_rms_N": {
+                "x": float(np.sqrt(np.mean(e[:, 0] ** 2))) if len(e) else math.nan,
+                "z": float(np.sqrt(np.mean(e[:, 1] ** 2))) if len(e) else math.nan}}
+
+
+def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
+    """``--sim both``: per stabilizer the same unpushed walk from the cycle in the project's
+    simulator and in MuJoCo (:func:`step_by_step`, each walk's completion and fall), and with
+    ``cfg.push`` the push tolerance of each stabilizer in each simulator (the ratio MuJoCo /
+    project: the issue's goal is >= 0.8)."""
+    robot = load_robot(cfg.robot)
+    gait = _gait(robot)
+    walker = gait["walker"]
+    plants = {name: (lambda name=name: RobotPlant(walker, robot=robot, sim=name))
+              for name in SIMULATORS}
+    out: dict = {"simulators": {n: simulator_summary(f().sim) for n, f in plants.items()}}
+    rows = {}
+    for name in cfg.stabilizers:
+        walks = {}
+        for sim, make in plants.items():
+            st = _stab(name, cfg, gait)
+            init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+            walks[sim] = walk(make(), st, init, cfg.n_steps, progress=progress)
+        a, b = walks["project"], walks["mujoco"]
+        row = {sim: {"completed_steps": len(w.completed_steps), "fell": w.fell,
+                     "fall_reason": w.fall_reason, "steps_to_converge": w.steps_to_converge,
+                     "qp_fallback_ticks": int(np.sum(w.signals["qp_fallback"]))}
+               for sim, w in walks.items()}
+        row["step_by_step"] = step_by_step(a, b, make().params.ds_s)
+        rows[name] = row
+    out["walks"] = rows
+    if cfg.push:
+        M = plants["project"]().M
+        out["push_tolerance"] = {}
+        for name in cfg.stabilizers:
+            pt = {sim: _max_push(make, name, cfg, M, gait) for sim, make in plants.items()}
+            pt["ratio"] = pt["mujoco"] / pt["project"] if pt["project"] else math.nan
+            out["push_tolerance"][name] = pt
+    return out
+
+
 def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dict:
     """Run the comparison (see the module docstring); returns a JSON-ready dict."""
     t0 = time.perf_counter()
     out: dict = {"config": {k: (list(v) if isinstance(v, tuple) else v)
                             for k, v in cfg.__dict__.items()}}
+    if cfg.sim == "both":
+        out.update(sim_to_sim(cfg, progress))
+        out["runtime_s"] = time.perf_counter() - t0
+        return out
     robot = load_robot(cfg.robot)
-    walker = catalogue.walker_for(robot)
-    gait = {"cycle": catalogue.cycle_for(robot), "walker": walker,
-            "limits": catalogue.limits_for(robot)}
+    gait = _gait(robot)
+    walker = gait["walker"]
 
     def make_robot_plant() -> RobotPlant:
-        return RobotPlant(walker, robot=robot)
+        return RobotPlant(walker, robot=robot, sim=cfg.sim)
 
     robot_plant = make_robot_plant()
+    out["simulator"] = simulator_summary(robot_plant.sim)
     M, g = robot_plant.M, robot_plant.walker.g
     lim = gait["limits"]
     out["robot"] = {"name": robot.name, "mass_kg": M, "com_height_m": robot.com_height,
@@ -257,6 +370,33 @@ def phase_plane_figure(res: dict):
     return fig
 
 
+def _print_sim_to_sim(res: dict, out, as_json: bool) -> int:
+    if out is not None:
+        (out / "compare.json").write_text(json.dumps(jsonable(res), indent=2))
+    if as_json:
+        print_json(res)
+        return 0
+    mj = res["simulators"]["mujoco"]
+    print(f"sim-to-sim: project simulator vs MuJoCo {mj['version']} (timestep "
+          f"{1e3 * mj['timestep_s']:g} ms, solref {mj['solref']}, solimp {mj['solimp']}, "
+          f"impratio {mj['impratio']:g}, {mj['cone']} cone)")
+    print(f"{'stabilizer':<14} {'steps':>9} {'conv':>7} {'mean|dT|':>9} {'max|dT|':>8} "
+          f"{'mean|dL|':>9} {'max|dL|':>8} {'push':>13} {'ratio':>6}")
+    for name, w in res["walks"].items():
+        sb = w["step_by_step"]
+        pt = res.get("push_tolerance", {}).get(name)
+        push = f"{pt['project']:.2f}/{pt['mujoco']:.2f}" if pt else "-"
+        ratio = f"{pt['ratio']:.2f}" if pt else "-"
+        steps = f"{w['project']['completed_steps']}/{w['mujoco']['completed_steps']}"
+        conv = f"{w['project']['steps_to_converge']}/{w['mujoco']['steps_to_converge']}"
+        print(f"{name:<14} {steps:>9} {conv:>7} {1e3 * sb['mean_abs_dT_s']:>7.1f}ms "
+              f"{1e3 * sb['max_abs_dT_s']:>6.1f}ms {1e3 * sb['mean_abs_dL_m']:>7.1f}mm "
+              f"{1e3 * sb['max_abs_dL_m']:>6.1f}mm {push:>13} {ratio:>6}")
+    print("(steps, conv: completed steps and steps to converge, project/MuJoCo; push: max "
+          "tolerated Table 3-2 push ratio, project/MuJoCo)")
+    return 0
+
+
 def cmd_compare(args) -> int:
     """``pinwalk compare``: see ``pinwalk compare --help``."""
     out = ensure_out_dir(args.out, args.force)
@@ -264,8 +404,10 @@ def cmd_compare(args) -> int:
     if not names:
         raise ParameterError("--stabilizer is empty; give a comma list of stabilizer names")
     cfg = CompareConfig(stabilizers=names, n_steps=args.steps, perturb_xd=args.perturb_xd,
-                        push=args.push, robot=args.robot)
+                        push=args.push, robot=args.robot, sim=args.sim)
     res = compare(cfg, progress=not args.json)
+    if cfg.sim == "both":
+        return _print_sim_to_sim(res, out, args.json)
     if out is not None:
         from pinwalk.output import plots  # lazy: matplotlib only when the figure is drawn
 

@@ -31,8 +31,9 @@ from pinwalk.errors import ParameterError, check_choice, check_range
 from pinwalk.gait import WalkResult, walk
 from pinwalk.multibody.catalogue import ROBOTS, cycle_for, limits_for, walker_for
 from pinwalk.multibody.model import ACTUATED_JOINTS, CONTACT_POINTS, load_robot
+from pinwalk.multibody.mujoco_sim import simulator_summary
 from pinwalk.output.files import atomic_bytes, ensure_out_dir, print_json, write_json
-from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
+from pinwalk.params import SIMULATORS, Cycle, Limits, PushSpec, WalkerParams
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState, Plant
 from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, make_stabilizer
@@ -70,6 +71,9 @@ class WalkSpec:
         robot: for ``plant="robot"``, a :data:`pinwalk.multibody.catalogue.ROBOTS` name. Robots other than
             the seven-link one walk their own Froude-scaled cycle, CoM height and limits
             (:func:`pinwalk.multibody.catalogue.walker_for`, ``cycle_for``, ``limits_for``).
+        sim: for ``plant="robot"``, the simulator: ``"project"`` (the project's exact contact
+            simulator) or ``"mujoco"`` (:mod:`pinwalk.multibody.mujoco_sim`, default
+            :class:`~pinwalk.multibody.mujoco_sim.MujocoParams`).
     """
 
     plant: str = "swm"
@@ -84,10 +88,15 @@ class WalkSpec:
     walker: WalkerParams = field(default_factory=WalkerParams)
     limits: Limits = field(default_factory=Limits)
     robot: str = "seven_link"
+    sim: str = "project"
 
     def validate(self) -> None:
         """Check names and numbers without building anything (cheap, before any output)."""
         check_choice("robot", self.robot, ROBOTS)
+        check_choice("--sim", self.sim, SIMULATORS)
+        if self.sim != "project" and self.plant != "robot":
+            raise ParameterError(f"--sim {self.sim} simulates the multibody robot: it needs "
+                                 f"--plant robot, got --plant {self.plant}")
         check_choice("plant", self.plant, PLANTS)
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
         if self.replan is not None:
@@ -131,6 +140,8 @@ class WalkRun:
         s["timing"] = {"walk_wall_s": round(self.walk_s, 4),
                        "simulated_s": float(sig["t"][-1]) if sig else None,
                        "dt_s": self.spec.dt}
+        if self.spec.plant == "robot":
+            s["simulator"] = simulator_summary(self.plant.sim)
         if self.push is not None and self.spec.plant == "robot":
             s["push_scaled_by_mass"] = {"robot_mass_kg": self.plant.M,
                                         "reference_mass_kg": PUSH_REFERENCE_MASS_KG}
@@ -142,8 +153,9 @@ class WalkRun:
         return s
 
 
-def default_out_dir(plant: str, stabilizer: str) -> Path:
-    return Path("runs") / f"walk-{plant}-{stabilizer}"
+def default_out_dir(plant: str, stabilizer: str, sim: str = "project") -> Path:
+    tail = "" if sim == "project" else f"-{sim}"
+    return Path("runs") / f"walk-{plant}-{stabilizer}{tail}"
 
 
 def _push(spec: WalkSpec, plant: Plant) -> PushSpec | None:
@@ -161,6 +173,8 @@ def prepare(spec: WalkSpec):
     spec.validate()
     walker, limits, cycle = spec.walker, spec.limits, Cycle()
     plant_kw = {}
+    if spec.plant == "robot" and spec.sim != "project":
+        plant_kw["sim"] = spec.sim
     if spec.plant == "robot" and spec.robot != "seven_link":
         robot = load_robot(spec.robot)
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
@@ -221,7 +235,8 @@ def replay_frames(wr: WalkRun):
         wr.plant.robot, s["t"], s["robot_q"], com=com, cop=np.asarray(s["cop"], dtype=float),
         dcm=z_i + q_sig, footsteps_planned=planned, footsteps_taken=taken,
         push_force=push_force, push_point=push_point, footsteps_taken_t=taken_t,
-        label=f"robot / {res.stabilizer}")
+        label=f"robot / {res.stabilizer}"
+              + ("" if wr.spec.sim == "project" else f" / {wr.spec.sim}"))
 
 
 def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str, str]:
@@ -239,7 +254,8 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
         buf = io.BytesIO()
         np.savez_compressed(buf, **res.signals)
         files["log"] = str(atomic_bytes(out / "log.npz", buf.getvalue()))
-    title = f"{res.plant} / {res.stabilizer}"
+    title = f"{res.plant} / {res.stabilizer}" + ("" if wr.spec.sim == "project"
+                                                  else f" ({wr.spec.sim})")
     files["phase_plane"] = str(plots.save(plots.walk_phase_plane(res, title),
                                           out / "phase_plane.png"))
     if res.completed_steps:
@@ -301,6 +317,12 @@ def play_live(frames, zmq_url: str | None = None, *, wait: bool = True,
 def _table(wr: WalkRun) -> None:
     res = wr.result
     summary = res.summary()
+    if wr.spec.plant == "robot":
+        sim = simulator_summary(wr.plant.sim)
+        print(f"simulator: {sim['name']}" + ("" if sim["name"] == "project" else
+              f" {sim['version']} (timestep {1e3 * sim['timestep_s']:g} ms, solref "
+              f"{sim['solref']}, solimp {sim['solimp']}, impratio {sim['impratio']:g}, "
+              f"{sim['cone']} cone, joint limits {'on' if sim['joint_limits'] else 'off'})"))
     print(f"{res.plant} / {res.stabilizer}: cycle p_c={res.p_c:+.4f} q_c={res.q_c:+.4f} "
           f"L_c={res.L_c:.3f} T_c={res.T_c:.3f}")
     print(f"{'i':>3} {'p_i0':>8} {'q_i0':>8} {'L_i':>7} {'T_i':>6} {'V_avg':>6} {'D1':>6} "
@@ -328,10 +350,11 @@ def run_walk(args) -> int:
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
                     xd0=args.xd0, push_ratio=args.push, push_step=args.push_step,
                     replan=args.replan, dt=args.dt, walker=walker, limits=limits,
-                    robot=getattr(args, "robot", "seven_link"))
+                    robot=getattr(args, "robot", "seven_link"),
+                    sim=getattr(args, "sim", "project"))
     spec.validate()  # before touching the disk
     if args.out is None:
-        out = default_out_dir(args.plant, args.stabilizer)
+        out = default_out_dir(args.plant, args.stabilizer, spec.sim)
         if not args.force and out.exists() and any(out.iterdir()):
             base, n = out, 2
             while out.exists() and any(out.iterdir()):

@@ -52,7 +52,7 @@ from pinwalk.errors import ParameterError, check_choice, check_range
 from pinwalk.gait import DIVERGED_DISTANCE_M, DIVERGED_SPEED_MPS, walk
 from pinwalk.lipm.capturability import capturable_impulse_range
 from pinwalk.output.files import print_json
-from pinwalk.params import PushSpec
+from pinwalk.params import SIMULATORS, PushSpec
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.swm import SwmPlant
@@ -152,6 +152,9 @@ class SweepConfig:
         replan: "touchdown" or "continuous". dt: plant tick [s].
         tol_m, tol_cycle_m: the convergence tolerances of :func:`pinwalk.gait.walk`.
         engine: "auto" (vector where possible), "vector" or "walk".
+        sim: simulator of the robot plant: "project" or "mujoco"
+            (:mod:`pinwalk.multibody.mujoco_sim`); MuJoCo results are stored apart
+            (:attr:`tag`).
     """
 
     plant: str = "swm"
@@ -166,9 +169,14 @@ class SweepConfig:
     tol_m: float = 0.02
     tol_cycle_m: float = 0.05
     engine: str = "auto"
+    sim: str = "project"
 
     def __post_init__(self) -> None:
         check_choice("plant", self.plant, PLANTS)
+        check_choice("--sim", self.sim, SIMULATORS)
+        if self.sim != "project" and self.plant != "robot":
+            raise ParameterError(f"--sim {self.sim} simulates the multibody robot: it needs "
+                                 f"--plant robot, got --plant {self.plant}")
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
         for name, lo in (("n_steps", 2), ("push_step", 1)):
             v = getattr(self, name)
@@ -211,7 +219,14 @@ class SweepConfig:
     def make_stabilizer(self):
         return make_stabilizer(self.stabilizer, replan=self.replan)
 
+    @property
+    def tag(self) -> str:
+        """The plant's name in file names and the summary (``robot-mujoco`` in MuJoCo)."""
+        return self.plant if self.sim == "project" else f"{self.plant}-{self.sim}"
+
     def make_plant(self):
+        if self.sim != "project":
+            return make_plant(self.plant, dt=self.dt, sim=self.sim)
         return make_plant(self.plant, dt=self.dt)
 
     def push(self, J: float, t0: float) -> PushSpec:
@@ -222,6 +237,8 @@ class SweepConfig:
     def header(self) -> dict:
         """The parameters that determine the results, JSON-ready."""
         d = asdict(self)
+        if self.sim == "project":  # (headers written before the option existed stay valid)
+            del d["sim"]
         d["grid"] = asdict(self.grid)
         d["engine"] = self.resolved_engine
         d["init_state"] = asdict(self.initial_state())
@@ -441,7 +458,7 @@ def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[
 
 # -- resumable results files ----------------------------------------------------------------
 def results_path(out: Path, cfg: SweepConfig) -> Path:
-    return Path(out) / f"{cfg.plant}__{cfg.stabilizer}.jsonl"
+    return Path(out) / f"{cfg.tag}__{cfg.stabilizer}.jsonl"
 
 
 def _load(path: Path) -> tuple[dict | None, dict[int, dict]]:
@@ -725,7 +742,7 @@ def sweep(plant: str, stabilizers: list[str], out: str | Path, *, grid: Grid | N
         run = run_sweep(cfg, out, workers=workers, force=force, limit=limit,
                         progress=progress)
         row = summarize(run, cfg.grid)
-        row.update({"plant": cfg.plant, "stabilizer": cfg.stabilizer,
+        row.update({"plant": cfg.plant, "sim": cfg.sim, "stabilizer": cfg.stabilizer,
                     "engine": cfg.resolved_engine, "results": run["path"]})
         bounds = None
         if cfg.plant in VECTOR_PLANTS:
@@ -736,9 +753,9 @@ def sweep(plant: str, stabilizers: list[str], out: str | Path, *, grid: Grid | N
                                             v["backward_Ns"]))}
                                     for k, v in bounds.items() if isinstance(v, dict)}
         if plots and run["complete"]:
-            row["map_png"] = str(plot_map(run, cfg, out / f"{cfg.plant}__{cfg.stabilizer}.png",
+            row["map_png"] = str(plot_map(run, cfg, out / f"{cfg.tag}__{cfg.stabilizer}.png",
                                           bounds))
-        new[f"{cfg.plant}/{cfg.stabilizer}"] = row
+        new[f"{cfg.tag}/{cfg.stabilizer}"] = row
     table.update(new)
     out.mkdir(parents=True, exist_ok=True)
     tmp = summary_path.with_suffix(".json.tmp")
@@ -775,7 +792,7 @@ def cmd_sweep(args) -> int:
     table = sweep(args.plant, names, args.out, grid=grid, workers=args.workers,
                   force=args.force, progress=not args.json, n_steps=args.steps,
                   push_step=args.push_step, duration_s=args.duration, init=args.init,
-                  replan=args.replan, engine=args.engine)
+                  replan=args.replan, engine=args.engine, sim=args.sim)
     if args.json:
         print_json(table)
         return 0

@@ -1,0 +1,460 @@
+"""The robot in MuJoCo: the project's simulator interface on an established engine (sim-to-sim).
+
+:class:`MujocoSimulator` is a :class:`~pinwalk.multibody.simulator.Simulator` (same ``reset``,
+``step(tau, f_ext) -> StepResult``, ``q``/``v``/``t``/``fallen``/``fall_reason``, pushes, fall
+checks, ``run``) whose step is integrated by MuJoCo instead of the project's exact planar NCP,
+so the plant, the stabilizers and the whole-body controller run unchanged on either.
+
+The MuJoCo model (:func:`build_mujoco_model`) is compiled by MuJoCo's own URDF parser from the
+robot's URDF file (not from the Pinocchio model, so the two engines read the description
+independently), then, through ``MjSpec``:
+
+* the same planar base as :func:`pinwalk.multibody.model.load_robot`: on the root link a slide
+  joint along x, one along z, then a hinge about +y (``base_x``, ``base_z``, ``base_pitch``;
+  MuJoCo applies several joints of one body in order, like Pinocchio's PX -> PZ -> RY chain of
+  massless links);
+* the URDF joint limits as MuJoCo joint limits (``MujocoParams.joint_limits``). Angles are
+  radians: ``compiler.degree = False`` is set explicitly, since MjSpec's compiler otherwise
+  reads ranges in degrees (a knee of [0, 2.4] rad would compile to [0, 0.042] rad);
+* the URDF efforts (``Robot.tau_max``) as the ``ctrlrange`` of one direct torque motor per
+  actuated joint (gear 1): the torque limits are MuJoCo's clamping of the controls;
+* contact only at the four points of :data:`~pinwalk.multibody.model.CONTACT_POINTS`: a sphere
+  of radius ``point_radius_m`` whose lowest point is the heel/toe point (the sole flat), against
+  a ground plane z = 0; every URDF collision geometry is excluded from collisions
+  (``contype = conaffinity = 0``), as in the project's simulator, where only these points touch.
+  No armature, damping or friction loss: the URDF has none, and Pinocchio's model has none.
+  Sites at the contact points and at the fall-check body points (pelvis, knees, shoulder, head
+  top) give their positions.
+
+What differs from the project's simulator, by construction: MuJoCo's contact is *soft* — a
+constraint force with impedance ``solimp`` and reference dynamics ``solref`` = (time constant
+tau [s], damping ratio), so a loaded point sinks a little and an impact is spread over about
+tau instead of being one inelastic impulse — and its friction cone is ``cone`` (elliptic: in the
+plane exactly ``|f_x| <= mu f_z``, as the project's; pyramidal: MuJoCo's default linearisation).
+MuJoCo steps ``substeps`` times per project step of ``dt_s`` (timestep ``dt_s / substeps``);
+the reported impulses are the sums over the substeps of each point's contact force x timestep,
+so :attr:`StepResult.forces` is the mean force over the project step, as in the project's
+simulator. Positions and the fall checks use the kinematics MuJoCo computed at the start of
+the last substep (the start of the step when ``substeps = 1``).
+
+Falls: the project's checks (:meth:`Simulator._check_fall`: pelvis height, body clearance,
+blow-up, non-finite state), with the penetration bound scaled to the contact model: a soft
+contact of time constant tau hit at speed v sinks about ``v tau d_max / e`` (critically
+damped, ``d_max`` = solimp[1]) before it stops, so the bound is ``SimParams.fall_penetration_m +
+impact_speed_mps * tau`` — the rigid simulator's bound plus what a ``impact_speed_mps`` (1 m/s,
+four times the aimed landing speed) impact may legitimately sink (:attr:`penetration_bound_m`).
+
+Pushes and ``f_ext`` are mapped to the same generalized force as in the project's simulator
+(``Simulator._generalized_wrench``: Pinocchio frame Jacobians at the step-start state, only on
+ticks with a wrench) and passed to MuJoCo as ``qfrc_applied``.
+
+Only robots built from a whole URDF (the seven-link robot, or a URDF file with its naming
+contract) can be built: a catalogue robot whose Pinocchio model is reduced (locked joints,
+pruned subtrees, frame aliases: Talos) has no MuJoCo twin here (ParameterError).
+
+MuJoCo is an optional dependency (``pip install -e ".[mujoco]"``): this module imports without
+it, and :class:`MujocoSimulator` then raises a :class:`ParameterError` naming the extra.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+import pinocchio as pin
+
+from pinwalk.errors import ParameterError, check_choice, check_range
+from pinwalk.multibody.model import ACTUATED_JOINTS, BASE_JOINTS, CONTACT_POINTS, Robot
+from pinwalk.multibody.simulator import BODY_CHECK_FRAMES, Push, SimParams, Simulator, StepResult
+from pinwalk.params import SIMULATORS
+
+__all__ = ["CONES", "INTEGRATORS", "MujocoParams", "MujocoSimulator", "build_mujoco_model",
+           "mujoco_available", "simulator_summary", "make_simulator", "SIMULATORS"]
+
+CONES = ("elliptic", "pyramidal")
+INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
+_SITES = CONTACT_POINTS + BODY_CHECK_FRAMES  # (BODY_CHECK_FRAMES holds the pelvis)
+
+
+def mujoco_available() -> bool:
+    """True if the optional ``mujoco`` package is installed."""
+    return importlib.util.find_spec("mujoco") is not None
+
+
+def _mujoco():
+    """The ``mujoco`` module, or a ParameterError naming the extra."""
+    try:
+        import mujoco  # lazy: the optional extra (~0.6 s to import) only for sim = "mujoco"
+    except ImportError:  # pragma: no cover - depends on the install
+        raise ParameterError("sim = 'mujoco' needs the optional package mujoco: "
+                             "pip install -e \".[mujoco]\"") from None
+    return mujoco
+
+
+@dataclass(frozen=True)
+class MujocoParams:
+    """MuJoCo's own parameters of the robot's simulation (SI units). The time step, gravity,
+    torque clipping, friction coefficient and fall bounds are the project simulator's
+    :class:`~pinwalk.multibody.simulator.SimParams`, shared by both engines.
+
+    Attributes:
+        substeps: MuJoCo steps per project step; MuJoCo's timestep is ``dt_s / substeps`` [-].
+        solref: contact (and joint-limit) reference dynamics (time constant [s], damping
+            ratio [-]) (MuJoCo's default (0.02, 1)). The default here is a stiff (2 ms),
+            overdamped (2) contact, the closest to the project's inelastic one among those
+            measured (README, sim-to-sim); MuJoCo keeps the time constant >= 2 timesteps.
+        solimp: contact impedance (d_0, d_width, width [m], midpoint, power) (MuJoCo default
+            (0.9, 0.95, 0.001, 0.5, 2)); d near 1 = hard.
+        impratio: frictional-to-normal impedance ratio [-] (elliptic cones; > 1 reduces slip).
+        cone: friction cone, "elliptic" (exact in the plane) or "pyramidal".
+        mu: sliding friction coefficient [-]; None = ``SimParams.mu`` (the project's 0.8).
+        integrator: MuJoCo integrator ("euler" = semi-implicit Euler, as the project's).
+        point_radius_m: radius of the contact spheres at heel and toe [m].
+        joint_limits: the URDF joint limits as MuJoCo joint limits (unilateral constraints).
+        impact_speed_mps: impact speed the penetration bound allows for (see the module
+            docstring) [m/s].
+    """
+
+    substeps: int = 2
+    solref: tuple[float, float] = (0.002, 2.0)
+    solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
+    impratio: float = 10.0
+    cone: str = "elliptic"
+    mu: float | None = None
+    integrator: str = "euler"
+    point_radius_m: float = 1e-3
+    joint_limits: bool = True
+    impact_speed_mps: float = 1.0
+
+    def __post_init__(self) -> None:
+        check_range("MujocoParams.substeps", self.substeps, 1, 100)
+        if int(self.substeps) != self.substeps:
+            raise ParameterError(f"MujocoParams.substeps = {self.substeps!r} must be an integer "
+                                 "in [1, 100]")
+        if len(self.solref) != 2:
+            raise ParameterError(f"MujocoParams.solref = {self.solref!r} must be (time constant "
+                                 "[s], damping ratio)")
+        check_range("MujocoParams.solref[0] (time constant)", self.solref[0], 0.0, 1.0,
+                    lo_open=True, unit="s")
+        check_range("MujocoParams.solref[1] (damping ratio)", self.solref[1], 0.0, 100.0,
+                    lo_open=True)
+        if len(self.solimp) != 5:
+            raise ParameterError(f"MujocoParams.solimp = {self.solimp!r} must be (d_0, d_width, "
+                                 "width, midpoint, power)")
+        check_range("MujocoParams.solimp[0] (d_0)", self.solimp[0], 0.0, 1.0, lo_open=True,
+                    hi_open=True)
+        check_range("MujocoParams.solimp[1] (d_width)", self.solimp[1], 0.0, 1.0, lo_open=True,
+                    hi_open=True)
+        check_range("MujocoParams.solimp[2] (width)", self.solimp[2], 0.0, 1.0, unit="m")
+        check_range("MujocoParams.solimp[3] (midpoint)", self.solimp[3], 0.0, 1.0)
+        check_range("MujocoParams.solimp[4] (power)", self.solimp[4], 1.0, 100.0)
+        check_range("MujocoParams.impratio", self.impratio, 1.0, 1e6)
+        check_choice("MujocoParams.cone", self.cone, CONES)
+        check_choice("MujocoParams.integrator", self.integrator, INTEGRATORS)
+        if self.mu is not None:
+            check_range("MujocoParams.mu", self.mu, 0.0, 10.0, lo_open=True)
+        check_range("MujocoParams.point_radius_m", self.point_radius_m, 0.0, 0.05, lo_open=True,
+                    unit="m")
+        check_range("MujocoParams.impact_speed_mps", self.impact_speed_mps, 0.0, 100.0,
+                    unit="m/s")
+
+    def as_dict(self) -> dict:
+        """JSON-ready parameters (for run summaries)."""
+        return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
+                for f in fields(self)}
+
+
+def _urdf_source(robot: Robot) -> tuple[str, str]:
+    """``(kind, text or path)`` of the robot's URDF for MuJoCo; ParameterError for a robot
+    whose Pinocchio model is a reduction of its URDF."""
+    desc = robot.description
+    reduced = (getattr(desc, "locked_joints", None) or getattr(desc, "prune_below", None)
+               or not getattr(desc, "strict_urdf", True))
+    if reduced:
+        raise ParameterError(f"sim = 'mujoco' builds robots from a whole URDF (seven_link or "
+                             f"a URDF file with its names); robot {robot.name!r} is a "
+                             f"reduced model of its URDF")
+    return ("file", str(robot.urdf)) if robot.urdf != "<string>" else ("string", "")
+
+
+def build_mujoco_model(robot: Robot, sim: SimParams, params: MujocoParams,
+                       urdf_xml: str | None = None):
+    """Compile the robot's MuJoCo model (see the module docstring).
+
+    Args:
+        robot: the robot (its URDF file is read by MuJoCo; its ``tau_max`` gives the motors'
+            control ranges). sim: time step, gravity, friction (``mu``). params: MuJoCo's
+            parameters. urdf_xml: the URDF text when the robot was loaded from a string.
+
+    Returns:
+        ``mujoco.MjModel``.
+    """
+    mujoco = _mujoco()
+    kind, src = _urdf_source(robot)
+    if kind == "file":
+        spec = mujoco.MjSpec.from_file(src)
+    elif urdf_xml is not None:
+        spec = mujoco.MjSpec.from_string(urdf_xml)
+    else:
+        raise ParameterError("sim = 'mujoco' needs the robot's URDF: it was loaded from a "
+                             "string; pass urdf_xml")
+    c = spec.compiler
+    c.degree = False  # URDF angles are radians (MjSpec defaults to degrees)
+    c.inertiafromgeom = mujoco.mjtInertiaFromGeom.mjINERTIAFROMGEOM_FALSE  # URDF inertials only
+    c.autolimits = False  # limits exactly as set below
+    o = spec.option
+    o.timestep = sim.dt_s / params.substeps
+    o.gravity = [0.0, 0.0, -sim.gravity_mps2]
+    o.impratio = params.impratio
+    o.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if params.cone == "elliptic"
+              else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    o.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
+                    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+                    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                    "rk4": mujoco.mjtIntegrator.mjINT_RK4}[params.integrator]
+    root = robot.model.frames[robot.frame_id("torso")].name
+    body = spec.body(root)
+    if body is None:
+        raise ParameterError(f"MuJoCo's model of {robot.urdf} has no body {root!r}")
+    if body.parent.name != "world":
+        raise ParameterError(f"{robot.urdf}: the torso {root!r} must be the URDF's root link "
+                             "for the MuJoCo planar base")
+    axes = ((mujoco.mjtJoint.mjJNT_SLIDE, [1.0, 0.0, 0.0]),
+            (mujoco.mjtJoint.mjJNT_SLIDE, [0.0, 0.0, 1.0]),
+            (mujoco.mjtJoint.mjJNT_HINGE, [0.0, 1.0, 0.0]))
+    for name, (typ, axis) in zip(BASE_JOINTS, axes, strict=True):
+        body.add_joint(name=robot.joint_names[name], type=typ, axis=axis, limited=False)
+    for j in spec.joints:
+        j.actfrclimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        j.armature, j.frictionloss = 0.0, 0.0
+        j.damping, j.stiffness = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
+    for k, name in enumerate(ACTUATED_JOINTS):
+        jn = robot.joint_names[name]
+        j = spec.joint(jn)
+        j.limited = (mujoco.mjtLimited.mjLIMITED_TRUE if params.joint_limits
+                     else mujoco.mjtLimited.mjLIMITED_FALSE)
+        j.range = [float(robot.q_min[k]), float(robot.q_max[k])]
+        j.solref_limit, j.solimp_limit = list(params.solref), list(params.solimp)
+        t = float(robot.tau_max[k])
+        j.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        j.actfrcrange = [-t, t]
+        spec.add_actuator(name=name, target=jn, trntype=mujoco.mjtTrn.mjTRN_JOINT,
+                          ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE, ctrlrange=[-t, t],
+                          gear=[1, 0, 0, 0, 0, 0])
+    for g in spec.geoms:
+        g.contype, g.conaffinity = 0, 0
+    mu = sim.mu if params.mu is None else params.mu
+    contact = {"friction": [mu, 0.0, 0.0], "solref": list(params.solref),
+               "solimp": list(params.solimp), "condim": 3, "margin": 0.0, "gap": 0.0}
+    spec.worldbody.add_geom(name="ground", type=mujoco.mjtGeom.mjGEOM_PLANE,
+                            size=[0.0, 0.0, 1.0], contype=0, conaffinity=1, **contact)
+    r = params.point_radius_m
+    pm = robot.model
+    bodies = {j.name: b for b in spec.bodies for j in b.joints}
+    for name in _SITES:
+        f = pm.frames[robot.frame_id(name)]
+        b = bodies.get(pm.names[f.parentJoint])  # the body moved by the frame's joint
+        if b is None:
+            raise ParameterError(f"MuJoCo's model of {robot.urdf} has no joint "
+                                 f"{pm.names[f.parentJoint]!r}")
+        # the frame's placement in its joint's frame = in that MuJoCo body's frame (a URDF
+        # joint sits at its child link's origin)
+        pos, rot = f.placement.translation, f.placement.rotation
+        b.add_site(name=f"pw_{name}", pos=pos.tolist())
+        if name in CONTACT_POINTS:
+            b.add_geom(name=f"pw_{name}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                       size=[r, 0.0, 0.0], pos=(pos + rot @ [0.0, 0.0, r]).tolist(),
+                       contype=1, conaffinity=0, mass=0.0, **contact)
+    return spec.compile()
+
+
+class MujocoSimulator(Simulator):
+    """The robot on flat ground in MuJoCo, behind :class:`Simulator`'s interface.
+
+    Args:
+        robot: the robot. params: the shared :class:`SimParams` (time step ``dt_s``, gravity,
+            ``mu``, ``clip_torques``, fall bounds; ``kernel`` and the NCP solver's settings are
+            unused). mj_params: :class:`MujocoParams`. pushes, q0, v0: as :class:`Simulator`.
+        urdf_xml: the URDF text of a robot loaded from a string.
+
+    Attributes:
+        mj_model, mj_data: MuJoCo's model and data (read them, do not step them).
+        mj_params: the :class:`MujocoParams`. penetration_bound_m: the scaled fall bound [m].
+        kernel: "mujoco".
+    """
+
+    def __init__(self, robot: Robot, params: SimParams | None = None,
+                 mj_params: MujocoParams | None = None, *, pushes: Sequence[Push] = (),
+                 q0: np.ndarray | None = None, v0: np.ndarray | None = None,
+                 urdf_xml: str | None = None) -> None:
+        self._mj = mujoco = _mujoco()
+        sp = params if params is not None else SimParams()
+        mp = mj_params if mj_params is not None else MujocoParams()
+        self.mj_params = mp
+        self.penetration_bound_m = sp.fall_penetration_m + mp.impact_speed_mps * mp.solref[0]
+        self.mj_model = build_mujoco_model(robot, sp, mp, urdf_xml)
+        self.mj_data = mujoco.MjData(self.mj_model)
+        self._applied = False  # qfrc_applied holds a wrench of the last step
+        self._mj_index(robot)
+        super().__init__(robot, params=replace(sp, fall_penetration_m=self.penetration_bound_m),
+                         pushes=pushes, q0=q0, v0=v0)
+        self.kernel = "mujoco"
+        # the fall check of Simulator reads these: live views of MuJoCo's site positions
+        xpos = self.mj_data.site_xpos
+        body = self._site_ids[len(CONTACT_POINTS):]
+        self._body_pos = [xpos[i] for i in body]
+        self._pelvis_pos = self._body_pos[BODY_CHECK_FRAMES.index("pelvis")]
+
+    def _mj_index(self, robot: Robot) -> None:
+        """Index maps between Pinocchio's (q, v) and MuJoCo's (qpos, qvel), the site, contact
+        geom and actuator ids."""
+        mujoco = self._mj
+        m = self.mj_model
+        pm = robot.model
+        perm = np.empty(pm.nq, dtype=np.intp)
+        for j in range(1, pm.njoints):
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, pm.names[j])
+            if jid < 0:
+                raise ParameterError(f"MuJoCo's model has no joint {pm.names[j]!r}")
+            perm[pm.joints[j].idx_q] = m.jnt_qposadr[jid]
+        if m.nq != pm.nq or m.nv != pm.nv or sorted(perm.tolist()) != list(range(pm.nq)):
+            raise ParameterError(f"MuJoCo's model has nq = {m.nq}, nv = {m.nv}; Pinocchio's "
+                                 f"{pm.nq}, {pm.nv}: the URDF has joints the robot does not use")
+        self._perm = perm  # MuJoCo index of each Pinocchio coordinate (nq = nv, scalar joints)
+        self._identity = bool(np.array_equal(perm, np.arange(pm.nq)))
+        self._site_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"pw_{n}")
+                          for n in _SITES]
+        self._contact_site_ids = np.array(self._site_ids[:len(CONTACT_POINTS)])
+        geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"pw_{n}")
+                 for n in CONTACT_POINTS]
+        self._geom_point = {g: k for k, g in enumerate(geoms)}
+        self._ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+        self._ctrl_order = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
+                                     for n in ACTUATED_JOINTS])
+        self._f6 = np.zeros(6)
+
+    # ------------------------------------------------------------------ state
+    def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None,
+              t: float = 0.0) -> None:
+        """Set the state (default ``robot.q_standing`` at rest) and clear the fall flag."""
+        super().reset(q, v, t)
+        m, d = self.mj_model, self.mj_data
+        mujoco = self._mj
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._perm] = self.q
+        d.qvel[self._perm] = self.v
+        d.time = self.t
+        mujoco.mj_forward(m, d)
+
+    def _read_state(self) -> None:
+        d = self.mj_data
+        if self._identity:
+            self.q, self.v = d.qpos.copy(), d.qvel.copy()
+        else:
+            self.q, self.v = d.qpos[self._perm], d.qvel[self._perm]
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, tau: np.ndarray, f_ext: Mapping[str, Sequence[float]] | None = None
+             ) -> StepResult:
+        """Advance one project step of ``dt_s`` (``substeps`` MuJoCo steps); see
+        :meth:`Simulator.step` for the arguments and the result. ``solver`` is "mujoco",
+        ``iterations`` MuJoCo's solver iterations summed over the substeps."""
+        p = self.params
+        dt = p.dt_s
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (6,):
+            raise ParameterError(f"tau must have shape (6,) for joints {ACTUATED_JOINTS}, got "
+                                 f"{tau.shape}")
+        if p.clip_torques:
+            tau = np.minimum(np.maximum(tau, self._neg_tau_max), self._tau_max)
+        if self.fallen:
+            return self._result_fallen(tau)
+        m, d = self.mj_model, self.mj_data
+        d.ctrl[self._ctrl_order] = tau
+        if self._pushes or f_ext:
+            pm, pd = self.model, self.data
+            pin.computeJointJacobians(pm, pd, self.q)
+            pin.updateFramePlacements(pm, pd)
+            gen = self._generalized_wrench(f_ext)
+            d.qfrc_applied[:] = 0.0
+            if gen is not None:
+                d.qfrc_applied[self._perm] = gen
+        elif self._applied:
+            d.qfrc_applied[:] = 0.0
+        self._applied = bool(self._pushes or f_ext)
+        lam = np.zeros((4, 2))
+        act = [False, False, False, False]
+        h = m.opt.timestep
+        iters = 0
+        mj_step, mj_contact_force = self._mj.mj_step, self._mj.mj_contactForce
+        gp, ground, f6 = self._geom_point, self._ground, self._f6
+        for _ in range(self.mj_params.substeps):
+            mj_step(m, d)
+            iters += int(d.solver_niter[0])
+            con = d.contact
+            for i in range(d.ncon):
+                g1, g2 = con.geom[i]
+                if g1 == ground:
+                    k, sign = gp.get(int(g2)), 1.0
+                elif g2 == ground:
+                    k, sign = gp.get(int(g1)), -1.0
+                else:
+                    continue
+                if k is None:
+                    continue
+                mj_contact_force(m, d, i, f6)
+                fr = con.frame[i]  # rows: normal, tangent 1, tangent 2 (world)
+                fw = sign * (f6[0] * fr[0:3] + f6[1] * fr[3:6] + f6[2] * fr[6:9])
+                lam[k, 0] += fw[0] * h
+                lam[k, 1] += fw[2] * h
+                act[k] = True
+        P = d.site_xpos[self._contact_site_ids].copy()
+        self._read_state()
+        self.t += dt
+        self.step_count += 1
+        reason = self._check_fall(self.v, P[:, 2].tolist())
+        if reason is not None:
+            self.fallen, self.fall_reason = True, reason
+        return StepResult(self.t, dt, self.fallen, self.fall_reason, lam, P, tuple(act), tau,
+                          "mujoco", iters)
+
+    def __repr__(self) -> str:
+        mp = self.mj_params
+        ps = ", ".join(f"{f.name}={getattr(mp, f.name)!r}" for f in fields(MujocoParams))
+        return (f"MujocoSimulator(t={self.t:.4f} s, fallen={self.fallen}, dt_s={self.params.dt_s}"
+                f", penetration_bound_m={self.penetration_bound_m:.4g}, "
+                f"params=MujocoParams({ps}))")
+
+
+def simulator_summary(sim: Simulator) -> dict:
+    """Name and parameters of a simulator, for run summaries."""
+    if isinstance(sim, MujocoSimulator):
+        return {"name": "mujoco", "version": sim._mj.__version__, "dt_s": sim.params.dt_s,
+                "timestep_s": float(sim.mj_model.opt.timestep),
+                "penetration_bound_m": sim.penetration_bound_m, **sim.mj_params.as_dict()}
+    out = {"name": "project", "kernel": sim.kernel}
+    out.update({f.name: getattr(sim.params, f.name) for f in fields(SimParams)
+                if f.name != "kernel"})
+    return out
+
+
+
+def make_simulator(robot: Robot, sim: SimParams | MujocoParams | str | None, dt_s: float,
+                   gravity_mps2: float) -> Simulator:
+    """The robot's simulator: ``None``, ``"project"`` or a :class:`SimParams` = the project's
+    :class:`Simulator`; ``"mujoco"`` or a :class:`MujocoParams` = :class:`MujocoSimulator`
+    (with the default :class:`SimParams`). ``dt_s`` and ``gravity_mps2`` override the
+    parameters' (the plant's tick and gravity)."""
+    if isinstance(sim, str):
+        check_choice("sim", sim, SIMULATORS)
+        sim = MujocoParams() if sim == "mujoco" else None
+    shared = sim if isinstance(sim, SimParams) else SimParams()
+    shared = replace(shared, dt_s=dt_s, gravity_mps2=gravity_mps2)
+    if isinstance(sim, MujocoParams):
+        return MujocoSimulator(robot, shared, sim)
+    if sim is not None and not isinstance(sim, SimParams):
+        raise ParameterError(f"sim = {sim!r} is not a simulator; allowed: "
+                             f"{', '.join(SIMULATORS)}, a SimParams or a MujocoParams")
+    return Simulator(robot, params=shared)
