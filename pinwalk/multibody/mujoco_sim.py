@@ -59,6 +59,7 @@ it, and :class:`MujocoSimulator` then raises a :class:`ParameterError` naming th
 from __future__ import annotations
 
 import importlib.util
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 
@@ -76,6 +77,9 @@ __all__ = ["CONES", "INTEGRATORS", "MujocoParams", "MujocoSimulator", "build_muj
 CONES = ("elliptic", "pyramidal")
 INTEGRATORS = ("euler", "implicitfast", "implicit", "rk4")
 _SITES = CONTACT_POINTS + BODY_CHECK_FRAMES  # (BODY_CHECK_FRAMES holds the pelvis)
+#: contact sensor settings (MJCF ``data="found force" reduce="netforce" num="1"``)
+_CONTACT_FOUND_FORCE, _REDUCE_NETFORCE = 0b11, 3
+_NF = 4 * len(CONTACT_POINTS)  # sensordata: (found, f_x, f_y, f_z) per point, then positions
 
 
 def mujoco_available() -> bool:
@@ -267,6 +271,17 @@ def build_mujoco_model(robot: Robot, sim: SimParams, params: MujocoParams,
             b.add_geom(name=f"pw_{name}", type=mujoco.mjtGeom.mjGEOM_SPHERE,
                        size=[r, 0.0, 0.0], pos=(pos + rot @ [0.0, 0.0, r]).tolist(),
                        contype=1, conaffinity=0, mass=0.0, **contact)
+    # sensors, so a step reads one array: per contact point the net contact force of the
+    # ground on it (found, f_x, f_y, f_z; world frame, computed after the constraint solve),
+    # then the world position of every site (at the step's start state)
+    for name in CONTACT_POINTS:
+        spec.add_sensor(name=f"pw_force_{name}", type=mujoco.mjtSensor.mjSENS_CONTACT,
+                        objtype=mujoco.mjtObj.mjOBJ_GEOM, objname="ground",
+                        reftype=mujoco.mjtObj.mjOBJ_GEOM, refname=f"pw_{name}",
+                        intprm=[_CONTACT_FOUND_FORCE, _REDUCE_NETFORCE, 1])
+    for name in _SITES:
+        spec.add_sensor(name=f"pw_pos_{name}", type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                        objtype=mujoco.mjtObj.mjOBJ_SITE, objname=f"pw_{name}")
     return spec.compile()
 
 
@@ -301,11 +316,22 @@ class MujocoSimulator(Simulator):
         super().__init__(robot, params=replace(sp, fall_penetration_m=self.penetration_bound_m),
                          pushes=pushes, q0=q0, v0=v0)
         self.kernel = "mujoco"
-        # the fall check of Simulator reads these: live views of MuJoCo's site positions
-        xpos = self.mj_data.site_xpos
-        body = self._site_ids[len(CONTACT_POINTS):]
-        self._body_pos = [xpos[i] for i in body]
+        d = self.mj_data
+        sd = d.sensordata  # views of MuJoCo's arrays (fixed size), fetched once
+        if sd.shape != (_NF + 3 * len(_SITES),):
+            raise ParameterError(f"MuJoCo sensor layout {sd.shape} is not the expected one")
+        self._qpos, self._qvel, self._ctrl, self._niter = d.qpos, d.qvel, d.ctrl, d.solver_niter
+        self._qfrc_applied = d.qfrc_applied
+        self._warn = d.warning.number  # per mjtWarning: how often it was raised
+        self._sensed = sd[:_NF].reshape(len(CONTACT_POINTS), 4)
+        self._sensed_pos = sd[_NF: _NF + 3 * len(CONTACT_POINTS)].reshape(-1, 3)
+        # the fall check of Simulator reads these: live views of the sensed site positions
+        self._body_pos = [sd[_NF + 3 * k: _NF + 3 * k + 3]
+                          for k in range(len(CONTACT_POINTS), len(_SITES))]
         self._pelvis_pos = self._body_pos[BODY_CHECK_FRAMES.index("pelvis")]
+        self._sensed_z = sd[_NF + 2::3]  # z of every site, contact points first
+        self._pelvis_k = len(CONTACT_POINTS) + BODY_CHECK_FRAMES.index("pelvis")
+        self._h = float(self.mj_model.opt.timestep)
 
     def _mj_index(self, robot: Robot) -> None:
         """Index maps between Pinocchio's (q, v) and MuJoCo's (qpos, qvel), the site, contact
@@ -326,14 +352,13 @@ class MujocoSimulator(Simulator):
         self._identity = bool(np.array_equal(perm, np.arange(pm.nq)))
         self._site_ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, f"pw_{n}")
                           for n in _SITES]
-        self._contact_site_ids = np.array(self._site_ids[:len(CONTACT_POINTS)])
         geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"pw_{n}")
                  for n in CONTACT_POINTS]
-        self._geom_point = {g: k for k, g in enumerate(geoms)}
-        self._ground = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+        if min(geoms) < 0:
+            raise ParameterError("MuJoCo's model lacks a contact sphere")
         self._ctrl_order = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)
                                      for n in ACTUATED_JOINTS])
-        self._f6 = np.zeros(6)
+        self._ctrl_identity = bool(np.array_equal(self._ctrl_order, np.arange(m.nu)))
 
     # ------------------------------------------------------------------ state
     def reset(self, q: np.ndarray | None = None, v: np.ndarray | None = None,
@@ -343,17 +368,17 @@ class MujocoSimulator(Simulator):
         m, d = self.mj_model, self.mj_data
         mujoco = self._mj
         mujoco.mj_resetData(m, d)
+        self._applied = False
         d.qpos[self._perm] = self.q
         d.qvel[self._perm] = self.v
         d.time = self.t
         mujoco.mj_forward(m, d)
 
     def _read_state(self) -> None:
-        d = self.mj_data
         if self._identity:
-            self.q, self.v = d.qpos.copy(), d.qvel.copy()
+            self.q, self.v = self._qpos.copy(), self._qvel.copy()
         else:
-            self.q, self.v = d.qpos[self._perm], d.qvel[self._perm]
+            self.q, self.v = self._qpos[self._perm], self._qvel[self._perm]
 
     # ------------------------------------------------------------------ stepping
     def step(self, tau: np.ndarray, f_ext: Mapping[str, Sequence[float]] | None = None
@@ -372,53 +397,68 @@ class MujocoSimulator(Simulator):
         if self.fallen:
             return self._result_fallen(tau)
         m, d = self.mj_model, self.mj_data
-        d.ctrl[self._ctrl_order] = tau
+        if self._ctrl_identity:
+            self._ctrl[:] = tau
+        else:
+            self._ctrl[self._ctrl_order] = tau
         if self._pushes or f_ext:
             pm, pd = self.model, self.data
             pin.computeJointJacobians(pm, pd, self.q)
             pin.updateFramePlacements(pm, pd)
             gen = self._generalized_wrench(f_ext)
-            d.qfrc_applied[:] = 0.0
+            self._qfrc_applied[:] = 0.0
             if gen is not None:
-                d.qfrc_applied[self._perm] = gen
+                self._qfrc_applied[self._perm] = gen
+            self._applied = True
         elif self._applied:
-            d.qfrc_applied[:] = 0.0
-        self._applied = bool(self._pushes or f_ext)
-        lam = np.zeros((4, 2))
-        act = [False, False, False, False]
-        h = m.opt.timestep
-        iters = 0
-        mj_step, mj_contact_force = self._mj.mj_step, self._mj.mj_contactForce
-        gp, ground, f6 = self._geom_point, self._ground, self._f6
-        for _ in range(self.mj_params.substeps):
-            mj_step(m, d)
-            iters += int(d.solver_niter[0])
-            con = d.contact
-            for i in range(d.ncon):
-                g1, g2 = con.geom[i]
-                if g1 == ground:
-                    k, sign = gp.get(int(g2)), 1.0
-                elif g2 == ground:
-                    k, sign = gp.get(int(g1)), -1.0
-                else:
-                    continue
-                if k is None:
-                    continue
-                mj_contact_force(m, d, i, f6)
-                fr = con.frame[i]  # rows: normal, tangent 1, tangent 2 (world)
-                fw = sign * (f6[0] * fr[0:3] + f6[1] * fr[3:6] + f6[2] * fr[6:9])
-                lam[k, 0] += fw[0] * h
-                lam[k, 1] += fw[2] * h
-                act[k] = True
-        P = d.site_xpos[self._contact_site_ids].copy()
+            self._qfrc_applied[:] = 0.0
+            self._applied = False
+        mj_step, sensed, niter = self._mj.mj_step, self._sensed, self._niter
+        n = self.mj_params.substeps
+        mj_step(m, d)
+        iters = int(niter[0])
+        if n == 1:
+            acc = sensed
+        else:
+            acc = sensed.copy()
+            for _ in range(n - 1):
+                mj_step(m, d)
+                iters += int(niter[0])
+                acc += sensed
+        lam = acc[:, 1:4:2] * self._h  # (f_x, f_z) x timestep, summed over the substeps [N s]
+        act = tuple((acc[:, 0] > 0.0).tolist())
+        P = self._sensed_pos.copy()
         self._read_state()
         self.t += dt
         self.step_count += 1
-        reason = self._check_fall(self.v, P[:, 2].tolist())
+        if self._warn.any():  # MuJoCo met a non-finite value: it zeroed the controls or reset
+            reason = self._mujoco_warning()  # its data (a "recovery" the project never does)
+        else:
+            reason = self._check_fall(self.v, P[:, 2].tolist()) if self._suspect() else None
         if reason is not None:
             self.fallen, self.fall_reason = True, reason
-        return StepResult(self.t, dt, self.fallen, self.fall_reason, lam, P, tuple(act), tau,
+        return StepResult(self.t, dt, self.fallen, self.fall_reason, lam, P, act, tau,
                           "mujoco", iters)
+
+    def _mujoco_warning(self) -> str:
+        """The fall reason of a MuJoCo warning (bad controls / state / acceleration)."""
+        names = {int(w): k.removeprefix("mjWARN_").lower()
+                 for k, w in self._mj.mjtWarning.__members__.items()}
+        got = ", ".join(names.get(i, str(i)) for i, c in enumerate(self._warn.tolist()) if c)
+        self._warn[:] = 0
+        return f"non-finite state (MuJoCo warning: {got}) at t = {self.t:.4f} s"
+
+    def _suspect(self) -> bool:
+        """Cheap screen of :meth:`Simulator._check_fall` (which then words the reason): False
+        when no fall condition can hold (state finite and slow, no deep penetration, pelvis
+        high, body points clear)."""
+        p = self.params
+        z = self._sensed_z.tolist()
+        vl = self.v.tolist()
+        return not (max(vl) <= p.fall_max_speed and -min(vl) <= p.fall_max_speed
+                    and math.isfinite(sum(vl) + sum(z)) and min(z[:4]) >= -p.fall_penetration_m
+                    and z[self._pelvis_k] >= p.fall_pelvis_height_m
+                    and min(z[4:]) >= p.fall_body_clearance_m)
 
     def __repr__(self) -> str:
         mp = self.mj_params

@@ -11,9 +11,10 @@ import time
 
 import numpy as np
 
+from pinwalk.errors import check_choice
 from pinwalk.gait import walk
 from pinwalk.lipm.step import step_map
-from pinwalk.params import WalkerParams
+from pinwalk.params import SIMULATORS, WalkerParams
 from pinwalk.plants.robot import RobotPlant
 from pinwalk.stabilizers import make_stabilizer
 from pinwalk.studies.scenarios import cycle_initial_state
@@ -52,13 +53,69 @@ def machine() -> dict:
             "cpus": os.cpu_count(), "numpy": np.__version__}
 
 
-def run_bench(quick: bool = False) -> dict:
+def run_bench(quick: bool = False, sim: str = "project") -> dict:
+    """All benchmarks; ``sim`` = the simulator of the control-loop walks ("project" or
+    "mujoco"; MuJoCo adds :func:`bench_sim_step_ratio`)."""
+    check_choice("--sim", sim, SIMULATORS)
     reps = 5 if quick else 20
-    return {"machine": machine(), "step_map_1e6": bench_step_map(reps=reps),
-            "control_loop": bench_control_loop(2.0 if quick else 10.0)}
+    out = {"machine": machine(), "step_map_1e6": bench_step_map(reps=reps),
+           "control_loop": bench_control_loop(2.0 if quick else 10.0, sim=sim)}
+    if sim == "mujoco":
+        out["sim_step_mujoco_vs_project"] = bench_sim_step_ratio(2.0 if quick else 4.0)
+    return out
 
 
-def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3) -> dict:
+def _timed_walk(sim: str, record: bool, timed: bool, sim_seconds: float):
+    """One S2 walk from the cycle of about ``sim_seconds`` on the robot in ``sim``, optionally
+    with the controller's ``solve`` and the simulator's ``step`` wrapped to time every tick.
+    Returns (simulated s, wall s, per-tick controller rows, per-tick sim step µs, plant)."""
+    pc = time.perf_counter
+    st = make_stabilizer("s2")
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    n = max(1, int(round(sim_seconds / st.T_c)))
+    plant = RobotPlant(sim=sim)
+    rows: list[tuple[float, float, float, float, bool]] = []
+    sim_us: list[float] = []
+    if timed:
+        solve0, step0 = plant.wbc.solve, plant.sim.step
+
+        def solve(q, v, task):
+            t0 = pc()
+            out = solve0(q, v, task)
+            rows.append(((pc() - t0) * 1e6, out.pinocchio_time_us, out.build_time_us,
+                         out.solve_time_us, out.path == "proxsuite"))
+            return out
+
+        def step(tau, f_ext=None):
+            t0 = pc()
+            res = step0(tau, f_ext)
+            sim_us.append((pc() - t0) * 1e6)
+            return res
+
+        plant.wbc.solve, plant.sim.step = solve, step
+    t0 = pc()
+    r = walk(plant, st, init, n, record_signals=record)
+    wall = pc() - t0
+    if r.fell:
+        raise RuntimeError(f"the benchmark walk fell in the {sim} simulator: {r.fall_reason}")
+    return sum(s.T for s in r.completed_steps), wall, rows, sim_us, plant
+
+
+def bench_sim_step_ratio(sim_seconds: float = 4.0, reps: int = 3) -> dict:
+    """The simulator step (with its Python call) in MuJoCo against the project's simulator:
+    the same S2 walk in each, interleaved ``reps`` times (timings on a shared machine drift:
+    only a ratio measured in one run means something); median over the walks of each walk's
+    median step [µs], and their ratio (the issue's goal: MuJoCo <= 2x the project's)."""
+    med: dict[str, list[float]] = {"project": [], "mujoco": []}
+    for _ in range(reps):
+        for sim in med:
+            med[sim].append(float(np.median(_timed_walk(sim, False, True, sim_seconds)[3])))
+    p, m = float(np.median(med["project"])), float(np.median(med["mujoco"]))
+    return {"project_step_median_us": p, "mujoco_step_median_us": m, "ratio": m / p,
+            "runs_us": med, "goal_ratio": 2.0}
+
+
+def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3, sim: str = "project") -> dict:
     """One control tick of the robot, split, over walks of ``sim_seconds`` at 1 kHz.
 
     Walks (RobotPlant, the "s2" stabilizer, from the cycle) run with the controller's ``solve``
@@ -68,40 +125,13 @@ def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3) -> dict:
     it, the whole controller tick (``WholeBodyController.solve``), the simulator step; the
     ratio of the controller tick's median to the Pinocchio calls' median; and the real-time
     factor (simulated / wall time, walking loop included) as the median of ``reps`` walks,
-    with every signal recorded (as ``pinwalk walk``) and without (as a sweep runs).
+    with every signal recorded (as ``pinwalk walk``) and without (as a sweep runs). ``sim``:
+    the robot's simulator ("project" or "mujoco").
     """
-    pc = time.perf_counter
-    st = make_stabilizer("s2")
-    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
-    n = max(1, int(round(sim_seconds / st.T_c)))
+    n = max(1, int(round(sim_seconds / make_stabilizer("s2").T_c)))  # (as _timed_walk)
 
-    def one_walk(record: bool, timed: bool) -> tuple[float, float, list, list, RobotPlant]:
-        plant = RobotPlant()
-        rows: list[tuple[float, float, float, float, bool]] = []
-        sim_us: list[float] = []
-        if timed:
-            solve0, step0 = plant.wbc.solve, plant.sim.step
-
-            def solve(q, v, task):
-                t0 = pc()
-                out = solve0(q, v, task)
-                rows.append(((pc() - t0) * 1e6, out.pinocchio_time_us, out.build_time_us,
-                             out.solve_time_us, out.path == "proxsuite"))
-                return out
-
-            def step(tau, f_ext=None):
-                t0 = pc()
-                res = step0(tau, f_ext)
-                sim_us.append((pc() - t0) * 1e6)
-                return res
-
-            plant.wbc.solve, plant.sim.step = solve, step
-        t0 = pc()
-        r = walk(plant, st, init, n, record_signals=record)
-        wall = pc() - t0
-        if r.fell:
-            raise RuntimeError(f"the benchmark walk fell: {r.fall_reason}")
-        return sum(s.T for s in r.completed_steps), wall, rows, sim_us, plant
+    def one_walk(record: bool, timed: bool):
+        return _timed_walk(sim, record, timed, sim_seconds)
 
     sim_s, _, rows, sim_us, plant = one_walk(True, True)
     tick, pin_us, build, solve, prox = (np.array(c) for c in zip(*rows, strict=True))
@@ -118,6 +148,7 @@ def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3) -> dict:
 
     with_signals, without = rtf(True), rtf(False)
     return {
+        "simulator": sim,
         "walk": {"steps": n, "sim_s": sim_s, "real_time_factor": with_signals["median"],
                  "real_time_factor_runs": with_signals["runs"],
                  "real_time_factor_without_signals": without["median"],

@@ -1,0 +1,253 @@
+"""The robot in MuJoCo (pinwalk.multibody.mujoco_sim) against Pinocchio and the project's
+simulator: the same model, the same free flight, the same rest forces, the same walks."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from markers import needs_erd
+
+from pinwalk.cli import main
+from pinwalk.errors import ParameterError
+from pinwalk.gait import walk
+from pinwalk.multibody.model import ACTUATED_JOINTS, CONTACT_POINTS, load_robot
+from pinwalk.multibody.mujoco_sim import (
+    MujocoParams,
+    MujocoSimulator,
+    make_simulator,
+    mujoco_available,
+    simulator_summary,
+)
+from pinwalk.multibody.simulator import Push, SimParams, Simulator
+from pinwalk.plants.robot import RobotPlant
+from pinwalk.stabilizers import STABILIZERS, make_stabilizer
+from pinwalk.studies.scenarios import cycle_initial_state
+
+mujoco = pytest.importorskip("mujoco")
+
+G = 9.8
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_robot()
+
+
+@pytest.fixture(scope="module")
+def mj_sim(robot):
+    return MujocoSimulator(robot)
+
+
+def _random_states(robot, n=5, seed=0):
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        q = robot.q_walking + 0.2 * rng.standard_normal(robot.nq)
+        yield q, rng.standard_normal(robot.nv)
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(a - b)) / max(np.max(np.abs(b)), 1e-300))
+
+
+# ------------------------------------------------------------------ model agreement
+def test_model_matches_pinocchio(robot, mj_sim):
+    """M, bias forces, CoM, contact points and their Jacobians of MuJoCo's model (built from
+    the URDF by MuJoCo's own parser) equal Pinocchio's: both evaluate the same rigid-body
+    quantities in double precision (agreement ~1e-16 relative), so 1e-10 relative leaves six
+    orders of magnitude for round-off."""
+    m, d = mj_sim.mj_model, mujoco.MjData(mj_sim.mj_model)
+    pm, pd = robot.model, robot.model.createData()
+    perm = mj_sim._perm
+    M = np.zeros((m.nv, m.nv))
+    for q, v in _random_states(robot):
+        d.qpos[perm], d.qvel[perm] = q, v
+        mujoco.mj_forward(m, d)
+        mujoco.mj_fullM(m, d, M)
+        Mp = pin.crba(pm, pd, q)
+        Mp = np.triu(Mp) + np.triu(Mp, 1).T
+        assert _rel(M[np.ix_(perm, perm)], Mp) < 1e-10
+        assert _rel(d.qfrc_bias[perm], pin.nonLinearEffects(pm, pd, q, v)) < 1e-10
+        assert _rel(d.subtree_com[0], pin.centerOfMass(pm, pd, q)) < 1e-10
+        pin.computeJointJacobians(pm, pd, q)
+        pin.updateFramePlacements(pm, pd)
+        for k, name in enumerate(CONTACT_POINTS):
+            sid = mj_sim._site_ids[k]
+            fid = robot.frame_id(name)
+            assert _rel(d.site_xpos[sid], pd.oMf[fid].translation) < 1e-10
+            jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, d, jp, jr, sid)
+            J = pin.getFrameJacobian(pm, pd, fid, pin.LOCAL_WORLD_ALIGNED)
+            assert _rel(jp[:, perm], J[:3]) < 1e-10
+            assert _rel(jr[:, perm], J[3:]) < 1e-10
+
+
+def test_limits_are_the_urdf_ones_in_radians(robot, mj_sim):
+    """Joint ranges in radians (the MjSpec degree pitfall would make the knee [0, 0.042]) and
+    the effort limits as control ranges."""
+    m = mj_sim.mj_model
+    for k, name in enumerate(ACTUATED_JOINTS):
+        j = m.joint(robot.joint_names[name])
+        assert bool(m.jnt_limited[j.id])
+        np.testing.assert_allclose(m.jnt_range[j.id], [robot.q_min[k], robot.q_max[k]],
+                                   rtol=0, atol=1e-12)
+        a = m.actuator(name)
+        np.testing.assert_allclose(m.actuator_ctrlrange[a.id],
+                                   [-robot.tau_max[k], robot.tau_max[k]], rtol=0, atol=0)
+    knee = m.joint(robot.joint_names["left_knee"]).id
+    assert m.jnt_range[knee][1] == pytest.approx(2.4, abs=1e-12)
+    assert MujocoSimulator(robot, mj_params=MujocoParams(joint_limits=False)).mj_model \
+        .jnt_limited.sum() == 0
+
+
+# ------------------------------------------------------------------ free flight
+def test_free_flight_same_state_as_project_simulator(robot):
+    """0.5 s of flight (3 m up, no contact) under the same joint PD torques and a torso push:
+    MuJoCo's semi-implicit Euler at the same 1 ms step integrates the same dynamics (M, bias
+    agree to 1e-16) with the same scheme (v += dt a; q += dt v) as the project's simulator, so
+    the states differ by round-off (measured ~1e-14), far below 1e-8. The PD is soft enough to
+    be stable explicitly on the 1 kg feet (kd dt / I_foot = 0.2 < 2; a stiff one amplifies any
+    round-off by 1e3 per 10 steps and tests nothing)."""
+    q0 = robot.q_standing.copy()
+    q0[robot.idx_q["base_z"]] += 3.0
+    v0 = np.array([1.0, 2.0, 0.5, 1.0, -2.0, 1.5, -1.0, 2.0, -1.5])
+    qa = robot.joint_angles(robot.q_standing)
+    push = Push("torso", 0.1, 0.1, (80.0, 20.0), 5.0)
+
+    def ctrl(t, q, v):
+        return 20.0 * (qa - q[robot.actuated_q]) - 0.5 * v[robot.actuated_v]
+
+    sims = [Simulator(robot, q0=q0, v0=v0, pushes=[push]),
+            MujocoSimulator(robot, mj_params=MujocoParams(substeps=1, joint_limits=False),
+                            q0=q0, v0=v0, pushes=[push])]
+    logs = [s.run(ctrl, 0.5) for s in sims]
+    for log in logs:
+        assert log.stop_reason == "completed" and not log.in_contact.any()
+        qa_log = log.q[:, robot.actuated_q]
+        assert np.all(qa_log >= robot.q_min) and np.all(qa_log <= robot.q_max)  # no limit hit
+    np.testing.assert_allclose(sims[1].q, sims[0].q, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(sims[1].v, sims[0].v, rtol=0, atol=1e-8)
+
+
+# ------------------------------------------------------------------ standing
+def _stand(sim, robot, T=1.0):
+    qa = robot.joint_angles(robot.q_standing)
+
+    def ctrl(t, q, v):
+        return (robot.contact_gravity_torques(q) + 1500.0 * (qa - q[robot.actuated_q])
+                - 60.0 * v[robot.actuated_v])
+
+    log = sim.run(ctrl, T)
+    assert log.stop_reason == "completed"
+    return log.forces[-100:].mean(axis=0)  # (4, 2), the last 0.1 s
+
+
+def test_standing_rest_forces(robot):
+    """Standing still under a joint PD with gravity compensation: MuJoCo's normal force at each
+    heel/toe point is the project simulator's within 2 % (the per-point split is set by the
+    foot wrenches, which statics fixes), and the total is M g within 0.1 % (the 0.1 s mean of
+    a settled stance: MuJoCo's soft contact creeps by micrometres, the torque controller holds
+    the posture)."""
+    f_proj = _stand(Simulator(robot), robot)
+    f_mj = _stand(MujocoSimulator(robot), robot)
+    Mg = robot.mass * G
+    assert f_proj[:, 1].sum() == pytest.approx(Mg, rel=1e-3)
+    assert f_mj[:, 1].sum() == pytest.approx(Mg, rel=1e-3)
+    np.testing.assert_allclose(f_mj[:, 1], f_proj[:, 1], rtol=0.02)
+    assert abs(f_mj[:, 0].sum()) < 1e-3 * Mg  # no net friction at rest
+
+
+# ------------------------------------------------------------------ parameters and errors
+@pytest.mark.parametrize("kw", [{"substeps": 0}, {"substeps": 1.5}, {"solref": (0.0, 1.0)},
+                                {"solref": (0.002,)}, {"solimp": (0.9, 1.0, 0.001, 0.5, 2.0)},
+                                {"impratio": 0.5}, {"cone": "square"}, {"mu": -1.0},
+                                {"integrator": "leapfrog"}, {"point_radius_m": 0.0}])
+def test_bad_params_name_the_value(kw):
+    with pytest.raises(ParameterError, match="MujocoParams"):
+        MujocoParams(**kw)
+
+
+def test_penetration_bound_scaled_to_the_contact(robot):
+    """The fall bound is the rigid simulator's plus impact speed x contact time constant."""
+    for tc in (0.002, 0.02):
+        s = MujocoSimulator(robot, SimParams(fall_penetration_m=0.02),
+                            MujocoParams(solref=(tc, 1.0), impact_speed_mps=1.0))
+        assert s.penetration_bound_m == pytest.approx(0.02 + tc, abs=1e-15)
+        assert s.params.fall_penetration_m == s.penetration_bound_m
+
+
+def test_a_deep_penetration_is_a_fall(robot):
+    q0 = robot.q_standing.copy()
+    q0[robot.idx_q["base_z"]] -= 0.05  # every point 50 mm into the ground
+    s = MujocoSimulator(robot, q0=q0)
+    res = s.step(np.zeros(6))
+    assert res.fallen and "penetrates" in res.fall_reason
+
+
+def test_make_simulator_and_summary(robot):
+    assert type(make_simulator(robot, None, 1e-3, G)) is Simulator
+    assert type(make_simulator(robot, "project", 1e-3, G)) is Simulator
+    s = make_simulator(robot, "mujoco", 5e-4, G)
+    assert isinstance(s, MujocoSimulator) and s.params.dt_s == 5e-4
+    assert s.mj_model.opt.timestep == pytest.approx(5e-4 / MujocoParams().substeps)
+    summ = simulator_summary(s)
+    assert summ["name"] == "mujoco" and summ["solref"] == list(MujocoParams().solref)
+    assert simulator_summary(make_simulator(robot, None, 1e-3, G))["name"] == "project"
+    with pytest.raises(ParameterError, match="sim = 'bullet' is not a known sim"):
+        make_simulator(robot, "bullet", 1e-3, G)
+    assert mujoco_available()
+
+
+@needs_erd
+def test_reduced_robot_is_refused():
+    with pytest.raises(ParameterError, match="reduced model"):
+        MujocoSimulator(load_robot("talos_legs"))
+
+
+@pytest.mark.parametrize("argv, msg", [
+    (["walk", "--sim", "bullet"], "--sim = 'bullet' is not a known --sim"),
+    (["walk", "--sim", "mujoco", "--plant", "swm"], "needs --plant robot"),
+    (["compare", "--sim", "ode"], "--sim = 'ode'"),
+])
+def test_cli_bad_sim_is_one_line(argv, msg, capsys, tmp_path):
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert msg in err and len(err.splitlines()) == 1
+
+
+# ------------------------------------------------------------------ walks
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(STABILIZERS))
+def test_every_stabilizer_walks_20_steps_in_mujoco(name):
+    """The issue's goal: each stabilizer's unpushed 20-step walk from the cycle completes in
+    MuJoCo with the controller unchanged, without a numerical failure (no fall, every step
+    complete)."""
+    st = make_stabilizer(name, replan="continuous" if name == "optimal" else "touchdown")
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    res = walk(RobotPlant(sim="mujoco"), st, init, 20, record_signals=False)
+    assert not res.fell, res.fall_reason
+    assert len(res.completed_steps) >= 20
+
+
+@pytest.mark.slow
+def test_main_job_walks_in_mujoco(tmp_path, capsys):
+    """``pinwalk walk --sim mujoco`` (the robot, S4, from standing) completes its 20 steps and
+    its summary names the simulator and its parameters."""
+    out = tmp_path / "run"
+    assert main(["walk", "--sim", "mujoco", "--viz", "none", "--json", "--out", str(out)]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    s = rep["summary"]
+    assert not s["fell"] and s["simulator"]["name"] == "mujoco"
+    assert s["simulator"]["solref"] == list(MujocoParams().solref)
+    assert sum(1 for r in rep["steps"] if r["T"] is not None) >= 20
+    assert json.loads((out / "summary.json").read_text())["simulator"]["name"] == "mujoco"
+
+
+def test_non_finite_state_is_a_fall(robot):
+    """A NaN torque poisons the state: the fall screen must not let it through (NaN compares
+    false with every bound)."""
+    s = MujocoSimulator(robot, SimParams(clip_torques=False))
+    res = s.step(np.array([np.nan, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    assert res.fallen and ("non-finite" in res.fall_reason or "blow-up" in res.fall_reason)
