@@ -28,14 +28,17 @@ def main(argv=None) -> int:
                     help="multiple of the Table 3-2 impulse, >= 0 (default 1.0)")
     ap.add_argument("--push-step", type=int, default=7, help="step of the push (default 7)")
     ap.add_argument("--steps", type=int, default=20, help="number of steps (default 20)")
+    ap.add_argument("--sim", default="project",
+                    help="simulator of --plant robot: project (default) | mujoco")
     ap.add_argument("--out", default=None,
                     help="run directory (default runs/push-PLANT-STABILIZER)")
     ap.add_argument("--force", action="store_true", help="write into an existing --out")
     a = ap.parse_args(argv)
     spec = WalkSpec(plant=a.plant, stabilizer=a.stabilizer, steps=a.steps, push_ratio=a.push,
-                    push_step=a.push_step)
+                    push_step=a.push_step, sim=a.sim)
     spec.validate()
-    out = ensure_out_dir(a.out or f"runs/push-{a.plant}-{a.stabilizer}", a.force)
+    tail = "" if a.sim == "project" else f"-{a.sim}"
+    out = ensure_out_dir(a.out or f"runs/push-{a.plant}-{a.stabilizer}{tail}", a.force)
     wr = run(spec)
     files = write_run(wr, out)
     s = wr.summary
