@@ -22,7 +22,7 @@ from pinwalk.multibody.mujoco_sim import (
     simulator_summary,
 )
 from pinwalk.multibody.simulator import Push, SimParams, Simulator
-from pinwalk.plants.robot import RobotPlant
+from pinwalk.plants.robot import RobotPlant, RobotPlantParams
 from pinwalk.stabilizers import STABILIZERS, make_stabilizer
 from pinwalk.studies.scenarios import cycle_initial_state
 
@@ -251,3 +251,32 @@ def test_non_finite_state_is_a_fall(robot):
     s = MujocoSimulator(robot, SimParams(clip_torques=False))
     res = s.step(np.array([np.nan, 0.0, 0.0, 0.0, 0.0, 0.0]))
     assert res.fallen and ("non-finite" in res.fall_reason or "blow-up" in res.fall_reason)
+
+
+@pytest.mark.parametrize("mj", [MujocoParams(), MujocoParams.engine_defaults()],
+                         ids=["stiff", "mujoco-defaults"])
+def test_touchdown_events_agree_on_the_same_drop(robot, mj):
+    """The plant's touchdown rule (the feet's normal force above
+    ``RobotPlantParams.touchdown_force_N``) fires within 2 ticks in both simulators on the same
+    motion — the robot dropped flat-footed at 0.3 m/s from 1 cm under the same joint PD —, for
+    the stiff default contact and for MuJoCo's own soft one (20 ms): the project's speculative
+    contact catches the landing in the tick the points reach the ground, MuJoCo's in the tick
+    they penetrate, where its reference damping (b v = 2 v / tau) already gives more than
+    30 N; the second tick allows for the force ramp. (Measured: 18, 19, 19.)"""
+    q0 = robot.q_standing.copy()
+    q0[robot.idx_q["base_z"]] += 0.01
+    v0 = np.zeros(robot.nv)
+    v0[robot.idx_v["base_z"]] = -0.3
+    qa = robot.joint_angles(robot.q_standing)
+
+    def ctrl(t, q, v):
+        return 300.0 * (qa - q[robot.actuated_q]) - 5.0 * v[robot.actuated_v]
+
+    f_td = RobotPlantParams().touchdown_force_N
+    ticks = []
+    for sim in (Simulator(robot, q0=q0, v0=v0), MujocoSimulator(robot, mj_params=mj, q0=q0,
+                                                                   v0=v0)):
+        fz = sim.run(ctrl, 0.05).forces[:, :, 1].sum(axis=1)
+        assert (fz > f_td).any()
+        ticks.append(int(np.argmax(fz > f_td)))
+    assert abs(ticks[1] - ticks[0]) <= 2, ticks

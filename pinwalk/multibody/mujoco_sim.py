@@ -164,6 +164,15 @@ class MujocoParams:
         check_range("MujocoParams.impact_speed_mps", self.impact_speed_mps, 0.0, 100.0,
                     unit="m/s")
 
+    @classmethod
+    def engine_defaults(cls, **kw) -> MujocoParams:
+        """MuJoCo's own default contact (solref (0.02, 1), solimp (0.9, 0.95, 0.001, 0.5, 2),
+        impratio 1, pyramidal cone) at the project's step (one substep): the soft contact of
+        an out-of-the-box MuJoCo model, for comparison."""
+        return cls(**{"substeps": 1, "solref": (0.02, 1.0),
+                      "solimp": (0.9, 0.95, 0.001, 0.5, 2.0), "impratio": 1.0,
+                      "cone": "pyramidal", **kw})
+
     def as_dict(self) -> dict:
         """JSON-ready parameters (for run summaries)."""
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
@@ -214,6 +223,10 @@ def build_mujoco_model(robot: Robot, sim: SimParams, params: MujocoParams,
     o.impratio = params.impratio
     o.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if params.cone == "elliptic"
               else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    # (numerically the same as the defaults for this model, ~20 % faster: nv = 9 is small for
+    # sparse Jacobians, and with no joint damping the implicit-damping pass does nothing)
+    o.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
+    o.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
     o.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
                     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
                     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
@@ -426,12 +439,13 @@ class MujocoSimulator(Simulator):
                 iters += int(niter[0])
                 acc += sensed
         lam = acc[:, 1:4:2] * self._h  # (f_x, f_z) x timestep, summed over the substeps [N s]
-        act = tuple((acc[:, 0] > 0.0).tolist())
+        found = acc[:, 0].tolist()
+        act = (found[0] > 0.0, found[1] > 0.0, found[2] > 0.0, found[3] > 0.0)
         P = self._sensed_pos.copy()
         self._read_state()
         self.t += dt
         self.step_count += 1
-        if self._warn.any():  # MuJoCo met a non-finite value: it zeroed the controls or reset
+        if any(self._warn.tolist()):  # MuJoCo met a non-finite value: it zeroed the controls or reset
             reason = self._mujoco_warning()  # its data (a "recovery" the project never does)
         else:
             reason = self._check_fall(self.v, P[:, 2].tolist()) if self._suspect() else None
