@@ -445,8 +445,10 @@ class MujocoSimulator(Simulator):
         self._read_state()
         self.t += dt
         self.step_count += 1
-        if any(self._warn.tolist()):  # MuJoCo met a non-finite value: it zeroed the controls or reset
-            reason = self._mujoco_warning()  # its data (a "recovery" the project never does)
+        # a MuJoCo warning: it met a non-finite value and zeroed the controls or reset its data
+        # (a silent "recovery" the project's simulator never does)
+        if any(self._warn.tolist()):
+            reason = self._mujoco_warning()
         else:
             reason = self._check_fall(self.v, P[:, 2].tolist()) if self._suspect() else None
         if reason is not None:
