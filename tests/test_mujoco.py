@@ -24,7 +24,9 @@ from pinwalk.multibody.mujoco_sim import (
 from pinwalk.multibody.simulator import Push, SimParams, Simulator
 from pinwalk.plants.robot import RobotPlant, RobotPlantParams
 from pinwalk.stabilizers import STABILIZERS, make_stabilizer
+from pinwalk.studies.compare import step_by_step
 from pinwalk.studies.scenarios import cycle_initial_state
+from pinwalk.studies.sweep import SweepConfig
 
 mujoco = pytest.importorskip("mujoco")
 
@@ -221,14 +223,41 @@ def test_cli_bad_sim_is_one_line(argv, msg, capsys, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", list(STABILIZERS))
 def test_every_stabilizer_walks_20_steps_in_mujoco(name):
-    """The issue's goal: each stabilizer's unpushed 20-step walk from the cycle completes in
-    MuJoCo with the controller unchanged, without a numerical failure (no fall, every step
-    complete)."""
-    st = make_stabilizer(name, replan="continuous" if name == "optimal" else "touchdown")
-    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
-    res = walk(RobotPlant(sim="mujoco"), st, init, 20, record_signals=False)
-    assert not res.fell, res.fall_reason
-    assert len(res.completed_steps) >= 20
+    """The issue's goals, per stabilizer: the unpushed 20-step walk from the cycle completes in
+    MuJoCo with the controller unchanged, without a numerical failure (no fall, no QP
+    fallback), as in the project's simulator, and step by step the two agree to the goals'
+    mean |ΔT_i| <= 5 ms and mean |ΔL_i| <= 10 mm (measured: at most 2.3 ms and 7.3 mm)."""
+    walks = {}
+    for sim in ("project", "mujoco"):
+        st = make_stabilizer(name, replan="continuous" if name == "optimal" else "touchdown")
+        init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+        res = walk(RobotPlant(sim=sim), st, init, 20)
+        assert not res.fell, (sim, res.fall_reason)
+        assert len(res.completed_steps) >= 20
+        assert not np.any(res.signals["qp_fallback"])
+        walks[sim] = res
+    sb = step_by_step(walks["project"], walks["mujoco"], RobotPlantParams().ds_s)
+    assert sb["compared_steps"] >= 20
+    assert sb["mean_abs_dT_s"] <= 5e-3 and sb["mean_abs_dL_m"] <= 10e-3, sb
+
+
+def test_step_by_step_of_a_walk_with_itself_is_zero():
+    st = make_stabilizer("s2")
+    res = walk(RobotPlant(), st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), 3)
+    sb = step_by_step(res, res, RobotPlantParams().ds_s)
+    assert sb["compared_steps"] == 3
+    assert sb["mean_abs_dT_s"] == sb["mean_abs_dL_m"] == 0.0
+    assert sb["single_support_force_rms_N"] == {"x": 0.0, "z": 0.0}
+    row = sb["steps"][0]
+    assert row["T_s"][0] == row["T_s"][1] and row["com_touchdown"]["z_m"][0] > 0.9
+
+
+def test_sweep_config_sim():
+    assert SweepConfig(plant="robot", sim="mujoco").tag == "robot-mujoco"
+    assert SweepConfig(plant="robot", sim="mujoco").header()["sim"] == "mujoco"
+    assert "sim" not in SweepConfig().header()  # stored project results keep their header
+    with pytest.raises(ParameterError, match="needs --plant robot"):
+        SweepConfig(plant="swm", sim="mujoco")
 
 
 @pytest.mark.slow
