@@ -104,11 +104,15 @@ class MujocoParams:
     :class:`~pinwalk.multibody.simulator.SimParams`, shared by both engines.
 
     Attributes:
-        substeps: MuJoCo steps per project step; MuJoCo's timestep is ``dt_s / substeps`` [-].
+        substeps: MuJoCo steps per project step; MuJoCo's timestep is ``dt_s / substeps`` [-]
+            (default 1: MuJoCo steps at the project's tick; each substep costs one more
+            ``mj_step``).
         solref: contact (and joint-limit) reference dynamics (time constant [s], damping
-            ratio [-]) (MuJoCo's default (0.02, 1)). The default here is a stiff (2 ms),
-            overdamped (2) contact, the closest to the project's inelastic one among those
-            measured (README, sim-to-sim); MuJoCo keeps the time constant >= 2 timesteps.
+            ratio [-]) (MuJoCo's default (0.02, 1)). The default here is a stiff (3 ms),
+            overdamped (3: no bounce, as the project's inelastic contact) one: among those
+            measured (time constants 2-20 ms, ratios 1-4, 1-4 substeps) a balanced agreement
+            with the project's walks at one substep; MuJoCo keeps the time constant >= 2
+            timesteps.
         solimp: contact impedance (d_0, d_width, width [m], midpoint, power) (MuJoCo default
             (0.9, 0.95, 0.001, 0.5, 2)); d near 1 = hard.
         impratio: frictional-to-normal impedance ratio [-] (elliptic cones; > 1 reduces slip).
@@ -121,8 +125,8 @@ class MujocoParams:
             docstring) [m/s].
     """
 
-    substeps: int = 2
-    solref: tuple[float, float] = (0.002, 2.0)
+    substeps: int = 1
+    solref: tuple[float, float] = (0.003, 3.0)
     solimp: tuple[float, float, float, float, float] = (0.95, 0.99, 0.001, 0.5, 2.0)
     impratio: float = 10.0
     cone: str = "elliptic"
@@ -329,6 +333,9 @@ class MujocoSimulator(Simulator):
         super().__init__(robot, params=replace(sp, fall_penetration_m=self.penetration_bound_m),
                          pushes=pushes, q0=q0, v0=v0)
         self.kernel = "mujoco"
+        p = self.params
+        self._screen = (p.fall_max_speed, p.fall_penetration_m, p.fall_pelvis_height_m,
+                        p.fall_body_clearance_m)
         d = self.mj_data
         sd = d.sensordata  # views of MuJoCo's arrays (fixed size), fetched once
         if sd.shape != (_NF + 3 * len(_SITES),):
@@ -336,7 +343,9 @@ class MujocoSimulator(Simulator):
         self._qpos, self._qvel, self._ctrl, self._niter = d.qpos, d.qvel, d.ctrl, d.solver_niter
         self._qfrc_applied = d.qfrc_applied
         self._warn = d.warning.number  # per mjtWarning: how often it was raised
-        self._sensed = sd[:_NF].reshape(len(CONTACT_POINTS), 4)
+        sensed = sd[:_NF].reshape(len(CONTACT_POINTS), 4)  # (found, f_x, f_y, f_z) per point
+        self._sensed_f, self._sensed_found = sensed[:, 1:4:2], sensed[:, 0]
+        self._mj_step, self._n = mujoco.mj_step, self.mj_params.substeps
         self._sensed_pos = sd[_NF: _NF + 3 * len(CONTACT_POINTS)].reshape(-1, 3)
         # the fall check of Simulator reads these: live views of the sensed site positions
         self._body_pos = [sd[_NF + 3 * k: _NF + 3 * k + 3]
@@ -426,20 +435,21 @@ class MujocoSimulator(Simulator):
         elif self._applied:
             self._qfrc_applied[:] = 0.0
             self._applied = False
-        mj_step, sensed, niter = self._mj.mj_step, self._sensed, self._niter
-        n = self.mj_params.substeps
+        mj_step, niter, h = self._mj_step, self._niter, self._h
         mj_step(m, d)
         iters = int(niter[0])
-        if n == 1:
-            acc = sensed
-        else:
-            acc = sensed.copy()
-            for _ in range(n - 1):
+        if self._n == 1:
+            lam = self._sensed_f * h  # (f_x, f_z) x timestep [N s]
+            found = self._sensed_found.tolist()
+        else:  # summed over the substeps
+            f, found = self._sensed_f.copy(), self._sensed_found.copy()
+            for _ in range(self._n - 1):
                 mj_step(m, d)
                 iters += int(niter[0])
-                acc += sensed
-        lam = acc[:, 1:4:2] * self._h  # (f_x, f_z) x timestep, summed over the substeps [N s]
-        found = acc[:, 0].tolist()
+                f += self._sensed_f
+                found += self._sensed_found
+            lam = f * h
+            found = found.tolist()
         act = (found[0] > 0.0, found[1] > 0.0, found[2] > 0.0, found[3] > 0.0)
         P = self._sensed_pos.copy()
         self._read_state()
@@ -468,13 +478,12 @@ class MujocoSimulator(Simulator):
         """Cheap screen of :meth:`Simulator._check_fall` (which then words the reason): False
         when no fall condition can hold (state finite and slow, no deep penetration, pelvis
         high, body points clear)."""
-        p = self.params
+        vmax, pen, pelvis, clear = self._screen
         z = self._sensed_z.tolist()
         vl = self.v.tolist()
-        return not (max(vl) <= p.fall_max_speed and -min(vl) <= p.fall_max_speed
-                    and math.isfinite(sum(vl) + sum(z)) and min(z[:4]) >= -p.fall_penetration_m
-                    and z[self._pelvis_k] >= p.fall_pelvis_height_m
-                    and min(z[4:]) >= p.fall_body_clearance_m)
+        return not (max(vl) <= vmax and -min(vl) <= vmax and math.isfinite(sum(vl) + sum(z))
+                    and min(z[:4]) >= -pen and z[self._pelvis_k] >= pelvis
+                    and min(z[4:]) >= clear)
 
     def __repr__(self) -> str:
         mp = self.mj_params
