@@ -274,12 +274,23 @@ def test_main_job_walks_in_mujoco(tmp_path, capsys):
     assert json.loads((out / "summary.json").read_text())["simulator"]["name"] == "mujoco"
 
 
-def test_non_finite_state_is_a_fall(robot):
-    """A NaN torque poisons the state: the fall screen must not let it through (NaN compares
-    false with every bound)."""
+def test_non_finite_state_is_a_fall(robot, tmp_path, monkeypatch):
+    """MuJoCo meets a NaN torque by zeroing the controls and a NaN state by resetting its data,
+    silently: both must be falls (as the project's simulator's non-finite state), reported as
+    a Python warning, with no MUJOCO_LOG.TXT written into the working directory."""
+    monkeypatch.chdir(tmp_path)
     s = MujocoSimulator(robot, SimParams(clip_torques=False))
-    res = s.step(np.array([np.nan, 0.0, 0.0, 0.0, 0.0, 0.0]))
-    assert res.fallen and ("non-finite" in res.fall_reason or "blow-up" in res.fall_reason)
+    with pytest.warns(RuntimeWarning, match="MuJoCo: Nan, Inf or huge value in CTRL"):
+        res = s.step(np.array([np.nan, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    assert res.fallen and "non-finite state (MuJoCo warning: badctrl)" in res.fall_reason
+    s.reset()
+    v = np.zeros(robot.nv)
+    v[0] = np.nan
+    s.reset(robot.q_standing, v)
+    with pytest.warns(RuntimeWarning, match="MuJoCo"):
+        res = s.step(np.zeros(6))
+    assert res.fallen and "non-finite state" in res.fall_reason
+    assert not list(tmp_path.iterdir())
 
 
 @pytest.mark.parametrize("mj", [MujocoParams(), MujocoParams.engine_defaults()],

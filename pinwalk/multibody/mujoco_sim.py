@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import importlib.util
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields, replace
 
@@ -88,13 +89,25 @@ def mujoco_available() -> bool:
 
 
 def _mujoco():
-    """The ``mujoco`` module, or a ParameterError naming the extra."""
+    """The ``mujoco`` module, or a ParameterError naming the extra.
+
+    MuJoCo's default warning handler appends to ``MUJOCO_LOG.TXT`` in the working directory;
+    unless the caller installed a handler of their own, MuJoCo's warnings become Python
+    ``RuntimeWarning`` s instead (a step that raises one is a fall, see
+    :meth:`MujocoSimulator.step`), so a run never writes outside its output directory.
+    """
     try:
         import mujoco  # lazy: the optional extra (~0.6 s to import) only for sim = "mujoco"
     except ImportError:  # pragma: no cover - depends on the install
         raise ParameterError("sim = 'mujoco' needs the optional package mujoco: "
                              "pip install -e \".[mujoco]\"") from None
+    if mujoco.get_mju_user_warning() is None:
+        mujoco.set_mju_user_warning(_warn_from_mujoco)
     return mujoco
+
+
+def _warn_from_mujoco(msg: str) -> None:
+    warnings.warn(f"MuJoCo: {msg}", RuntimeWarning, stacklevel=2)
 
 
 @dataclass(frozen=True)
