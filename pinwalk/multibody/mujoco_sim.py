@@ -240,10 +240,15 @@ def build_mujoco_model(robot: Robot, sim: SimParams, params: MujocoParams,
     o.impratio = params.impratio
     o.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if params.cone == "elliptic"
               else mujoco.mjtCone.mjCONE_PYRAMIDAL)
-    # (numerically the same as the defaults for this model, ~20 % faster: nv = 9 is small for
-    # sparse Jacobians, and with no joint damping the implicit-damping pass does nothing)
+    # numerically the same as the defaults for this model, ~25 % cheaper: nv = 9 is small for
+    # sparse Jacobians; the model has no joint damping (the implicit-damping pass), springs,
+    # dampers, equality constraints, friction loss or meshes, and is one kinematic tree (one
+    # island). No automatic reset on a non-finite state: it is reported as a fall instead.
     o.jacobian = mujoco.mjtJacobian.mjJAC_DENSE
-    o.disableflags |= mujoco.mjtDisableBit.mjDSBL_EULERDAMP
+    D = mujoco.mjtDisableBit
+    for bit in (D.mjDSBL_EULERDAMP, D.mjDSBL_SPRING, D.mjDSBL_DAMPER, D.mjDSBL_EQUALITY,
+                D.mjDSBL_FRICTIONLOSS, D.mjDSBL_ISLAND, D.mjDSBL_MIDPHASE, D.mjDSBL_AUTORESET):
+        o.disableflags |= bit
     o.integrator = {"euler": mujoco.mjtIntegrator.mjINT_EULER,
                     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
                     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
