@@ -421,7 +421,8 @@ def cmd_compare(args) -> int:
     s = res["step_to_step"]
     rb = res["robot"]
     print(f"robot {rb['name']}: {rb['mass_kg']:.1f} kg, h = {rb['com_height_m']:.3f} m, cycle "
-          f"L_c = {rb['cycle']['L_c']:.3f} m, T_c = {rb['cycle']['T_c']:.3f} s")
+          f"L_c = {rb['cycle']['L_c']:.3f} m, T_c = {rb['cycle']['T_c']:.3f} s; simulator "
+          f"{res['simulator']['name']}")
     if s["fell"]:
         print(f"steady walk (S2 from the cycle) FELL after {s['steps_walked']} steps: "
               f"{s['fall_reason']}")
