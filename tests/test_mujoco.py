@@ -226,7 +226,8 @@ def test_every_stabilizer_walks_20_steps_in_mujoco(name):
     """The issue's goals, per stabilizer: the unpushed 20-step walk from the cycle completes in
     MuJoCo with the controller unchanged, without a numerical failure (no fall, no QP
     fallback), as in the project's simulator, and step by step the two agree to the goals'
-    mean |ΔT_i| <= 5 ms and mean |ΔL_i| <= 10 mm (measured: at most 2.3 ms and 7.3 mm)."""
+    mean |ΔT_i| <= 5 ms and mean |ΔL_i| <= 10 mm (measured with the default MujocoParams: at
+    most 2.75 ms (S3) and 5.8 mm (S2, S4, capture point))."""
     walks = {}
     for sim in ("project", "mujoco"):
         st = make_stabilizer(name, replan="continuous" if name == "optimal" else "touchdown")
