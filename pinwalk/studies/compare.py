@@ -36,7 +36,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -59,6 +59,8 @@ __all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking
            "principal_equation_residual", "sim_to_sim", "step_by_step"]
 
 THESIS_PUSH = {"s1": 0.9, "s2": 0.5, "s3": 1.3, "s4": 1.4, "optimal": 1.2}
+#: bisection resolution of the push tolerances compared between simulators (--sim both)
+SIM_TO_SIM_RESOLUTION = 0.025
 
 
 @dataclass(frozen=True)
@@ -238,8 +240,8 @@ def step_by_step(a: WalkResult, b: WalkResult, ds_s: float) -> dict:
 def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
     """``--sim both``: per stabilizer the same unpushed walk from the cycle in the project's
     simulator and in MuJoCo (:func:`step_by_step`, each walk's completion and fall), and with
-    ``cfg.push`` the push tolerance of each stabilizer in each simulator (the ratio MuJoCo /
-    project: the issue's goal is >= 0.8)."""
+    ``cfg.push`` the push tolerance of each stabilizer in each simulator, bisected to
+    :data:`SIM_TO_SIM_RESOLUTION`, and their ratio MuJoCo / project (the issue's goal: >= 0.8)."""
     robot = load_robot(cfg.robot)
     gait = _gait(robot)
     walker = gait["walker"]
@@ -264,8 +266,12 @@ def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
     if cfg.push:
         M = plants["project"]().M
         out["push_tolerance"] = {}
+        # a ratio of two bisections needs a finer step than the comparison's 0.1: at a
+        # tolerated ratio of 0.5 a 0.1 step alone is 20 % of it
+        fine = replace(cfg, resolution=min(cfg.resolution, SIM_TO_SIM_RESOLUTION))
+        out["push_resolution"] = fine.resolution
         for name in cfg.stabilizers:
-            pt = {sim: _max_push(make, name, cfg, M, gait) for sim, make in plants.items()}
+            pt = {sim: _max_push(make, name, fine, M, gait) for sim, make in plants.items()}
             pt["ratio"] = pt["mujoco"] / pt["project"] if pt["project"] else math.nan
             out["push_tolerance"][name] = pt
     return out
@@ -385,7 +391,7 @@ def _print_sim_to_sim(res: dict, out, as_json: bool) -> int:
     for name, w in res["walks"].items():
         sb = w["step_by_step"]
         pt = res.get("push_tolerance", {}).get(name)
-        push = f"{pt['project']:.2f}/{pt['mujoco']:.2f}" if pt else "-"
+        push = f"{pt['project']:.3f}/{pt['mujoco']:.3f}" if pt else "-"
         ratio = f"{pt['ratio']:.2f}" if pt else "-"
         steps = f"{w['project']['completed_steps']}/{w['mujoco']['completed_steps']}"
         conv = f"{w['project']['steps_to_converge']}/{w['mujoco']['steps_to_converge']}"
