@@ -104,15 +104,18 @@ def _timed_walk(sim: str, record: bool, timed: bool, sim_seconds: float):
 def bench_sim_step_ratio(sim_seconds: float = 4.0, reps: int = 3) -> dict:
     """The simulator step (with its Python call) in MuJoCo against the project's simulator:
     the same S2 walk in each, interleaved ``reps`` times (timings on a shared machine drift:
-    only a ratio measured in one run means something); median over the walks of each walk's
-    median step [µs], and their ratio (the issue's goal: MuJoCo <= 2x the project's)."""
+    only a ratio measured in one run means something): each walk's median step [µs], their
+    medians, and the ratio as the median of the rounds' ratios (each round's two walks ran
+    back to back; the issue's goal: MuJoCo <= 2x the project's)."""
     med: dict[str, list[float]] = {"project": [], "mujoco": []}
     for _ in range(reps):
         for sim in med:
             med[sim].append(float(np.median(_timed_walk(sim, False, True, sim_seconds)[3])))
     p, m = float(np.median(med["project"])), float(np.median(med["mujoco"]))
-    return {"project_step_median_us": p, "mujoco_step_median_us": m, "ratio": m / p,
-            "runs_us": med, "goal_ratio": 2.0}
+    ratios = [b / a for a, b in zip(med["project"], med["mujoco"], strict=True)]
+    return {"project_step_median_us": p, "mujoco_step_median_us": m,
+            "ratio": float(np.median(ratios)), "round_ratios": ratios, "runs_us": med,
+            "goal_ratio": 2.0}
 
 
 def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3, sim: str = "project") -> dict:
