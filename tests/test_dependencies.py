@@ -63,10 +63,29 @@ def _third_party_imports(paths, local: set[str]) -> dict[str, list[str]]:
     return found
 
 
+def _imports_in_functions(path: Path) -> set[int]:
+    """Line numbers of the import statements of ``path`` made inside a function (lazy)."""
+    lines = set()
+    for fn in ast.walk(ast.parse(path.read_text())):
+        if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            lines |= {n.lineno for n in ast.walk(fn) if isinstance(n, (ast.Import, ast.ImportFrom))}
+    return lines
+
+
 def test_the_package_imports_only_core_dependencies():
+    """The package imports its core dependencies; an optional extra's distribution (mujoco)
+    only inside a function, so ``import pinwalk`` works without the extra."""
     found = _third_party_imports(sorted((ROOT / "pinwalk").rglob("*.py")), {"pinwalk"})
+    optional = {d for e in EXTRAS for d in _extra(e)}
+    lazy = {}
+    for d in [d for d in found if d not in CORE and d in optional]:
+        where = [w.rsplit(":", 1) for w in found[d]]
+        if all(int(n) in _imports_in_functions(ROOT / f) for f, n in where):
+            lazy[d] = found.pop(d)
     missing = {d: w for d, w in found.items() if d not in CORE}
-    assert not missing, f"imported by pinwalk/ but not in [project] dependencies: {missing}"
+    assert not missing, f"imported by pinwalk/ but not in [project] dependencies (or, for an " \
+        f"extra, not only inside a function): {missing}"
+    assert set(lazy) <= {"mujoco"}, lazy  # the one optional engine, behind its extra
     assert {"pin", "proxsuite", "numpy", "scipy", "matplotlib", "meshcat", "u-msgpack-python",
             "pyzmq", "tqdm"} <= set(found)  # the scan sees the imports it must see
 
@@ -86,6 +105,7 @@ def test_scripts_and_tests_import_only_declared_distributions():
 
 def test_the_dev_extra_installs_every_extra_the_tests_need():
     assert "example-robot-data" in _extra("dev")  # the Talos tests run in CI
+    assert "mujoco" in _extra("dev")  # and the MuJoCo ones (tests/test_mujoco.py)
 
 
 def test_constraints_meet_the_declared_bounds():

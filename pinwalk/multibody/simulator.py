@@ -674,17 +674,7 @@ class Simulator:
         """
         p = self.params
         dt = p.dt_s
-        tau = np.asarray(tau, dtype=float)
-        if tau.shape != (6,):
-            raise ParameterError(f"tau must have shape (6,) for joints {ACTUATED_JOINTS}, got "
-                                 f"{tau.shape}")
-        if p.clip_torques:
-            tau = np.minimum(np.maximum(tau, self._neg_tau_max), self._tau_max)
-        if p.actuator_speed_limit:
-            va = self.v[self._act_v]
-            drive = (np.abs(va) >= self._v_rated) & (tau * va > 0.0)
-            if drive.any():
-                tau = np.where(drive, 0.0, tau)
+        tau = self._applied_torque(tau)
         if self.fallen:
             return self._result_fallen(tau)
         m, d, q, v = self.model, self.data, self.q, self.v
@@ -710,6 +700,25 @@ class Simulator:
             self.fall_kind, self.fall_reason = fall
         return StepResult(self.t, dt, self.fallen, self.fall_reason, lam[:4], P, act, tau,
                           solver, iters, lim, self.fall_kind)
+
+    def _applied_torque(self, tau: np.ndarray) -> np.ndarray:
+        """The (6,) torques the actuators apply in this step for the command ``tau`` (also the
+        MuJoCo backend's): clipped to the effort limits (``clip_torques``), then the actuator
+        speed model (``actuator_speed_limit``, :class:`SimParams`) on the step-start velocity:
+        a joint at or above its rated speed gets no torque along its motion."""
+        p = self.params
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (6,):
+            raise ParameterError(f"tau must have shape (6,) for joints {ACTUATED_JOINTS}, got "
+                                 f"{tau.shape}")
+        if p.clip_torques:
+            tau = np.minimum(np.maximum(tau, self._neg_tau_max), self._tau_max)
+        if p.actuator_speed_limit:
+            va = self.v[self._act_v]
+            drive = (np.abs(va) >= self._v_rated) & (tau * va > 0.0)
+            if drive.any():
+                tau = np.where(drive, 0.0, tau)
+        return tau
 
     def _step_numpy(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray, Minv: np.ndarray,
                     gen: np.ndarray | None):

@@ -33,7 +33,8 @@ from pinwalk.lipm.cwm import MomentumReferences
 from pinwalk.lipm.momentum import MomentumGains, momentum_forces
 from pinwalk.multibody.catalogue import walker_for
 from pinwalk.multibody.model import PostureTargets, Robot, load_robot
-from pinwalk.multibody.simulator import SimParams, Simulator
+from pinwalk.multibody.mujoco_sim import MujocoParams, make_simulator
+from pinwalk.multibody.simulator import SimParams
 from pinwalk.multibody.swing import SwingTrajectory
 from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 from pinwalk.params import WalkerParams
@@ -95,7 +96,11 @@ class RobotPlant(Plant):
         walker: g (must equal the robot model's gravity) and the nominal CoM height h used by
             the stabilizers and the height reference; default the robot's own
             (:func:`~pinwalk.multibody.catalogue.walker_for`: its gravity and nominal h).
-        wbc: QP parameters. sim: simulator parameters. params: gait-execution parameters.
+        wbc: QP parameters. sim: the simulator: the project's (None, ``"project"`` or its
+            :class:`SimParams`) or MuJoCo (``"mujoco"`` or a
+            :class:`~pinwalk.multibody.mujoco_sim.MujocoParams`), behind one interface
+            (:func:`~pinwalk.multibody.mujoco_sim.make_simulator`). params: gait-execution
+            parameters.
             ``wbc`` and ``params`` default to the robot description's (``robot.description``,
             :mod:`pinwalk.multibody.catalogue`), else to the :class:`WbcParams` / :class:`RobotPlantParams`
             defaults.
@@ -111,7 +116,8 @@ class RobotPlant(Plant):
     time_triggered = False
 
     def __init__(self, robot: Robot | None = None, walker: WalkerParams | None = None,
-                 wbc: WbcParams | None = None, sim: SimParams | None = None,
+                 wbc: WbcParams | None = None,
+                 sim: SimParams | MujocoParams | str | None = None,
                  params: RobotPlantParams | None = None, dt: float = 1e-3,
                  clock: str = "printed") -> None:
         super().__init__(dt)
@@ -125,9 +131,7 @@ class RobotPlant(Plant):
         self.params = params or replace(RobotPlantParams(), **getattr(desc, "plant", {}))
         if wbc is None:
             wbc = replace(WbcParams(), **getattr(desc, "wbc", {}))
-        sp = sim or SimParams()
-        self.sim = Simulator(self.robot, params=SimParams(**{**sp.__dict__, "dt_s": dt,
-                                                             "gravity_mps2": self.walker.g}))
+        self.sim = make_simulator(self.robot, sim, dt, self.walker.g)
         self.wbc = WholeBodyController(self.robot, wbc, dt_s=dt)
         self._leg_joints, self._leg_reach = self._stance_leg_reach()
         self.M = self.robot.mass

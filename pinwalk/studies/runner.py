@@ -47,6 +47,7 @@ from pinwalk.errors import CliError, ParameterError, check_choice, check_range
 from pinwalk.gait import WalkResult, walk
 from pinwalk.multibody.catalogue import ROBOTS, cycle_for, limits_for, walker_for
 from pinwalk.multibody.model import ACTUATED_JOINTS, CONTACT_POINTS, limit_violations, load_robot
+from pinwalk.multibody.mujoco_sim import simulator_name, simulator_summary
 from pinwalk.output.files import (
     INCOMPLETE_MARKER,
     claim_run_dir,
@@ -56,7 +57,7 @@ from pinwalk.output.files import (
     print_json,
     write_json,
 )
-from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
+from pinwalk.params import SIMULATORS, Cycle, Limits, PushSpec, WalkerParams
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState, Plant
 from pinwalk.plants.robot import QP_STATUS_CODES
@@ -115,6 +116,9 @@ class WalkSpec:
             as written, period T_c) or "step" (period T_i), spec ch3 A9; for the plants with
             references (cwm, torso, robot — whose references are the SWM's, the same on every
             clock).
+        sim: for ``plant="robot"``, the simulator: ``"project"`` (the project's exact contact
+            simulator) or ``"mujoco"`` (:mod:`pinwalk.multibody.mujoco_sim`, default
+            :class:`~pinwalk.multibody.mujoco_sim.MujocoParams`).
     """
 
     plant: str = "swm"
@@ -130,10 +134,15 @@ class WalkSpec:
     limits: Limits = field(default_factory=Limits)
     robot: str = "seven_link"
     clock: str = "printed"
+    sim: str = "project"
 
     def validate(self) -> None:
         """Check names and numbers without building anything (cheap, before any output)."""
         check_choice("robot", self.robot, ROBOTS)
+        check_choice("--sim", self.sim, SIMULATORS)
+        if self.sim != "project" and self.plant != "robot":
+            raise ParameterError(f"--sim {self.sim} simulates the multibody robot: it needs "
+                                 f"--plant robot, got --plant {self.plant}")
         check_choice("plant", self.plant, PLANTS)
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
         check_choice("--clock", self.clock, CLOCK_CHOICES)
@@ -203,6 +212,8 @@ class WalkRun:
         s["timing"] = {"walk_wall_s": round(self.walk_s, 4),
                        "simulated_s": float(sig["t"][-1]) if sig else None,
                        "dt_s": self.plant.dt}
+        if self.is_robot:
+            s["simulator"] = simulator_summary(self.plant.sim)
         if self.push is not None and self.spec is not None and self.is_robot:
             s["push_scaled_by_mass"] = {"robot_mass_kg": self.plant.M,
                                         "reference_mass_kg": PUSH_REFERENCE_MASS_KG}
@@ -219,8 +230,15 @@ class WalkRun:
         return s
 
 
-def default_out_dir(plant: str, stabilizer: str) -> Path:
-    return Path("runs") / f"walk-{plant}-{stabilizer}"
+def default_out_dir(plant: str, stabilizer: str, sim: str = "project") -> Path:
+    tail = "" if sim == "project" else f"-{sim}"
+    return Path("runs") / f"walk-{plant}-{stabilizer}{tail}"
+
+
+def _sim_tail(wr: WalkRun, fmt: str) -> str:
+    """``fmt`` with the robot's simulator name if it is not the project's, else ""."""
+    name = simulator_name(wr.plant.sim) if wr.is_robot else "project"
+    return "" if name == "project" else fmt.format(name)
 
 
 def _push(spec: WalkSpec, plant: Plant) -> PushSpec | None:
@@ -245,6 +263,8 @@ def prepare(spec: WalkSpec):
     spec.validate()
     walker, limits, cycle = spec.walker, spec.limits, Cycle()
     plant_kw = {"clock": spec.clock} if spec.plant in CLOCKED_PLANTS else {}
+    if spec.plant == "robot" and spec.sim != "project":
+        plant_kw["sim"] = spec.sim
     if spec.plant == "robot" and spec.robot != "seven_link":
         robot = load_robot(spec.robot)
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
@@ -379,7 +399,7 @@ def replay_frames(wr: WalkRun, result: WalkResult | None = None):
         footsteps_planned_t=[ts for _, ts in planned], footsteps_taken=taken,
         push_force=push_force, push_point=push_point, footsteps_taken_t=taken_t,
         step_starts=[(r.t_start_s, r.i) for r in res.steps], n_steps=res.n_steps,
-        label=f"robot / {res.stabilizer}")
+        label=f"robot / {res.stabilizer}" + _sim_tail(wr, " / {}"))
 
 
 def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str, str]:
@@ -403,7 +423,7 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
     files["steps"] = str(write_json(out / "steps.json", steps))
     sig, stride = thinned(res.signals, PLOT_MAX_TICKS) if res.signals else ({}, 1)
     shown = replace(res, signals=sig)
-    title = f"{res.plant} / {res.stabilizer}"
+    title = f"{res.plant} / {res.stabilizer}" + _sim_tail(wr, " ({})")
     files["phase_plane"] = str(plots.save(plots.walk_phase_plane(shown, title),
                                           out / "phase_plane.png"))
     if res.completed_steps:
@@ -461,7 +481,7 @@ def _out_dir(args) -> Path:
     before any computation (CliError naming the path otherwise)."""
     if args.out is not None:
         return ensure_out_dir(args.out, args.force)
-    base = default_out_dir(args.plant, args.stabilizer)
+    base = default_out_dir(args.plant, args.stabilizer, getattr(args, "sim", "project"))
     if args.force:
         return ensure_out_dir(base, True)
     out = claim_run_dir(base)
@@ -574,6 +594,12 @@ def close_live_view(view, info=sys.stdout) -> None:
 def _table(wr: WalkRun) -> None:
     res = wr.result
     summary = res.summary()
+    if wr.is_robot:
+        sim = simulator_summary(wr.plant.sim)
+        print(f"simulator: {sim['name']}" + ("" if sim["name"] == "project" else
+              f" {sim['version']} (timestep {1e3 * sim['timestep_s']:g} ms, solref "
+              f"{sim['solref']}, solimp {sim['solimp']}, impratio {sim['impratio']:g}, "
+              f"{sim['cone']} cone, joint limits {'on' if sim['position_limits'] else 'off'})"))
     print(f"{res.plant} / {res.stabilizer}: cycle p_c={res.p_c:+.4f} q_c={res.q_c:+.4f} "
           f"L_c={res.L_c:.3f} T_c={res.T_c:.3f}")
     print(f"{'i':>3} {'p_i0':>8} {'q_i0':>8} {'L_i':>7} {'T_i':>6} {'V_avg':>6} {'D1':>6} "
@@ -612,7 +638,8 @@ def run_walk(args) -> int:
                     xd0=args.xd0, push_ratio=args.push, push_step=args.push_step,
                     replan=args.replan, dt=args.dt, walker=walker, limits=limits,
                     robot=getattr(args, "robot", "seven_link"),
-                    clock=getattr(args, "clock", "printed"))
+                    clock=getattr(args, "clock", "printed"),
+                    sim=getattr(args, "sim", "project"))
     spec.validate()  # before touching the disk
     out = _out_dir(args)
     _begin(out)
