@@ -350,6 +350,26 @@ def test_step_by_step_of_a_walk_with_itself_is_zero():
     assert row["T_s"][0] == row["T_s"][1] and row["com_touchdown"]["z_m"][0] > 0.9
 
 
+def test_compare_sim_both_reports_each_simulator(tmp_path, capsys):
+    """``pinwalk compare --sim both`` (3 steps of the optimal controller): both walks, their
+    step-by-step comparison, the joint-limit counts per simulator and the sensitivity floor,
+    in compare.json and in the text table."""
+    out = tmp_path / "cmp"
+    assert main(["compare", "--sim", "both", "--stabilizer", "optimal", "--steps", "3",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "sim-to-sim: project simulator vs MuJoCo" in text and "floor dT/dL" in text
+    res = json.loads((out / "compare.json").read_text())
+    w = res["walks"]["optimal"]
+    for sim in ("project", "mujoco"):
+        assert w[sim]["completed_steps"] == 3 and not w[sim]["fell"]
+        assert w[sim]["joint_limits"]["position_ticks"] == 0
+    assert w["step_by_step"]["compared_steps"] == 3
+    fl = w["sensitivity_floor"]
+    assert fl["dxd0_mps"] > 0 and fl["compared_steps"] == 3 and fl["mean_abs_dT_s"] >= 0.0
+    assert set(res["simulators"]) == {"project", "mujoco"}
+
+
 def test_sweep_config_sim():
     assert SweepConfig(plant="robot", sim="mujoco").tag == "robot-mujoco"
     assert SweepConfig(plant="robot", sim="mujoco").header()["sim"] == "mujoco"

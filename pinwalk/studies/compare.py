@@ -61,8 +61,13 @@ __all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking
            "principal_equation_residual", "sim_to_sim", "step_by_step"]
 
 THESIS_PUSH = {"s1": 0.9, "s2": 0.5, "s3": 1.3, "s4": 1.4, "optimal": 1.2}
-#: bisection resolution of the push tolerances compared between simulators (--sim both)
+#: scan resolution of the push tolerances compared between simulators (--sim both)
 SIM_TO_SIM_RESOLUTION = 0.025
+#: --sim both's sensitivity floor: the project's walk against itself from a start this much
+#: faster [m/s] (1 mm/s, far below any simulator difference at touchdown): a step-by-step
+#: difference between the simulators at the level of this one says nothing about them, only
+#: that the closed-loop gait amplifies any small difference that much
+SENSITIVITY_DXD_MPS = 1e-3
 
 
 #: steadiness tolerance of the convergence count [m]: a perturbed start (q + 3.2 cm) is inside
@@ -257,7 +262,9 @@ def step_by_step(a: WalkResult, b: WalkResult, ds_s: float) -> dict:
 
 def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
     """``--sim both``: per stabilizer the same unpushed walk from the cycle in the project's
-    simulator and in MuJoCo (:func:`step_by_step`, each walk's completion and fall), and with
+    simulator and in MuJoCo (:func:`step_by_step`, each walk's completion, fall and joint-limit
+    counts), the sensitivity floor (the project's walk against its own from a start
+    :data:`SENSITIVITY_DXD_MPS` faster), and with
     ``cfg.push`` the push tolerance of each stabilizer in each simulator, bisected to
     :data:`SIM_TO_SIM_RESOLUTION`, and their ratio MuJoCo / project (the issue's goal: >= 0.8)."""
     robot = load_robot(cfg.robot)
@@ -274,25 +281,34 @@ def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
             init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
             walks[sim] = walk(make(), st, init, cfg.n_steps, progress=progress)
         a, b = walks["project"], walks["mujoco"]
+        st = _stab(name, cfg, gait)
+        init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+        near = walk(plants["project"](), st, replace(init, xd0=init.xd0 + SENSITIVITY_DXD_MPS),
+                    cfg.n_steps)
         row = {sim: {"completed_steps": len(w.completed_steps), "fell": w.fell,
                      "numerical_failure": w.numerical_failure,
                      "fall_reason": w.fall_reason, "steps_to_converge": w.steps_to_converge,
                      "qp_fallback_ticks": int(np.sum(w.signals["qp_fallback"])),
                      "joint_limits": _limit_counts(w, robot)}
                for sim, w in walks.items()}
-        row["step_by_step"] = step_by_step(a, b, make().params.ds_s)
+        ds_s = plants["project"]().params.ds_s
+        row["step_by_step"] = step_by_step(a, b, ds_s)
+        floor = step_by_step(a, near, ds_s)
+        row["sensitivity_floor"] = {"dxd0_mps": SENSITIVITY_DXD_MPS,
+                                    **{k: v for k, v in floor.items() if k != "steps"}}
         rows[name] = row
     out["walks"] = rows
     if cfg.push:
         M = plants["project"]().M
         out["push_tolerance"] = {}
-        # a ratio of two bisections needs a finer step than the comparison's 0.1: at a
+        # a ratio of two scans needs a finer step than the comparison's 0.1: at a
         # tolerated ratio of 0.5 a 0.1 step alone is 20 % of it
         fine = replace(cfg, resolution=min(cfg.resolution, SIM_TO_SIM_RESOLUTION))
         out["push_resolution"] = fine.resolution
         for name in cfg.stabilizers:
             pt = {sim: _max_push(make, name, fine, M, gait) for sim, make in plants.items()}
-            pt["ratio"] = pt["mujoco"] / pt["project"] if pt["project"] else math.nan
+            pt["ratio"] = (pt["mujoco"] / pt["project"] if pt["project"] and pt["mujoco"]
+                           is not None else math.nan)
             out["push_tolerance"][name] = pt
     return out
 
@@ -411,19 +427,24 @@ def _print_sim_to_sim(res: dict, out, as_json: bool) -> int:
           f"{1e3 * mj['timestep_s']:g} ms, solref {mj['solref']}, solimp {mj['solimp']}, "
           f"impratio {mj['impratio']:g}, {mj['cone']} cone)")
     print(f"{'stabilizer':<14} {'steps':>9} {'conv':>7} {'mean|dT|':>9} {'max|dT|':>8} "
-          f"{'mean|dL|':>9} {'max|dL|':>8} {'push':>13} {'ratio':>6}")
+          f"{'mean|dL|':>9} {'max|dL|':>8} {'floor dT/dL':>14} {'push':>13} {'ratio':>6}")
     for name, w in res["walks"].items():
         sb = w["step_by_step"]
         pt = res.get("push_tolerance", {}).get(name)
-        push = f"{pt['project']:.3f}/{pt['mujoco']:.3f}" if pt else "-"
+        push = "/".join("-" if pt[k] is None else f"{pt[k]:.3f}"
+                        for k in ("project", "mujoco")) if pt else "-"
         ratio = f"{pt['ratio']:.2f}" if pt else "-"
         steps = f"{w['project']['completed_steps']}/{w['mujoco']['completed_steps']}"
         conv = f"{w['project']['steps_to_converge']}/{w['mujoco']['steps_to_converge']}"
+        fl = w["sensitivity_floor"]
+        floor = f"{1e3 * fl['mean_abs_dT_s']:.1f}ms/{1e3 * fl['mean_abs_dL_m']:.1f}mm"
         print(f"{name:<14} {steps:>9} {conv:>7} {1e3 * sb['mean_abs_dT_s']:>7.1f}ms "
               f"{1e3 * sb['max_abs_dT_s']:>6.1f}ms {1e3 * sb['mean_abs_dL_m']:>7.1f}mm "
-              f"{1e3 * sb['max_abs_dL_m']:>6.1f}mm {push:>13} {ratio:>6}")
-    print("(steps, conv: completed steps and steps to converge, project/MuJoCo; push: max "
-          "tolerated Table 3-2 push ratio, project/MuJoCo)")
+              f"{1e3 * sb['max_abs_dL_m']:>6.1f}mm {floor:>14} {push:>13} {ratio:>6}")
+    print("(steps, conv: completed steps and steps to converge, project/MuJoCo; floor: mean "
+          f"|dT|, |dL| of the project's walk against its own from a start "
+          f"{1e3 * SENSITIVITY_DXD_MPS:g} mm/s faster; push: max tolerated Table 3-2 push "
+          "ratio, project/MuJoCo)")
     return 0
 
 
