@@ -18,6 +18,13 @@ robot, ``--robot talos`` / ``talos_legs``) and reports, with plainly named figur
 * ``momentum_tracking``: RMS of the achieved (contact-force) minus the reference momentum rate
   on the ticks where no constraint is active (QP solved, CoP at least 1 cm inside the foot).
 
+The robot runs in the simulator of ``--sim``: the project's (``project``, default) or MuJoCo
+(``mujoco``, :mod:`pinwalk.multibody.mujoco_sim`). ``--sim both`` is the sim-to-sim comparison
+instead (:func:`sim_to_sim`): per stabilizer the same unpushed walk from the cycle in both
+simulators, step by step (T_i, L_i, the CoM at each touchdown, the ground force in single
+support) with the mean |ΔT_i|, |ΔL_i|, and with ``--push`` each stabilizer's push tolerance in
+each simulator and their ratio (MuJoCo / project).
+
 Every robot runs its own gait: the stabilizers, the SWM and the perturbed start use
 ``catalogue.walker_for/cycle_for/limits_for(robot)`` (the thesis values Froude-scaled to the robot's
 CoM height; for the seven-link robot exactly the thesis's), pushes are scaled by robot mass /
@@ -30,7 +37,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -39,8 +46,9 @@ from pinwalk.gait import WalkResult, walk
 from pinwalk.lipm.step import step_map
 from pinwalk.multibody import catalogue
 from pinwalk.multibody.model import limit_violations, load_robot
+from pinwalk.multibody.mujoco_sim import simulator_summary
 from pinwalk.output.files import ensure_out_dir, print_json, write_json
-from pinwalk.params import PushSpec
+from pinwalk.params import SIMULATORS, PushSpec
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.robot import RobotPlant
 from pinwalk.plants.swm import SwmPlant
@@ -50,9 +58,16 @@ from pinwalk.studies.reproduce import max_push_ratio
 from pinwalk.studies.scenarios import cycle_initial_state
 
 __all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking_rms",
-           "principal_equation_residual"]
+           "principal_equation_residual", "sim_to_sim", "step_by_step"]
 
 THESIS_PUSH = {"s1": 0.9, "s2": 0.5, "s3": 1.3, "s4": 1.4, "optimal": 1.2}
+#: scan resolution of the push tolerances compared between simulators (--sim both)
+SIM_TO_SIM_RESOLUTION = 0.025
+#: --sim both's sensitivity floor: the project's walk against itself from a start this much
+#: faster [m/s] (1 mm/s, far below any simulator difference at touchdown): a step-by-step
+#: difference between the simulators at the level of this one says nothing about them, only
+#: that the closed-loop gait amplifies any small difference that much
+SENSITIVITY_DXD_MPS = 1e-3
 
 
 #: steadiness tolerance of the convergence count [m]: a perturbed start (q + 3.2 cm) is inside
@@ -74,8 +89,9 @@ class CompareConfig:
         push: also scan for the maximum tolerated push ratio (expensive on the robot).
         resolution, max_ratio: of the push scan (grid 0, resolution, …, max_ratio).
         optimal_replan: replanning of the optimal controller (continuous: its U(T, L, t)).
-        robot: registered robot name (:data:`pinwalk.multibody.catalogue.ROBOTS`); its gait comes from
-            ``catalogue.walker_for/cycle_for/limits_for``.
+        robot: registered robot name (:data:`pinwalk.multibody.catalogue.ROBOTS`); its gait
+            comes from ``catalogue.walker_for/cycle_for/limits_for``.
+        sim: simulator of the robot, "project" or "mujoco"; "both" = :func:`sim_to_sim`.
     """
 
     stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
@@ -86,9 +102,11 @@ class CompareConfig:
     max_ratio: float = 3.0
     optimal_replan: str = "continuous"
     robot: str = "seven_link"
+    sim: str = "project"
 
     def __post_init__(self) -> None:
         check_choice("robot", self.robot, catalogue.robot_names())
+        check_choice("--sim", self.sim, (*SIMULATORS, "both"))
         for s in self.stabilizers:
             check_choice("stabilizer", s, STABILIZERS)
         check_int("--steps", self.n_steps, 2, 10000)
@@ -171,20 +189,148 @@ def _max_push(make_plant, name: str, cfg: CompareConfig, mass_kg: float,
     return max_push_ratio(ratios[:len(rec)], rec)
 
 
+def _gait(robot) -> dict:
+    return {"cycle": catalogue.cycle_for(robot), "walker": catalogue.walker_for(robot),
+            "limits": catalogue.limits_for(robot)}
+
+
+def _limit_counts(res: WalkResult, robot) -> dict:
+    """The joint-limit counts of a robot walk (:func:`limit_violations`) and the largest
+    position excess over the joints [rad] (MuJoCo's limits are soft)."""
+    lim = limit_violations(res.signals, robot)
+    out = {k: v for k, v in lim.items() if not isinstance(v, dict)}
+    out["max_position_excess_rad"] = max(lim["max_position_excess_rad"].values())
+    return out
+
+
+def step_by_step(a: WalkResult, b: WalkResult, ds_s: float) -> dict:
+    """Two walks of the same stabilizer from the same start compared step by step: per step
+    T_i [s], L_i [m], the CoM (x, z) [m] and velocity x [m/s] at the step's touchdown, the mean
+    ground force (f_x, f_z) [N] in single support (``t_i >= ds_s``); the mean and max |ΔT_i|,
+    |ΔL_i| over the steps both completed, and the RMS of the tick-by-tick ground-force
+    difference in single support (ticks aligned by the time in the step)."""
+    def touchdown_state(res: WalkResult) -> dict[int, tuple]:
+        s = res.signals
+        t = np.asarray(s["t"])
+        out = {}
+        for r in res.steps:
+            k = min(int(np.searchsorted(t, r.t_start_s - 1e-9)), len(t) - 1)
+            out[r.i] = (float(s["x"][k]), float(s["y"][k]), float(s["xd"][k]))
+        return out
+
+    def stance_forces(res: WalkResult) -> dict[int, np.ndarray]:
+        s = res.signals
+        f = np.asarray(s["contact_forces"]).sum(axis=1)
+        step, ti = np.asarray(s["step"]), np.asarray(s["t_i"])
+        return {r.i: f[(step == r.i) & (ti >= ds_s)] for r in res.steps}
+
+    rows, dT, dL, df = [], [], [], []
+    ca, cb = touchdown_state(a), touchdown_state(b)
+    fa, fb = stance_forces(a), stance_forces(b)
+    last = min(a.n_steps or a.steps[-1].i, b.n_steps or b.steps[-1].i)
+    sb = {r.i: r for r in b.steps}
+    for ra in a.steps:
+        rb = sb.get(ra.i)
+        if rb is None or ra.i > last:
+            continue
+        row = {"i": ra.i, "T_s": [ra.T, rb.T], "L_m": [ra.L, rb.L],
+               "com_touchdown": {"x_m": [ca[ra.i][0], cb[rb.i][0]],
+                                 "z_m": [ca[ra.i][1], cb[rb.i][1]],
+                                 "xd_mps": [ca[ra.i][2], cb[rb.i][2]]},
+               "single_support_force_N": [fa[ra.i].mean(axis=0).tolist() if len(fa[ra.i])
+                                          else None,
+                                          fb[rb.i].mean(axis=0).tolist() if len(fb[rb.i])
+                                          else None]}
+        rows.append(row)
+        if ra.complete and rb.complete:
+            dT.append(abs(ra.T - rb.T))
+            dL.append(abs(ra.L - rb.L))
+            n = min(len(fa[ra.i]), len(fb[rb.i]))
+            if n:
+                df.append(fa[ra.i][:n] - fb[rb.i][:n])
+    dT, dL = np.array(dT), np.array(dL)
+    e = np.concatenate(df) if df else np.zeros((0, 2))
+    return {"steps": rows, "compared_steps": len(dT),
+            "mean_abs_dT_s": float(dT.mean()) if len(dT) else math.nan,
+            "max_abs_dT_s": float(dT.max()) if len(dT) else math.nan,
+            "mean_abs_dL_m": float(dL.mean()) if len(dL) else math.nan,
+            "max_abs_dL_m": float(dL.max()) if len(dL) else math.nan,
+            "single_support_force_rms_N": {
+                "x": float(np.sqrt(np.mean(e[:, 0] ** 2))) if len(e) else math.nan,
+                "z": float(np.sqrt(np.mean(e[:, 1] ** 2))) if len(e) else math.nan}}
+
+
+def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
+    """``--sim both``: per stabilizer the same unpushed walk from the cycle in the project's
+    simulator and in MuJoCo (:func:`step_by_step`, each walk's completion, fall and joint-limit
+    counts), the sensitivity floor (the project's walk against its own from a start
+    :data:`SENSITIVITY_DXD_MPS` faster), and with
+    ``cfg.push`` the push tolerance of each stabilizer in each simulator, bisected to
+    :data:`SIM_TO_SIM_RESOLUTION`, and their ratio MuJoCo / project (the issue's goal: >= 0.8)."""
+    robot = load_robot(cfg.robot)
+    gait = _gait(robot)
+    walker = gait["walker"]
+    plants = {name: (lambda name=name: RobotPlant(robot, walker, sim=name))
+              for name in SIMULATORS}
+    out: dict = {"simulators": {n: simulator_summary(f().sim) for n, f in plants.items()}}
+    rows = {}
+    for name in cfg.stabilizers:
+        walks = {}
+        for sim, make in plants.items():
+            st = _stab(name, cfg, gait)
+            init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+            walks[sim] = walk(make(), st, init, cfg.n_steps, progress=progress)
+        a, b = walks["project"], walks["mujoco"]
+        st = _stab(name, cfg, gait)
+        init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+        near = walk(plants["project"](), st, replace(init, xd0=init.xd0 + SENSITIVITY_DXD_MPS),
+                    cfg.n_steps)
+        row = {sim: {"completed_steps": len(w.completed_steps), "fell": w.fell,
+                     "numerical_failure": w.numerical_failure,
+                     "fall_reason": w.fall_reason, "steps_to_converge": w.steps_to_converge,
+                     "qp_fallback_ticks": int(np.sum(w.signals["qp_fallback"])),
+                     "joint_limits": _limit_counts(w, robot)}
+               for sim, w in walks.items()}
+        ds_s = plants["project"]().params.ds_s
+        row["step_by_step"] = step_by_step(a, b, ds_s)
+        floor = step_by_step(a, near, ds_s)
+        row["sensitivity_floor"] = {"dxd0_mps": SENSITIVITY_DXD_MPS,
+                                    **{k: v for k, v in floor.items() if k != "steps"}}
+        rows[name] = row
+    out["walks"] = rows
+    if cfg.push:
+        M = plants["project"]().M
+        out["push_tolerance"] = {}
+        # a ratio of two scans needs a finer step than the comparison's 0.1: at a
+        # tolerated ratio of 0.5 a 0.1 step alone is 20 % of it
+        fine = replace(cfg, resolution=min(cfg.resolution, SIM_TO_SIM_RESOLUTION))
+        out["push_resolution"] = fine.resolution
+        for name in cfg.stabilizers:
+            pt = {sim: _max_push(make, name, fine, M, gait) for sim, make in plants.items()}
+            pt["ratio"] = (pt["mujoco"] / pt["project"] if pt["project"] and pt["mujoco"]
+                           is not None else math.nan)
+            out["push_tolerance"][name] = pt
+    return out
+
+
 def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dict:
     """Run the comparison (see the module docstring); returns a JSON-ready dict."""
     t0 = time.perf_counter()
     out: dict = {"config": {k: (list(v) if isinstance(v, tuple) else v)
                             for k, v in cfg.__dict__.items()}}
+    if cfg.sim == "both":
+        out.update(sim_to_sim(cfg, progress))
+        out["runtime_s"] = time.perf_counter() - t0
+        return out
     robot = load_robot(cfg.robot)
-    walker = catalogue.walker_for(robot)
-    gait = {"cycle": catalogue.cycle_for(robot), "walker": walker,
-            "limits": catalogue.limits_for(robot)}
+    gait = _gait(robot)
+    walker = gait["walker"]
 
     def make_robot_plant() -> RobotPlant:
-        return RobotPlant(robot, walker)
+        return RobotPlant(robot, walker, sim=cfg.sim)
 
     robot_plant = make_robot_plant()
+    out["simulator"] = simulator_summary(robot_plant.sim)
     M, g = robot_plant.M, robot_plant.walker.g
     lim = gait["limits"]
     out["robot"] = {"name": robot.name, "mass_kg": M, "com_height_m": robot.com_height,
@@ -270,15 +416,49 @@ def phase_plane_figure(res: dict):
     return fig
 
 
+def _print_sim_to_sim(res: dict, out, as_json: bool) -> int:
+    if out is not None:
+        write_json(out / "compare.json", res)
+    if as_json:
+        print_json(res)
+        return 0
+    mj = res["simulators"]["mujoco"]
+    print(f"sim-to-sim: project simulator vs MuJoCo {mj['version']} (timestep "
+          f"{1e3 * mj['timestep_s']:g} ms, solref {mj['solref']}, solimp {mj['solimp']}, "
+          f"impratio {mj['impratio']:g}, {mj['cone']} cone)")
+    print(f"{'stabilizer':<14} {'steps':>9} {'conv':>7} {'mean|dT|':>9} {'max|dT|':>8} "
+          f"{'mean|dL|':>9} {'max|dL|':>8} {'floor dT/dL':>14} {'push':>13} {'ratio':>6}")
+    for name, w in res["walks"].items():
+        sb = w["step_by_step"]
+        pt = res.get("push_tolerance", {}).get(name)
+        push = "/".join("-" if pt[k] is None else f"{pt[k]:.3f}"
+                        for k in ("project", "mujoco")) if pt else "-"
+        ratio = f"{pt['ratio']:.2f}" if pt else "-"
+        steps = f"{w['project']['completed_steps']}/{w['mujoco']['completed_steps']}"
+        conv = f"{w['project']['steps_to_converge']}/{w['mujoco']['steps_to_converge']}"
+        fl = w["sensitivity_floor"]
+        floor = f"{1e3 * fl['mean_abs_dT_s']:.1f}ms/{1e3 * fl['mean_abs_dL_m']:.1f}mm"
+        print(f"{name:<14} {steps:>9} {conv:>7} {1e3 * sb['mean_abs_dT_s']:>7.1f}ms "
+              f"{1e3 * sb['max_abs_dT_s']:>6.1f}ms {1e3 * sb['mean_abs_dL_m']:>7.1f}mm "
+              f"{1e3 * sb['max_abs_dL_m']:>6.1f}mm {floor:>14} {push:>13} {ratio:>6}")
+    print("(steps, conv: completed steps and steps to converge, project/MuJoCo; floor: mean "
+          f"|dT|, |dL| of the project's walk against its own from a start "
+          f"{1e3 * SENSITIVITY_DXD_MPS:g} mm/s faster; push: max tolerated Table 3-2 push "
+          "ratio, project/MuJoCo)")
+    return 0
+
+
 def cmd_compare(args) -> int:
     """``pinwalk compare``: see ``pinwalk compare --help``."""
     names = tuple(s.strip() for s in args.stabilizer.split(",") if s.strip())
     if not names:
         raise ParameterError("--stabilizer is empty; give a comma list of stabilizer names")
     cfg = CompareConfig(stabilizers=names, n_steps=args.steps, perturb_xd=args.perturb_xd,
-                        push=args.push, robot=args.robot)
+                        push=args.push, robot=args.robot, sim=args.sim)
     out = ensure_out_dir(args.out, args.force)  # after the checks: nothing written on bad input
     res = compare(cfg, progress=not args.json)
+    if cfg.sim == "both":
+        return _print_sim_to_sim(res, out, args.json)
     if out is not None:
         from pinwalk.output import plots  # lazy: matplotlib only when the figure is drawn
 
@@ -292,7 +472,8 @@ def cmd_compare(args) -> int:
     s = res["step_to_step"]
     rb = res["robot"]
     print(f"robot {rb['name']}: {rb['mass_kg']:.1f} kg, h = {rb['com_height_m']:.3f} m, cycle "
-          f"L_c = {rb['cycle']['L_c']:.3f} m, T_c = {rb['cycle']['T_c']:.3f} s")
+          f"L_c = {rb['cycle']['L_c']:.3f} m, T_c = {rb['cycle']['T_c']:.3f} s; simulator "
+          f"{res['simulator']['name']}")
     if s["fell"]:
         print(f"steady walk (S2 from the cycle) FELL after {s['steps_walked']} steps: "
               f"{s['fall_reason']}")
