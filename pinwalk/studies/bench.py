@@ -5,11 +5,13 @@ Reports medians and p99 over repetitions, on this machine, with the machine desc
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import time
 
 import numpy as np
+import pinocchio as pin
 
 from pinwalk.gait import finish_walk, walk, walk_ticks
 from pinwalk.lipm.step import step_map
@@ -49,15 +51,23 @@ def bench_step_map(n: int = 1_000_000, reps: int = 20) -> dict:
 
 
 def machine() -> dict:
-    return {"python": platform.python_version(), "machine": platform.machine(),
-            "cpus": os.cpu_count(), "numpy": np.__version__}
+    """The machine: CPU model, cores, Python, NumPy, and the load average at the start (the
+    machine may be shared; timings under load are slower, ratios less so)."""
+    try:
+        load = [round(x, 2) for x in os.getloadavg()]
+    except OSError:  # pragma: no cover - not on every platform
+        load = None
+    return {"cpu_model": cpu_model(), "python": platform.python_version(),
+            "machine": platform.machine(), "cpus": os.cpu_count(), "numpy": np.__version__,
+            "load_average": load}
 
 
 def run_bench(quick: bool = False) -> dict:
     reps = 5 if quick else 20
     return {"machine": machine(), "step_map_1e6": bench_step_map(reps=reps),
             "control_loop": bench_control_loop(2.0 if quick else 10.0),
-            "observer_hook": bench_observer_hook(reps=5 if quick else 15)}
+            "observer_hook": bench_observer_hook(reps=5 if quick else 15),
+            "load_average_end": machine()["load_average"]}
 
 
 def bench_observer_hook(reps: int = 15) -> dict:
@@ -105,80 +115,161 @@ def bench_observer_hook(reps: int = 15) -> dict:
             "walk_tick_us": best["bare"], "goal_unused_us_per_tick": 1.0, "reps": reps}
 
 
-def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3) -> dict:
+def cpu_model() -> str:
+    """The CPU's model name from ``/proc/cpuinfo`` (Linux; else ``platform.processor()``)."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def _stats(a) -> dict | None:
+    a = np.asarray(a, dtype=float)
+    if not len(a):
+        return None
+    return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99)),
+            "ticks": int(len(a))}
+
+
+def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3, floor_reps: int = 5) -> dict:
     """One control tick of the robot, split, over walks of ``sim_seconds`` at 1 kHz.
 
-    Walks (RobotPlant, the "s2" stabilizer, from the cycle) run with the controller's ``solve``
-    and the simulator's ``step`` wrapped to keep every tick's timings and the solve path.
-    Reports median/p99 of: the Pinocchio calls (the unavoidable part), the QP assembly with the
-    unconstrained minimiser (``build − pinocchio``), the ProxSuite solve on the ticks that need
-    it, the whole controller tick (``WholeBodyController.solve``), the simulator step; the
-    ratio of the controller tick's median to the Pinocchio calls' median; and the real-time
-    factor (simulated / wall time, walking loop included) as the median of ``reps`` walks,
-    with every signal recorded (as ``pinwalk walk``) and without (as a sweep runs).
+    A walk (RobotPlant, the "s2" stabilizer, from the cycle) runs with the controller's
+    ``solve`` and the simulator's ``step`` wrapped to keep every tick's timings, its path and
+    its phase (``double_support``: both feet on the ground, ``single_support``: one swinging),
+    and the state each was called with. Reported, per phase, median and p99 of the whole
+    controller tick (``WholeBodyController.solve``) and of its parts (the Pinocchio block as
+    timed inside the walk, the QP assembly, the solve on the ticks that need one), and the
+    **floor**: the same Pinocchio calls (:meth:`WholeBodyController._pinocchio_terms`) made
+    bare and hot, right after the walk in the same process, on every recorded tick's state,
+    ``floor_reps`` times back to back (the fastest of them per tick: the hot cost), then its
+    median per phase. ``ratio_tick_to_floor``: the phase's median (p50) and p99 tick over
+    that floor's median — the goal ≤ 2 (p50) and ≤ 4 (p99) for both phases. The simulator
+    step the same way: its time in the walk against its own Pinocchio pass (aba, M⁻¹, joint
+    Jacobians, frame placements) made bare on the recorded states. The real-time factor
+    (simulated / wall time, walking loop included): the median of ``reps`` walks each with
+    every signal recorded (as ``pinwalk walk``) and without (as a sweep runs), interleaved.
     """
     pc = time.perf_counter
     st = make_stabilizer("s2")
     init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
     n = max(1, int(round(sim_seconds / st.T_c)))
 
-    def one_walk(record: bool, timed: bool) -> tuple[float, float, list, list, RobotPlant]:
+    def one_walk(record: bool, timed: bool):
         plant = RobotPlant()
-        rows: list[tuple[float, float, float, float, bool]] = []
-        sim_us: list[float] = []
+        rows: list[tuple] = []
+        sims: list[tuple] = []
         if timed:
-            solve0, step0 = plant.wbc.solve, plant.sim.step
+            wbc, sim = plant.wbc, plant.sim
+            solve0, step0 = wbc.solve, sim.step
 
             def solve(q, v, task):
                 t0 = pc()
                 out = solve0(q, v, task)
-                rows.append(((pc() - t0) * 1e6, out.pinocchio_time_us, out.build_time_us,
-                             out.solve_time_us, out.path == "proxsuite"))
+                dt_us = (pc() - t0) * 1e6
+                ds = all(f.mode != "swing" for f in task.feet.values())
+                rows.append((dt_us, out.pinocchio_time_us, out.build_time_us,
+                             out.solve_time_us, out.path, ds, q.copy(), v.copy(), wbc._lay))
                 return out
 
             def step(tau, f_ext=None):
+                q, v = sim.q.copy(), sim.v.copy()
                 t0 = pc()
                 res = step0(tau, f_ext)
-                sim_us.append((pc() - t0) * 1e6)
+                dt_us = (pc() - t0) * 1e6
+                sims.append((dt_us, q, v, sim._tau_full.copy()))
                 return res
 
-            plant.wbc.solve, plant.sim.step = solve, step
+            wbc.solve, sim.step = solve, step
         t0 = pc()
         r = walk(plant, st, init, n, record_signals=record)
         wall = pc() - t0
         if r.ended_early:
             raise RuntimeError(f"the benchmark walk ended early: {r.fall_reason}")
-        return sum(s.T for s in r.completed_steps), wall, rows, sim_us, plant
+        return sum(s.T for s in r.completed_steps), wall, rows, sims, plant
 
-    sim_s, _, rows, sim_us, plant = one_walk(True, True)
-    tick, pin_us, build, solve, prox = (np.array(c) for c in zip(*rows, strict=True))
-    prox = prox.astype(bool)
+    sim_s, _, rows, sims, plant = one_walk(True, True)
+    wbc, sim = plant.wbc, plant.sim
 
-    def stats(a):
-        if not len(a):
-            return None
-        return {"median_us": float(np.median(a)), "p99_us": float(np.percentile(a, 99))}
+    # the floors: the same Pinocchio calls, bare and hot, on the recorded states
+    floor = np.empty(len(rows))
+    for i, (*_, q, v, lay) in enumerate(rows):
+        best = math.inf
+        for _ in range(floor_reps):
+            wbc._pinocchio_terms(q, v, lay)
+            best = min(best, wbc.last_pinocchio_us)
+        floor[i] = best
+    m, d = sim.model, sim.data
+    aba, minv, jac, fpl = pin.aba, pin.computeMinverse, pin.computeJointJacobians, \
+        pin.updateFramePlacements
+    world = pin.Convention.WORLD
+    sim_floor = np.empty(len(sims))
+    for i, (_, q, v, tf) in enumerate(sims):
+        best = math.inf
+        for _ in range(floor_reps):
+            t0 = pc()
+            aba(m, d, q, v, tf, world)
+            minv(m, d)
+            jac(m, d)
+            fpl(m, d)
+            best = min(best, pc() - t0)
+        sim_floor[i] = best * 1e6
 
-    def rtf(record: bool) -> dict:
-        f = [s / w for s, w, *_ in (one_walk(record, False) for _ in range(reps))]
-        return {"median": float(np.median(f)), "runs": f}
+    tick = np.array([r[0] for r in rows])
+    pin_us = np.array([r[1] for r in rows])
+    build = np.array([r[2] for r in rows])
+    solve_us = np.array([r[3] for r in rows])
+    path = np.array([r[4] for r in rows])
+    ds = np.array([r[5] for r in rows], dtype=bool)
+    sim_us = np.array([s[0] for s in sims])
 
-    with_signals, without = rtf(True), rtf(False)
+    def phase(mask) -> dict:
+        fl = float(np.median(floor[mask]))
+        t = tick[mask]
+        paths = {str(k): int(c) for k, c in zip(*np.unique(path[mask], return_counts=True),
+                                                strict=True)}
+        return {"fraction_of_ticks": float(mask.mean()), "controller_tick": _stats(t),
+                "pinocchio_in_walk": _stats(pin_us[mask]), "floor": _stats(floor[mask]),
+                "qp_assembly": _stats((build - pin_us)[mask]),
+                "solve": {p_: _stats(solve_us[mask & (path == p_)]) for p_ in paths},
+                "paths": paths,
+                "ratio_tick_to_floor": {"p50": float(np.median(t)) / fl,
+                                        "p99": float(np.percentile(t, 99)) / fl}}
+
+    # real-time factor, with and without signals, interleaved (each first in turn)
+    f_with: list[float] = []
+    f_without: list[float] = []
+    for k in range(reps):
+        for rec in ((True, False) if k % 2 == 0 else (False, True)):
+            s_, w_, *_ = one_walk(rec, False)
+            (f_with if rec else f_without).append(s_ / w_)
+    prox = path == "proxsuite"
+    sim_fl = float(np.median(sim_floor))
     return {
-        "walk": {"steps": n, "sim_s": sim_s, "real_time_factor": with_signals["median"],
-                 "real_time_factor_runs": with_signals["runs"],
-                 "real_time_factor_without_signals": without["median"],
-                 "real_time_factor_without_signals_runs": without["runs"]},
-        "assembly": plant.wbc.assembly,
-        "sim_kernel": plant.sim.kernel,
-        "pinocchio": stats(pin_us),
-        "qp_assembly": stats(build - pin_us),
-        "proxsuite_solve": stats(solve[prox]),
+        "walk": {"steps": n, "sim_s": sim_s, "real_time_factor": float(np.median(f_with)),
+                 "real_time_factor_runs": f_with,
+                 "real_time_factor_without_signals": float(np.median(f_without)),
+                 "real_time_factor_without_signals_runs": f_without},
+        "assembly": wbc.assembly,
+        "sim_kernel": sim.kernel,
+        "double_support": phase(ds),
+        "single_support": phase(~ds),
+        "pinocchio": _stats(pin_us),
+        "pinocchio_floor": _stats(floor),
+        "qp_assembly": _stats(build - pin_us),
+        "proxsuite_solve": _stats(solve_us[prox]),
         "proxsuite_fraction": float(prox.mean()),
-        "controller_tick": stats(tick),
-        "controller_tick_on_proxsuite_ticks": stats(tick[prox]),
-        "sim_step": stats(np.array(sim_us)),
+        "controller_tick": _stats(tick),
+        "controller_tick_on_proxsuite_ticks": _stats(tick[prox]),
+        "sim_step": _stats(sim_us),
+        "sim_pinocchio_floor": _stats(sim_floor),
+        "ratio_sim_step_to_floor": float(np.median(sim_us)) / sim_fl,
         "ratio_tick_to_pinocchio": float(np.median(tick) / np.median(pin_us)),
-        "goals": {"controller_tick_median_us": 25.0, "real_time_factor": 20.0,
-                  "ratio": 3.0},
+        "ratio_tick_to_floor": float(np.median(tick) / np.median(floor)),
+        "goals": {"ratio_tick_to_floor_p50": 2.0, "ratio_tick_to_floor_p99": 4.0,
+                  "real_time_factor": 20.0, "ratio_sim_step_to_floor": 1.5},
     }
