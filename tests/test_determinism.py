@@ -9,8 +9,10 @@ generic build, whose results do not depend on the alignment (``pinwalk/__init__.
 
 Three fresh interpreters, each with another hash seed and another heap layout (a block of a
 different size allocated before anything else), walk the main job's first 4 steps (2.2 s,
-the optimal controller from standing; ProxSuite solves about 60 % of its ticks) and log q, v
-and τ; the three logs must be equal bit for bit.
+the optimal controller from standing) and log q, v and τ; the three logs must be equal bit
+for bit. Twice: with the controller's active-set step off, so that ProxSuite solves every
+constrained tick (about 60 % of them), and as the main job runs (the verified active-set step
+solves all but a few of those; ProxSuite the rest).
 """
 
 import os
@@ -30,7 +32,10 @@ import numpy as np
 from pinwalk.multibody import wbc
 from pinwalk.gait import walk
 from pinwalk.studies.runner import WalkSpec, prepare
+import dataclasses
 plant, stab, init, _ = prepare(WalkSpec(plant="robot", stabilizer="optimal", steps=4))
+if sys.argv[3] == "off":  # (the layouts are built at the first tick, from these params)
+    plant.wbc.params = dataclasses.replace(plant.wbc.params, exact_active_set=False)
 r = walk(plant, stab, init, 4)
 s = r.signals
 np.savez(sys.argv[1], q=s["robot_q"], v=s["robot_v"], tau=s["tau"],
@@ -39,19 +44,21 @@ np.savez(sys.argv[1], q=s["robot_q"], v=s["robot_v"], tau=s["tau"],
 
 
 @pytest.mark.slow
-def test_same_walk_in_three_fresh_processes_is_bit_identical(tmp_path):
+@pytest.mark.parametrize("active_set", ["off", "on"])
+def test_same_walk_in_three_fresh_processes_is_bit_identical(tmp_path, active_set):
     logs = []
     for k, (seed, pad) in enumerate(((0, 1), (1, 4099), (2, 100003))):
         out = tmp_path / f"walk{k}.npz"
         env = dict(os.environ, PYTHONHASHSEED=str(seed),
                    PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
         env.pop("PINWALK_PROXSUITE", None)
-        subprocess.run([sys.executable, "-c", WALK, str(out), str(pad)], env=env, check=True,
+        subprocess.run([sys.executable, "-c", WALK, str(out), str(pad), active_set], env=env, check=True,
                        cwd=tmp_path, timeout=600)
         logs.append(np.load(out))
     assert str(logs[0]["build"]) == "proxsuite_pywrap"  # the alignment-independent build
     first = logs[0]
-    assert len(first["q"]) > 2000 and np.count_nonzero(first["iterations"]) > 500
+    assert len(first["q"]) > 2000
+    assert np.count_nonzero(first["iterations"]) > (500 if active_set == "off" else 0)
     for other in logs[1:]:
         for key in ("q", "v", "tau", "iterations"):
             assert first[key].shape == other[key].shape

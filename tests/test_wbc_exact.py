@@ -29,7 +29,9 @@ from pinwalk.multibody.wbc import WbcParams, WholeBodyController
 
 def test_reduced_qp_equals_the_full_qp(recorded_walk):
     robot, inputs = recorded_walk.robot, recorded_walk.controller_inputs
-    w = WholeBodyController(robot, WbcParams(eps_rel=0.0))  # ProxSuite to eps_abs alone
+    # ProxSuite to eps_abs alone; the active-set step off so that ProxSuite solves the
+    # constrained ticks (the step against the full QP: tests/test_wbc_active_set.py)
+    w = WholeBodyController(robot, WbcParams(eps_rel=0.0, exact_active_set=False))
     paths = {"unconstrained": 0, "proxsuite": 0}
     single = 0
     for q, v, task in inputs[::25]:

@@ -35,9 +35,11 @@ def _rel(a, b):
 
 @needs_kernel
 def test_compiled_assembly_equals_numpy_assembly(recorded_walk):
+    """(With the active-set step off, so that the constrained ticks reach ProxSuite; the
+    step itself: tests/test_wbc_active_set.py.)"""
     robot, inputs = recorded_walk.robot, recorded_walk.controller_inputs
-    wc = WholeBodyController(robot, WbcParams(assembly="compiled"))
-    wn = WholeBodyController(robot, WbcParams(assembly="numpy"))
+    wc = WholeBodyController(robot, WbcParams(assembly="compiled", exact_active_set=False))
+    wn = WholeBodyController(robot, WbcParams(assembly="numpy", exact_active_set=False))
     assert wc.assembly == "compiled" and wn.assembly == "numpy"
     paths = set()
     n_in, nj = wn.n_in, wn.n_joint_rows

@@ -19,7 +19,15 @@
  *      D (tau, 1) <= 0: D[:n2] = SelD X, D[:n2, na] -= bnd;
  *   6. the unconstrained minimiser tau = -H^-1 g (Cholesky) and the check max D (tau, 1) <= eps;
  *   7. if it holds: tau clipped to its limits (violated by at most eps), xs = X (tau, 1),
- *      hdot = A_G vdot + bias, the contact-frame point forces F xs.
+ *      hdot = A_G vdot + bias, the contact-frame point forces F xs;
+ *   6b. if it does not: the active-set step (active_set_solve below) from the rows active at
+ *      this layout's last constrained tick (act) - the equality-constrained KKT system of
+ *      those rows solved exactly, rows added (most violated) or dropped (most negative
+ *      multiplier) a few times - accepted only when every KKT condition is verified: every
+ *      row D (tau, 1) <= eps, every multiplier >= 0, the stationarity residual
+ *      |H tau + g + D_W^T mu|_inf <= eps + eps_rel max(|H tau|, |g|, |D_W^T mu|) (ProxSuite's
+ *      own stopping test). Then tau is the QP's optimum (convex QP: KKT is sufficient) and
+ *      step 7 follows; else ProxSuite.
  *
  * Every array lives in one float64 workspace per foot-mode layout, at offsets given by an int64
  * meta array (see _Layout in wbc.py, which also builds the constant blocks). Plain loops in a
@@ -27,6 +35,8 @@
  * quantities; tests/test_wbc_kernel.py compares the two.
  *
  * Returns 1: the unconstrained minimiser is feasible (tau1, xs, hdot, fl written);
+ *         2: the active-set step verified the KKT conditions (tau1, xs, hdot, fl, act, mu
+ *            written);
  *         0: it is not (or H is not positive definite) - the QP as ProxSuite takes it (H, g,
  *            C, lo, up: contiguous blocks of the workspace) and X are written, the caller
  *            solves it with ProxSuite;
@@ -44,7 +54,7 @@ enum {
     M_NV, M_NA, M_K, M_NR, M_OSW, M_NSW, M_NPD, M_N2, M_ND, M_NJ,
     O_K, O_B, O_X, O_R, O_r, O_sw, O_Y, O_Q, O_SelD, O_bnd, O_D, O_F, O_xs, O_hdot, O_fl,
     O_tau1, O_pdref, O_pdkp, O_pdkd, O_inp, O_scal, O_LU, O_H, O_g, O_C, O_lo, O_up, O_jl,
-    O_tauw,
+    O_tauw, O_act, O_mu,
     M_PDQ, /* then n_pd indices into q, n_pd indices into v, the number of contact feet nc,
               (kind, row) per contact foot (kind 0: stance sole, 1: unloading toe), and
               (row in R, offset in inp) per swing foot */
@@ -70,9 +80,9 @@ static void joint_bounds(double q, double v, double qlo, double qhi, double vmax
 }
 
 /* tau = -H^-1 g with H = Q[:n, :n], g = Q[:n, n] (Q is (n+1) x (n+1)); 0 if H is not PD. */
-static int cholesky_minimiser(int n, const double *Q, double *tau)
+static int cholesky_minimiser(int n, const double *Q, double *tau, double *L)
 {
-    double L[KMAX * KMAX], g[KMAX];
+    double g[KMAX];
     if (!dense_cholesky(n, Q, n + 1, L)) return 0;
     for (int i = 0; i < n; i++) g[i] = Q[i * (n + 1) + n];
     dense_cholesky_solve(n, L, g, tau);
@@ -86,6 +96,99 @@ typedef struct { const double *p; Py_ssize_t s0, s1; } mat;
 
 /* Pinocchio inputs: M, nle, A_G, bias, then per contact (J, drift), per swing (J, drift, oMf);
    references: hdot_ref, then per swing (pos, vel, acc). */
+/* The active-set step (6b of the header). H = Q[:n, :n] with Cholesky factor L, g = Q[:n, n],
+   tu = -H^-1 g, the rows D (nD x (n+1), D_i (tau, 1) <= 0); act (nD): 1 for the rows
+   predicted active (in), the verified active set (out, only on success); mu (nD): the
+   multipliers (out). Working set W: solve H tau + D_W^T mu = -g, D_W (tau, 1) = 0 through
+   the Schur complement S = D_W H^-1 D_W^T (Cholesky; a dependent W fails); drop the row of
+   the most negative multiplier, else add the most violated row, at most max_changes times.
+   Returns 1 when every KKT condition holds to (eps, eps_rel), tau written; 0 otherwise. */
+static int active_set_solve(int n, int nD, const double *Q, const double *L, const double *tu,
+                            const double *D, double *act, double *mu, double eps,
+                            double eps_rel, int max_changes, double *tau)
+{
+    const int c1 = n + 1;
+    int W[KMAX], m = 0;
+    double Z[KMAX * KMAX], S[KMAX * KMAX], LS[KMAX * KMAX], rhs[KMAX], nu[KMAX], row[KMAX];
+    for (int i = 0; i < nD && m <= n; i++)
+        if (act[i] != 0.0) W[m++] = i;
+    for (int change = 0; change <= max_changes; change++) {
+        if (m > n) return 0;
+        /* Z_a = H^-1 D_a^T, S = D_W Z^T, rhs = D_W (tu, 1) */
+        for (int a = 0; a < m; a++) {
+            const double *Da = D + W[a] * c1;
+            dense_cholesky_solve(n, L, Da, Z + a * n);
+            double r = Da[n];
+            for (int c = 0; c < n; c++) r += Da[c] * tu[c];
+            rhs[a] = r;
+        }
+        for (int a = 0; a < m; a++)
+            for (int b = 0; b <= a; b++) {
+                double s = 0.0;
+                const double *Da = D + W[a] * c1, *Zb = Z + b * n;
+                for (int c = 0; c < n; c++) s += Da[c] * Zb[c];
+                S[a * m + b] = S[b * m + a] = s;
+            }
+        if (m > 0) {
+            if (!dense_cholesky(m, S, m, LS)) return 0;
+            dense_cholesky_solve(m, LS, rhs, nu);
+        }
+        for (int c = 0; c < n; c++) {
+            double t = tu[c];
+            for (int a = 0; a < m; a++) t -= nu[a] * Z[a * n + c];
+            tau[c] = t;
+        }
+        tau[n] = 1.0;
+        /* dual sign: the most negative multiplier leaves W */
+        int worst = -1;
+        double wv = 0.0;
+        for (int a = 0; a < m; a++)
+            if (nu[a] < wv) { wv = nu[a]; worst = a; }
+        if (worst >= 0) {
+            for (int a = worst; a < m - 1; a++) W[a] = W[a + 1];
+            m--;
+            continue;
+        }
+        /* primal feasibility: the most violated row joins W */
+        worst = -1;
+        wv = eps;
+        for (int i = 0; i < nD; i++) {
+            double s = 0.0;
+            const double *Di = D + i * c1;
+            for (int c = 0; c < c1; c++) s += Di[c] * tau[c];
+            if (!(s <= wv)) {
+                int in_w = 0;
+                for (int a = 0; a < m; a++) in_w |= W[a] == i;
+                if (in_w) continue;
+                if (!isfinite(s)) return 0;
+                wv = s;
+                worst = i;
+            }
+        }
+        if (worst >= 0) {
+            W[m++] = worst;
+            continue;
+        }
+        /* stationarity: H tau + g + D_W^T nu, to eps + eps_rel max(|H tau|, |g|, |D_W^T nu|) */
+        double nh = 0.0, ng = 0.0, nd = 0.0, nr = 0.0;
+        for (int c = 0; c < n; c++) {
+            double ht = 0.0, dn = 0.0;
+            for (int b = 0; b < n; b++) ht += Q[c * c1 + b] * tau[b];
+            for (int a = 0; a < m; a++) dn += D[W[a] * c1 + c] * nu[a];
+            row[c] = ht + Q[c * c1 + n] + dn;
+            nh = fmax(nh, fabs(ht));
+            ng = fmax(ng, fabs(Q[c * c1 + n]));
+            nd = fmax(nd, fabs(dn));
+            nr = fmax(nr, fabs(row[c]));
+        }
+        if (!(nr <= eps + eps_rel * fmax(nh, fmax(ng, nd)))) return 0;
+        for (int i = 0; i < nD; i++) { act[i] = 0.0; mu[i] = 0.0; }
+        for (int a = 0; a < m; a++) { act[W[a]] = 1.0; mu[W[a]] = nu[a]; }
+        return 1;
+    }
+    return 0;
+}
+
 static int tick_impl(double *ws, const long long *meta, const double *q, const double *v,
                      const mat *in)
 {
@@ -225,12 +328,21 @@ static int tick_impl(double *ws, const long long *meta, const double *q, const d
     for (int i = 0; i < c1 * c1; i++) chk += Q[i];
     for (int i = 0; i < n2 * c1; i++) chk += D[i];
     if (!isfinite(chk)) return -2;
-    int feasible = cholesky_minimiser(na, Q, tau1);
+    double Lh[KMAX * KMAX], tu[KMAX];
+    const int pd = cholesky_minimiser(na, Q, tau1, Lh);
+    int feasible = pd, code = 1;
     tau1[na] = 1.0;
     for (int i = 0; feasible && i < nD; i++) {
         double s = 0.0;
         for (int c = 0; c < c1; c++) s += D[i * c1 + c] * tau1[c];
         if (!(s <= eps)) feasible = 0;
+    }
+    if (!feasible && pd && scal[6] >= 0.0) {  /* 6b. the active-set step */
+        memcpy(tu, tau1, sizeof(double) * (size_t)na);
+        feasible = active_set_solve(na, nD, Q, Lh, tu, D, ws + meta[O_act], ws + meta[O_mu],
+                                    eps, scal[5], (int)scal[6], tau1);
+        if (!feasible) memcpy(tau1, tu, sizeof(double) * (size_t)na);
+        code = 2;
     }
     if (!feasible) {  /* the QP for ProxSuite: H, g, C tau in [lo, up] (contiguous blocks) */
         double *H = ws + meta[O_H], *g = ws + meta[O_g], *C = ws + meta[O_C];
@@ -268,7 +380,7 @@ static int tick_impl(double *ws, const long long *meta, const double *q, const d
         for (int l = nv; l < k; l++) s += F[i * k + l] * xs[l];
         fl[i] = s;
     }
-    return 1;
+    return code;
 }
 
 /* a C-contiguous buffer of 8-byte items: fmt "d" (float64) or "q" (int64, numpy says "l") */

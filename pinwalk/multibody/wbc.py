@@ -85,7 +85,22 @@ strides; ~5 µs), or, if it is not built, in :meth:`WholeBodyController._write_n
 Solving: the unconstrained minimiser ``τ* = −H⁻¹ g`` (Cholesky) is taken when it satisfies
 every inequality and torque limit to ``eps_abs`` — it is then the QP's optimum (all KKT
 conditions hold with no active constraint; τ is clipped to its limits, which it may exceed by
-at most ``eps_abs``). Otherwise ProxSuite solves the QP, warm-started from the previous result
+at most ``eps_abs``). Otherwise the **active-set step** (``active_set_solve`` in the kernel,
+:func:`_active_set_numpy`): the rows active at the last constrained tick of the same foot
+modes (the step's own answer, or ProxSuite's nonzero multipliers) are taken as equalities, the
+KKT system ``H τ + D_Wᵀ μ = −g``, ``D_W (τ, 1) = 0`` is solved exactly (Cholesky of H and of
+the Schur complement ``D_W H⁻¹ D_Wᵀ``), and the row of the most negative multiplier leaves
+the set, else the most violated row joins it, at most 2n times; the answer is taken only when
+every KKT condition verifies — every row ``D (τ, 1) ≤ eps_abs``, every multiplier ≥ 0, the
+stationarity residual within ProxSuite's own stopping test ``eps_abs + eps_rel · max(‖H τ‖,
+‖g‖, ‖D_Wᵀ μ‖)`` — and is then the optimum (KKT is sufficient for a convex QP), exact where
+ProxSuite's is within its tolerance (``tests/test_wbc_active_set.py`` compares the two, and
+the full problem, over every constrained tick of a recorded walk). Measured: every
+constrained tick of a 4-step S2 walk verifies, and all but 29 of the ~2750 of the main job
+(``pinwalk walk --plant robot --stabilizer optimal --push 1``); the step costs about as much
+as the unconstrained check in the kernel (~3 µs with the outputs, against ProxSuite's
+~50–100 µs). Path ``active_set``. Otherwise ProxSuite — the solver of
+record — solves the QP, warm-started from the previous result
 (x, and the duals ProxSuite keeps itself; pinwalk passes none), to ``eps_abs`` plus ``eps_rel``
 relative (the cost's gradient reaches ~1e5 in single support, where an absolute 1e-6 on the
 dual residual is below what double precision resolves: those solves used to end at the
@@ -216,6 +231,11 @@ class WbcParams:
             minimiser must satisfy the inequalities to be accepted. max_iter: ProxSuite cap.
         exact_unconstrained: accept the unconstrained minimiser when it is feasible (the exact
             optimum); False: ProxSuite every tick.
+        exact_active_set: when the unconstrained minimiser is infeasible, solve the
+            equality-constrained KKT system of the rows active at the last constrained tick
+            of the same foot modes (a few active-set changes) and accept it when every KKT
+            condition verifies to ``eps_abs`` / ``eps_rel`` (module docstring, "Solving");
+            ProxSuite otherwise. False: ProxSuite on every constrained tick.
         assembly: "compiled" (the C kernel :mod:`pinwalk.multibody._wbc_kernel`), "numpy" (the same
             steps with NumPy/LAPACK), or "auto" (compiled if it is built).
         w_tau: weight of the load-split criterion ``Σ_j (τ_j / τ_max,j)²`` (dimensionless;
@@ -273,6 +293,7 @@ class WbcParams:
     eps_abs: float = 1e-6
     max_iter: int = 200
     exact_unconstrained: bool = True
+    exact_active_set: bool = True
     assembly: str = "auto"
     eps_rel: float = 1e-9
     w_tau: float = 1.0
@@ -351,7 +372,8 @@ class WbcOutput:
     [N] in their contact frames — a stance foot's in its sole frame (the tangential force split
     equally between heel and toe; the contact holds the sole flat, so these are world axes up
     to the sole's pitch), an unloading toe's in world axes. ``path``: "unconstrained" (the
-    unconstrained minimiser was feasible, hence optimal) or "proxsuite".
+    unconstrained minimiser was feasible, hence optimal), "active_set" (the active-set step's
+    KKT point verified, hence optimal) or "proxsuite".
     """
 
     tau: np.ndarray
@@ -393,7 +415,10 @@ class _Layout:
     * ``F``: λ ↦ the points' (f_x, f_z) in their contact frames;
     * ``inp``: ḣ_ref, the bias Ȧ_G v, then per swing foot its drift J̇ v, pose and reference
       (position, velocity, acceleration); ``pdref``/``pdkp``/``pdkd``: the PD rows' references
-      and gains; ``scal``: (K_d contact, kp swing, kd swing, eps_abs, dt);
+      and gains; ``scal``: (K_d contact, kp swing, kd swing, eps_abs, dt, eps_rel, the
+      active-set step's most changes of its working set — −1: no active-set step);
+    * ``act``, ``mu``: per row of ``D`` the active set of this layout's last constrained tick
+      (1/0: the active-set step's prediction) and its multipliers;
     * ``jl``: per actuated joint the limits the joint-limit rows keep — rows q_lo, q_hi,
       v_max and the braking deceleration A of this layout's foot modes
       (:func:`joint_acceleration_bounds`; rows ``N_IN_FEET + j`` of ``Sel``, bounds per tick);
@@ -404,7 +429,7 @@ class _Layout:
     _META = ("nv", "na", "k", "nr", "o_swing", "n_swing", "n_pd", "n2", "nD", "nj")
     _ARRAYS = ("K", "B", "X", "R", "r", "sw", "Y", "Q", "SelD", "bnd", "D", "F", "xs", "hdot",
                "fl", "tau1", "pdref", "pdkp", "pdkd", "inp", "scal", "LU", "H", "g", "C", "lo",
-               "up", "jl", "tauw")
+               "up", "jl", "tauw", "act", "mu")
 
     def __init__(self, ctrl: WholeBodyController, modes: tuple[str, str]) -> None:
         p, nv, na, n_in = ctrl.params, ctrl.nv, ctrl.na, ctrl.n_in
@@ -422,9 +447,9 @@ class _Layout:
                   "sw": (nr,), "Y": (nr, c1), "Q": (c1, c1), "SelD": (n2, k), "bnd": (n2,),
                   "D": (nD, c1), "F": (8, k), "xs": (k,), "hdot": (3,), "fl": (8,),
                   "tau1": (c1,), "pdref": (n_pd,), "pdkp": (n_pd,), "pdkd": (n_pd,),
-                  "inp": (6 + 15 * n_sw,), "scal": (5,), "LU": (k, k), "H": (na, na),
+                  "inp": (6 + 15 * n_sw,), "scal": (7,), "LU": (k, k), "H": (na, na),
                   "g": (na,), "C": (n_in, na), "lo": (n_in,), "up": (n_in,), "jl": (4, na),
-                  "tauw": (na,)}
+                  "tauw": (na,), "act": (nD,), "mu": (nD,)}
         sizes = [math.prod(shapes[a]) for a in self._ARRAYS]
         offsets = np.cumsum([0] + sizes)
         self.ws = np.zeros(int(offsets[-1]))
@@ -443,7 +468,8 @@ class _Layout:
         self.pdkd[:] = np.r_[p.kd_torso, np.full(na, p.kd_posture)]
         # (with exact_unconstrained off no minimiser passes: every tick goes to ProxSuite)
         self.scal[:] = (p.kd_contact, p.kp_swing, p.kd_swing,
-                        p.eps_abs if p.exact_unconstrained else -INF, ctrl.dt_s)
+                        p.eps_abs if p.exact_unconstrained else -INF, ctrl.dt_s, p.eps_rel,
+                        2 * na if p.exact_unconstrained and p.exact_active_set else -1)
         # per contact foot: (side index, mode, first λ row in K); per swing foot: (side, row
         # in R, offset in inp)
         self.contacts: list[tuple[int, str, int]] = []
@@ -579,6 +605,7 @@ class WholeBodyController:
         self.last_path = "none"
         self.ticks = 0
         self.unconstrained_ticks = 0
+        self.active_set_ticks = 0
 
     @property
     def q_posture(self) -> np.ndarray:
@@ -689,7 +716,7 @@ class WholeBodyController:
         the contact-frame forces. Returns 1 (feasible), 0 (solve the QP) or −1 (K singular)."""
         nv, na = self.nv, self.na
         K, B, Rr, r, inp = lay.K, lay.B, lay.R, lay.r, lay.inp
-        kdc, kp, kd, eps, dt = lay.scal.tolist()
+        kdc, kp, kd, eps, dt, eps_rel, changes = lay.scal.tolist()
         # 1. (K): −J_λᵀ = −J_cᵀ; J_c v̇ = −J̇_c v − K_d J_c v (B holds J̇_c v so far)
         if lay.nl:
             Jc = K[nv:, :nv]
@@ -739,11 +766,19 @@ class WholeBodyController:
         Q = lay.Q
         if not math.isfinite(float(Q.sum()) + float(D[:n2].sum())):
             return -2
-        _, x, info = lapack.dposv(Q[:na, :na], Q[:na, na])
+        c, x, info = lapack.dposv(Q[:na, :na], Q[:na, na])
         tau1 = lay.tau1
         if info == 0:
             np.negative(x, out=tau1[:na])
-        if info != 0 or not float(np.dot(D, tau1).max()) <= eps:
+        code = 1
+        feasible = info == 0 and float(np.dot(D, tau1).max()) <= eps
+        if not feasible and info == 0 and changes >= 0:  # 6b. the active-set step
+            tau = _active_set_numpy(Q, np.triu(c).T, tau1[:na].copy(), D, lay.act, lay.mu, eps,
+                                    eps_rel, int(changes))
+            if tau is not None:
+                tau1[:na] = tau
+                feasible, code = True, 2
+        if not feasible:
             lay.H[:] = Q[:na, :na]
             lay.g[:] = Q[:na, na]
             lay.C[:] = D[:n_in, :na]
@@ -753,7 +788,7 @@ class WholeBodyController:
         # 7. outputs, τ clipped to its limits (violated by at most eps)
         tau = np.clip(tau1[:na], self._neg_tau_max, self._tau_max)
         self._outputs(lay, tau)
-        return 1
+        return code
 
     def _outputs(self, lay: _Layout, tau: np.ndarray) -> None:
         """xs = X (τ, 1), ḣ = A_G v̇ + Ȧ_G v and the contact-frame forces, for a solution τ."""
@@ -841,6 +876,21 @@ class WholeBodyController:
             return None, status, iters, ""
         return qp.results.x.copy(), status, iters, relaxed
 
+    def _set_active(self, lay: _Layout) -> None:
+        """The rows of ``D`` active at ProxSuite's solution (a nonzero multiplier: ProxSuite's
+        ``z > 0`` on an upper side, ``z < 0`` on a lower one; the box duals follow the rows'),
+        the active-set step's prediction for this layout's next constrained tick."""
+        n_in, na = self.n_in, self.na
+        z = self.qp.results.z
+        act = lay.act
+        act[:] = 0.0
+        act[: n_in][z[:n_in] > 0.0] = 1.0
+        act[n_in: 2 * n_in][z[:n_in] < 0.0] = 1.0
+        if len(z) >= n_in + na:
+            zb = z[n_in: n_in + na]
+            act[2 * n_in: 2 * n_in + na][zb > 0.0] = 1.0
+            act[2 * n_in + na:][zb < 0.0] = 1.0
+
     def _least_violation(self, lay: _Layout, rows: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray] | None:
         """The least relaxation of the inequality rows ``rows`` that makes the tick's QP
@@ -917,11 +967,16 @@ class WholeBodyController:
         if code == 1:
             tau, status, iters, path = lay.tau1, "solved", 0, "unconstrained"
             self.unconstrained_ticks += 1
+        elif code == 2:
+            tau, status, iters, path = lay.tau1, "solved", 0, "active_set"
+            self.active_set_ticks += 1
         elif code == -2:
             tau, status, iters, path = None, "non_finite_input", 0, "none"
         else:
             tau, status, iters, relaxed = self._proxsuite_solve(lay)
             path = "proxsuite"
+            if tau is not None and not relaxed:  # the next tick's predicted active set
+                self._set_active(lay)
             if tau is not None and math.isfinite(sum(tau.tolist())):
                 np.minimum(tau, self._tau_max, out=tau)
                 np.maximum(tau, self._neg_tau_max, out=tau)
@@ -987,6 +1042,60 @@ class WholeBodyController:
         return {"vdot": res.x[: self.nv].copy(), "tau": res.x[k:].copy(),
                 "cost": cost(res.x[:k], res.x[k:]),
                 "cost_of_solve": cost(xs, lay.tau1[:na])}
+
+
+def _active_set_numpy(Q: np.ndarray, L: np.ndarray, tu: np.ndarray, D: np.ndarray,
+                      act: np.ndarray, mu: np.ndarray, eps: float, eps_rel: float,
+                      max_changes: int) -> np.ndarray | None:
+    """The active-set step of ``_wbc_kernel.c`` (``active_set_solve``) with NumPy, the
+    reference of the compiled one: from the working set ``act`` (rows of ``D (τ, 1) ≤ 0``
+    predicted active), solve the KKT system ``H τ + D_Wᵀ μ = −g``, ``D_W (τ, 1) = 0`` through
+    the Schur complement ``S = D_W H⁻¹ D_Wᵀ`` (``H = L Lᵀ``, ``tu = −H⁻¹ g``); drop the row
+    of the most negative multiplier, else add the most violated row, at most ``max_changes``
+    times. Returns τ when every KKT condition holds — each row ≤ ``eps``, each multiplier
+    ≥ 0, ``‖H τ + g + D_Wᵀ μ‖∞ ≤ eps + eps_rel max(‖H τ‖∞, ‖g‖∞, ‖D_Wᵀ μ‖∞)`` — and writes
+    ``act``, ``mu``; else None (``act`` unchanged)."""
+    n = len(tu)
+    H, g = Q[:n, :n], Q[:n, n]
+    Dt, d = D[:, :n], D[:, n]
+    W = [int(i) for i in np.flatnonzero(act)]
+    for _ in range(max_changes + 1):
+        m = len(W)
+        if m > n:
+            return None
+        if m:
+            Dw = Dt[W]
+            Z = lapack.dpotrs(L, Dw.T, lower=1)[0].T  # H⁻¹ D_Wᵀ, row per active row
+            S = Dw @ Z.T
+            Ls, info = lapack.dpotrf(S, lower=1)
+            if info != 0:
+                return None
+            nu = lapack.dpotrs(Ls, Dw @ tu + d[W], lower=1)[0]
+            tau = tu - nu @ Z
+        else:
+            Dw, nu, tau = Dt[:0], np.zeros(0), tu.copy()
+        if m and nu.min() < 0.0:
+            del W[int(np.argmin(nu))]
+            continue
+        s = Dt @ tau + d
+        s[W] = -np.inf
+        i = int(np.argmax(s))
+        if not np.all(np.isfinite(s[s > -np.inf])):
+            return None
+        if s[i] > eps:
+            W.append(i)
+            continue
+        ht, dn = H @ tau, Dw.T @ nu
+        res = float(np.max(np.abs(ht + g + dn)))
+        if not res <= eps + eps_rel * max(float(np.max(np.abs(ht))), float(np.max(np.abs(g))),
+                                          float(np.max(np.abs(dn), initial=0.0))):
+            return None
+        act[:] = 0.0
+        mu[:] = 0.0
+        act[W] = 1.0
+        mu[W] = nu
+        return tau
+    return None
 
 
 def _foot_geometry(robot: Robot, side: str) -> tuple[float, float, float]:
