@@ -33,6 +33,10 @@ import sys
 import types
 from typing import TYPE_CHECKING, Any
 
+#: when pinwalk started loading: (wall clock [s], perf_counter [s]) — ``pinwalk walk --profile``
+#: splits the command's time at it (start-up before, imports after)
+_T_LOAD = (__import__("time").time(), __import__("time").perf_counter())
+
 __version__ = "0.1.0"
 
 #: public name -> the module that defines it (imported on first use)

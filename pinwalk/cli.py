@@ -8,7 +8,10 @@ and exit status 2 — never a traceback.
 from __future__ import annotations
 
 import argparse
+import math
+import os
 import sys
+import time
 from collections.abc import Sequence
 
 from pinwalk.arguments import USER_ERRORS, Parser, add_viz_args, add_walker_args, walker_limits
@@ -19,6 +22,8 @@ from pinwalk.output.files import check_out_file, ensure_out_dir, print_json
 from pinwalk.plants import PLANTS
 from pinwalk.stabilizers import STABILIZERS
 from pinwalk.studies.sweep import Grid
+
+_T_CLI_LOADED = time.perf_counter()  # (``walk --profile``: the end of the CLI's imports)
 
 __all__ = ["main", "build_parser"]
 
@@ -63,10 +68,45 @@ def cmd_phase_plane(args) -> int:
     return 0
 
 
+def _process_age_s() -> float | None:
+    """Seconds since this process started (Linux ``/proc``, 10 ms resolution), else None."""
+    try:
+        with open("/proc/self/stat", encoding="ascii") as f:
+            start_ticks = int(f.read().rsplit(")", 1)[1].split()[19])  # field 22, starttime
+        with open("/proc/uptime", encoding="ascii") as f:
+            uptime = float(f.read().split()[0])
+        return uptime - start_ticks / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError, AttributeError):  # pragma: no cover - not Linux
+        return None
+
+
 def cmd_walk(args) -> int:
+    t_import = time.perf_counter()
     from pinwalk.studies.runner import run_walk  # lazy: Pinocchio, matplotlib only for walk
 
-    return run_walk(args)
+    prof: dict[str, float] | None = {} if args.profile else None
+    if prof is not None:
+        t_load = sys.modules["pinwalk"]._T_LOAD[1]  # (the package, loaded before this module)
+        # imports: pinwalk, pinwalk.cli and the walk's modules (runner: NumPy, Pinocchio, ...)
+        prof["imports_s"] = (_T_CLI_LOADED - t_load) + (time.perf_counter() - t_import)
+        prof["parser_s"] = t_import - _T_CLI_LOADED
+        age = _process_age_s()
+        prof["startup_s"] = (age - (time.perf_counter() - t_load)) if age is not None \
+            else math.nan
+    rc = run_walk(args, profile=prof)
+    if prof is not None:
+        age = _process_age_s()
+        prof["total_s"] = age if age is not None else math.nan
+        prof["other_s"] = prof["total_s"] - sum(prof[k] for k in (
+            "startup_s", "imports_s", "parser_s", "setup_s", "walk_s", "outputs_s"))
+        t = os.times()  # CPU time (this process and its figure workers): load-independent
+        prof["cpu_s"] = t.user + t.system + t.children_user + t.children_system
+        keys = ("startup_s", "imports_s", "parser_s", "setup_s", "walk_s", "outputs_s",
+                "other_s", "total_s", "cpu_s")
+        line = " · ".join(f"{k[:-2]} {prof[k]:.2f} s" for k in keys)
+        print(f"profile (wall time; cpu: CPU time of this process and its figure workers) | "
+              f"{line}", file=sys.stderr)
+    return rc
 
 
 def cmd_reproduce(args) -> int:
@@ -253,6 +293,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_viz_args(p)
     p.add_argument("--json", action="store_true",
                    help="print only JSON on stdout (file locations go to stderr)")
+    p.add_argument("--profile", action="store_true",
+                   help="print where the command's wall time went, on stderr: start-up, "
+                        "imports, parser, set-up (robot, plant), walk, outputs, other, "
+                        "total [s]")
     add_walker_args(p)
     p.set_defaults(func=cmd_walk)
 

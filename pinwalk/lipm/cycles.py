@@ -10,7 +10,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.special import lambertw
 
 from pinwalk.errors import CycleInfeasibleError, check_finite, check_range
 from pinwalk.params import Limits, WalkerParams
@@ -86,6 +85,8 @@ def q_upper_tmin_forward(p: ArrayLike, omega: float, V_max: float, T_0: float) -
     line of (2-27) with "<" for ">" (spec A3); this is the correct bound. The argument of W₀ is
     ≥ −e^{−1−ωT_0} > −1/e, so the principal branch is real.
     """
+    from scipy.special import lambertw  # lazy: scipy.special (~0.3 s) only for the bound
+
     p = np.asarray(p, dtype=float)
     X = (omega * p / V_max) * np.exp(omega * (p / V_max - T_0))
     return -(V_max / omega) * lambertw(X, 0).real
@@ -94,6 +95,8 @@ def q_upper_tmin_forward(p: ArrayLike, omega: float, V_max: float, T_0: float) -
 def q_lower_tmin_backward(p: ArrayLike, omega: float, V_max: float, T_0: float) -> np.ndarray:
     """Lower bound on q_c of a backward cycle, thesis (2-27): the point reflection of the forward
     bound, ``q_c > (V_max/ω) W₀(−(ωp_c/V_max) e^{−ω(p_c/V_max + T_0)})``."""
+    from scipy.special import lambertw  # lazy: scipy.special (~0.3 s) only for the bound
+
     p = np.asarray(p, dtype=float)
     X = -(omega * p / V_max) * np.exp(-omega * (p / V_max + T_0))
     return (V_max / omega) * lambertw(X, 0).real

@@ -141,7 +141,6 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import lapack
 
 from pinwalk.errors import ModelError, ParameterError, check_choice, check_range
 from pinwalk.multibody.model import ACTUATED_JOINTS, BASE_JOINTS, CONTACT_POINTS, Robot
@@ -1240,6 +1239,8 @@ class _ModeSolver:
     def solve(W: np.ndarray, b: np.ndarray, G: np.ndarray | None, E: np.ndarray | None
               ) -> np.ndarray | None:
         """Impulses of the mode system ``(G, E)``: one linear solve; None if singular."""
+        from scipy.linalg import lapack  # lazy: scipy only for the NumPy path (import: ~0.2 s)
+
         if G is None:
             _, x, info = lapack.dposv(W, -b)
             return x if info == 0 else None

@@ -132,7 +132,6 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 from proxsuite import proxqp
-from scipy.linalg import lapack
 
 from pinwalk.errors import ParameterError, check_choice, check_range
 from pinwalk.multibody.model import ACTUATED_JOINTS, SIDES, Robot
@@ -714,6 +713,8 @@ class WholeBodyController:
         compiled assembly, and its stand-in when the extension is not built): X from (K),
         ``Q = YᵀY``, the rows D, the unconstrained minimiser and, if it is feasible, xs, ḣ and
         the contact-frame forces. Returns 1 (feasible), 0 (solve the QP) or −1 (K singular)."""
+        from scipy.linalg import lapack  # lazy: scipy only for the NumPy path (import: ~0.2 s)
+
         nv, na = self.nv, self.na
         K, B, Rr, r, inp = lay.K, lay.B, lay.R, lay.r, lay.inp
         kdc, kp, kd, eps, dt, eps_rel, changes = lay.scal.tolist()
@@ -1055,6 +1056,8 @@ def _active_set_numpy(Q: np.ndarray, L: np.ndarray, tu: np.ndarray, D: np.ndarra
     times. Returns τ when every KKT condition holds — each row ≤ ``eps``, each multiplier
     ≥ 0, ``‖H τ + g + D_Wᵀ μ‖∞ ≤ eps + eps_rel max(‖H τ‖∞, ‖g‖∞, ‖D_Wᵀ μ‖∞)`` — and writes
     ``act``, ``mu``; else None (``act`` unchanged)."""
+    from scipy.linalg import lapack  # lazy: scipy only for the NumPy path (import: ~0.2 s)
+
     n = len(tu)
     H, g = Q[:n, :n], Q[:n, n]
     Dt, d = D[:, :n], D[:, n]

@@ -686,14 +686,22 @@ def robot_momentum(result, title: str | None = None):
         _mark_push_time(ax, result)
         _legend(ax, **_OUTSIDE)
     us = np.asarray(s["qp_solve_us"], dtype=float)
+    us_pos = np.where(us > 0, us, np.nan)
     ax = axs[3]
-    ax.plot(t, np.where(us > 0, us, np.nan), lw=0.6, color="0.6",
-            label="solve time per tick (the unconstrained minimiser when feasible)")
+    ax.plot(t, us_pos, lw=0.6, color="0.6",
+            label="solve time per tick (the unconstrained minimiser, or the verified "
+                  "active-set step, when they hold)")
     if "qp_iterations" in s:
         prox = np.asarray(s["qp_iterations"]) > 0
         ax.plot(t[prox], us[prox], ".", ms=2.0, color="k",
-                label=f"ticks solved by ProxSuite (a constraint active): {prox.mean():.0%}")
+                label=f"ticks solved by ProxSuite: {prox.mean():.1%}")
     ax.set_yscale("log")
+    # the scale without the spikes (a tick the OS preempted takes ms), in decades
+    if np.isfinite(us_pos).any():
+        llo, lhi = robust_limits(t, [np.log10(us_pos)])
+        lims = (10.0 ** llo, 10.0 ** lhi)
+        ax.set_ylim(*lims)
+        _clip_markers(ax, t, [us_pos], lims, "µs")
     ax.set_ylabel("QP solve time [µs]")
     ax.set_title("the controller's QP", fontsize=8, loc="left")
     ax.grid(alpha=0.3)

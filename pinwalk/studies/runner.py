@@ -31,6 +31,7 @@ the same velocity change of the CoM (:data:`PUSH_REFERENCE_MASS_KG`).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import signal
@@ -382,17 +383,86 @@ def replay_frames(wr: WalkRun, result: WalkResult | None = None):
         label=f"robot / {res.stabilizer}")
 
 
-def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str, str]:
+def _preload_plots() -> None:
+    """A figure worker's start: matplotlib and the figures module imported (while the walk
+    runs), Ctrl-C left to the main process (which stops the walk and still writes)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # lazy: matplotlib only in the figure workers and when figures are drawn
+    from pinwalk.output import plots  # noqa: F401
+
+
+def _draw(kind: str, shown: WalkResult, args: tuple, path: str) -> str:
+    """Draw and save one figure of a run (in a figure worker or in the main process)."""
+    # lazy: matplotlib only when figures are drawn
+    from pinwalk.output import plots
+
+    make = {"phase_plane": plots.walk_phase_plane, "discrete": plots.walk_discrete,
+            "continuous": plots.walk_continuous, "torques": plots.robot_torques,
+            "contact_forces": plots.robot_contact_forces, "momentum": plots.robot_momentum}[kind]
+    if kind == "contact_forces":
+        return str(plots.save(make(shown, args[0], mu=args[1]), path))
+    return str(plots.save(make(shown, *args), path))
+
+
+class FigureWorkers:
+    """Worker processes that draw a run's PNG figures beside the main process.
+
+    Started before the walk (``fork``: the workers import matplotlib while the walk runs, on
+    the other core), given the figures after it; the main process meanwhile writes
+    ``steps.json``, ``replay.html`` and ``log.npz``. Measured on the main job (``pinwalk walk
+    --plant robot --stabilizer optimal --push 1``): the six figures cost ~2.7 s of CPU in one
+    process, ~1.4 s of wall time in two workers. Without ``fork`` (not Linux/macOS) or if the
+    workers cannot start or break, :func:`write_run` draws in the main process as before.
+    Use as a context manager (the workers end with it).
+    """
+
+    def __init__(self, n: int = 2) -> None:
+        # lazy: processes only for a command that writes figures
+        import concurrent.futures
+        import multiprocessing
+
+        self.pool = None
+        if "fork" not in multiprocessing.get_all_start_methods():  # pragma: no cover
+            return
+        try:
+            self.pool = concurrent.futures.ProcessPoolExecutor(
+                n, mp_context=multiprocessing.get_context("fork"), initializer=_preload_plots)
+            self.ready = [self.pool.submit(int) for _ in range(n)]  # start them now
+        except OSError:  # pragma: no cover - no processes to be had
+            self.close()
+
+    def submit(self, *args):
+        """A future of ``_draw(*args)``, or None (draw it in the main process)."""
+        if self.pool is None:
+            return None
+        try:
+            return self.pool.submit(_draw, *args)
+        except RuntimeError:  # a broken pool (a worker died)
+            self.close()
+            return None
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+
+    def __enter__(self) -> FigureWorkers:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True,
+              workers: FigureWorkers | None = None) -> dict[str, str]:
     """Write the run directory ``out`` (created if missing); returns {kind: path}.
 
     ``summary.json`` is written last; until then ``out`` holds the ``INCOMPLETE`` marker. A
     streamed walk's signals are copied into ``log.npz`` and their sink is removed (the
     result's signals then read from ``log.npz``). Walks longer than :data:`PLOT_MAX_TICKS`
     ticks are plotted and replayed from every k-th tick (``summary["plot_stride"]`` = k).
+    ``workers``: :class:`FigureWorkers` to draw the figures in (else they are drawn here).
     """
-    # lazy: matplotlib / meshcat only when outputs are written
-    from pinwalk.output import plots
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     _begin(out)
@@ -403,25 +473,25 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
     files["steps"] = str(write_json(out / "steps.json", steps))
     sig, stride = thinned(res.signals, PLOT_MAX_TICKS) if res.signals else ({}, 1)
     shown = replace(res, signals=sig)
-    title = f"{res.plant} / {res.stabilizer}"
-    files["phase_plane"] = str(plots.save(plots.walk_phase_plane(shown, title),
-                                          out / "phase_plane.png"))
+    figures: list[tuple[str, tuple]] = [("phase_plane", (f"{res.plant} / {res.stabilizer}",))]
     if res.completed_steps:
-        files["discrete"] = str(plots.save(plots.walk_discrete(shown, lim),
-                                           out / "discrete.png"))
+        figures.append(("discrete", (lim,)))
     if sig:
-        files["continuous"] = str(plots.save(plots.walk_continuous(shown),
-                                             out / "continuous.png"))
+        figures.append(("continuous", ()))
     if wr.is_robot and sig:
         robot = wr.plant.robot
-        files["torques"] = str(plots.save(
-            plots.robot_torques(shown, ACTUATED_JOINTS, getattr(robot, "tau_max", None)),
-            out / "torques.png"))
         mu = getattr(getattr(getattr(wr.plant, "sim", None), "params", None), "mu", None)
-        files["contact_forces"] = str(plots.save(
-            plots.robot_contact_forces(shown, CONTACT_POINTS, mu=mu),
-            out / "contact_forces.png"))
-        files["momentum"] = str(plots.save(plots.robot_momentum(shown), out / "momentum.png"))
+        figures += [("torques", (ACTUATED_JOINTS, getattr(robot, "tau_max", None))),
+                    ("contact_forces", (CONTACT_POINTS, mu)), ("momentum", ())]
+    if workers is not None and workers.pool is not None:
+        futures = {kind: workers.submit(kind, shown, args, str(out / f"{kind}.png"))
+                   for kind, args in figures}
+    else:
+        futures = dict.fromkeys(k for k, _ in figures)
+    later = []
+    for kind, args in figures:  # the ones no worker took, drawn here after the others
+        if futures[kind] is None:
+            later.append((kind, args))
     if replay and sig:
         # lazy: matplotlib / meshcat only when outputs are written
         from pinwalk.output.viewer import write_replay_html
@@ -433,12 +503,22 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
             replay_note = (f"replay.html shows t = {window[0]:.1f}..{window[1]:.1f} s of the "
                            f"{float(sig['t'][-1]):.1f} s walk (at most {REPLAY_MAX_S:g} s); "
                            "every signal is in log.npz")
-    del sig, shown
     summary = wr.summary
     if res.signals:
         summary["plot_stride"] = stride
         summary["replay_window_s"] = list(window) if window is not None else None
-        files["log"] = str(write_npz(out / "log.npz", res.signals))
+        log = str(write_npz(out / "log.npz", res.signals))
+    drawn = {kind: _draw(kind, shown, args, str(out / f"{kind}.png")) for kind, args in later}
+    for kind, args in figures:
+        if futures[kind] is not None:
+            try:
+                drawn[kind] = futures[kind].result()
+            except _broken_pool():  # a worker died: drawn here
+                drawn[kind] = _draw(kind, shown, args, str(out / f"{kind}.png"))
+    del sig, shown
+    files = {"steps": files["steps"], **{k: drawn[k] for k, _ in figures}, **files}
+    if res.signals:
+        files["log"] = log
         if isinstance(res.signals, StreamedSignals):
             res.signals.moved_to(out / "log.npz")
     summary["files"] = dict(files, summary=str(out / "summary.json"))
@@ -447,6 +527,13 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True) -> dict[str,
     if replay_note:
         print(replay_note, file=sys.stderr)
     return files
+
+
+def _broken_pool() -> type[Exception]:
+    # lazy: concurrent.futures only with figure workers
+    from concurrent.futures.process import BrokenProcessPool
+
+    return BrokenProcessPool
 
 
 def _begin(out: Path) -> None:
@@ -502,7 +589,7 @@ def check_viz(viz: str, realtime_factor: float = 1.0, fps: float = 30.0,
 def walk_and_write(spec: WalkSpec, out: Path, *, viz: str = "html",
                    zmq_url: str | None = None, realtime_factor: float = 1.0,
                    fps: float = 30.0, info=sys.stdout, prepared=None,
-                   signal_sink: str | Path | None = None):
+                   signal_sink: str | Path | None = None, figure_workers: int = 2):
     """Walk ``spec`` and write its run directory ``out``; ``viz="live"`` also draws the walk
     on a Meshcat server while it simulates (the URL is printed on ``info`` before the walk
     starts). Ctrl-C during the walk stops it; the outputs of what ran are still written.
@@ -512,6 +599,8 @@ def walk_and_write(spec: WalkSpec, out: Path, *, viz: str = "html",
         :class:`~pinwalk.output.viewer.LiveWalkView` or None; close it with
         :func:`close_live_view`). An unavailable Meshcat server is one line on ``info``; the
         run goes on with the HTML replay. ``prepared``: ``prepare(spec)``'s result, if made.
+        ``figure_workers``: processes drawing the figures (:class:`FigureWorkers`, started
+        before the walk); 0: drawn in this process after the walk.
     """
     check_viz(viz, realtime_factor, fps, zmq_url)
     prepared = prepared if prepared is not None else prepare(spec)
@@ -533,20 +622,22 @@ def walk_and_write(spec: WalkSpec, out: Path, *, viz: str = "html",
                     else f"at {view.rtf:g}x real time")
             print(f"Meshcat live view: {viewer.url}  (the walk is drawn there as it simulates, "
                   f"{pace}, {fps:g} frames/s; {LEGEND})", file=info, flush=True)
-    with StopOnInterrupt() as stop:
+    with FigureWorkers(figure_workers) if figure_workers else contextlib.nullcontext() as fw:
+        with StopOnInterrupt() as stop:
+            if view is not None:
+                view.stop = stop
+            wr = run(spec, progress=True, signal_sink=signal_sink, observer=view or stop,
+                     prepared=prepared)
         if view is not None:
-            view.stop = stop
-        wr = run(spec, progress=True, signal_sink=signal_sink, observer=view or stop,
-                 prepared=prepared)
-    if view is not None:
-        view.finish(wr.result, wr.plant)
-    t0 = time.perf_counter()
-    try:
-        files = write_run(wr, out, replay=viz != "none")
-    except OSError as e:
-        raise CliError(f"writing the run directory {out} failed ({e.strerror or e}); it is "
-                       f"left marked {out / INCOMPLETE_MARKER}") from None
-    return wr, files, time.perf_counter() - t0, view
+            view.finish(wr.result, wr.plant)
+        t0 = time.perf_counter()
+        try:
+            files = write_run(wr, out, replay=viz != "none", workers=fw)
+        except OSError as e:
+            raise CliError(f"writing the run directory {out} failed ({e.strerror or e}); it "
+                           f"is left marked {out / INCOMPLETE_MARKER}") from None
+        write_s = time.perf_counter() - t0
+    return wr, files, write_s, view
 
 
 def close_live_view(view, info=sys.stdout) -> None:
@@ -604,8 +695,10 @@ def _table(wr: WalkRun) -> None:
               "fallback plan (optimal_fallback in steps.json)")
 
 
-def run_walk(args) -> int:
-    """``pinwalk walk``: see ``pinwalk walk --help``."""
+def run_walk(args, profile: dict | None = None) -> int:
+    """``pinwalk walk``: see ``pinwalk walk --help``. ``profile``: a dict that gets the
+    wall times [s] of the set-up (validation, the robot and plant), the walk and the outputs."""
+    t0 = time.perf_counter()
     walker, limits = walker_limits(args)
     check_viz(args.viz, args.realtime_factor, args.fps, args.zmq_url)
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
@@ -621,6 +714,9 @@ def run_walk(args) -> int:
         spec, out, viz=args.viz, zmq_url=args.zmq_url, realtime_factor=args.realtime_factor,
         fps=args.fps, info=info, signal_sink=out / SIGNAL_SINK)
     summary = wr.summary
+    if profile is not None:
+        profile["setup_s"] = time.perf_counter() - t0 - wr.walk_s - write_s
+        profile["walk_s"], profile["outputs_s"] = wr.walk_s, write_s
     if args.json:
         print_json({"summary": summary, "steps": wr.result.step_table(), "files": files})
     else:
