@@ -19,6 +19,7 @@ from pinwalk.params import WalkerParams
 from pinwalk.plants import make_plant
 from pinwalk.plants.robot import RobotPlant
 from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.runner import WalkSpec, prepare
 from pinwalk.studies.scenarios import cycle_initial_state
 
 __all__ = ["run_bench", "time_it"]
@@ -62,10 +63,46 @@ def machine() -> dict:
             "load_average": load}
 
 
+def bench_replanning(n_steps: int = 20) -> dict:
+    """The optimal controller's continuous replanning in the main job's walk (the robot from
+    standing, 1.0 × the Table 3-2 push in step 7): the cost of ``OptimalStabilityController
+    .plan`` per tick (a modified-Newton solve of U(T, L, t) warm-started from the previous
+    tick's decision, Ch. 4 (4-12)) — median and p99 of its wall time, its CPU time per tick
+    (the walk's CPU time in plan over the ticks: load-independent), and the Newton iterations
+    per tick."""
+    plant, stab, init, push = prepare(WalkSpec(plant="robot", stabilizer="optimal",
+                                               push_ratio=1.0, steps=n_steps))
+    plan0, decide0 = stab.plan, stab.decide
+    wall: list[float] = []
+    iters: list[int] = []
+    cpu = [0.0]
+
+    def decide(*a, **k):
+        d = decide0(*a, **k)
+        iters.append(int(d.info.get("iterations", 0)))
+        return d
+
+    def plan(state):
+        c0, t0 = time.process_time(), time.perf_counter()
+        out = plan0(state)
+        wall.append((time.perf_counter() - t0) * 1e6)
+        cpu[0] += time.process_time() - c0
+        return out
+
+    stab.plan, stab.decide = plan, decide
+    walk(plant, stab, init, n_steps, push=push, record_signals=False)
+    it = np.array(iters)
+    return {"plan": _stats(wall), "plan_cpu_us_per_tick": cpu[0] / len(wall) * 1e6,
+            "newton_iterations": {"mean": float(it.mean()), "max": int(it.max()),
+                                  "share_0_or_1": float(np.mean(it <= 1))},
+            "warm_start": bool(stab.warm_start)}
+
+
 def run_bench(quick: bool = False) -> dict:
     reps = 5 if quick else 20
     return {"machine": machine(), "step_map_1e6": bench_step_map(reps=reps),
             "control_loop": bench_control_loop(2.0 if quick else 10.0),
+            "optimal_replanning": bench_replanning(8 if quick else 20),
             "observer_hook": bench_observer_hook(reps=5 if quick else 15),
             "load_average_end": machine()["load_average"]}
 
@@ -249,11 +286,16 @@ def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3, floor_reps: int
             (f_with if rec else f_without).append(s_ / w_)
     prox = path == "proxsuite"
     sim_fl = float(np.median(sim_floor))
+    n_ticks = sim_s / plant.dt
+    # what logging every signal costs per tick: the walks' wall time with and without
+    signal_us = (sim_s / float(np.median(f_with)) - sim_s / float(np.median(f_without))) \
+        / n_ticks * 1e6
     return {
         "walk": {"steps": n, "sim_s": sim_s, "real_time_factor": float(np.median(f_with)),
                  "real_time_factor_runs": f_with,
                  "real_time_factor_without_signals": float(np.median(f_without)),
-                 "real_time_factor_without_signals_runs": f_without},
+                 "real_time_factor_without_signals_runs": f_without,
+                 "signal_cost_us_per_tick": signal_us},
         "assembly": wbc.assembly,
         "sim_kernel": sim.kernel,
         "double_support": phase(ds),

@@ -31,7 +31,6 @@ the same velocity change of the CoM (:data:`PUSH_REFERENCE_MASS_KG`).
 
 from __future__ import annotations
 
-import contextlib
 import math
 import re
 import signal
@@ -407,13 +406,16 @@ def _draw(kind: str, shown: WalkResult, args: tuple, path: str) -> str:
 class FigureWorkers:
     """Worker processes that draw a run's PNG figures beside the main process.
 
-    Started before the walk (``fork``: the workers import matplotlib while the walk runs, on
-    the other core), given the figures after it; the main process meanwhile writes
-    ``steps.json``, ``replay.html`` and ``log.npz``. Measured on the main job (``pinwalk walk
-    --plant robot --stabilizer optimal --push 1``): the six figures cost ~2.7 s of CPU in one
-    process, ~1.4 s of wall time in two workers. Without ``fork`` (not Linux/macOS) or if the
-    workers cannot start or break, :func:`write_run` draws in the main process as before.
-    Use as a context manager (the workers end with it).
+    Started before the walk (``fork``, before the robot, a viewer or a progress thread
+    exist: the workers import matplotlib while the walk runs, on the other core), given the
+    figures after it; the main process meanwhile writes ``steps.json``, ``replay.html`` and
+    ``log.npz`` and never imports matplotlib. The six figures of the main job (``pinwalk walk
+    --plant robot --stabilizer optimal --push 1``) are ~2.7 s of CPU (issue 18, a quiet
+    machine), so two workers on two free cores halve their wall time; on a machine whose
+    cores are busy the workers only add their own matplotlib import (README, "Speed").
+    Without ``fork`` (not Linux/macOS), or if the workers cannot start or break,
+    :func:`write_run` draws in the main process as before. Use as a context manager (the
+    workers end with it).
     """
 
     def __init__(self, n: int = 2) -> None:
@@ -603,6 +605,19 @@ def walk_and_write(spec: WalkSpec, out: Path, *, viz: str = "html",
         before the walk); 0: drawn in this process after the walk.
     """
     check_viz(viz, realtime_factor, fps, zmq_url)
+    # the figure workers first (forked before the robot, a viewer or a progress thread
+    # exist): they import matplotlib while this process prepares and walks
+    fw = FigureWorkers(figure_workers) if figure_workers else None
+    try:
+        return _walk_and_write(spec, out, viz, zmq_url, realtime_factor, fps, info, prepared,
+                               signal_sink, fw)
+    finally:
+        if fw is not None:
+            fw.close()
+
+
+def _walk_and_write(spec, out, viz, zmq_url, realtime_factor, fps, info, prepared, signal_sink,
+                    fw):
     prepared = prepared if prepared is not None else prepare(spec)
     view = None
     if viz == "live":
@@ -622,21 +637,20 @@ def walk_and_write(spec: WalkSpec, out: Path, *, viz: str = "html",
                     else f"at {view.rtf:g}x real time")
             print(f"Meshcat live view: {viewer.url}  (the walk is drawn there as it simulates, "
                   f"{pace}, {fps:g} frames/s; {LEGEND})", file=info, flush=True)
-    with FigureWorkers(figure_workers) if figure_workers else contextlib.nullcontext() as fw:
-        with StopOnInterrupt() as stop:
-            if view is not None:
-                view.stop = stop
-            wr = run(spec, progress=True, signal_sink=signal_sink, observer=view or stop,
-                     prepared=prepared)
+    with StopOnInterrupt() as stop:
         if view is not None:
-            view.finish(wr.result, wr.plant)
-        t0 = time.perf_counter()
-        try:
-            files = write_run(wr, out, replay=viz != "none", workers=fw)
-        except OSError as e:
-            raise CliError(f"writing the run directory {out} failed ({e.strerror or e}); it "
-                           f"is left marked {out / INCOMPLETE_MARKER}") from None
-        write_s = time.perf_counter() - t0
+            view.stop = stop
+        wr = run(spec, progress=True, signal_sink=signal_sink, observer=view or stop,
+                 prepared=prepared)
+    if view is not None:
+        view.finish(wr.result, wr.plant)
+    t0 = time.perf_counter()
+    try:
+        files = write_run(wr, out, replay=viz != "none", workers=fw)
+    except OSError as e:
+        raise CliError(f"writing the run directory {out} failed ({e.strerror or e}); it is "
+                       f"left marked {out / INCOMPLETE_MARKER}") from None
+    write_s = time.perf_counter() - t0
     return wr, files, write_s, view
 
 
