@@ -5,8 +5,8 @@ Records the inputs of every controller tick and simulator step of a walk (RobotP
 stabilizer, the benchmark's start), then replays them offline, part by part:
 
 * controller, for the compiled and the NumPy assembly: the Pinocchio calls, the assembly with
-  the unconstrained minimiser, what follows it on unconstrained and on ProxSuite ticks, and the
-  whole ``WholeBodyController.solve``; for reference, ProxSuite on every tick;
+  the unconstrained minimiser, what follows it on unconstrained, active-set and ProxSuite
+  ticks, and the whole ``WholeBodyController.solve``; for reference, ProxSuite on every tick;
 * simulator: the whole ``Simulator.step``, its Pinocchio pass (aba + computeMinverse +
   computeJointJacobians + updateFramePlacements, timed on the same states), the contact solve
   and the fall check;
@@ -175,8 +175,12 @@ def profile_controller(robot, ctrl) -> dict:
             "pinocchio calls": _stats(pin_a),
             "assembly + unconstrained minimiser": _stats(build_a - pin_a),
             "then, unconstrained ticks (outputs)": _stats(so[unc]) if unc.any() else None,
-            "then, ProxSuite ticks (solve + outputs)": _stats(so[~unc]) if (~unc).any()
-            else None,
+            "then, active-set ticks (outputs)": _stats(so[pa == "active_set"])
+            if (pa == "active_set").any() else None,
+            "then, ProxSuite ticks (solve + outputs)": _stats(so[pa == "proxsuite"])
+            if (pa == "proxsuite").any() else None,
+            "path_counts": {str(k): int(c) for k, c in zip(*np.unique(pa, return_counts=True),
+                                                           strict=True)},
             "unconstrained_fraction": float(unc.mean()),
             "ratio_tick_to_pinocchio": float(np.median(total) / np.median(pin_a)),
         }
@@ -198,7 +202,10 @@ def profile_sim(robot, sims, state0) -> dict:
     sim = Simulator(robot)
     sim.reset(*state0)
     t_contact, t_fall = [], []
-    sc, cf = sim._solve_contacts, sim._check_fall
+    # the common step after the Pinocchio pass (free velocity, Delassus, the mode solve):
+    # in the C kernel or the NumPy reference, whichever the simulator runs
+    step_name = "_step_compiled" if sim.kernel == "compiled" else "_step_numpy"
+    sc, cf = getattr(sim, step_name), sim._check_fall
 
     def solve_contacts(*a):
         t0 = pc()
@@ -223,7 +230,8 @@ def profile_sim(robot, sims, state0) -> dict:
     # the same steps with the contact solve and the fall check timed (wrappers add ~0.2 us)
     sim2 = Simulator(robot)
     sim2.reset(*state0)
-    sim2._solve_contacts, sim2._check_fall = solve_contacts, check_fall
+    setattr(sim2, step_name, solve_contacts)
+    sim2._check_fall = check_fall
     for tau, f_ext, _, _ in sims:
         sim2.step(tau, f_ext)
     # the Pinocchio pass of a step, on the recorded states
@@ -241,7 +249,7 @@ def profile_sim(robot, sims, state0) -> dict:
         t_pin.append((pc() - t0) * 1e6)
     return {"steps": len(sims), "replay_bit_exact": exact, "sim_step": _stats(step_us),
             "pinocchio_pass (aba+Minv+jacobians+frames)": _stats(t_pin),
-            "contact_solve": _stats(t_contact) if t_contact else None,
+            f"contact_solve ({step_name})": _stats(t_contact) if t_contact else None,
             "fall_check": _stats(t_fall)}
 
 
@@ -255,7 +263,7 @@ def line_profile(robot, ctrl, sims, state0) -> None:
     sim = Simulator(robot)
     sim.reset(*state0)
     lp = LineProfiler(WholeBodyController._pinocchio_terms, WholeBodyController.solve,
-                      Simulator.step, Simulator._solve_contacts)
+                      Simulator.step, Simulator._step_compiled, Simulator._step_numpy)
     f, g = lp(w.solve), lp(sim.step)
     for q, v, task in ctrl:
         f(q, v, task)

@@ -60,12 +60,16 @@ LOADED_N = 20.0
 
 
 def save(fig, path: str | Path) -> Path:
-    """Write ``fig`` as PNG to ``path`` (atomically: a temporary file, then renamed)."""
+    """Write ``fig`` as PNG to ``path`` (atomically: a temporary file, then renamed).
+
+    zlib level 1 instead of PIL's 6: the main job's six PNGs take 0.1–0.25 s less CPU
+    (of ~2.8 s for their savefig calls) for 7 % more bytes (1.32 MB instead of 1.24)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
         atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, bbox_inches="tight",
-                                                   format="png"))
+                                                   format="png",
+                                                   pil_kwargs={"compress_level": 1}))
     finally:
         plt.close(fig)
     return path
@@ -696,10 +700,13 @@ def robot_momentum(result, title: str | None = None):
         ax.plot(t[prox], us[prox], ".", ms=2.0, color="k",
                 label=f"ticks solved by ProxSuite: {prox.mean():.1%}")
     ax.set_yscale("log")
-    # the scale without the spikes (a tick the OS preempted takes ms), in decades
-    if np.isfinite(us_pos).any():
-        llo, lhi = robust_limits(t, [np.log10(us_pos)])
-        lims = (10.0 ** llo, 10.0 ** lhi)
+    # the scale of 99 % of the ticks, in decades: a tick the OS preempted takes ms, and the
+    # solve paths alternate tick by tick (so a running median would hide the slower ones)
+    fin = np.isfinite(us_pos)
+    if fin.any():
+        llo, lhi = np.percentile(np.log10(us_pos[fin]), [0.5, 99.5])
+        pad = 0.12 * max(lhi - llo, 0.3)
+        lims = (10.0 ** (llo - pad), 10.0 ** (lhi + pad))
         ax.set_ylim(*lims)
         _clip_markers(ax, t, [us_pos], lims, "µs")
     ax.set_ylabel("QP solve time [µs]")
