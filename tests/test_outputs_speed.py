@@ -41,6 +41,15 @@ def test_figures_in_workers_equal_figures_drawn_here(tmp_path):
         assert Path(here[k]).read_bytes() == Path(there[k]).read_bytes(), k
 
 
+def test_auto_figure_workers_leave_a_busy_machine_alone(monkeypatch):
+    from pinwalk.studies import runner
+
+    monkeypatch.setattr(runner.os, "sched_getaffinity", lambda pid: {0, 1})
+    for load, n in ((0.1, 2), (0.6, 1), (1.2, 1), (1.6, 0), (9.0, 0)):
+        monkeypatch.setattr(runner.os, "getloadavg", lambda load=load: (load, load, load))
+        assert runner.auto_figure_workers() == n, load
+
+
 def test_walk_profile_reports_every_part(tmp_path, capsys):
     rc = main(["walk", "--plant", "torso", "--stabilizer", "s4", "--steps", "3",
                "--out", str(tmp_path / "r"), "--profile"])

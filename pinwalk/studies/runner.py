@@ -32,6 +32,7 @@ the same velocity change of the CoM (:data:`PUSH_REFERENCE_MASS_KG`).
 from __future__ import annotations
 
 import math
+import os
 import re
 import signal
 import sys
@@ -403,6 +404,18 @@ def _draw(kind: str, shown: WalkResult, args: tuple, path: str) -> str:
     return str(plots.save(make(shown, *args), path))
 
 
+def auto_figure_workers() -> int:
+    """Figure workers worth starting now: the cores the 1-minute load average leaves free,
+    rounded, at most 2; 0 (draw in this process) on a busy machine, where workers only add
+    their own matplotlib import — measured at load 8 on 2 cores, the main job took 27–37 s
+    with two workers against 16–20 s without. The figures are the same bytes either way."""
+    try:
+        free = len(os.sched_getaffinity(0)) - os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return 0
+    return max(0, min(2, int(free + 0.5)))
+
+
 class FigureWorkers:
     """Worker processes that draw a run's PNG figures beside the main process.
 
@@ -591,7 +604,7 @@ def check_viz(viz: str, realtime_factor: float = 1.0, fps: float = 30.0,
 def walk_and_write(spec: WalkSpec, out: Path, *, viz: str = "html",
                    zmq_url: str | None = None, realtime_factor: float = 1.0,
                    fps: float = 30.0, info=sys.stdout, prepared=None,
-                   signal_sink: str | Path | None = None, figure_workers: int = 2):
+                   signal_sink: str | Path | None = None, figure_workers: int | None = None):
     """Walk ``spec`` and write its run directory ``out``; ``viz="live"`` also draws the walk
     on a Meshcat server while it simulates (the URL is printed on ``info`` before the walk
     starts). Ctrl-C during the walk stops it; the outputs of what ran are still written.
@@ -602,12 +615,14 @@ def walk_and_write(spec: WalkSpec, out: Path, *, viz: str = "html",
         :func:`close_live_view`). An unavailable Meshcat server is one line on ``info``; the
         run goes on with the HTML replay. ``prepared``: ``prepare(spec)``'s result, if made.
         ``figure_workers``: processes drawing the figures (:class:`FigureWorkers`, started
-        before the walk); 0: drawn in this process after the walk.
+        before the walk); 0: drawn in this process after the walk; None: as many as
+        :func:`auto_figure_workers` finds free cores for.
     """
     check_viz(viz, realtime_factor, fps, zmq_url)
     # the figure workers first (forked before the robot, a viewer or a progress thread
     # exist): they import matplotlib while this process prepares and walks
-    fw = FigureWorkers(figure_workers) if figure_workers else None
+    n_fw = auto_figure_workers() if figure_workers is None else figure_workers
+    fw = FigureWorkers(n_fw) if n_fw else None
     try:
         return _walk_and_write(spec, out, viz, zmq_url, realtime_factor, fps, info, prepared,
                                signal_sink, fw)
