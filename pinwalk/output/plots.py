@@ -61,12 +61,16 @@ LOADED_N = 20.0
 
 
 def save(fig, path: str | Path) -> Path:
-    """Write ``fig`` as PNG to ``path`` (atomically: a temporary file, then renamed)."""
+    """Write ``fig`` as PNG to ``path`` (atomically: a temporary file, then renamed).
+
+    zlib level 1 instead of PIL's 6: the main job's six PNGs take 0.1–0.25 s less CPU
+    (of ~2.8 s for their savefig calls) for 7 % more bytes (1.32 MB instead of 1.24)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
         atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, bbox_inches="tight",
-                                                   format="png"))
+                                                   format="png",
+                                                   pil_kwargs={"compress_level": 1}))
     finally:
         plt.close(fig)
     return path
@@ -686,14 +690,25 @@ def robot_momentum(result, title: str | None = None):
         _mark_push_time(ax, result)
         _legend(ax, **_OUTSIDE)
     us = np.asarray(s["qp_solve_us"], dtype=float)
+    us_pos = np.where(us > 0, us, np.nan)
     ax = axs[3]
-    ax.plot(t, np.where(us > 0, us, np.nan), lw=0.6, color="0.6",
-            label="solve time per tick (the unconstrained minimiser when feasible)")
+    ax.plot(t, us_pos, lw=0.6, color="0.6",
+            label="solve time per tick (the unconstrained minimiser, or the verified "
+                  "active-set step, when they hold)")
     if "qp_iterations" in s:
         prox = np.asarray(s["qp_iterations"]) > 0
         ax.plot(t[prox], us[prox], ".", ms=2.0, color="k",
-                label=f"ticks solved by ProxSuite (a constraint active): {prox.mean():.0%}")
+                label=f"ticks solved by ProxSuite: {prox.mean():.1%}")
     ax.set_yscale("log")
+    # the scale of 99 % of the ticks, in decades: a tick the OS preempted takes ms, and the
+    # solve paths alternate tick by tick (so a running median would hide the slower ones)
+    fin = np.isfinite(us_pos)
+    if fin.any():
+        llo, lhi = np.percentile(np.log10(us_pos[fin]), [0.5, 99.5])
+        pad = 0.12 * max(lhi - llo, 0.3)
+        lims = (10.0 ** (llo - pad), 10.0 ** (lhi + pad))
+        ax.set_ylim(*lims)
+        _clip_markers(ax, t, [us_pos], lims, "µs")
     ax.set_ylabel("QP solve time [µs]")
     ax.set_title("the controller's QP", fontsize=8, loc="left")
     ax.grid(alpha=0.3)
