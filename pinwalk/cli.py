@@ -143,9 +143,10 @@ def _add_sweep(subparsers) -> None:
         "sweep", help="push-recovery maps (impulse x push time)",
         description="Push-recovery maps: for each stabilizer, a grid of horizontal push "
                     "impulses [N s] x push start times in the push step [s]; each case is a "
-                    "walk judged recovered or not. Point-mass SWM sweeps are vectorised; other "
-                    "plants run in a process pool. Results are resumable (JSONL per "
-                    "plant/stabilizer in --out); heat maps (PNG) and summary.json are written.")
+                    "walk judged recovered or not. Point-mass SWM sweeps are vectorised; the "
+                    "walks of other plants run on Dask distributed (a local cluster, or "
+                    "--scheduler). Results are resumable (JSONL per plant/stabilizer in --out, "
+                    "appended as tasks finish); heat maps (PNG) and summary.json are written.")
     p.add_argument("--plant", default="swm",
                    help=f"plant: {' | '.join(PLANTS)} (default swm)")
     p.add_argument("--stabilizer", default="s1,s2,s3,s4",
@@ -162,9 +163,21 @@ def _add_sweep(subparsers) -> None:
     p.add_argument("--init", default="cycle", help="start state: cycle (on the desired cycle, "
                    "default) | benchmark (Table 3-1/3-2 start)")
     p.add_argument("--replan", default="touchdown", help="touchdown (default) | continuous")
-    p.add_argument("--engine", default="auto", help="auto (default) | vector | walk")
-    p.add_argument("--workers", type=int, default=2,
-                   help="processes for the walk engine (default 2)")
+    p.add_argument("--engine", default="auto",
+                   help="auto (default: vectorised where possible, else dask) | vector | dask "
+                        "(every case a walk, on Dask distributed) | serial (every walk in this "
+                        "process, no Dask)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the local Dask cluster, 1..1024 (default: this "
+                        "machine's cores)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask cluster: its scheduler's tcp://HOST:PORT "
+                        "(default $DASK_SCHEDULER_ADDRESS, else a local cluster; 'local' "
+                        "forces one). Workers need the same pinwalk installed; start them "
+                        "with `dask worker ADDRESS --nthreads 1`")
+    p.add_argument("--batch", type=int, default=None,
+                   help="cases per Dask task (default: adaptive, about 1 s of walking per "
+                        "task)")
     p.add_argument("--out", default="runs/sweep", help="output directory (default runs/sweep)")
     p.add_argument("--force", action="store_true",
                    help="discard stored results whose parameters differ (default: refuse)")

@@ -14,11 +14,13 @@ from pinwalk.errors import ParameterError
 from pinwalk.gait import walk
 from pinwalk.lipm.capturability import capturable_impulse_range
 from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.cluster import ClusterSpec
 from pinwalk.studies.sweep import (
     VECTOR_STABILIZERS,
     Grid,
     SweepConfig,
     decide_batch,
+    map_codes,
     prepush_icp,
     run_sweep,
     simulate_swm_batch,
@@ -141,23 +143,36 @@ def test_resume_skips_finished_cases_and_refuses_other_parameters(tmp_path):
     assert d["n_computed"] == 24
 
 
-def test_walk_engine_process_pool_resumes_on_the_torso(tmp_path):
+SERIAL = ClusterSpec(in_process=True)
+
+
+def test_walk_engine_resumes_on_the_torso(tmp_path):
     cfg = SweepConfig(plant="torso", stabilizer="s4", grid=Grid(-10, 10, 2, 0.1, 0.2, 2),
                       n_steps=3, push_step=1)
     assert cfg.resolved_engine == "walk"
-    a = run_sweep(cfg, tmp_path, workers=2, limit=3, progress=False, chunk=1)
-    assert a["n_computed"] == 3
-    b = run_sweep(cfg, tmp_path, workers=2, progress=False)
+    a = run_sweep(cfg, tmp_path, cluster=SERIAL, limit=3, progress=False)
+    assert a["n_computed"] == 3 and a["engine"] == "serial"
+    b = run_sweep(cfg, tmp_path, cluster=SERIAL, progress=False)
     assert b["n_computed"] == 1 and b["n_stored"] == 3 and b["complete"]
     assert np.isin(b["recovered"], [0.0, 1.0]).all()
+    c = run_sweep(cfg, tmp_path, progress=False)     # nothing left: no cluster is started
+    assert c["n_computed"] == 0 and c["run"] is None
 
 
 def test_walk_engine_on_swm_matches_vector_engine(tmp_path):
     grid = Grid(-30, 30, 4, 0.05, 0.3, 2)
     kw = dict(stabilizer="s2", grid=grid, n_steps=6, push_step=2)
     v = run_sweep(SweepConfig(**kw), tmp_path / "v", progress=False)
-    w = run_sweep(SweepConfig(engine="walk", **kw), tmp_path / "w", workers=1, progress=False)
+    w = run_sweep(SweepConfig(engine="walk", **kw), tmp_path / "w", cluster=SERIAL,
+                  progress=False)
     assert np.array_equal(v["recovered"], w["recovered"])
+
+
+def test_map_codes_categories():
+    rec = np.array([[1.0, 0.0, 0.0, np.nan], [1.0, 0.0, 1.0, 0.0]])
+    fell = np.array([[0.0, 0.0, 1.0, np.nan], [0.0, 1.0, 0.0, 0.0]])
+    app = np.array([[1.0, 1.0, 1.0, np.nan], [0.4, 1.0, 1.0, 1.0]])
+    assert map_codes({"recovered": rec, "fell": fell, "applied": app}) == ["RNF?", "-FRN"]
 
 
 def test_sweep_writes_maps_and_summary(tmp_path):
@@ -165,9 +180,13 @@ def test_sweep_writes_maps_and_summary(tmp_path):
                   progress=False, n_steps=8, push_step=3)
     assert set(table) == {"swm/s1", "swm/s4"}
     assert (tmp_path / "swm__s1.png").stat().st_size > 0
+    assert (tmp_path / "swm__maps.png").stat().st_size > 0     # both maps in one figure
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["swm/s4"]["max_forward_Ns"] >= 0 and s["swm/s4"]["cases_per_s"] > 0
     assert "inf" in s["swm/s4"]["capturable_Ns"]
+    m = s["swm/s4"]["map"]
+    assert len(m["rows"]) == 13 and {len(r) for r in m["rows"]} == {8}
+    assert set("".join(m["rows"])) <= set("RNF-") and m["rows"][6].count("R") >= 1  # J = 0
 
 
 # -- validation -------------------------------------------------------------------------------

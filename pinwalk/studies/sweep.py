@@ -42,8 +42,8 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -59,10 +59,12 @@ from pinwalk.plants.swm import SwmPlant
 from pinwalk.progress import Progress
 from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, make_stabilizer
 from pinwalk.stabilizers.cop import CopModulation
+from pinwalk.studies.cluster import ClusterSpec, Engine, Job, RunStats, worker_cache
 from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
 
 __all__ = ["Grid", "SweepConfig", "decide_batch", "simulate_swm_batch", "run_sweep",
-           "sweep", "summarize", "VECTOR_STABILIZERS", "FORMAT_VERSION"]
+           "run_sweeps", "walk_cases", "map_codes", "plot_maps", "sweep", "summarize",
+           "CLI_ENGINES", "VECTOR_STABILIZERS", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
 #: stabilizers with a vectorised law (the optimal controller is scalar only)
@@ -211,8 +213,8 @@ class SweepConfig:
     def make_stabilizer(self):
         return make_stabilizer(self.stabilizer, replan=self.replan)
 
-    def make_plant(self):
-        return make_plant(self.plant, dt=self.dt)
+    def make_plant(self, **kwargs):
+        return make_plant(self.plant, dt=self.dt, **kwargs)
 
     def push(self, J: float, t0: float) -> PushSpec:
         return PushSpec(ratio=1.0, step=self.push_step, t_start_s=float(t0),
@@ -406,25 +408,32 @@ def simulate_swm_batch(cfg: SweepConfig, J, t0) -> dict[str, np.ndarray]:
     return {"recovered": recovered, "fell": fell, "applied": applied}
 
 
-# -- generic engine: gait.walk per case in a process pool ---------------------------------
-_WORKER_CACHE: dict = {}
+# -- generic engine: gait.walk per case, on Dask (pinwalk.studies.cluster) -------------------
+def _robot_model():
+    """The seven-link robot's Pinocchio model (loaded once per worker, :func:`worker_cache`)."""
+    # lazy: Pinocchio only in the processes that walk the robot
+    from pinwalk.multibody.model import load_robot
 
-
-def _walk_objects(cfg: SweepConfig):
-    key = json.dumps(cfg.header(), sort_keys=True)
-    if key not in _WORKER_CACHE:
-        _WORKER_CACHE.clear()
-        _WORKER_CACHE[key] = (cfg.make_plant(), cfg.make_stabilizer(), cfg.initial_state())
-    return _WORKER_CACHE[key]
+    return load_robot()
 
 
 def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[dict]:
-    """Run :func:`pinwalk.gait.walk` for each (index, J, t0); one result row per case."""
-    plant, stab, init = _walk_objects(cfg)
+    """Run :func:`pinwalk.gait.walk` for each (index, J, t0); one result row per case.
+
+    Each case walks a plant and a stabilizer of its own (the robot plant built on the model
+    this worker loaded once), so a row does not depend on the cases run before it. The row:
+    index, impulse [N·s], push time [s], verdict (``recovered``, ``fell``, ``fall_reason``,
+    ``steps_to_recover``), the fraction of the pulse applied and ``q_last_m``, the divergent
+    component q_{n,0} [m] of the last step started (what the verdict is judged on; it pins the
+    whole trajectory to the last bit)."""
+    init = cfg.initial_state()
+    kw = {"robot": worker_cache(("robot", "seven_link"), _robot_model)} \
+        if cfg.plant == "robot" else {}
     out = []
     for i, J, t0 in cases:
-        res = walk(plant, stab, init, cfg.n_steps, cfg.push(J, t0), tol_m=cfg.tol_m,
-                   tol_cycle_m=cfg.tol_cycle_m, record_signals=False, max_step_s=MAX_STEP_S)
+        res = walk(cfg.make_plant(**kw), cfg.make_stabilizer(), init, cfg.n_steps,
+                   cfg.push(J, t0), tol_m=cfg.tol_m, tol_cycle_m=cfg.tol_cycle_m,
+                   record_signals=False, max_step_s=MAX_STEP_S)
         T_K = next((s.T for s in res.steps if s.i == cfg.push_step and s.complete), math.nan)
         if math.isfinite(T_K):
             _, _, ia, ib, starts, hs = _window(T_K, cfg.dt, np.array([t0]), cfg.duration_s)
@@ -435,7 +444,8 @@ def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[
         out.append({"i": int(i), "J": float(J), "t0": float(t0),
                     "recovered": bool(res.recovered), "fell": bool(res.fell),
                     "applied": applied, "fall_reason": res.fall_reason,
-                    "steps_to_recover": res.steps_to_recover})
+                    "steps_to_recover": res.steps_to_recover,
+                    "q_last_m": float(res.steps[-1].q0) if res.steps else math.nan})
     return out
 
 
@@ -489,75 +499,107 @@ def _append(f, rows: list[dict]) -> None:
     f.flush()
 
 
-def run_sweep(cfg: SweepConfig, out: str | Path, *, workers: int = 2, force: bool = False,
-              limit: int | None = None, progress: bool = True, chunk: int | None = None) -> dict:
-    """Run (or resume) one (plant, stabilizer) sweep into ``out``; return its result arrays.
-
-    Args:
-        cfg: the sweep. out: output directory (created).
-        workers: processes of the "walk" engine (1 = in this process).
-        force: discard stored results whose parameters differ (default: refuse).
-        limit: compute at most this many new cases, then stop (the rest on a rerun).
-        progress: progress bar on stderr. chunk: cases per task of the "walk" engine.
-
-    Returns:
-        dict with ``config`` (the header), ``recovered``/``fell``/``applied`` arrays shaped
-        (n_J, n_t) (NaN where not yet computed), ``n_computed`` (this call), ``n_stored``
-        (reused from the file), ``compute_s``, ``cases_per_s`` and ``path``.
-    """
-    check_range("workers", workers, 1, 256)
-    header = cfg.header()
-    path = results_path(Path(out), cfg)
-    rows = _open_results(path, header, force)
-    n_stored = len(rows)
+def _open_sweep(cfg: SweepConfig, out: Path, force: bool, limit: int | None) -> dict:
+    """The stored rows of one sweep and the cases still to compute (at most ``limit``)."""
+    path = results_path(out, cfg)
+    rows = _open_results(path, cfg.header(), force)
     J, T = cfg.grid.cases()
     todo = [i for i in range(J.size) if i not in rows]
     if limit is not None:
         todo = todo[: max(0, int(limit))]
-    engine = cfg.resolved_engine
-    t_start = time.perf_counter()
-    with open(path, "a", encoding="utf-8") as f, \
-            Progress(len(todo), f"sweep {cfg.plant}/{cfg.stabilizer}",
-                     enabled=progress and bool(todo)) as bar:
-        if engine == "vector":
-            step = 200_000
-            for s in range(0, len(todo), step):
-                idx = np.asarray(todo[s:s + step], dtype=int)
-                r = simulate_swm_batch(cfg, J[idx], T[idx])
-                new = [{"i": int(i), "J": float(J[i]), "t0": float(T[i]),
-                        "recovered": bool(rc), "fell": bool(fl), "applied": float(ap)}
-                       for i, rc, fl, ap in zip(idx, r["recovered"], r["fell"], r["applied"],
-                                                strict=True)]
-                _append(f, new)
-                rows.update({x["i"]: x for x in new})
-                bar.update(s + idx.size)
-        else:
-            cases = [(i, float(J[i]), float(T[i])) for i in todo]
-            size = chunk or max(1, min(16, len(cases) // (4 * workers) or 1))
-            chunks = [cases[k:k + size] for k in range(0, len(cases), size)]
-            done = 0
-            if workers == 1:
-                for c in chunks:
-                    new = walk_cases(cfg, c)
-                    _append(f, new)
-                    rows.update({x["i"]: x for x in new})
-                    done += len(new)
-                    bar.update(done)
-            elif chunks:
-                with ProcessPoolExecutor(max_workers=int(workers)) as pool:
-                    futs = [pool.submit(walk_cases, cfg, c) for c in chunks]
-                    try:
-                        for fut in as_completed(futs):
-                            new = fut.result()
-                            _append(f, new)
-                            rows.update({x["i"]: x for x in new})
-                            done += len(new)
-                            bar.update(done)
-                    except BaseException:
-                        for fu in futs:
-                            fu.cancel()
-                        raise
-    compute_s = time.perf_counter() - t_start
+    return {"cfg": cfg, "path": path, "rows": rows, "n_stored": len(rows), "todo": todo,
+            "J": J, "T": T}
+
+
+def _run_vector(o: dict, f, bar: Progress, done: int) -> int:
+    cfg, J, T, rows = o["cfg"], o["J"], o["T"], o["rows"]
+    step = 200_000
+    for s in range(0, len(o["todo"]), step):
+        idx = np.asarray(o["todo"][s:s + step], dtype=int)
+        r = simulate_swm_batch(cfg, J[idx], T[idx])
+        new = [{"i": int(i), "J": float(J[i]), "t0": float(T[i]),
+                "recovered": bool(rc), "fell": bool(fl), "applied": float(ap)}
+               for i, rc, fl, ap in zip(idx, r["recovered"], r["fell"], r["applied"],
+                                        strict=True)]
+        _append(f, new)
+        rows.update({x["i"]: x for x in new})
+        done += idx.size
+        bar.update(done)
+    return done
+
+
+def run_sweeps(cfgs: list[SweepConfig], out: str | Path, *,
+               cluster: ClusterSpec | Engine | None = None, force: bool = False,
+               limit: int | None = None, progress: bool = True) -> list[dict]:
+    """Run (or resume) several (plant, stabilizer) sweeps into ``out``; their result arrays.
+
+    Every results file is opened (and its header checked) before anything is computed. The
+    vectorised sweeps run here; the cases of all the others go to one :class:`Engine` session
+    (:mod:`pinwalk.studies.cluster`), their rows appended to their files as each task returns.
+
+    Args:
+        cfgs: the sweeps (distinct plant/stabilizer pairs). out: output directory (created).
+        cluster: where walk cases run — a :class:`ClusterSpec` (default: a local cluster of
+            this machine's cores) or an open :class:`Engine` to reuse.
+        force: discard stored results whose parameters differ (default: refuse).
+        limit: compute at most this many new cases per sweep, then stop (the rest on a rerun).
+        progress: progress bar and the Dask dashboard's address on stderr.
+
+    Returns:
+        per sweep a dict with ``config`` (the header), ``recovered``/``fell``/``applied``
+        arrays shaped (n_J, n_t) (NaN where not yet computed), ``n_computed`` (this call),
+        ``n_stored`` (reused from the file), ``complete``, ``compute_s``, ``cases_per_s``,
+        ``path``, ``engine`` (vector | dask | serial), ``workers``, ``walk_s_per_case``,
+        ``overhead_per_case_s`` and ``run`` (the engine's :class:`RunStats`, or None).
+    """
+    out = Path(out)
+    names = [(c.plant, c.stabilizer) for c in cfgs]
+    if len(set(names)) != len(names):
+        raise ParameterError(f"sweeps {names} repeat a plant/stabilizer pair; give each once")
+    opened = [_open_sweep(cfg, out, force, limit) for cfg in cfgs]
+    files = {}
+    stats = None
+    try:
+        vec = [o for o in opened if o["cfg"].resolved_engine == "vector" and o["todo"]]
+        for o in vec:
+            t0 = time.perf_counter()
+            with open(o["path"], "a", encoding="utf-8") as f, \
+                    Progress(len(o["todo"]), f"sweep {o['cfg'].plant}/{o['cfg'].stabilizer}",
+                             enabled=progress) as bar:
+                _run_vector(o, f, bar, 0)
+            o["compute_s"] = time.perf_counter() - t0
+        walks = [o for o in opened if o["cfg"].resolved_engine == "walk" and o["todo"]]
+        if walks:
+            jobs = []
+            for o in walks:
+                f = files[o["path"]] = open(o["path"], "a", encoding="utf-8")  # noqa: SIM115
+                J, T = o["J"], o["T"]
+                jobs.append(Job(walk_cases, o["cfg"],
+                                [(i, float(J[i]), float(T[i])) for i in o["todo"]],
+                                partial(_store_rows, f, o["rows"]), name=o["cfg"].stabilizer))
+            plants = sorted({o["cfg"].plant for o in walks})
+            label = f"sweep {'/'.join(plants)} ({', '.join(j.name for j in jobs)})"
+            if isinstance(cluster, Engine):
+                stats = cluster.run(jobs, label=label, progress=progress)
+            else:
+                with Engine(cluster or ClusterSpec(), verbose=progress) as eng:
+                    stats = eng.run(jobs, label=label, progress=progress)
+            for k, o in enumerate(walks):
+                o["stats_k"] = k
+    finally:
+        for f in files.values():
+            f.close()
+    return [_sweep_result(o, stats) for o in opened]
+
+
+def _store_rows(f, rows: dict, new: list[dict]) -> None:
+    """Sink of the engine: append a task's rows to the results file, keep them in memory."""
+    _append(f, new)
+    rows.update({x["i"]: x for x in new})
+
+
+def _sweep_result(o: dict, stats: RunStats | None) -> dict:
+    cfg, rows, J = o["cfg"], o["rows"], o["J"]
     shape = (cfg.grid.n_J, cfg.grid.n_t)
     arrs = {k: np.full(J.size, np.nan) for k in ("recovered", "fell", "applied")}
     for i, r in rows.items():
@@ -565,11 +607,41 @@ def run_sweep(cfg: SweepConfig, out: str | Path, *, workers: int = 2, force: boo
             for k in arrs:
                 v = r.get(k)
                 arrs[k][i] = np.nan if v is None else float(v)
-    return {"config": header, **{k: v.reshape(shape) for k, v in arrs.items()},
-            "n_computed": len(todo), "n_stored": n_stored, "complete": len(rows) >= J.size,
-            "compute_s": compute_s,
-            "cases_per_s": len(todo) / compute_s if todo and compute_s > 0 else None,
-            "path": str(path)}
+    n = len(o["todo"])
+    res = {"config": cfg.header(), **{k: v.reshape(shape) for k, v in arrs.items()},
+           "n_computed": n, "n_stored": o["n_stored"], "complete": len(rows) >= J.size,
+           "path": str(o["path"]), "engine": cfg.resolved_engine, "workers": 1,
+           "compute_s": o.get("compute_s", 0.0), "walk_s_per_case": None,
+           "overhead_per_case_s": None, "run": None}
+    res["cases_per_s"] = n / res["compute_s"] if n and res["compute_s"] > 0 else None
+    if "stats_k" in o:
+        k = o["stats_k"]
+        job = stats.jobs[k]
+        rate = stats.job_rate(k)
+        res.update({"engine": stats.engine, "workers": stats.workers, "cases_per_s": rate,
+                    "compute_s": n / rate if rate else stats.wall_s,
+                    "walk_s_per_case": job["walk_s"] / job["cases"] if job["cases"] else None,
+                    "overhead_per_case_s": stats.overhead_per_case_s,
+                    "run": stats.as_dict()})
+    return res
+
+
+def run_sweep(cfg: SweepConfig, out: str | Path, **kwargs) -> dict:
+    """Run (or resume) one (plant, stabilizer) sweep into ``out`` (:func:`run_sweeps`)."""
+    return run_sweeps([cfg], out, **kwargs)[0]
+
+
+def map_codes(run: dict) -> list[str]:
+    """The map as text, one string per impulse (rows: ``grid.impulses``; characters: push
+    times): ``R`` recovered, ``N`` not recovered (no fall), ``F`` fell, ``-`` push not (fully)
+    applied, ``?`` not computed — the categories of :func:`plot_map`."""
+    rec, fell, app = run["recovered"], run["fell"], run["applied"]
+    code = np.full(rec.shape, "?", dtype="<U1")
+    code[rec == 1] = "R"
+    code[(rec == 0) & (fell == 0)] = "N"
+    code[fell == 1] = "F"
+    code[app < 1.0 - 1e-9] = "-"
+    return ["".join(r) for r in code]
 
 
 # -- analysis -------------------------------------------------------------------------------
@@ -648,24 +720,19 @@ def capture_bounds(cfg: SweepConfig, n_steps=(1, 2, math.inf)) -> dict:
     return out
 
 
-def plot_map(run: dict, cfg: SweepConfig, path: Path, bounds: dict | None = None) -> Path:
-    """Heat map: x push time in the step [s], y impulse [N·s]; recovered / not recovered /
-    fell / push not applied; the capturability bounds as lines when given."""
-    # lazy: matplotlib only when a map is drawn
-    import matplotlib
+_MAP_COLOURS = ("#4caf50", "#ff9800", "#d32f2f", "#bdbdbd")
+_MAP_LABELS = ("recovered", "not recovered", "fell", "push not (fully) applied")
 
-    matplotlib.use("Agg")
+
+def _draw_map(ax, run: dict, cfg: SweepConfig, bounds: dict | None = None) -> None:
+    """One map on ``ax``: the :func:`map_codes` categories over push time × impulse, the
+    capturability bounds as lines when given."""
     # lazy: matplotlib only when a map is drawn
-    import matplotlib.pyplot as plt
     from matplotlib.colors import ListedColormap
 
     g = cfg.grid
-    code = np.full(run["recovered"].shape, np.nan)
-    code[run["recovered"] == 1] = 0
-    code[(run["recovered"] == 0) & (run["fell"] == 0)] = 1
-    code[run["fell"] == 1] = 2
-    code[run["applied"] < 1.0 - 1e-9] = 3
-    cmap = ListedColormap(["#4caf50", "#ff9800", "#d32f2f", "#bdbdbd"])
+    value = {"R": 0.0, "N": 1.0, "F": 2.0, "-": 3.0, "?": np.nan}
+    code = np.array([[value[c] for c in row] for row in map_codes(run)])
 
     def edges(v):
         if v.size == 1:
@@ -673,9 +740,8 @@ def plot_map(run: dict, cfg: SweepConfig, path: Path, bounds: dict | None = None
         d = np.diff(v)
         return np.concatenate([[v[0] - d[0] / 2], v[:-1] + d / 2, [v[-1] + d[-1] / 2]])
 
-    fig, ax = plt.subplots(figsize=(7, 5), dpi=110)
-    ax.pcolormesh(edges(g.times), edges(g.impulses), code, cmap=cmap, vmin=-0.5, vmax=3.5,
-                  shading="flat")
+    ax.pcolormesh(edges(g.times), edges(g.impulses), code, cmap=ListedColormap(_MAP_COLOURS),
+                  vmin=-0.5, vmax=3.5, shading="flat")
     if bounds:
         styles = {"1": ":", "2": "--", "inf": "-"}
         for key, ls in styles.items():
@@ -685,13 +751,33 @@ def plot_map(run: dict, cfg: SweepConfig, path: Path, bounds: dict | None = None
                 ax.plot(bounds["t0_s"], b["forward_Ns"], "k" + ls, lw=1.2, label=lab)
                 ax.plot(bounds["t0_s"], b["backward_Ns"], "k" + ls, lw=1.2)
         ax.set_ylim(g.J_min - 1e-9, g.J_max + 1e-9)
-        ax.legend(loc="lower right", fontsize=7)
+
+
+def _category_handles():
     # lazy: matplotlib only when a map is drawn
     from matplotlib.patches import Patch
 
-    handles = [Patch(color=c, label=t) for c, t in zip(cmap.colors, (
-        "recovered", "not recovered", "fell", "push not (fully) applied"), strict=True)]
-    leg = ax.legend(handles=handles, loc="upper right", fontsize=7)
+    return [Patch(color=c, label=t) for c, t in zip(_MAP_COLOURS, _MAP_LABELS, strict=True)]
+
+
+def _pyplot():
+    # lazy: matplotlib only when a map is drawn
+    import matplotlib
+
+    matplotlib.use("Agg")
+    # lazy: matplotlib only when a map is drawn
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_map(run: dict, cfg: SweepConfig, path: Path, bounds: dict | None = None) -> Path:
+    """Heat map: x push time in the step [s], y impulse [N·s]; recovered / not recovered /
+    fell / push not applied; the capturability bounds as lines when given."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 5), dpi=110)
+    _draw_map(ax, run, cfg, bounds)
+    leg = ax.legend(handles=_category_handles(), loc="upper right", fontsize=7)
     if bounds:
         ax.add_artist(leg)
         ax.legend(loc="lower right", fontsize=7)
@@ -705,12 +791,49 @@ def plot_map(run: dict, cfg: SweepConfig, path: Path, bounds: dict | None = None
     return path
 
 
+def plot_maps(runs: list[dict], cfgs: list[SweepConfig], path: Path,
+              title: str | None = None) -> Path:
+    """The maps of several sweeps of one grid side by side (shared axes, one legend)."""
+    plt = _pyplot()
+    n = len(runs)
+    ncols = min(n, 4)
+    nrows = math.ceil(n / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(3.0 * ncols + 0.4, 2.7 * nrows + 0.9),
+                             dpi=110, sharex=True, sharey=True, squeeze=False)
+    for k, ax in enumerate(axes.flat):
+        if k >= n:
+            ax.set_axis_off()
+            continue
+        _draw_map(ax, runs[k], cfgs[k])
+        ax.set_title(cfgs[k].stabilizer, fontsize=9)
+        if k % ncols == 0:
+            ax.set_ylabel("impulse [N·s]")
+        if k // ncols == nrows - 1 or k + ncols >= n:
+            ax.set_xlabel(f"push start in step {cfgs[k].push_step} [s]")
+            ax.xaxis.set_tick_params(labelbottom=True)
+    c = cfgs[0]
+    fig.legend(handles=_category_handles(), loc="lower right", fontsize=8,
+               bbox_to_anchor=(0.98, 0.04) if n % ncols else (0.98, 0.0),
+               ncol=1 if n % ncols else 4)
+    fig.suptitle(title or f"push recovery on {c.plant}: {c.n_steps} steps, "
+                 f"{c.duration_s * 1e3:g} ms pulse in step {c.push_step}", fontsize=10)
+    fig.tight_layout(rect=(0, 0.04 if not n % ncols else 0, 1, 1))
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 def sweep(plant: str, stabilizers: list[str], out: str | Path, *, grid: Grid | None = None,
-          workers: int = 2, force: bool = False, progress: bool = True, plots: bool = True,
-          limit: int | None = None, **cfg_kw) -> dict:
-    """Sweep each stabilizer on ``plant``; write JSONL, PNG maps and ``summary.json`` in
-    ``out``; return the summary table ``{"plant/stabilizer": {...}}``."""
+          cluster: ClusterSpec | Engine | None = None, force: bool = False,
+          progress: bool = True, plots: bool = True, limit: int | None = None,
+          **cfg_kw) -> dict:
+    """Sweep each stabilizer on ``plant``; write JSONL, PNG maps (one per stabilizer and, for
+    several, ``<plant>__maps.png`` with all of them) and ``summary.json`` in ``out``; return
+    the summary table ``{"plant/stabilizer": {...}}`` (with the map as :func:`map_codes`).
+    Walk cases run on ``cluster`` (:func:`run_sweeps`)."""
     out = Path(out)
+    stabilizers = list(dict.fromkeys(stabilizers))
     cfgs = [SweepConfig(plant=plant, stabilizer=s, grid=grid or Grid(), **cfg_kw)
             for s in stabilizers]                      # validate everything before running
     summary_path = out / "summary.json"
@@ -720,13 +843,18 @@ def sweep(plant: str, stabilizers: list[str], out: str | Path, *, grid: Grid | N
             table = json.loads(summary_path.read_text())
         except (OSError, json.JSONDecodeError):
             table = {}
+    runs = run_sweeps(cfgs, out, cluster=cluster, force=force, limit=limit, progress=progress)
     new = {}
-    for cfg in cfgs:
-        run = run_sweep(cfg, out, workers=workers, force=force, limit=limit,
-                        progress=progress)
+    for cfg, run in zip(cfgs, runs, strict=True):
         row = summarize(run, cfg.grid)
-        row.update({"plant": cfg.plant, "stabilizer": cfg.stabilizer,
-                    "engine": cfg.resolved_engine, "results": run["path"]})
+        row.update({"plant": cfg.plant, "stabilizer": cfg.stabilizer, "engine": run["engine"],
+                    "workers": run["workers"], "walk_s_per_case": run["walk_s_per_case"],
+                    "overhead_per_case_s": run["overhead_per_case_s"], "run": run["run"],
+                    "results": run["path"], "grid": str(cfg.grid),
+                    "map": {"impulses_Ns": cfg.grid.impulses.tolist(),
+                            "t0_s": cfg.grid.times.tolist(), "rows": map_codes(run),
+                            "legend": dict(zip("RNF-?", (*_MAP_LABELS, "not computed"),
+                                               strict=True))}})
         bounds = None
         if cfg.plant in VECTOR_PLANTS:
             bounds = capture_bounds(cfg)
@@ -739,6 +867,10 @@ def sweep(plant: str, stabilizers: list[str], out: str | Path, *, grid: Grid | N
             row["map_png"] = str(plot_map(run, cfg, out / f"{cfg.plant}__{cfg.stabilizer}.png",
                                           bounds))
         new[f"{cfg.plant}/{cfg.stabilizer}"] = row
+    if plots and len(cfgs) > 1 and all(r["complete"] for r in runs):
+        both = str(plot_maps(runs, cfgs, out / f"{plant}__maps.png"))
+        for row in new.values():
+            row["maps_png"] = both
     table.update(new)
     out.mkdir(parents=True, exist_ok=True)
     tmp = summary_path.with_suffix(".json.tmp")
@@ -768,14 +900,23 @@ def _parse_stabilizers(text: str) -> list[str]:
     return names
 
 
+#: ``pinwalk sweep --engine``: auto (vectorised where possible, else Dask), vector, dask, or
+#: serial (every walk in this process, no Dask: the reference and a debugging aid)
+CLI_ENGINES = ("auto", "vector", "dask", "serial")
+
+
 def cmd_sweep(args) -> int:
     """``pinwalk sweep``: returns the exit code; bad input raises ParameterError."""
     names = _parse_stabilizers(args.stabilizer)
     grid = Grid.parse(args.grid)
-    table = sweep(args.plant, names, args.out, grid=grid, workers=args.workers,
+    engine = check_choice("--engine", args.engine, CLI_ENGINES)
+    cluster = ClusterSpec(workers=args.workers, scheduler=args.scheduler, batch=args.batch,
+                          in_process=engine == "serial")
+    table = sweep(args.plant, names, args.out, grid=grid, cluster=cluster,
                   force=args.force, progress=not args.json, n_steps=args.steps,
                   push_step=args.push_step, duration_s=args.duration, init=args.init,
-                  replan=args.replan, engine=args.engine)
+                  replan=args.replan,
+                  engine={"dask": "walk", "serial": "walk"}.get(engine, engine))
     if args.json:
         print_json(table)
         return 0
@@ -791,5 +932,12 @@ def cmd_sweep(args) -> int:
               f"{f(row['max_backward_Ns']):>9} {f(row['max_forward_Ns_best_t']):>9} "
               f"{f(row['max_backward_Ns_best_t']):>9} "
               f"{f'{cps:.3g}' if cps else 'resumed':>10}")
+    run = next((r["run"] for r in table.values() if r.get("run")), None)
+    if run and run["cases"]:
+        print(f"{run['engine']}: {run['workers']} worker{'s' if run['workers'] > 1 else ''}, "
+              f"{run['cases']} walks in "
+              f"{run['wall_s']:.1f} s ({run['cases_per_s']:.3g} cases/s, start-up "
+              f"{run['startup_s']:.1f} s); overhead {1e3 * run['overhead_per_case_s']:.1f} "
+              f"ms per case ({100 * run['overhead_fraction']:.1f} % of a walk)")
     print(f"(max tolerated impulse at the worst / best push time; results in {args.out})")
     return 0
