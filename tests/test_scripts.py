@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
-NAMES = ("walk", "push_recovery", "compare_models", "thesis_figures")
+NAMES = ("walk", "push_recovery", "compare_models", "thesis_figures", "push_campaign")
 
 
 def _run(name: str, *args: str, cwd=None) -> subprocess.CompletedProcess:

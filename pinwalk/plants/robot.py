@@ -38,13 +38,15 @@ from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyControl
 from pinwalk.params import WalkerParams
 from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
 
-__all__ = ["RobotPlantParams", "RobotPlant"]
+__all__ = ["QP_STATUS_CODES", "RobotPlantParams", "RobotPlant"]
 
 _OTHER = {"left": "right", "right": "left"}
 _NAN3 = np.full(3, math.nan)
 _NAN3.flags.writeable = False  # shared by every measurement without a swing reference
 _STATUS_CODE = {"solved": 0, "max_iter": 1, "primal_infeasible": 2, "dual_infeasible": 3,
                 "closest_primal_feasible": 4, "not_run": 5, "solved_without_torque_limits": 6}
+#: QP status name -> the code of the logged ``qp_status`` signal (9: another status; -1: no tick)
+QP_STATUS_CODES = _STATUS_CODE
 
 
 @dataclass(frozen=True)

@@ -156,14 +156,18 @@ def _push(spec: WalkSpec, plant: Plant) -> PushSpec | None:
     return PushSpec(ratio=spec.push_ratio, step=spec.push_step)
 
 
-def prepare(spec: WalkSpec):
-    """(plant, stabilizer, initial state, push) of ``spec``; raises ParameterError."""
+def prepare(spec: WalkSpec, robot=None):
+    """(plant, stabilizer, initial state, push) of ``spec``; raises ParameterError.
+
+    ``robot``: an already loaded :class:`~pinwalk.multibody.model.Robot` of ``spec.robot`` to
+    build the robot plant on (studies that walk many cases load it once per process)."""
     spec.validate()
     walker, limits, cycle = spec.walker, spec.limits, Cycle()
     plant_kw = {}
     if spec.plant == "robot" and spec.robot != "seven_link":
-        robot = load_robot(spec.robot)
+        robot = robot or load_robot(spec.robot)
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
+    if spec.plant == "robot" and robot is not None:
         plant_kw["robot"] = robot
     stab = make_stabilizer(spec.stabilizer, cycle=cycle, walker=walker, limits=limits,
                            replan=spec.replan_mode)

@@ -41,6 +41,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from functools import partial
@@ -912,8 +913,8 @@ def cmd_sweep(args) -> int:
     engine = check_choice("--engine", args.engine, CLI_ENGINES)
     cluster = ClusterSpec(workers=args.workers, scheduler=args.scheduler, batch=args.batch,
                           in_process=engine == "serial")
-    table = sweep(args.plant, names, args.out, grid=grid, cluster=cluster,
-                  force=args.force, progress=not args.json, n_steps=args.steps,
+    table = sweep(args.plant, names, args.out, grid=grid, cluster=cluster, force=args.force,
+                  progress=not args.json or sys.stderr.isatty(), n_steps=args.steps,
                   push_step=args.push_step, duration_s=args.duration, init=args.init,
                   replan=args.replan,
                   engine={"dask": "walk", "serial": "walk"}.get(engine, engine))

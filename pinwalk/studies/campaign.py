@@ -1,0 +1,307 @@
+"""The push campaign of the physical-validity issue: random pushed robot walks, checked.
+
+A campaign is ``cases`` walks of the multibody robot (``pinwalk walk --plant robot``: standing
+start, the stabilizer's default replanning), case ``i`` drawn from the seeded generator
+``numpy.random.default_rng([seed, i])`` — so a case does not depend on how many there are, and
+a longer campaign extends a shorter one: a stabilizer (uniform over ``stabilizers``), a push
+ratio (uniform in [0, ``push_ratio_max``] times the mass-scaled Table 3-2 impulse, as
+``pinwalk walk --push``), a push step (uniform integer in [``push_step_min``,
+``push_step_max``]) and a push start in that step (uniform in [0, ``push_t_max_s``] s).
+
+Each walk logs every tick, and :func:`check_walk` reports, from that log and the robot's URDF
+limits (``Robot.q_min``, ``q_max``, ``v_max``; DESIGN §1.2):
+
+* ticks with a joint more than ``q_tol_rad`` outside its position range, or more than
+  ``v_tol`` (a fraction) above its velocity limit, per joint, and the worst excess;
+* QP fallback ticks by solver status (the ``qp_status`` / ``qp_fallback`` signals of
+  :class:`~pinwalk.plants.robot.RobotPlant`);
+* the outcome: recovered, not recovered, fell — with the fall's cause — or a numerical
+  failure (:func:`fall_kind`).
+
+Results are resumable: one JSONL line per case in ``<out>/campaign.jsonl`` after a header with
+every parameter (the sweep's store, :mod:`pinwalk.studies.sweep`); the walks run on the Dask
+engine (:mod:`pinwalk.studies.cluster`); :func:`report` sums them up (``report.json``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, replace
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+from pinwalk.errors import ParameterError, check_choice, check_range
+from pinwalk.gait import walk
+from pinwalk.multibody.catalogue import ROBOTS
+from pinwalk.multibody.model import ACTUATED_JOINTS, load_robot
+from pinwalk.output.files import write_json
+from pinwalk.plants.robot import QP_STATUS_CODES
+from pinwalk.stabilizers import STABILIZERS
+from pinwalk.studies.cluster import ClusterSpec, Engine, Job, worker_cache
+from pinwalk.studies.runner import WalkSpec, prepare
+from pinwalk.studies.sweep import _append, _open_results
+
+__all__ = ["CampaignConfig", "CaseDraw", "campaign_cases", "check_walk", "fall_kind",
+           "run_campaign", "report", "GOALS", "PHYSICAL_FALLS", "FORMAT_VERSION"]
+
+FORMAT_VERSION = 1
+#: fall kinds that are a body on the ground (DESIGN §1.2); the others are not physical causes
+PHYSICAL_FALLS = ("body_on_ground", "pelvis_low")
+_STATUS_NAME = {v: k for k, v in QP_STATUS_CODES.items()} | {9: "other", -1: "no_tick"}
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """Everything that determines a campaign's cases and checks (module docstring).
+
+    Attributes:
+        seed: generator seed, 0…2^63−1. cases: number of walks, 1…10^6.
+        stabilizers: the stabilizers drawn from (:data:`pinwalk.stabilizers.STABILIZERS`).
+        push_ratio_max: largest push ratio, (0, 1000] (Table 3-2 impulse multiples).
+        push_step_min, push_step_max: range of the push step, 1 ≤ min ≤ max < steps.
+        push_t_max_s: latest push start in the step [s], [0, 10].
+        steps: steps per walk, 2…10000. robot: robot of the catalogue. dt: tick [s].
+        q_tol_rad: a tick counts as outside a position limit beyond this [rad], [0, 1].
+        v_tol: ... and above a velocity limit by more than this fraction, [0, 10].
+    """
+
+    seed: int = 0
+    cases: int = 300
+    stabilizers: tuple[str, ...] = tuple(STABILIZERS)
+    push_ratio_max: float = 2.0
+    push_step_min: int = 2
+    push_step_max: int = 10
+    push_t_max_s: float = 0.35
+    steps: int = 20
+    robot: str = "seven_link"
+    dt: float = 1e-3
+    q_tol_rad: float = 1e-3
+    v_tol: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name, lo, hi in (("seed", 0, 2**63 - 1), ("cases", 1, 10**6), ("steps", 2, 10000),
+                             ("push_step_min", 1, 10000), ("push_step_max", 1, 10000)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+                raise ParameterError(f"{name} = {v!r} must be a whole number in [{lo}, {hi}]")
+        if not self.push_step_min <= self.push_step_max < self.steps:
+            raise ParameterError(f"push steps {self.push_step_min}..{self.push_step_max} must "
+                                 f"satisfy 1 <= min <= max < steps = {self.steps} (recovery "
+                                 "is judged after the push step)")
+        if not self.stabilizers:
+            raise ParameterError("stabilizers is empty; give at least one of "
+                                 f"{', '.join(STABILIZERS)}")
+        for s in self.stabilizers:
+            check_choice("stabilizer", s, STABILIZERS)
+        check_choice("robot", self.robot, ROBOTS)
+        check_range("push_ratio_max", self.push_ratio_max, 0.0, 1000.0, lo_open=True)
+        check_range("push_t_max_s", self.push_t_max_s, 0.0, 10.0, unit="s")
+        check_range("dt", self.dt, 1e-4, 1e-2, unit="s")
+        check_range("q_tol_rad", self.q_tol_rad, 0.0, 1.0, unit="rad")
+        check_range("v_tol", self.v_tol, 0.0, 10.0)
+
+    def header(self) -> dict:
+        """What determines the rows (not ``cases``: a longer campaign extends a shorter)."""
+        d = asdict(self)
+        del d["cases"]
+        d["stabilizers"] = list(self.stabilizers)
+        d["format"] = FORMAT_VERSION
+        return json.loads(json.dumps(d))
+
+    def draw(self, i: int) -> CaseDraw:
+        """Case ``i``: its own generator ``default_rng([seed, i])``."""
+        rng = np.random.default_rng([self.seed, int(i)])
+        return CaseDraw(i=int(i),
+                        stabilizer=self.stabilizers[int(rng.integers(len(self.stabilizers)))],
+                        push_ratio=float(rng.uniform(0.0, self.push_ratio_max)),
+                        push_step=int(rng.integers(self.push_step_min, self.push_step_max + 1)),
+                        push_t_s=float(rng.uniform(0.0, self.push_t_max_s)))
+
+
+@dataclass(frozen=True)
+class CaseDraw:
+    """One drawn case: index, stabilizer, push ratio, push step, push start in the step [s]."""
+
+    i: int
+    stabilizer: str
+    push_ratio: float
+    push_step: int
+    push_t_s: float
+
+
+# -- checks of one walk -------------------------------------------------------------------------
+def fall_kind(res) -> str | None:
+    """What ended a walk: None (it did not fall), ``numerical_failure`` (a non-finite or
+    blown-up state: not a fall), or the fall's cause — ``body_on_ground`` (a non-foot body
+    touched the ground), ``pelvis_low``, ``penetration``, ``diverged``, ``stalled``,
+    ``other``. A ``fall_kind`` given by the walk result itself wins."""
+    given = getattr(res, "fall_kind", None)
+    if given:
+        return str(given)
+    if getattr(res, "numerical_failure", False):
+        return "numerical_failure"
+    if not res.fell:
+        return None
+    reason = res.fall_reason or ""
+    if reason.startswith(("non-finite", "blow-up")):
+        return "numerical_failure"
+    if "touched the ground" in reason:
+        return "body_on_ground"
+    for prefix, kind in (("pelvis height", "pelvis_low"), ("diverged", "diverged"),
+                         ("stalled", "stalled")):
+        if reason.startswith(prefix):
+            return kind
+    return "penetration" if "penetrates" in reason else "other"
+
+
+def check_walk(res, robot, q_tol_rad: float = 1e-3, v_tol: float = 0.01) -> dict:
+    """Joint-limit and QP checks of a robot walk logged with ``record_signals=True``.
+
+    Returns ticks (logged), ticks outside a position limit by more than ``q_tol_rad`` and
+    above a velocity limit by more than ``v_tol`` (any joint; per joint), the worst position
+    excess [rad] and velocity ratio |v|/v_max, ticks with a non-finite state, and the QP
+    fallback ticks by status."""
+    sig = res.signals
+    q_all = np.asarray(sig["robot_q"], dtype=float)
+    v_all = np.asarray(sig["robot_v"], dtype=float)
+    finite = np.isfinite(q_all).all(axis=1) & np.isfinite(v_all).all(axis=1)
+    q = q_all[:, robot.actuated_q]
+    qf, vf = q[finite], v_all[finite][:, robot.actuated_v]
+    excess = np.maximum(robot.q_min - qf, qf - robot.q_max)        # > 0 outside [rad]
+    ratio = np.abs(vf) / robot.v_max
+    q_out, v_out = excess > q_tol_rad, ratio > 1.0 + v_tol
+    status = np.asarray(sig["qp_status"], dtype=int)
+    fb = np.asarray(sig["qp_fallback"], dtype=bool)
+    codes, counts = np.unique(status[fb], return_counts=True)
+    return {
+        "ticks": int(q.shape[0]), "nonfinite_ticks": int((~finite).sum()),
+        "q_limit_ticks": int(q_out.any(axis=1).sum()),
+        "v_limit_ticks": int(v_out.any(axis=1).sum()),
+        "q_limit_ticks_by_joint": {j: int(n) for j, n in zip(ACTUATED_JOINTS, q_out.sum(0),
+                                                             strict=True) if n},
+        "v_limit_ticks_by_joint": {j: int(n) for j, n in zip(ACTUATED_JOINTS, v_out.sum(0),
+                                                             strict=True) if n},
+        "q_excess_max_rad": float(max(excess.max(initial=-math.inf), 0.0)) if qf.size else 0.0,
+        "v_ratio_max": float(ratio.max(initial=0.0)),
+        "qp_fallbacks": {_STATUS_NAME.get(int(c), "other"): int(n)
+                         for c, n in zip(codes, counts, strict=True)},
+    }
+
+
+# -- the worker side ----------------------------------------------------------------------------
+def campaign_cases(cfg: CampaignConfig, indices: list[int]) -> list[dict]:
+    """Walk and check the cases ``indices``; one row per case (``walk_s``: its wall time,
+    ``cpu_s``: the CPU time of this process meanwhile — on a shared machine the two differ)."""
+    robot = worker_cache(("robot", cfg.robot), partial(load_robot, cfg.robot))
+    rows = []
+    for i in indices:
+        c = cfg.draw(i)
+        spec = WalkSpec(plant="robot", stabilizer=c.stabilizer, steps=cfg.steps,
+                        push_ratio=c.push_ratio, push_step=c.push_step, dt=cfg.dt,
+                        robot=cfg.robot)
+        plant, stab, init, push = prepare(spec, robot=robot)
+        if push is not None:
+            push = replace(push, t_start_s=c.push_t_s)
+        t0, c0 = time.perf_counter(), time.process_time()
+        res = walk(plant, stab, init, cfg.steps, push, record_signals=True)
+        walk_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
+        kind = fall_kind(res)
+        outcome = ("numerical_failure" if kind == "numerical_failure" else
+                   "fell" if kind else "recovered" if res.recovered else "not_recovered")
+        rows.append({**asdict(c), "outcome": outcome, "fall_kind": kind,
+                     "fall_reason": res.fall_reason, "fall_step": res.fall_step,
+                     "steps_done": len(res.completed_steps),
+                     "steps_to_recover": res.steps_to_recover,
+                     **check_walk(res, plant.robot, cfg.q_tol_rad, cfg.v_tol),
+                     "walk_s": walk_s, "cpu_s": cpu_s})
+    return rows
+
+
+# -- the client side ----------------------------------------------------------------------------
+def run_campaign(cfg: CampaignConfig, out: str | Path, *, cluster: ClusterSpec | Engine | None
+                 = None, force: bool = False, progress: bool = True) -> dict:
+    """Run (or resume) ``cfg`` into ``out``: missing cases only, rows appended as tasks finish;
+    writes and returns the :func:`report` (``report.json``)."""
+    out = Path(out)
+    path = out / "campaign.jsonl"
+    rows = _open_results(path, cfg.header(), force)
+    n_stored = len(rows)
+    todo = [i for i in range(cfg.cases) if i not in rows]
+    stats = None
+    if todo:
+        def sink(new: list[dict]) -> None:
+            _append(f, new)
+            rows.update({r["i"]: r for r in new})
+
+        with open(path, "a", encoding="utf-8") as f:
+            job = Job(campaign_cases, cfg, todo, sink, name="campaign")
+            label = f"campaign {cfg.robot} ({cfg.cases} cases)"
+            if isinstance(cluster, Engine):
+                stats = cluster.run([job], label=label, progress=progress)
+            else:
+                with Engine(cluster or ClusterSpec(), verbose=progress) as eng:
+                    stats = eng.run([job], label=label, progress=progress)
+    rep = report([rows[i] for i in sorted(rows) if i < cfg.cases], cfg)
+    rep.update({"n_stored": n_stored, "n_computed": len(todo), "results": str(path),
+                "engine": stats.as_dict() if stats else None})
+    write_json(out / "report.json", rep)
+    return rep
+
+
+#: the campaign's goals (issue 15, item 6), checked by :func:`report`
+GOALS = {"cases": ">= 300", "q_limit_ticks": "0", "v_limit_ticks": "0",
+         "numerical_failures": "0", "falls_without_physical_cause": "0"}
+
+
+def report(rows: list[dict], cfg: CampaignConfig) -> dict:
+    """Totals of a campaign's rows: outcomes (per stabilizer too), falls by cause, numerical
+    failures, limit ticks (and cases with any), QP fallbacks by status, wall and CPU time per
+    case, and :data:`GOALS` met or not."""
+    def total(key):
+        return int(sum(r[key] for r in rows))
+
+    def add(dicts):
+        out: dict = {}
+        for d in dicts:
+            for k, n in d.items():
+                out[k] = out.get(k, 0) + n
+        return dict(sorted(out.items()))
+
+    outcomes = add({r["outcome"]: 1} for r in rows)
+    by_stab = {s: add({r["outcome"]: 1} for r in rows if r["stabilizer"] == s)
+               for s in cfg.stabilizers}
+    falls = add({r["fall_kind"]: 1} for r in rows if r["outcome"] == "fell")
+    walk_s = np.array([r["walk_s"] for r in rows]) if rows else np.zeros(0)
+    cpu_s = np.array([r.get("cpu_s", math.nan) for r in rows]) if rows else np.zeros(0)
+    rep = {
+        "config": cfg.header(), "cases": len(rows), "complete": len(rows) >= cfg.cases,
+        "outcomes": outcomes, "outcomes_by_stabilizer": by_stab, "falls_by_cause": falls,
+        "numerical_failures": outcomes.get("numerical_failure", 0),
+        "falls_without_physical_cause": sum(n for k, n in falls.items()
+                                            if k not in PHYSICAL_FALLS),
+        "ticks": total("ticks") if rows else 0,
+        "q_limit_ticks": total("q_limit_ticks") if rows else 0,
+        "v_limit_ticks": total("v_limit_ticks") if rows else 0,
+        "cases_with_q_limit_ticks": sum(1 for r in rows if r["q_limit_ticks"]),
+        "cases_with_v_limit_ticks": sum(1 for r in rows if r["v_limit_ticks"]),
+        "q_limit_ticks_by_joint": add(r["q_limit_ticks_by_joint"] for r in rows),
+        "v_limit_ticks_by_joint": add(r["v_limit_ticks_by_joint"] for r in rows),
+        "q_excess_max_rad": max((r["q_excess_max_rad"] for r in rows), default=0.0),
+        "v_ratio_max": max((r["v_ratio_max"] for r in rows), default=0.0),
+        "qp_fallbacks_by_status": add(r["qp_fallbacks"] for r in rows),
+        "wall_s_per_case": {"mean": float(walk_s.mean()) if rows else None,
+                            "median": float(np.median(walk_s)) if rows else None,
+                            "max": float(walk_s.max()) if rows else None},
+        "cpu_s_per_case": {"mean": float(cpu_s.mean()) if rows else None,
+                           "median": float(np.median(cpu_s)) if rows else None},
+    }
+    rep["goals"] = {
+        "cases": {"value": rep["cases"], "goal": GOALS["cases"], "met": rep["cases"] >= 300},
+        **{k: {"value": rep[k], "goal": GOALS[k], "met": rep[k] == 0}
+           for k in ("q_limit_ticks", "v_limit_ticks", "numerical_failures",
+                     "falls_without_physical_cause")}}
+    return rep
