@@ -170,9 +170,12 @@ def test_walk_engine_on_swm_matches_vector_engine(tmp_path):
 
 def test_map_codes_categories():
     rec = np.array([[1.0, 0.0, 0.0, np.nan], [1.0, 0.0, 1.0, 0.0]])
-    fell = np.array([[0.0, 0.0, 1.0, np.nan], [0.0, 1.0, 0.0, 0.0]])
+    fell = np.array([[0.0, 0.0, 1.0, np.nan], [0.0, 1.0, 0.0, 1.0]])
     app = np.array([[1.0, 1.0, 1.0, np.nan], [0.4, 1.0, 1.0, 1.0]])
-    assert map_codes({"recovered": rec, "fell": fell, "applied": app}) == ["RNF?", "-FRN"]
+    num = np.array([[0.0, 0.0, 0.0, np.nan], [0.0, 0.0, 0.0, 1.0]])
+    run = {"recovered": rec, "fell": fell, "applied": app}
+    assert map_codes(run) == ["RNF?", "-FRF"]
+    assert map_codes({**run, "numerical": num}) == ["RNF?", "-FRX"]
 
 
 def test_sweep_writes_maps_and_summary(tmp_path):

@@ -16,7 +16,7 @@ limits (``Robot.q_min``, ``q_max``, ``v_max``; DESIGN §1.2):
 * QP fallback ticks by solver status (the ``qp_status`` / ``qp_fallback`` signals of
   :class:`~pinwalk.plants.robot.RobotPlant`);
 * the outcome: recovered, not recovered, fell — with the fall's cause — or a numerical
-  failure (:func:`fall_kind`).
+  failure (:func:`pinwalk.studies.sweep.fall_kind`).
 
 Results are resumable: one JSONL line per case in ``<out>/campaign.jsonl`` after a header with
 every parameter (the sweep's store, :mod:`pinwalk.studies.sweep`); the walks run on the Dask
@@ -43,7 +43,7 @@ from pinwalk.plants.robot import QP_STATUS_CODES
 from pinwalk.stabilizers import STABILIZERS
 from pinwalk.studies.cluster import ClusterSpec, Engine, Job, worker_cache
 from pinwalk.studies.runner import WalkSpec, prepare
-from pinwalk.studies.sweep import _append, _open_results
+from pinwalk.studies.sweep import NUMERICAL_FAILURE, _append, _open_results, fall_kind
 
 __all__ = ["CampaignConfig", "CaseDraw", "campaign_cases", "check_walk", "fall_kind",
            "run_campaign", "report", "GOALS", "PHYSICAL_FALLS", "FORMAT_VERSION"]
@@ -134,30 +134,6 @@ class CaseDraw:
 
 
 # -- checks of one walk -------------------------------------------------------------------------
-def fall_kind(res) -> str | None:
-    """What ended a walk: None (it did not fall), ``numerical_failure`` (a non-finite or
-    blown-up state: not a fall), or the fall's cause — ``body_on_ground`` (a non-foot body
-    touched the ground), ``pelvis_low``, ``penetration``, ``diverged``, ``stalled``,
-    ``other``. A ``fall_kind`` given by the walk result itself wins."""
-    given = getattr(res, "fall_kind", None)
-    if given:
-        return str(given)
-    if getattr(res, "numerical_failure", False):
-        return "numerical_failure"
-    if not res.fell:
-        return None
-    reason = res.fall_reason or ""
-    if reason.startswith(("non-finite", "blow-up")):
-        return "numerical_failure"
-    if "touched the ground" in reason:
-        return "body_on_ground"
-    for prefix, kind in (("pelvis height", "pelvis_low"), ("diverged", "diverged"),
-                         ("stalled", "stalled")):
-        if reason.startswith(prefix):
-            return kind
-    return "penetration" if "penetrates" in reason else "other"
-
-
 def check_walk(res, robot, q_tol_rad: float = 1e-3, v_tol: float = 0.01) -> dict:
     """Joint-limit and QP checks of a robot walk logged with ``record_signals=True``.
 
@@ -210,7 +186,7 @@ def campaign_cases(cfg: CampaignConfig, indices: list[int]) -> list[dict]:
         res = walk(plant, stab, init, cfg.steps, push, record_signals=True)
         walk_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
         kind = fall_kind(res)
-        outcome = ("numerical_failure" if kind == "numerical_failure" else
+        outcome = (NUMERICAL_FAILURE if kind == NUMERICAL_FAILURE else
                    "fell" if kind else "recovered" if res.recovered else "not_recovered")
         rows.append({**asdict(c), "outcome": outcome, "fall_kind": kind,
                      "fall_reason": res.fall_reason, "fall_step": res.fall_step,

@@ -64,7 +64,8 @@ from pinwalk.studies.cluster import ClusterSpec, Engine, Job, RunStats, worker_c
 from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
 
 __all__ = ["Grid", "SweepConfig", "decide_batch", "simulate_swm_batch", "run_sweep",
-           "run_sweeps", "walk_cases", "map_codes", "plot_maps", "sweep", "summarize",
+           "run_sweeps", "walk_cases", "fall_kind", "reason_kind", "map_codes", "plot_maps",
+           "sweep", "summarize", "NUMERICAL_FAILURE",
            "CLI_ENGINES", "VECTOR_STABILIZERS", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 1
@@ -418,15 +419,49 @@ def _robot_model():
     return load_robot()
 
 
+#: the fall kind of a walk that ended in a non-finite or blown-up state (not a fall)
+NUMERICAL_FAILURE = "numerical_failure"
+
+
+def reason_kind(reason: str | None) -> str | None:
+    """The kind of a fall from its reason string (the simulator's and ``gait.walk``'s
+    wording): ``numerical_failure`` (non-finite or blown-up state), ``body_on_ground`` (a
+    non-foot body touched the ground), ``pelvis_low``, ``penetration``, ``diverged``,
+    ``stalled``, or ``other``; None without a reason."""
+    if not reason:
+        return None
+    if reason.startswith(("non-finite", "blow-up")):
+        return NUMERICAL_FAILURE
+    if "touched the ground" in reason:
+        return "body_on_ground"
+    for prefix, kind in (("pelvis height", "pelvis_low"), ("diverged", "diverged"),
+                         ("stalled", "stalled")):
+        if reason.startswith(prefix):
+            return kind
+    return "penetration" if "penetrates" in reason else "other"
+
+
+def fall_kind(res) -> str | None:
+    """What ended a walk: None (no fall), ``numerical_failure`` (not a fall, a failure of the
+    numerics) or the fall's cause (:func:`reason_kind`). A ``fall_kind`` or
+    ``numerical_failure`` the walk result carries itself wins over its reason's wording."""
+    given = getattr(res, "fall_kind", None)
+    if given:
+        return str(given)
+    if getattr(res, "numerical_failure", False):
+        return NUMERICAL_FAILURE
+    return reason_kind(res.fall_reason) if res.fell else None
+
+
 def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[dict]:
     """Run :func:`pinwalk.gait.walk` for each (index, J, t0); one result row per case.
 
     Each case walks a plant and a stabilizer of its own (the robot plant built on the model
     this worker loaded once), so a row does not depend on the cases run before it. The row:
     index, impulse [N·s], push time [s], verdict (``recovered``, ``fell``, ``fall_reason``,
-    ``steps_to_recover``), the fraction of the pulse applied and ``q_last_m``, the divergent
-    component q_{n,0} [m] of the last step started (what the verdict is judged on; it pins the
-    whole trajectory to the last bit)."""
+    :func:`fall_kind`, ``steps_to_recover``), the fraction of the pulse applied and
+    ``q_last_m``, the divergent component q_{n,0} [m] of the last step started (what the
+    verdict is judged on; it pins the whole trajectory to the last bit)."""
     init = cfg.initial_state()
     kw = {"robot": worker_cache(("robot", "seven_link"), _robot_model)} \
         if cfg.plant == "robot" else {}
@@ -445,7 +480,7 @@ def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[
         out.append({"i": int(i), "J": float(J), "t0": float(t0),
                     "recovered": bool(res.recovered), "fell": bool(res.fell),
                     "applied": applied, "fall_reason": res.fall_reason,
-                    "steps_to_recover": res.steps_to_recover,
+                    "fall_kind": fall_kind(res), "steps_to_recover": res.steps_to_recover,
                     "q_last_m": float(res.steps[-1].q0) if res.steps else math.nan})
     return out
 
@@ -547,8 +582,9 @@ def run_sweeps(cfgs: list[SweepConfig], out: str | Path, *,
         progress: progress bar and the Dask dashboard's address on stderr.
 
     Returns:
-        per sweep a dict with ``config`` (the header), ``recovered``/``fell``/``applied``
-        arrays shaped (n_J, n_t) (NaN where not yet computed), ``n_computed`` (this call),
+        per sweep a dict with ``config`` (the header), ``recovered``/``fell``/``applied``/
+        ``numerical`` (the fall was a numerical failure) arrays shaped (n_J, n_t) (NaN where
+        not yet computed), ``n_computed`` (this call),
         ``n_stored`` (reused from the file), ``complete``, ``compute_s``, ``cases_per_s``,
         ``path``, ``engine`` (vector | dask | serial), ``workers``, ``walk_s_per_case``,
         ``overhead_per_case_s`` and ``run`` (the engine's :class:`RunStats`, or None).
@@ -590,7 +626,11 @@ def run_sweeps(cfgs: list[SweepConfig], out: str | Path, *,
     finally:
         for f in files.values():
             f.close()
-    return [_sweep_result(o, stats) for o in opened]
+    if isinstance(cluster, Engine):
+        walk_engine = cluster.name
+    else:
+        walk_engine = "serial" if cluster is not None and cluster.in_process else "dask"
+    return [_sweep_result(o, stats, walk_engine) for o in opened]
 
 
 def _store_rows(f, rows: dict, new: list[dict]) -> None:
@@ -599,19 +639,23 @@ def _store_rows(f, rows: dict, new: list[dict]) -> None:
     rows.update({x["i"]: x for x in new})
 
 
-def _sweep_result(o: dict, stats: RunStats | None) -> dict:
+def _sweep_result(o: dict, stats: RunStats | None, walk_engine: str) -> dict:
     cfg, rows, J = o["cfg"], o["rows"], o["J"]
     shape = (cfg.grid.n_J, cfg.grid.n_t)
-    arrs = {k: np.full(J.size, np.nan) for k in ("recovered", "fell", "applied")}
+    arrs = {k: np.full(J.size, np.nan) for k in ("recovered", "fell", "applied", "numerical")}
     for i, r in rows.items():
         if 0 <= i < J.size:
-            for k in arrs:
+            for k in ("recovered", "fell", "applied"):
                 v = r.get(k)
                 arrs[k][i] = np.nan if v is None else float(v)
+            kind = r.get("fall_kind") or (reason_kind(r.get("fall_reason"))
+                                          if r.get("fell") else None)
+            arrs["numerical"][i] = float(kind == NUMERICAL_FAILURE)
     n = len(o["todo"])
     res = {"config": cfg.header(), **{k: v.reshape(shape) for k, v in arrs.items()},
            "n_computed": n, "n_stored": o["n_stored"], "complete": len(rows) >= J.size,
-           "path": str(o["path"]), "engine": cfg.resolved_engine, "workers": 1,
+           "path": str(o["path"]),
+           "engine": "vector" if cfg.resolved_engine == "vector" else walk_engine, "workers": 1,
            "compute_s": o.get("compute_s", 0.0), "walk_s_per_case": None,
            "overhead_per_case_s": None, "run": None}
     res["cases_per_s"] = n / res["compute_s"] if n and res["compute_s"] > 0 else None
@@ -634,13 +678,16 @@ def run_sweep(cfg: SweepConfig, out: str | Path, **kwargs) -> dict:
 
 def map_codes(run: dict) -> list[str]:
     """The map as text, one string per impulse (rows: ``grid.impulses``; characters: push
-    times): ``R`` recovered, ``N`` not recovered (no fall), ``F`` fell, ``-`` push not (fully)
+    times): ``R`` recovered, ``N`` not recovered (no fall), ``F`` fell, ``X`` numerical
+    failure (a blown-up or non-finite state, :func:`fall_kind`), ``-`` push not (fully)
     applied, ``?`` not computed — the categories of :func:`plot_map`."""
     rec, fell, app = run["recovered"], run["fell"], run["applied"]
+    num = run.get("numerical", np.zeros_like(rec))
     code = np.full(rec.shape, "?", dtype="<U1")
     code[rec == 1] = "R"
     code[(rec == 0) & (fell == 0)] = "N"
     code[fell == 1] = "F"
+    code[(fell == 1) & (num == 1)] = "X"
     code[app < 1.0 - 1e-9] = "-"
     return ["".join(r) for r in code]
 
@@ -721,8 +768,14 @@ def capture_bounds(cfg: SweepConfig, n_steps=(1, 2, math.inf)) -> dict:
     return out
 
 
-_MAP_COLOURS = ("#4caf50", "#ff9800", "#d32f2f", "#bdbdbd")
-_MAP_LABELS = ("recovered", "not recovered", "fell", "push not (fully) applied")
+#: map categories (:func:`map_codes`), their colours and legend labels
+_MAP_CODES = "RNFX-"
+_MAP_COLOURS = ("#4caf50", "#ff9800", "#d32f2f", "#7b1fa2", "#bdbdbd")
+_TITLES = {"s1": "S1 (CoP)", "s2": "S2 (step length)", "s3": "S3 (step time)",
+           "s4": "S4 (length + time)", "optimal": "optimal (Ch. 4)",
+           "capture_point": "capture point (Pratt 2006)", "dcm_qp": "DCM QP (Khadiv 2020)"}
+_MAP_LABELS = ("recovered", "not recovered", "fell", "numerical failure (blow-up)",
+               "push not (fully) applied")
 
 
 def _draw_map(ax, run: dict, cfg: SweepConfig, bounds: dict | None = None) -> None:
@@ -732,7 +785,7 @@ def _draw_map(ax, run: dict, cfg: SweepConfig, bounds: dict | None = None) -> No
     from matplotlib.colors import ListedColormap
 
     g = cfg.grid
-    value = {"R": 0.0, "N": 1.0, "F": 2.0, "-": 3.0, "?": np.nan}
+    value = {c: float(k) for k, c in enumerate(_MAP_CODES)} | {"?": np.nan}
     code = np.array([[value[c] for c in row] for row in map_codes(run)])
 
     def edges(v):
@@ -742,7 +795,7 @@ def _draw_map(ax, run: dict, cfg: SweepConfig, bounds: dict | None = None) -> No
         return np.concatenate([[v[0] - d[0] / 2], v[:-1] + d / 2, [v[-1] + d[-1] / 2]])
 
     ax.pcolormesh(edges(g.times), edges(g.impulses), code, cmap=ListedColormap(_MAP_COLOURS),
-                  vmin=-0.5, vmax=3.5, shading="flat")
+                  vmin=-0.5, vmax=len(_MAP_CODES) - 0.5, shading="flat")
     if bounds:
         styles = {"1": ":", "2": "--", "inf": "-"}
         for key, ls in styles.items():
@@ -773,8 +826,8 @@ def _pyplot():
 
 
 def plot_map(run: dict, cfg: SweepConfig, path: Path, bounds: dict | None = None) -> Path:
-    """Heat map: x push time in the step [s], y impulse [N·s]; recovered / not recovered /
-    fell / push not applied; the capturability bounds as lines when given."""
+    """Heat map: x push time in the step [s], y impulse [N·s]; the :func:`map_codes`
+    categories; the capturability bounds as lines when given."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 5), dpi=110)
     _draw_map(ax, run, cfg, bounds)
@@ -806,7 +859,7 @@ def plot_maps(runs: list[dict], cfgs: list[SweepConfig], path: Path,
             ax.set_axis_off()
             continue
         _draw_map(ax, runs[k], cfgs[k])
-        ax.set_title(cfgs[k].stabilizer, fontsize=9)
+        ax.set_title(_TITLES.get(cfgs[k].stabilizer, cfgs[k].stabilizer), fontsize=9)
         if k % ncols == 0:
             ax.set_ylabel("impulse [N·s]")
         if k // ncols == nrows - 1 or k + ncols >= n:
@@ -854,8 +907,8 @@ def sweep(plant: str, stabilizers: list[str], out: str | Path, *, grid: Grid | N
                     "results": run["path"], "grid": str(cfg.grid),
                     "map": {"impulses_Ns": cfg.grid.impulses.tolist(),
                             "t0_s": cfg.grid.times.tolist(), "rows": map_codes(run),
-                            "legend": dict(zip("RNF-?", (*_MAP_LABELS, "not computed"),
-                                               strict=True))}})
+                            "legend": dict(zip(_MAP_CODES + "?",
+                                               (*_MAP_LABELS, "not computed"), strict=True))}})
         bounds = None
         if cfg.plant in VECTOR_PLANTS:
             bounds = capture_bounds(cfg)
