@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import pickle
 import statistics
 import tempfile
@@ -101,6 +102,8 @@ def bench_robot(n_cases: int, repeats: int) -> dict:
                             "overhead_per_case_s": round(med(w, "overhead_per_case_s"), 4),
                             "overhead_fraction": round(med(w, "overhead_fraction"), 4),
                             "model_load_s_per_worker": round(med(w, "setup_s") / w, 4),
+                            "cpu_s_per_case": round(med(w, "cpu_s_per_case"), 4),
+                            "cpu_share": round(med(w, "cpu_share"), 3),
                             "startup_s": round(med(w, "startup_s"), 2),
                             "all_cases_per_s": [round(x["cases_per_s"], 3) for x in runs[w]]}
            for w in (1, 2)}
@@ -120,11 +123,13 @@ def main() -> None:
                     help="interleaved runs per worker count (default 2)")
     ap.add_argument("--skip-vector", action="store_true", help="only the Dask engine")
     a = ap.parse_args()
-    res = {}
+    res = {"load_average_start": [round(x, 2) for x in os.getloadavg()],
+           "cores": os.cpu_count()}
     if not a.skip_vector:
         res["vector_swm"] = bench_vector(a.cases)
     res["dask_scheduler"] = bench_scheduler()
     res["dask_robot"] = bench_robot(a.robot_cases, a.repeats)
+    res["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
     if a.json:
         print(json.dumps(res, indent=2))
         return
@@ -136,9 +141,11 @@ def main() -> None:
     for w in (1, 2):
         x = r[f"workers_{w}"]
         print(f"robot/s4 on {w} worker(s): {x['cases_per_s']} cases/s, walk "
-              f"{x['walk_s_per_case']} s/case, overhead {x['overhead_per_case_s']} s/case "
+              f"{x['walk_s_per_case']} s/case (CPU {x['cpu_s_per_case']} s, share "
+              f"{x['cpu_share']}), overhead {x['overhead_per_case_s']} s/case "
               f"({100 * x['overhead_fraction']:.1f} %)")
-    print(f"speed-up 2/1 workers: {r['speedup_2_over_1']}")
+    print(f"speed-up 2/1 workers: {r['speedup_2_over_1']} (load average "
+          f"{res['load_average_start']} -> {res['load_average_end']} on {res['cores']} cores)")
 
 
 if __name__ == "__main__":

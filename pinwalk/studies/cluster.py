@@ -42,7 +42,8 @@ outside :func:`worker_cache` misses, ``setup_s`` the time of those misses (model
 the overhead per case is ``(slot-seconds of the run − walk_s − setup_s) / cases``: scheduling,
 transfer, imports on a fresh worker, the client's writing and the idle time at the end —
 everything that is neither walking nor loading a model. Cluster start-up is reported apart
-(``startup_s``).
+(``startup_s``). ``cpu_share`` is the CPU time the tasks got over the slot-seconds: 1 on idle
+cores; on a machine shared with other work it is what bounds the speed-up.
 """
 
 from __future__ import annotations
@@ -209,10 +210,11 @@ def run_batch(fn: Callable, spec, cases: list) -> dict:
     """One task: ``fn(spec, cases)`` timed (walking apart from :func:`worker_cache` misses),
     with the worker's identity and fingerprint."""
     s0 = _setup_s()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rows = fn(spec, cases)
     setup = _setup_s() - s0
     return {"rows": rows, "walk_s": time.perf_counter() - t0 - setup, "setup_s": setup,
+            "cpu_s": time.process_time() - c0,
             "fingerprint": code_fingerprint(), "pid": os.getpid(), "host": socket.gethostname()}
 
 
@@ -244,6 +246,7 @@ class RunStats:
     slot_s: float = 0.0
     walk_s: float = 0.0
     setup_s: float = 0.0
+    cpu_s: float = 0.0
     dashboard: str | None = None
     scheduler: str | None = None
     jobs: list[dict] = field(default_factory=list)
@@ -269,7 +272,10 @@ class RunStats:
                 "overhead_per_case_s": self.overhead_per_case_s,
                 "overhead_fraction": (self.overhead_per_case_s / self.walk_s_per_case
                                       if self.cases and self.walk_s > 0 else None),
-                "setup_s": self.setup_s, "dashboard": self.dashboard,
+                "setup_s": self.setup_s,
+                "cpu_s_per_case": self.cpu_s / self.cases if self.cases else None,
+                "cpu_share": self.cpu_s / self.slot_s if self.slot_s > 0 else None,
+                "dashboard": self.dashboard,
                 "scheduler": self.scheduler}
 
     def job_rate(self, k: int) -> float | None:
@@ -399,6 +405,7 @@ class Engine:
         st.tasks += 1
         st.walk_s += res["walk_s"]
         st.setup_s += res["setup_s"]
+        st.cpu_s += res["cpu_s"]
 
     def _run_here(self, jobs: Sequence[Job], st: RunStats, bar: Progress) -> None:
         t0 = time.perf_counter()

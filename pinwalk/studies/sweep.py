@@ -992,6 +992,7 @@ def cmd_sweep(args) -> int:
               f"{run['cases']} walks in "
               f"{run['wall_s']:.1f} s ({run['cases_per_s']:.3g} cases/s, start-up "
               f"{run['startup_s']:.1f} s); overhead {1e3 * run['overhead_per_case_s']:.1f} "
-              f"ms per case ({100 * run['overhead_fraction']:.1f} % of a walk)")
+              f"ms per case ({100 * run['overhead_fraction']:.1f} % of a walk); the walks got "
+              f"{100 * run['cpu_share']:.0f} % of their workers' time on a CPU")
     print(f"(max tolerated impulse at the worst / best push time; results in {args.out})")
     return 0
