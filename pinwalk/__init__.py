@@ -67,6 +67,8 @@ _EXPORTS: dict[str, str] = {
     # walks by name (the CLI's) and the studies
     "WalkSpec": "pinwalk.studies.runner", "run_bench": "pinwalk.studies.bench",
     "record_robot_walk": "pinwalk.studies.recording",
+    # the Dask engine of the sweeps and the push campaign (docs/distributed.md)
+    **dict.fromkeys(("ClusterSpec", "Engine", "Job"), "pinwalk.studies.cluster"),
     # viewing
     **dict.fromkeys(("ReplayFrames", "write_replay_html", "LiveViewer", "LiveWalkView",
                      "ViewerUnavailable"), "pinwalk.output.viewer"),
@@ -84,7 +86,8 @@ _EXPORTS: dict[str, str] = {
 }
 #: public modules under a short name: figures (matplotlib) and push-recovery sweeps
 _MODULES: dict[str, str] = {"plots": "pinwalk.output.plots", "sweep": "pinwalk.studies.sweep",
-                            "reliability": "pinwalk.studies.reliability"}
+                            "reliability": "pinwalk.studies.reliability",
+                            "campaign": "pinwalk.studies.campaign"}
 
 __all__ = sorted([*_EXPORTS, *_MODULES])
 
@@ -139,7 +142,6 @@ if TYPE_CHECKING:  # what type checkers and IDEs see (never executed)
     from pinwalk.multibody.simulator import SimParams, Simulator
     from pinwalk.multibody.wbc import WbcParams, WholeBodyController
     from pinwalk.output import plots
-    from pinwalk.studies import reliability
     from pinwalk.output.files import check_out_file, ensure_out_dir, print_json
     from pinwalk.output.viewer import (
         LiveViewer,
@@ -170,8 +172,9 @@ if TYPE_CHECKING:  # what type checkers and IDEs see (never executed)
         StepTime,
         make_stabilizer,
     )
-    from pinwalk.studies import sweep
+    from pinwalk.studies import campaign, reliability, sweep
     from pinwalk.studies.bench import run_bench
+    from pinwalk.studies.cluster import ClusterSpec, Engine, Job
     from pinwalk.studies.recording import record_robot_walk
     from pinwalk.studies.runner import (
         WalkSpec,

@@ -5,6 +5,7 @@ constraints.txt (the tested set) meets the declared bounds."""
 from __future__ import annotations
 
 import ast
+import importlib.metadata
 import sys
 import tomllib
 from pathlib import Path
@@ -19,10 +20,25 @@ DIST_OF = {"pinocchio": "pin", "umsgpack": "u-msgpack-python", "zmq": "pyzmq",
            "PIL": "pillow", "line_profiler": "line-profiler"}
 
 
+def _extra_distributions(req: Requirement) -> dict[str, Requirement]:
+    """The distributions an installed requirement's extras bring in (``dask[distributed]``:
+    ``distributed``), read from its metadata."""
+    out = {}
+    if not req.extras or canonicalize_name(req.name) == "pinwalk":  # pinwalk[x]: _extra
+        return out
+    for line in importlib.metadata.requires(req.name) or ():
+        r = Requirement(line)
+        if r.marker is not None and any(r.marker.evaluate({"extra": e}) for e in req.extras):
+            out[canonicalize_name(r.name)] = r
+    return out
+
+
 def _requirements(names) -> dict[str, Requirement]:
     out = {}
     for r in map(Requirement, names):
         out[canonicalize_name(r.name)] = r
+        for dist, sub in _extra_distributions(r).items():
+            out.setdefault(dist, sub)
     return out
 
 
@@ -99,7 +115,8 @@ def test_constraints_meet_the_declared_bounds():
             pins[canonicalize_name(r.name)] = spec.version
     for group in (CORE, *EXTRAS.values()):
         for dist, req in group.items():
-            if dist == "pinwalk" or dist == "line-profiler":  # profile: not in the tested set
+            # profile and dashboard (line-profiler, bokeh): not in the tested set
+            if dist in ("pinwalk", "line-profiler", "bokeh"):
                 continue
             assert dist in pins, f"{dist} is declared but has no tested version"
             assert req.specifier.contains(pins[dist], prereleases=True), (

@@ -492,9 +492,11 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
 
     Returns:
         ``ticks``, ``position_ticks`` / ``velocity_ticks`` (ticks with at least one joint
-        beyond), ``velocity_ticks_outside_impacts``, ``impacts``, ``max_position_excess_rad``
-        and ``max_velocity_ratio`` (per joint, by canonical name: the largest excess beyond
-        the position range, ≤ 0 if never reached, and the largest |v| / v_max).
+        beyond), ``position_ticks_outside_impacts`` / ``velocity_ticks_outside_impacts``,
+        ``impacts``, per joint by canonical name ``position_ticks_by_joint`` /
+        ``velocity_ticks_by_joint`` (ticks beyond), ``max_position_excess_rad`` and
+        ``max_velocity_ratio`` (the largest excess beyond the position range, ≤ 0 if never
+        reached, and the largest |v| / v_max).
     """
     q = np.asarray(log["robot_q"], dtype=float)[:, robot.actuated_q]
     v = np.asarray(log["robot_v"], dtype=float)[:, robot.actuated_v]
@@ -512,12 +514,20 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
         for k in starts:
             near_impact[k: k + width] = True
         n_impacts = int(len(starts))
+    out_q = excess > pos_tol_rad
+    out_v = ratio > 1.0 + vel_tol
+    outside = np.any(out_q, axis=1)
     return {
         "ticks": int(len(q)),
-        "position_ticks": int(np.sum(np.any(excess > pos_tol_rad, axis=1))),
+        "position_ticks": int(np.sum(outside)),
         "velocity_ticks": int(np.sum(fast)),
+        "position_ticks_outside_impacts": int(np.sum(outside & ~near_impact)),
         "velocity_ticks_outside_impacts": int(np.sum(fast & ~near_impact)),
         "impacts": n_impacts,
+        "position_ticks_by_joint": dict(zip(ACTUATED_JOINTS, out_q.sum(axis=0).tolist(),
+                                            strict=True)),
+        "velocity_ticks_by_joint": dict(zip(ACTUATED_JOINTS, out_v.sum(axis=0).tolist(),
+                                            strict=True)),
         "max_position_excess_rad": dict(zip(ACTUATED_JOINTS, np.max(excess, axis=0).tolist(),
                                             strict=True)),
         "max_velocity_ratio": dict(zip(ACTUATED_JOINTS, np.max(ratio, axis=0).tolist(),

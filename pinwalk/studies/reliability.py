@@ -176,6 +176,9 @@ BAD_INPUTS: tuple[BadInput, ...] = (
     _b("range", "--n", "scripts/bench_stabilizers.py", "--n", "-5"),
     _b("range", "--steps", "scripts/profile_tick.py", "--steps", "0"),
     _b("range", "--cases", "scripts/bench_sweep.py", "--cases", "0"),
+    _b("range", "--cases", "scripts/push_campaign.py", "--cases", "0", "--out", "{tmp}/c"),
+    _b("range", "push_ratio_max", "scripts/push_campaign.py", "--push-max", "0", "--out",
+       "{tmp}/c"),
     _b("range", "--steps", "scripts/walk.py", "--plant", "torso", "--steps", "0"),
     _b("range", "--steps", "scripts/compare_models.py", "--steps", "0"),
     # unknown names
@@ -187,6 +190,9 @@ BAD_INPUTS: tuple[BadInput, ...] = (
     _b("name", "nope", "pinwalk", "sweep", "--stabilizer", "nope", "--out", "{tmp}/s"),
     _b("name", "nope", "pinwalk", "compare", "--robot", "nope"),
     _b("name", "nope", "scripts/push_recovery.py", "--plant", "nope"),
+    _b("name", "nope", "scripts/push_campaign.py", "--stabilizer", "nope", "--out", "{tmp}/c"),
+    _b("name", "localhost:8786", "pinwalk", "sweep", "--plant", "torso", "--scheduler",
+       "localhost:8786", "--out", "{tmp}/s"),
     # usage (argparse)
     _b("usage", "--fast", "pinwalk", "bench", "--fast"),
     _b("usage", "'x'", "pinwalk", "walk", "--steps", "x"),
@@ -205,6 +211,7 @@ BAD_INPUTS: tuple[BadInput, ...] = (
     _b("out", "{tmp}", "scripts/view_robot.py", "{tmp}"),
     _b("out", "{file}", "scripts/walk.py", "--plant", "torso", "--out", "{file}"),
     _b("out", "{file}", "scripts/thesis_figures.py", "--out", "{file}"),
+    _b("out", "{file}", "scripts/push_campaign.py", "--out", "{file}"),
     # the live viewer's address
     _b("zmq", "--zmq-url", "pinwalk", "walk", "--plant", "torso", "--viz", "live",
        "--zmq-url", "localhost"),
