@@ -248,6 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "are scaled by robot mass / 50 kg (the thesis's torso model mass)")
     p.add_argument("--push-step", type=int, default=7, metavar="K",
                    help="step in which the push acts, 1..--steps (default 7, thesis)")
+    p.add_argument("--push-t", dest="push_t", type=float, default=0.15, metavar="SECONDS",
+                   help="push start after the push step starts [s], 0..100 (default 0.15, "
+                        "Table 3-2)")
     p.add_argument("--replan", default=None,
                    help="touchdown | continuous (default: touchdown; continuous for optimal)")
     p.add_argument("--dt", type=float, default=1e-3,

@@ -12,16 +12,18 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from pinwalk.cli import build_parser
 from pinwalk.errors import ParameterError
 from pinwalk.multibody.model import load_robot
+from pinwalk.multibody.simulator import FALL_KINDS
 from pinwalk.plants.robot import QP_STATUS_CODES
 from pinwalk.stabilizers import STABILIZERS
-from pinwalk.multibody.simulator import FALL_KINDS
 from pinwalk.studies.campaign import (
     PHYSICAL_FALLS,
     CampaignConfig,
     check_walk,
     fall_kind,
+    rerun_command,
     run_campaign,
 )
 from pinwalk.studies.cluster import ClusterSpec
@@ -156,3 +158,16 @@ def test_script_bad_input_is_one_line_exit_2(tmp_path):
         assert r.returncode == 2 and r.stderr.count("\n") == 1, (args, r.stderr)
         assert "Traceback" not in r.stderr
     assert not (tmp_path / "c").exists()
+
+
+def test_rerun_command_gives_pinwalk_walk_the_case_exactly():
+    cfg = CampaignConfig(seed=5, cases=10)
+    c = cfg.draw(7)
+    row = {"stabilizer": c.stabilizer, "push_ratio": c.push_ratio, "push_step": c.push_step,
+           "push_t_s": c.push_t_s}
+    argv = rerun_command(row, cfg).split()
+    assert argv[:2] == ["pinwalk", "walk"]
+    a = build_parser().parse_args(argv[1:])
+    assert (a.plant, a.robot, a.stabilizer, a.steps, a.dt) == ("robot", cfg.robot,
+                                                               c.stabilizer, cfg.steps, cfg.dt)
+    assert (a.push, a.push_step, a.push_t) == (c.push_ratio, c.push_step, c.push_t_s)  # exact

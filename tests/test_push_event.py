@@ -13,6 +13,7 @@ from pinwalk.params import PushSpec
 from pinwalk.plants.swm import SwmPlant
 from pinwalk.plants.torso import TorsoWalker
 from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.runner import WalkSpec, prepare, run
 from pinwalk.studies.scenarios import benchmark_initial_state, cycle_initial_state
 
 
@@ -162,3 +163,20 @@ def test_snapshot_and_resume_refuse_a_signal_sink(tmp_path):
     assert not (tmp_path / "sink").exists() and not (tmp_path / "sink2").exists()
     r = resume(snap, 5)
     assert r.steps[-1].complete and len(r.signals["t"]) > 0
+
+
+def test_walk_push_start_reaches_the_walk(tmp_path):
+    """``pinwalk walk --push-t`` (WalkSpec.push_t_s) is the push's start in its step: the
+    first pushed tick of the walk is the one containing push_step's start + push_t_s, and a
+    start outside [0, 100] s is refused by name."""
+    spec = WalkSpec(plant="swm", stabilizer="s2", steps=4, push_ratio=1.0, push_step=2,
+                    push_t_s=0.21)
+    assert prepare(spec)[3].t_start_s == 0.21
+    wr = run(spec, progress=False)
+    sig = wr.result.signals
+    start = float(sig["t"][sig["step"] == 2][0] - sig["t_i"][sig["step"] == 2][0])
+    pushed = sig["t"][np.asarray(sig["push"]) != 0]
+    # the log's t is a tick's end: the first pushed tick ends within one tick after the start
+    assert 0.0 < pushed[0] - (start + 0.21) <= spec.dt + 1e-12
+    with pytest.raises(ParameterError, match="--push-t"):
+        WalkSpec(plant="swm", push_ratio=1.0, push_t_s=-0.1).validate()

@@ -30,7 +30,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from functools import partial
 from pathlib import Path
 
@@ -50,7 +50,7 @@ from pinwalk.studies.store import append_rows, open_results
 from pinwalk.studies.sweep import NUMERICAL_FAILURE, fall_kind
 
 __all__ = ["CampaignConfig", "CaseDraw", "campaign_cases", "check_walk", "fall_kind",
-           "run_campaign", "report", "GOALS", "PHYSICAL_FALLS", "FORMAT_VERSION"]
+           "rerun_command", "run_campaign", "report", "GOALS", "PHYSICAL_FALLS", "FORMAT_VERSION"]
 
 FORMAT_VERSION = 2   # 2: limit ticks near touchdown impacts; falls named as the simulator's
 #: fall kinds with a physical cause (a body on the ground, the pelvis low: the simulator's
@@ -193,11 +193,9 @@ def campaign_cases(cfg: CampaignConfig, indices: list[int]) -> list[dict]:
     for i in indices:
         c = cfg.draw(i)
         spec = WalkSpec(plant="robot", stabilizer=c.stabilizer, steps=cfg.steps,
-                        push_ratio=c.push_ratio, push_step=c.push_step, dt=cfg.dt,
-                        robot=cfg.robot)
+                        push_ratio=c.push_ratio, push_step=c.push_step, push_t_s=c.push_t_s,
+                        dt=cfg.dt, robot=cfg.robot)
         plant, stab, init, push = prepare(spec, robot=robot)
-        if push is not None:
-            push = replace(push, t_start_s=c.push_t_s)
         t0, c0 = time.perf_counter(), time.process_time()
         res = walk(plant, stab, init, cfg.steps, push, record_signals=True)
         walk_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
@@ -242,6 +240,14 @@ def run_campaign(cfg: CampaignConfig, out: str | Path, *, cluster: ClusterSpec |
                 "engine": stats.as_dict() if stats else None})
     write_json(out / "report.json", rep)
     return rep
+
+
+def rerun_command(row: dict, cfg: CampaignConfig) -> str:
+    """The ``pinwalk walk`` command that walks a campaign case again (its log, plots and
+    replay in a run directory): the same walk, to the last bit."""
+    return (f"pinwalk walk --plant robot --robot {cfg.robot} --stabilizer {row['stabilizer']} "
+            f"--steps {cfg.steps} --dt {cfg.dt!r} --push {row['push_ratio']!r} "
+            f"--push-step {row['push_step']} --push-t {row['push_t_s']!r}")
 
 
 #: the campaign's goals (issue 15, item 6), checked by :func:`report`
@@ -294,6 +300,9 @@ def report(rows: list[dict], cfg: CampaignConfig) -> dict:
         "cpu_s_per_case": {"mean": float(cpu_s.mean()) if rows else None,
                            "median": float(np.median(cpu_s)) if rows else None},
     }
+    rep["numerical_failure_cases"] = [
+        {"i": r["i"], "fall_reason": r["fall_reason"], "command": rerun_command(r, cfg)}
+        for r in rows if r["outcome"] == NUMERICAL_FAILURE]
     rep["goals"] = {
         "cases": {"value": rep["cases"], "goal": GOALS["cases"], "met": rep["cases"] >= 300},
         **{k: {"value": rep[k], "goal": GOALS[k], "met": rep[k] == 0}

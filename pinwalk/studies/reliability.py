@@ -165,6 +165,8 @@ BAD_INPUTS: tuple[BadInput, ...] = (
     _b("range", "push ratio", "pinwalk", "walk", "--plant", "torso", "--push", "-1"),
     _b("range", "--push-step", "pinwalk", "walk", "--plant", "torso", "--push", "1",
        "--push-step", "30"),
+    _b("range", "--push-t", "pinwalk", "walk", "--plant", "torso", "--push", "1",
+       "--push-t", "-1"),
     _b("range", "--steps", "pinwalk", "sweep", "--steps", "100000000", "--out", "{tmp}/s"),
     _b("range", "T_MAX = 5", "pinwalk", "sweep", "--grid=0:1:2,0:5:3", "--out", "{tmp}/s"),
     _b("range", "T_MAX = 5", "pinwalk", "sweep", "--grid=0:1:2,2.5:5:2", "--out", "{tmp}/s"),

@@ -104,6 +104,8 @@ class WalkSpec:
             desired cycle's for stabilizers without one).
         push_ratio: multiple of the Table 3-2 impulse, 0…1000 (0 = no push).
         push_step: step in which the push starts, 1…steps.
+        push_t_s: push start after the start of step ``push_step`` [s], 0…100
+            (:class:`~pinwalk.params.PushSpec`'s ``t_start_s``; default 0.15 s, Table 3-2).
         replan: touchdown | continuous (the optimal controller defaults to continuous).
         dt: tick [s], 1e-4…1e-2.
         walker, limits: thesis Table 3-1 parameters (point-mass plants; the seven-link robot
@@ -124,6 +126,7 @@ class WalkSpec:
     xd0: float | None = None
     push_ratio: float = 0.0
     push_step: int = 7
+    push_t_s: float = PushSpec.t_start_s
     replan: str | None = None
     dt: float = 1e-3
     walker: WalkerParams = field(default_factory=WalkerParams)
@@ -146,6 +149,7 @@ class WalkSpec:
         check_range("--steps", self.steps, 1, 10000)
         check_range("--dt", self.dt, 1e-4, 1e-2, unit="s")
         check_range("push ratio --push", self.push_ratio, 0.0, 1e3)
+        check_range("push start --push-t", self.push_t_s, 0.0, 100.0, unit="s")
         if self.x0 is not None:
             check_range("--x0", self.x0, -1.0, 1.0, unit="m")
         if self.xd0 is not None:
@@ -228,9 +232,10 @@ def _push(spec: WalkSpec, plant: Plant) -> PushSpec | None:
         return None
     if spec.plant == "robot":
         k = plant.M / PUSH_REFERENCE_MASS_KG
-        return PushSpec(ratio=spec.push_ratio, step=spec.push_step, impulse_x_Ns=10.0 * k,
-                        impulse_z_Ns=-10.0 * k, impulse_pitch_Nms=-10.0 * k)
-    return PushSpec(ratio=spec.push_ratio, step=spec.push_step)
+        return PushSpec(ratio=spec.push_ratio, step=spec.push_step, t_start_s=spec.push_t_s,
+                        impulse_x_Ns=10.0 * k, impulse_z_Ns=-10.0 * k,
+                        impulse_pitch_Nms=-10.0 * k)
+    return PushSpec(ratio=spec.push_ratio, step=spec.push_step, t_start_s=spec.push_t_s)
 
 
 def standing_start(cycle: Cycle) -> InitialState:
@@ -614,7 +619,8 @@ def run_walk(args) -> int:
     check_viz(args.viz, args.realtime_factor, args.fps, args.zmq_url)
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
                     xd0=args.xd0, push_ratio=args.push, push_step=args.push_step,
-                    replan=args.replan, dt=args.dt, walker=walker, limits=limits,
+                    push_t_s=args.push_t, replan=args.replan, dt=args.dt, walker=walker,
+                    limits=limits,
                     robot=getattr(args, "robot", "seven_link"),
                     clock=getattr(args, "clock", "printed"))
     spec.validate()  # before touching the disk
