@@ -4,11 +4,11 @@ processes; no worker left after ``kill -9`` of the client, and a resume that los
 one-line errors for bad addresses; the batching rule.
 
 Bit-identity needs walks that are deterministic functions of their inputs. The point-mass and
-torso plants are; a robot walk is, except on ticks where ProxSuite fails and the controller
-re-solves from a cold start (``wbc.WholeBodyController``, fallback 1): measured with ProxSuite
-0.8, the EQUALITY_CONSTRAINED_INITIAL_GUESS solve of one and the same QP, in fresh QP objects
-of one process, took 1144 or 1235 iterations (two outcomes), after which the walk differs in
-the 12th digit. So the robot cases here are ones whose QP never falls back."""
+torso plants are; so is a robot walk since pinwalk loads ProxSuite's generic build (issue 16,
+tests/test_determinism.py). Before that, on the Dask branch, a cold-start re-solve of one and
+the same QP (``wbc.WholeBodyController``, fallback 1) took 1144 or 1235 iterations in fresh QP
+objects — the AVX2 build's dependence on heap alignment that issue 16 found. The robot cases
+here still touch no QP fallback, so this test does not depend on that fix."""
 
 from __future__ import annotations
 
