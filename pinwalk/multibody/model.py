@@ -496,9 +496,11 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
 
     Returns:
         ``ticks``, ``position_ticks`` / ``velocity_ticks`` (ticks with at least one joint
-        beyond), ``velocity_ticks_outside_impacts``, ``impacts``, ``max_position_excess_rad``
-        and ``max_velocity_ratio`` (per joint, by canonical name: the largest excess beyond
-        the position range, ≤ 0 if never reached, and the largest |v| / v_max).
+        beyond), ``position_ticks_outside_impacts`` / ``velocity_ticks_outside_impacts``,
+        ``impacts``, per joint by canonical name ``position_ticks_by_joint`` /
+        ``velocity_ticks_by_joint`` (ticks beyond), ``max_position_excess_rad`` and
+        ``max_velocity_ratio`` (the largest excess beyond the position range, ≤ 0 if never
+        reached, and the largest |v| / v_max).
     """
     # one signal at a time, its derived arrays by blocks of rows: a 2000-step walk's log has
     # 8e5 rows, whole-log temporaries (q, v, excess, ratio, forces) took ~0.3 GB at once
@@ -506,19 +508,25 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
     sig = np.asarray(log["robot_q"])
     n = len(sig)
     max_excess = np.full(len(ACTUATED_JOINTS), -np.inf)
-    position_ticks = 0
+    outside = np.zeros(n, dtype=bool)
+    q_by_joint = np.zeros(len(ACTUATED_JOINTS), dtype=np.int64)
     for a in range(0, n, rows):
         q = np.asarray(sig[a:a + rows], dtype=float)[:, robot.actuated_q]
         excess = np.maximum(q - robot.q_max, robot.q_min - q)
-        position_ticks += int(np.sum(np.any(excess > pos_tol_rad, axis=1)))
+        out_q = excess > pos_tol_rad
+        outside[a:a + rows] = np.any(out_q, axis=1)
+        q_by_joint += out_q.sum(axis=0)
         max_excess = np.maximum(max_excess, np.max(excess, axis=0))
     del sig  # (before the next signal is read)
     sig = np.asarray(log["robot_v"])
     fast = np.zeros(n, dtype=bool)
+    v_by_joint = np.zeros(len(ACTUATED_JOINTS), dtype=np.int64)
     max_ratio = np.full(len(ACTUATED_JOINTS), -np.inf)
     for a in range(0, n, rows):
         ratio = np.abs(np.asarray(sig[a:a + rows], dtype=float)[:, robot.actuated_v]) / robot.v_max
-        fast[a:a + rows] = np.any(ratio > 1.0 + vel_tol, axis=1)
+        out_v = ratio > 1.0 + vel_tol
+        fast[a:a + rows] = np.any(out_v, axis=1)
+        v_by_joint += out_v.sum(axis=0)
         max_ratio = np.maximum(max_ratio, np.max(ratio, axis=0))
     del sig
     near_impact = np.zeros(n, dtype=bool)
@@ -539,10 +547,13 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
         n_impacts = int(len(starts))
     return {
         "ticks": int(n),
-        "position_ticks": position_ticks,
+        "position_ticks": int(np.sum(outside)),
         "velocity_ticks": int(np.sum(fast)),
+        "position_ticks_outside_impacts": int(np.sum(outside & ~near_impact)),
         "velocity_ticks_outside_impacts": int(np.sum(fast & ~near_impact)),
         "impacts": n_impacts,
+        "position_ticks_by_joint": dict(zip(ACTUATED_JOINTS, q_by_joint.tolist(), strict=True)),
+        "velocity_ticks_by_joint": dict(zip(ACTUATED_JOINTS, v_by_joint.tolist(), strict=True)),
         "max_position_excess_rad": dict(zip(ACTUATED_JOINTS, max_excess.tolist(), strict=True)),
         "max_velocity_ratio": dict(zip(ACTUATED_JOINTS, max_ratio.tolist(), strict=True)),
         "pos_tol_rad": pos_tol_rad, "vel_tol": vel_tol, "impact_window_s": impact_window_s,

@@ -165,6 +165,8 @@ BAD_INPUTS: tuple[BadInput, ...] = (
     _b("range", "push ratio", "pinwalk", "walk", "--plant", "torso", "--push", "-1"),
     _b("range", "--push-step", "pinwalk", "walk", "--plant", "torso", "--push", "1",
        "--push-step", "30"),
+    _b("range", "--push-t", "pinwalk", "walk", "--plant", "torso", "--push", "1",
+       "--push-t", "-1"),
     _b("range", "--steps", "pinwalk", "sweep", "--steps", "100000000", "--out", "{tmp}/s"),
     _b("range", "T_MAX = 5", "pinwalk", "sweep", "--grid=0:1:2,0:5:3", "--out", "{tmp}/s"),
     _b("range", "T_MAX = 5", "pinwalk", "sweep", "--grid=0:1:2,2.5:5:2", "--out", "{tmp}/s"),
@@ -176,6 +178,9 @@ BAD_INPUTS: tuple[BadInput, ...] = (
     _b("range", "--n", "scripts/bench_stabilizers.py", "--n", "-5"),
     _b("range", "--steps", "scripts/profile_tick.py", "--steps", "0"),
     _b("range", "--cases", "scripts/bench_sweep.py", "--cases", "0"),
+    _b("range", "--cases", "scripts/push_campaign.py", "--cases", "0", "--out", "{tmp}/c"),
+    _b("range", "push_ratio_max", "scripts/push_campaign.py", "--push-max", "0", "--out",
+       "{tmp}/c"),
     _b("range", "--steps", "scripts/walk.py", "--plant", "torso", "--steps", "0"),
     _b("range", "--steps", "scripts/compare_models.py", "--steps", "0"),
     # unknown names
@@ -187,6 +192,9 @@ BAD_INPUTS: tuple[BadInput, ...] = (
     _b("name", "nope", "pinwalk", "sweep", "--stabilizer", "nope", "--out", "{tmp}/s"),
     _b("name", "nope", "pinwalk", "compare", "--robot", "nope"),
     _b("name", "nope", "scripts/push_recovery.py", "--plant", "nope"),
+    _b("name", "nope", "scripts/push_campaign.py", "--stabilizer", "nope", "--out", "{tmp}/c"),
+    _b("name", "localhost:8786", "pinwalk", "sweep", "--plant", "torso", "--scheduler",
+       "localhost:8786", "--out", "{tmp}/s"),
     # usage (argparse)
     _b("usage", "--fast", "pinwalk", "bench", "--fast"),
     _b("usage", "'x'", "pinwalk", "walk", "--steps", "x"),
@@ -205,6 +213,7 @@ BAD_INPUTS: tuple[BadInput, ...] = (
     _b("out", "{tmp}", "scripts/view_robot.py", "{tmp}"),
     _b("out", "{file}", "scripts/walk.py", "--plant", "torso", "--out", "{file}"),
     _b("out", "{file}", "scripts/thesis_figures.py", "--out", "{file}"),
+    _b("out", "{file}", "scripts/push_campaign.py", "--out", "{file}"),
     # the live viewer's address
     _b("zmq", "--zmq-url", "pinwalk", "walk", "--plant", "torso", "--viz", "live",
        "--zmq-url", "localhost"),

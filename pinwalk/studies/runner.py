@@ -106,6 +106,8 @@ class WalkSpec:
             desired cycle's for stabilizers without one).
         push_ratio: multiple of the Table 3-2 impulse, 0…1000 (0 = no push).
         push_step: step in which the push starts, 1…steps.
+        push_t_s: push start after the start of step ``push_step`` [s], 0…100
+            (:class:`~pinwalk.params.PushSpec`'s ``t_start_s``; default 0.15 s, Table 3-2).
         replan: touchdown | continuous (the optimal controller defaults to continuous).
         dt: tick [s], 1e-4…1e-2.
         walker, limits: thesis Table 3-1 parameters (point-mass plants; the seven-link robot
@@ -129,6 +131,7 @@ class WalkSpec:
     xd0: float | None = None
     push_ratio: float = 0.0
     push_step: int = 7
+    push_t_s: float = PushSpec.t_start_s
     replan: str | None = None
     dt: float = 1e-3
     walker: WalkerParams = field(default_factory=WalkerParams)
@@ -156,6 +159,7 @@ class WalkSpec:
         check_range("--steps", self.steps, 1, 10000)
         check_range("--dt", self.dt, 1e-4, 1e-2, unit="s")
         check_range("push ratio --push", self.push_ratio, 0.0, 1e3)
+        check_range("push start --push-t", self.push_t_s, 0.0, 100.0, unit="s")
         if self.x0 is not None:
             check_range("--x0", self.x0, -1.0, 1.0, unit="m")
         if self.xd0 is not None:
@@ -253,9 +257,10 @@ def _push(spec: WalkSpec, plant: Plant) -> PushSpec | None:
         return None
     if spec.plant == "robot":
         k = plant.M / PUSH_REFERENCE_MASS_KG
-        return PushSpec(ratio=spec.push_ratio, step=spec.push_step, impulse_x_Ns=10.0 * k,
-                        impulse_z_Ns=-10.0 * k, impulse_pitch_Nms=-10.0 * k)
-    return PushSpec(ratio=spec.push_ratio, step=spec.push_step)
+        return PushSpec(ratio=spec.push_ratio, step=spec.push_step, t_start_s=spec.push_t_s,
+                        impulse_x_Ns=10.0 * k, impulse_z_Ns=-10.0 * k,
+                        impulse_pitch_Nms=-10.0 * k)
+    return PushSpec(ratio=spec.push_ratio, step=spec.push_step, t_start_s=spec.push_t_s)
 
 
 def standing_start(cycle: Cycle) -> InitialState:
@@ -265,16 +270,20 @@ def standing_start(cycle: Cycle) -> InitialState:
     return InitialState(x0=0.0, xd0=0.0, z_swing=d, z_stance=-d)
 
 
-def prepare(spec: WalkSpec):
-    """(plant, stabilizer, initial state, push) of ``spec``; raises ParameterError."""
+def prepare(spec: WalkSpec, robot=None):
+    """(plant, stabilizer, initial state, push) of ``spec``; raises ParameterError.
+
+    ``robot``: an already loaded :class:`~pinwalk.multibody.model.Robot` of ``spec.robot`` to
+    build the robot plant on (studies that walk many cases load it once per process)."""
     spec.validate()
     walker, limits, cycle = spec.walker, spec.limits, Cycle()
     plant_kw = {"clock": spec.clock} if spec.plant in CLOCKED_PLANTS else {}
     if spec.plant == "robot" and spec.sim != "project":
         plant_kw["sim"] = spec.sim
     if spec.plant == "robot" and spec.robot != "seven_link":
-        robot = load_robot(spec.robot)
+        robot = robot or load_robot(spec.robot)
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
+    if spec.plant == "robot" and robot is not None:
         plant_kw["robot"] = robot
     stab = make_stabilizer(spec.stabilizer, cycle=cycle, walker=walker, limits=limits,
                            replan=spec.replan_mode)
@@ -765,7 +774,8 @@ def run_walk(args, profile: dict | None = None) -> int:
     check_viz(args.viz, args.realtime_factor, args.fps, args.zmq_url)
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
                     xd0=args.xd0, push_ratio=args.push, push_step=args.push_step,
-                    replan=args.replan, dt=args.dt, walker=walker, limits=limits,
+                    push_t_s=args.push_t, replan=args.replan, dt=args.dt, walker=walker,
+                    limits=limits,
                     robot=getattr(args, "robot", "seven_link"),
                     clock=getattr(args, "clock", "printed"),
                     sim=getattr(args, "sim", "project"))
