@@ -162,38 +162,47 @@ def bench_observer_hook(reps: int = 15) -> dict:
 def _timed_walk(sim: str, record: bool, timed: bool, sim_seconds: float):
     """One S2 walk from the cycle of about ``sim_seconds`` on the robot in ``sim``, optionally
     with the controller's ``solve`` and the simulator's ``step`` wrapped to time every tick.
-    Returns (simulated s, wall s, per-tick controller rows, per-tick sim step µs, plant)."""
+    Returns (simulated s, wall s, controller rows, simulator rows, plant): a controller row is
+    (tick µs, Pinocchio µs, build µs, solve µs, path, double support, q, v, layout), a
+    simulator row (step µs, q, v, full torque or None); the states are copied outside the
+    timed spans."""
     pc = time.perf_counter
     st = make_stabilizer("s2")
     init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
     n = max(1, int(round(sim_seconds / st.T_c)))
     plant = RobotPlant(sim=sim)
-    rows: list[tuple[float, float, float, float, bool]] = []
-    sim_us: list[float] = []
+    rows: list[tuple] = []
+    sims: list[tuple] = []
     if timed:
-        solve0, step0 = plant.wbc.solve, plant.sim.step
+        wbc, sm = plant.wbc, plant.sim
+        solve0, step0 = wbc.solve, sm.step
 
         def solve(q, v, task):
             t0 = pc()
             out = solve0(q, v, task)
-            rows.append(((pc() - t0) * 1e6, out.pinocchio_time_us, out.build_time_us,
-                         out.solve_time_us, out.path == "proxsuite"))
+            dt_us = (pc() - t0) * 1e6
+            ds = all(f.mode != "swing" for f in task.feet.values())
+            rows.append((dt_us, out.pinocchio_time_us, out.build_time_us,
+                         out.solve_time_us, out.path, ds, q.copy(), v.copy(), wbc._lay))
             return out
 
         def step(tau, f_ext=None):
+            q, v = sm.q.copy(), sm.v.copy()
             t0 = pc()
             res = step0(tau, f_ext)
-            sim_us.append((pc() - t0) * 1e6)
+            dt_us = (pc() - t0) * 1e6
+            tf = getattr(sm, "_tau_full", None)
+            sims.append((dt_us, q, v, None if tf is None else tf.copy()))
             return res
 
-        plant.wbc.solve, plant.sim.step = solve, step
+        wbc.solve, sm.step = solve, step
     t0 = pc()
     r = walk(plant, st, init, n, record_signals=record)
     wall = pc() - t0
     if r.ended_early:
         raise RuntimeError(f"the benchmark walk ended early in the {sim} simulator: "
                            f"{r.fall_reason}")
-    return sum(s.T for s in r.completed_steps), wall, rows, sim_us, plant
+    return sum(s.T for s in r.completed_steps), wall, rows, sims, plant
 
 
 def bench_sim_step_ratio(sim_seconds: float = 4.0, reps: int = 3) -> dict:
@@ -205,7 +214,8 @@ def bench_sim_step_ratio(sim_seconds: float = 4.0, reps: int = 3) -> dict:
     med: dict[str, list[float]] = {"project": [], "mujoco": []}
     for _ in range(reps):
         for sim in med:
-            med[sim].append(float(np.median(_timed_walk(sim, False, True, sim_seconds)[3])))
+            sims = _timed_walk(sim, False, True, sim_seconds)[3]
+            med[sim].append(float(np.median([row[0] for row in sims])))
     p, m = float(np.median(med["project"])), float(np.median(med["mujoco"]))
     ratios = [b / a for a, b in zip(med["project"], med["mujoco"], strict=True)]
     return {"project_step_median_us": p, "mujoco_step_median_us": m,
@@ -255,48 +265,9 @@ def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3, floor_reps: int
     ``sim``: the robot's simulator ("project" or "mujoco"; the simulator's bare Pinocchio
     pass only for the project's).
     """
-    sim_name = sim
-    pc = time.perf_counter
-    st = make_stabilizer("s2")
-    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
-    n = max(1, int(round(sim_seconds / st.T_c)))
-
-    def one_walk(record: bool, timed: bool):
-        plant = RobotPlant(sim=sim_name)
-        rows: list[tuple] = []
-        sims: list[tuple] = []
-        if timed:
-            wbc, sm = plant.wbc, plant.sim
-            solve0, step0 = wbc.solve, sm.step
-
-            def solve(q, v, task):
-                t0 = pc()
-                out = solve0(q, v, task)
-                dt_us = (pc() - t0) * 1e6
-                ds = all(f.mode != "swing" for f in task.feet.values())
-                rows.append((dt_us, out.pinocchio_time_us, out.build_time_us,
-                             out.solve_time_us, out.path, ds, q.copy(), v.copy(), wbc._lay))
-                return out
-
-            def step(tau, f_ext=None):
-                q, v = sm.q.copy(), sm.v.copy()
-                t0 = pc()
-                res = step0(tau, f_ext)
-                dt_us = (pc() - t0) * 1e6
-                tf = getattr(sm, "_tau_full", None)
-                sims.append((dt_us, q, v, None if tf is None else tf.copy()))
-                return res
-
-            wbc.solve, sm.step = solve, step
-        t0 = pc()
-        r = walk(plant, st, init, n, record_signals=record)
-        wall = pc() - t0
-        if r.ended_early:
-            raise RuntimeError(f"the benchmark walk ended early in the {sim_name} "
-                               f"simulator: {r.fall_reason}")
-        return sum(s.T for s in r.completed_steps), wall, rows, sims, plant
-
-    sim_s, _, rows, sims, plant = one_walk(True, True)
+    sim_name, pc = sim, time.perf_counter
+    n = max(1, int(round(sim_seconds / make_stabilizer("s2").T_c)))  # (as _timed_walk)
+    sim_s, _, rows, sims, plant = _timed_walk(sim_name, True, True, sim_seconds)
     wbc, sim = plant.wbc, plant.sim
 
     # the floors: the same Pinocchio calls, bare and hot, on the recorded states
@@ -350,7 +321,7 @@ def bench_control_loop(sim_seconds: float = 10.0, reps: int = 3, floor_reps: int
     f_without: list[float] = []
     for k in range(reps):
         for rec in ((True, False) if k % 2 == 0 else (False, True)):
-            s_, w_, *_ = one_walk(rec, False)
+            s_, w_, *_ = _timed_walk(sim_name, rec, False, sim_seconds)
             (f_with if rec else f_without).append(s_ / w_)
     prox = path == "proxsuite"
     sim_fl = float(np.median(sim_floor)) if sim_name == "project" else math.nan
