@@ -11,8 +11,8 @@ Three fresh interpreters, each with another hash seed and another heap layout (a
 different size allocated before anything else), walk the main job's first 4 steps (2.2 s,
 the optimal controller from standing) and log q, v and τ; the three logs must be equal bit
 for bit. Twice: with the controller's active-set step off, so that ProxSuite solves every
-constrained tick (about 60 % of them), and as the main job runs (the verified active-set step
-solves all but a few of those; ProxSuite the rest).
+constrained tick (471 of the 1969, 24 %), and as the main job runs (the verified active-set
+step solves all of them in these 4 steps, so ProxSuite's bits are the first run's).
 """
 
 import os
@@ -57,8 +57,9 @@ def test_same_walk_in_three_fresh_processes_is_bit_identical(tmp_path, active_se
         logs.append(np.load(out))
     assert str(logs[0]["build"]) == "proxsuite_pywrap"  # the alignment-independent build
     first = logs[0]
-    assert len(first["q"]) > 2000
-    assert np.count_nonzero(first["iterations"]) > (500 if active_set == "off" else 0)
+    assert len(first["q"]) > 4 * 300  # 4 steps, each at least T_min = 0.3 s (1 ms ticks)
+    if active_set == "off":  # ProxSuite solved a fifth of the ticks at least
+        assert np.count_nonzero(first["iterations"]) > 0.2 * len(first["q"])
     for other in logs[1:]:
         for key in ("q", "v", "tau", "iterations"):
             assert first[key].shape == other[key].shape

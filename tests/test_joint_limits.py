@@ -160,7 +160,7 @@ def _drive_into_limit(robot, params, n_ticks=400):
     M = robot.mass
     stance = robot.sole_pose(robot.q_walking, "left")
     target = robot.sole_pose(robot.q_walking, "right") + np.array([1.0, 0.15, 0.0])
-    qs, vs = [], []
+    qs, vs, taus, vds = [], [], [], []
     for _ in range(n_ticks):
         c, cd = robot.com(sim.q, sim.v)
         # hold the CoM over the stance sole (PD), height 1 m
@@ -170,12 +170,16 @@ def _drive_into_limit(robot, params, n_ticks=400):
         feet = {"left": FootTask("stance"),
                 "right": FootTask("swing", pos=target, vel=np.zeros(3), acc=np.zeros(3))}
         out = w.solve(sim.q, sim.v, WbcTask(hd, feet))
+        v_before = sim.v.copy()
         res = sim.step(out.tau)
         qs.append(sim.q.copy())
         vs.append(sim.v.copy())
+        taus.append(out.tau.copy())
+        vds.append(v_before + DT * out.vdot)  # the QP's prediction of the next velocity
         if res.fallen:
             break
-    return {"robot_q": np.array(qs), "robot_v": np.array(vs)}
+    return {"robot_q": np.array(qs), "robot_v": np.array(vs), "tau": np.array(taus),
+            "v_predicted": np.array(vds)}
 
 
 def test_an_unreachable_swing_target_does_not_drive_a_joint_past_its_limits(robot, monkeypatch):
@@ -200,6 +204,41 @@ def test_an_unreachable_swing_target_does_not_drive_a_joint_past_its_limits(robo
     monkeypatch.setattr(model_mod, "LIMIT_CHECK_ROWS", 7)
     assert limit_violations(log, robot) == lim
     assert limit_violations(free_log, robot) == free
+
+
+def test_a_joint_held_at_its_speed_bound_keeps_its_drive_torque(robot):
+    """The simulator's actuator model gives a joint at or above its rated speed no torque
+    along its motion. The controller holds its joints ``v_margin_radps`` (0.01 rad/s) below
+    the rated speed; the simulator's velocity after a step differs from the QP's prediction
+    by far less (asserted: < 1e-3 rad/s here, the contact solve's corrections), so no
+    commanded drive torque is ever cut and the torque does not chatter. With the margin 0
+    (the controller of before) a joint held exactly at v_max ends steps a round-off above
+    it, loses its drive torque for a step, falls short and is driven back: the torque
+    alternates at tick rate."""
+    va = robot.actuated_v
+
+    def run(margin):
+        log = _drive_into_limit(robot, WbcParams(v_margin_radps=margin))
+        v, tau = log["robot_v"][:, va], log["tau"]
+        # the velocity each tick's torque was applied at (the previous tick's end state)
+        v_at = v[:-1]
+        cut = (np.abs(v_at) >= robot.v_max) & (tau[1:] * v_at > 0.0)
+        # chatter: a zigzag of three torque steps > 5 N·m alternating in sign (a one-off
+        # kink where a bound engages is not)
+        d = np.diff(tau, axis=0)
+        big = np.abs(d) > 5.0
+        chatter = int(((d[1:-1] * d[:-2] < 0) & (d[2:] * d[1:-1] < 0)
+                       & big[:-2] & big[1:-1] & big[2:]).sum())
+        err = np.abs(log["v_predicted"][:, va] - v).max()
+        return log, int(cut.sum()), chatter, err
+
+    log, cut, chatter, err = run(0.01)
+    ratio = np.abs(log["robot_v"][:, va]) / robot.v_max
+    assert ratio.max() > 0.998  # a joint did ride its speed bound (0.01 of 8 rad/s below)
+    assert err < 1e-3
+    assert cut == 0 and chatter == 0, (cut, chatter)
+    _, cut0, chatter0, _ = run(0.0)
+    assert cut0 > 10 and chatter0 > 10, (cut0, chatter0)
 
 
 def test_joint_limit_parameters_are_validated():

@@ -35,34 +35,59 @@ def test_reach_is_the_straight_leg_from_the_walking_hip_height(plant):
     assert 0.3 < plant.step_limits.D_max_m < ell
 
 
-def test_swing_speed_bound_matches_a_finite_difference_of_the_leg_ik(plant):
-    """The joint rates per unit foot speed that define V̄_swing,max (J⁻¹ at the swing apex)
-    against moving the raised sole ±δ horizontally by the plant's own Gauss-Newton IK: the
-    central difference is exact to O(δ²) ~ 1e-8 relative, the IK converges to 1e-12 m."""
-    r = plant.robot
-    q0 = r.solve_posture(PostureTargets(step_length_m=0.0, com_height_m=plant.walker.h))
-    q0 = plant._lift_foot(q0, "left", plant.params.clearance_m)
-    names = ["left_hip", "left_knee", "left_ankle"]
-    cols = [r.idx_q[n] for n in names]
-    delta = 1e-4
+def test_swing_speed_bound_is_where_the_reference_reaches_a_joint_speed_limit(plant):
+    """V̄_swing,max is the mean relative swing speed at which the plant's own swing reference
+    (cycle step, still pelvis) asks the limiting joint for exactly its speed limit. Checked
+    independently of the bound's Jacobian solve: the cycle step's reference re-timed to
+    T* = 2D / V̄_swing,max, followed by the test's own Gauss-Newton IK, joint rates by central
+    differences of the IK positions (±δ = 1e-5 s: error O(δ²·q⃛) ~ 1e-6 relative; IK to 1e-12 m)
+    at the bound's sample fractions. The peak |q̇_j| / v_max,j is 1 to that error, and the
+    reference at 0.9 T* (10 % faster) asks some joint for more than its limit."""
+    from pinwalk.multibody.catalogue import cycle_for
+    from pinwalk.multibody.swing import SwingTrajectory
 
-    def moved(dx):
-        q = q0.copy()
-        target = r.sole_pose(q0, "left") + np.array([dx, 0.0, 0.0])
-        vcols = [r.idx_v[n] for n in names]
+    r = plant.robot
+    p = plant.params
+    lim = plant.step_limits
+    cyc = cycle_for(r)
+    D = 0.5 * cyc.L_c
+    T_star = 2.0 * D / lim.V_swing_max_mps
+    q0 = r.solve_posture(PostureTargets(step_length_m=0.0, com_height_m=plant.walker.h))
+    names = ["left_hip", "left_knee", "left_ankle"]
+    cols, vcols = [r.idx_q[n] for n in names], [r.idx_v[n] for n in names]
+    vmax = np.array([r.v_max[list(r.actuated_v).index(r.idx_v[n])] for n in names])
+    x0 = r.sole_pose(q0, "left")
+
+    def ik(q, target):
+        q = q.copy()
         for _ in range(50):
             err = target - r.sole_pose(q, "left")
-            if float(err @ err) < 1e-26:
+            if float(err @ err) < 1e-24:
                 break
             J = r.frame_jacobian_planar(q, "left_sole")[:, vcols]
             q[cols] += np.linalg.solve(J, err)
-        return q[cols]
+        return q
 
-    rate = np.abs((moved(delta) - moved(-delta)) / (2 * delta))
-    vmax = np.array([r.v_max[list(r.actuated_v).index(r.idx_v[n])] for n in names])
-    expected = float(np.min(vmax / (RobotPlant.QUINTIC_PEAK_FACTOR * rate)))
-    assert plant.step_limits.V_swing_max_mps == pytest.approx(expected, rel=1e-6)
-    assert plant.step_limits.limiting_joint in ("hip", "knee", "ankle")
+    def peak_ratio(T):
+        sw = SwingTrajectory(p.clearance_m, p.v_touchdown, profile=p.swing_profile,
+                             ramp_fraction=p.swing_ramp_fraction)
+        start = x0 - np.array([D, 0.0, 0.0])
+        sw.start(start, 0.0, T, x0[0] + D)
+        # positions only (no reference velocity): sample t − δ, t + δ in increasing time
+        q, worst, delta = ik(q0, start), np.zeros(3), 1e-5
+        for f in np.linspace(0.0, 1.0, RobotPlant.SWING_SAMPLES + 1)[1:-1]:
+            qs = []
+            for t in (f * T - delta, f * T + delta):
+                q = ik(q, sw.update(float(t), T, x0[0] + D)[0])
+                qs.append(q[cols])
+            worst = np.maximum(worst, np.abs(qs[1] - qs[0]) / (2 * delta) / vmax)
+        return worst
+
+    w = peak_ratio(T_star)
+    k = ["hip", "knee", "ankle"].index(lim.limiting_joint)
+    assert w[k] == pytest.approx(1.0, abs=1e-4)
+    assert np.all(w <= 1.0 + 1e-4)
+    assert np.max(peak_ratio(0.9 * T_star)) > 1.05
 
 
 def test_flags_compare_each_constraint_with_its_bound():
@@ -85,10 +110,10 @@ def test_point_masses_have_no_robot_flags():
 
 @pytest.mark.slow
 def test_steps_json_and_summary_carry_the_flags(tmp_path):
-    """From standing the optimal controller's second step ends with the CoM 0.46 m ahead of
-    the trailing foot (D1), beyond the 0.40 m the legs reach: that step is flagged in
-    steps.json and counted in summary.json."""
-    spec = WalkSpec(plant="robot", stabilizer="optimal", steps=4)
+    """From standing, pushed 1.5 × in step 2, the optimal controller ends steps 3 and 4 with
+    the CoM 0.42 and 0.52 m ahead of the trailing foot (D1), beyond the 0.40 m the legs
+    reach: those steps are flagged in steps.json and counted in summary.json."""
+    spec = WalkSpec(plant="robot", stabilizer="optimal", steps=4, push_ratio=1.5, push_step=2)
     wr = run(spec, progress=False)
     write_run(wr, tmp_path, replay=False)
     steps = json.loads((tmp_path / "steps.json").read_text())

@@ -10,8 +10,12 @@ weight transfer, ticks on both paths) and re-solves every tick as the full probl
   (measured: 3e-15 on unconstrained ticks, 7e-10 on ProxSuite ticks).
 * The reduced solution must be feasible in the full problem (it satisfies the equalities by
   construction; the inequalities to the controller's 1e-6 tolerance, checked via the forces).
-* With one foot on the ground the optimum is unique and well conditioned: the accelerations
-  agree to 1e-6 rad/s² and the torques to 1e-4 N·m (measured 2e-11 / 1e-11).
+* With one foot on the ground the optimum is unique and well conditioned: on unconstrained
+  ticks the accelerations agree to 1e-6 rad/s² and the torques to 1e-4 N·m (measured 2e-11 /
+  1e-11); on a ProxSuite tick its stopping test leaves a dual residual r, ‖r‖∞ ≤ eps_abs,
+  which moves τ by H⁻¹ r (with rows active, by the projection of it, no larger) and v̇ by
+  X_v H⁻¹ r: the accelerations agree to eps_abs ‖X_v H⁻¹‖∞ (6e-6–1.3e-5 rad/s² on these
+  ticks; measured ≤ 1.5e-6).
 * With two feet down the load split is decided by the w_tau criterion, whose curvature
   w_tau/τ_max² ≈ 1.3e-5 is H's least eigenvalue: the optimum is unique, and a dual residual
   ε moves τ by ≤ ε / 1.3e-5 along the internal force — 1e-6 N·m for the full QP (1e-11),
@@ -42,7 +46,12 @@ def test_reduced_qp_equals_the_full_qp(recorded_walk):
         assert ref["cost_of_solve"] == pytest.approx(ref["cost"], rel=1e-7, abs=1e-9)
         if sum(ft.mode != "swing" for ft in task.feet.values()) == 1:
             single += 1
-            assert np.max(np.abs(ref["vdot"] - out.vdot)) < 1e-6
+            tol = 1e-6
+            if out.path == "proxsuite":
+                lay = w._lay
+                xh = lay.X[: w.nv, : w.na] @ np.linalg.inv(lay.Q[: w.na, : w.na])
+                tol = w.params.eps_abs * np.abs(xh).sum(axis=1).max()
+            assert np.max(np.abs(ref["vdot"] - out.vdot)) < tol
             assert np.max(np.abs(ref["tau"] - out.tau)) < 1e-4
         else:
             assert np.max(np.abs(ref["vdot"] - out.vdot)) < 1e-5

@@ -1,24 +1,54 @@
-"""Swing-foot trajectory: quintic segments re-planned when the step plan changes.
+"""Swing-foot trajectory: polynomial segments re-planned when the step plan changes.
 
 The swing foot must land at ``z_i + L_i`` (thesis step length, sole centre) at ``T_i``. Both
 may change during a step (continuous replanning, or a multibody touchdown that comes early or
 late), so the reference is a *state* (position, velocity, acceleration of the sole frame in
-x, z, pitch) that is propagated along a quintic polynomial; whenever the target or the landing
-time changes, a new quintic starts from the current reference state. The reference is therefore
+x, z, pitch) that is propagated along polynomial segments; whenever the target or the landing
+time changes, new segments start from the current reference state. The reference is therefore
 C² in time whatever the plan does.
 
-Horizontal: one quintic to (x_land, 0, 0). Vertical: a quintic up to the apex (clearance, 0, 0)
-at mid-swing, then a quintic down to (0, v_touchdown, 0) at the landing time, v_touchdown < 0 so
-the foot meets the ground instead of hovering. Pitch: to 0 (flat foot).
+Horizontal, two profiles (``profile``):
+
+* ``"cruise"`` (default): accelerate, cruise, decelerate — the velocity is a Hermite cubic
+  ramp over the first ``ramp_fraction`` α of the swing (from the current (v, a) to the cruise
+  speed v_c with zero acceleration), constant v_c, then a Hermite cubic ramp to rest over the
+  last α; each ramp is a quartic in position (:func:`quintic` with those end conditions returns
+  it). Rest to rest over a distance D in T: ``D = v_c (1 − α) T``, so the peak speed is
+  ``1/(1 − α)`` of the mean (1.43 at α = 0.3) and the peak acceleration ``1.5 / (α (1 − α))
+  D/T²`` (7.1 D/T²).
+* ``"quintic"``: one quintic to (x_land, 0, 0) (minimum jerk, peak speed 15/8 = 1.875 of the
+  mean, peak acceleration 5.77 D/T²; the profile before the cruise one).
+
+Why the cruise profile (measured): kinematically — a still pelvis, the torso upright
+— the two ask the seven-link robot's leg for about the same peak joint speed (0.57 and 0.56 of
+the limits on the cycle step, the ankle at landing the largest); in the walk the swing hip also
+carries the torso's counter-rotation and reached its 8 rad/s limit at mid-swing, where the
+quintic's speed peaks (a ground speed of 6.2 m/s in the optimal controller's push step; the
+cruise profile's peak for the same step is 1.43/1.875 = 0.76 of it): the foot lagged its
+reference by up to 0.23 m while the vertical quintic landed it on time, 10 cm short of its
+target (the push step of ``compare --push``'s 0.9 push, which the controller then lost).
+
+Vertical: a quintic up to the apex (clearance, 0, 0) at mid-swing, then a quintic down to
+(0, v_touchdown, 0) at the landing time, v_touchdown < 0 so the foot meets the ground instead
+of hovering. Pitch: a quintic to 0 (flat foot).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from pinwalk.errors import check_range
+from pinwalk.errors import check_choice, check_range
 
-__all__ = ["quintic", "SwingTrajectory"]
+__all__ = ["quintic", "SwingTrajectory", "SWING_PROFILES", "peak_speed_factor"]
+
+#: horizontal swing profiles (module docstring)
+SWING_PROFILES = ("cruise", "quintic")
+
+
+def peak_speed_factor(profile: str, ramp_fraction: float) -> float:
+    """Peak / mean horizontal speed of a rest-to-rest swing with this profile: 15/8 for the
+    quintic, ``1/(1 − α)`` for the cruise profile (module docstring)."""
+    return 1.875 if profile == "quintic" else 1.0 / (1.0 - ramp_fraction)
 
 
 def quintic(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float,
@@ -50,14 +80,22 @@ class SwingTrajectory:
         clearance_m: apex height of the sole above the ground [m].
         v_touchdown: vertical sole velocity aimed for at landing [m/s] (< 0).
         min_segment_s: below this remaining time the reference just coasts (no new quintic).
+        profile: horizontal profile, ``"cruise"`` or ``"quintic"`` (:data:`SWING_PROFILES`).
+        ramp_fraction: α of the cruise profile, the fraction of the swing spent in each of
+            its speed ramps, in (0, 0.5).
     """
 
     def __init__(self, clearance_m: float = 0.06, v_touchdown: float = -0.25,
-                 min_segment_s: float = 0.01) -> None:
+                 min_segment_s: float = 0.01, profile: str = "cruise",
+                 ramp_fraction: float = 0.3) -> None:
         self.clearance_m = check_range("clearance_m", clearance_m, 0.0, 0.5, lo_open=True,
                                        unit="m")
         self.v_touchdown = check_range("v_touchdown", v_touchdown, -5.0, 0.0, unit="m/s")
         self.min_segment_s = min_segment_s
+        self.profile = check_choice("profile", profile, SWING_PROFILES)
+        self.ramp_fraction = check_range("ramp_fraction", ramp_fraction, 0.0, 0.5,
+                                         lo_open=True, hi_open=True)
+        self.peak_factor = peak_speed_factor(self.profile, self.ramp_fraction)
         # the reference state: (position, velocity, acceleration) of x, z and pitch
         self._x = self._z = self._pitch = (0.0, 0.0, 0.0)
 
@@ -73,7 +111,7 @@ class SwingTrajectory:
         self.x_land = x_land
         T = max(t_land - t_now, self.min_segment_s)
         self._t0 = t_now
-        self._cx = quintic(*self._x, x_land, 0.0, 0.0, T).tolist()
+        self._sx = self._x_segments(t_now, T, x_land)
         self._cp = quintic(*self._pitch, 0.0, 0.0, 0.0, T).tolist()
         t_apex = self.t_lift + 0.5 * (t_land - self.t_lift)
         if t_now < t_apex - self.min_segment_s:
@@ -85,6 +123,35 @@ class SwingTrajectory:
         zs = _eval(self._cz_up, t_apex - t_now) if self._cz_up is not None else self._z
         self._cz_down = quintic(*zs, 0.0, self.v_touchdown, 0.0,
                                 max(t_land - self._t_apex, self.min_segment_s)).tolist()
+
+    def _x_segments(self, t_now: float, T: float, x_land: float) -> list:
+        """The horizontal reference from the current state to (x_land, 0, 0) in ``T``: a list
+        of (start time relative to ``t_now``, coefficients) (module docstring)."""
+        x0, v0, a0 = self._x
+        t_sw = self.t_land - self.t_lift
+        t_dec = T - self.ramp_fraction * t_sw  # the deceleration ramp's start, from now
+        if self.profile == "quintic" or t_dec < 2.0 * self.min_segment_s:
+            return [(0.0, quintic(x0, v0, a0, x_land, 0.0, 0.0, T).tolist())]
+        # the acceleration ramp ends at α of the swing (a replan past it: a ramp of at least
+        # α/2 of the swing, within the time left before the deceleration)
+        t_acc = self.t_lift + self.ramp_fraction * t_sw - t_now
+        ta = min(max(t_acc, 0.5 * self.ramp_fraction * t_sw), t_dec)
+        tb, tc = t_dec - ta, T - t_dec  # cruise, deceleration
+        # displacement: ta (v0 + vc)/2 + a0 ta²/12 + vc tb + vc tc/2 = x_land − x0
+        vc = (x_land - x0 - 0.5 * ta * v0 - a0 * ta * ta / 12.0) / (0.5 * ta + tb + 0.5 * tc)
+        xa = x0 + 0.5 * ta * (v0 + vc) + a0 * ta * ta / 12.0
+        xb = xa + vc * tb
+        return [(0.0, quintic(x0, v0, a0, xa, vc, 0.0, ta).tolist()),
+                (ta, [xa, vc, 0.0, 0.0, 0.0, 0.0]),
+                (t_dec, quintic(xb, vc, 0.0, x_land, 0.0, 0.0, tc).tolist())]
+
+    def _eval_x(self, tl: float) -> tuple[float, float, float]:
+        """The horizontal reference (p, v, a) at ``tl`` after the last plan."""
+        seg = self._sx
+        k = len(seg) - 1
+        while k and tl < seg[k][0]:
+            k -= 1
+        return _eval(seg[k][1], tl - seg[k][0])
 
     def update(self, t: float, t_land: float, x_land: float
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -103,10 +170,10 @@ class SwingTrajectory:
         tl = t - self._t0
         t_land = self.t_land
         if t <= t_land:
-            self._x = _eval(self._cx, tl)
+            self._x = self._eval_x(tl)
             self._pitch = _eval(self._cp, tl)
         else:  # late: hold x and pitch
-            self._x = (_eval(self._cx, t_land - self._t0)[0], 0.0, 0.0)
+            self._x = (self._eval_x(t_land - self._t0)[0], 0.0, 0.0)
             self._pitch = (0.0, 0.0, 0.0)
         if self._cz_up is not None and t < self._t_apex:
             self._z = _eval(self._cz_up, tl)

@@ -40,18 +40,19 @@ Contacts (per foot mode, rows of J_c; λ are the forces *on* the robot):
 Joint limits (``WbcParams.joint_limits``): one two-sided row per actuated joint bounds its
 acceleration, ``lb_j ≤ v̇_j ≤ ub_j`` — v̇ is affine in τ, so each is a row over τ — with the
 bounds of :func:`joint_acceleration_bounds` (Del Prete, RA-L 2018): the next tick's velocity
-within ±v_max, its position within the URDF limits moved in by ``q_margin_rad``, and the
-state after it still able to stop before the limit braking at A (``a_brake_*_radps2``, per
-joint and per leg role: a supporting leg moves the body, a swinging one only itself). The
-controller thus never asks for a motion the limits would stop; the simulator integrates the
-QP's v̇ with the same semi-implicit Euler step the bounds are written for.
+within ±(v_max − ``v_margin_radps``), its position within the URDF limits moved in by
+``q_margin_rad``, and the state after it still able to stop before the limit braking at A
+(``a_brake_*_radps2``, per joint and per leg role: a supporting leg moves the body, a swinging
+one only itself). The controller thus never asks for a motion the limits would stop; the
+simulator integrates the QP's v̇ with the same semi-implicit Euler step the bounds are written for.
 
 Cost (weighted least squares of residuals that are affine in (v̇, λ), hence in τ):
 
 * centroidal momentum rate ``A_G v̇ + Ȧ_G v − ḣ_ref`` (rows x, z, pitch), linear weighted above
   angular, normalised by M²;
 * swing-foot planar acceleration ``J v̇ + J̇ v − a_ref`` (a PD around the swing trajectory), its
-  vertical row weighted ``swing_z_factor`` more (landing on time matters most);
+  vertical row weighted more (``swing_z_factor``, ``swing_z_priority``: landing on time
+  matters most — see :class:`WbcParams`);
 * torso pitch (the base's pitch acceleration) and a weak joint-posture PD;
 * regularisation of v̇ and of λ/(M g) (both 1e-6);
 * **load split** (``w_tau``): ``Σ_j (τ_j / τ_max,j)²``, the actuators' effort relative to
@@ -226,7 +227,30 @@ class WbcParams:
         kp_torso, kd_torso: torso pitch PD [1/s², 1/s].
         kp_posture, kd_posture: joint posture PD [1/s², 1/s].
         kd_contact: sole-velocity damping in the contact constraint [1/s].
-        swing_z_factor: extra weight factor of the swing foot's vertical row.
+        swing_z_factor: weight factor of the swing foot's vertical row in flight (its row
+            weighs ``w_swing · swing_z_factor``).
+        swing_z_priority: the vertical row of a *landing* swing foot (``FootTask.landing``:
+            the plant sets it from the planned landing time on) weighs
+            ``max(w_swing · swing_z_factor, swing_z_priority · w_lin (m_leg/M)²)`` (m_leg: the
+            mass of one leg, M the robot's). Accelerating the swing leg vertically at a
+            changes the momentum rate by about m_leg·a, so below ``w_lin (m_leg/M)²`` (25.9
+            on the seven-link robot, 12.1 of 75 kg; talos_legs 74.8, Talos 21.7) a vertical
+            swing error is cheaper than the momentum error it removes, and the QP uses the
+            swing leg as a reaction mass whenever the stance leg cannot give the momentum
+            rate. It did at the end of long steps, where the stance knee's and hip's braking
+            bounds bind: with the weight 30 (1.16 times that) the swing sole hovered 1–10 mm
+            above the ground past its landing time (up to 126 ms), drifted forward with the
+            body and landed late and long; every other S2/S4/capture-point step landed
+            6–11 ms late (the period-2 alternation of the unpushed walks). The priority 8
+            makes a landing foot's vertical error cost eight times the momentum rate it could
+            buy (207 on the seven-link robot). Set by walking a battery of eight seven-link
+            walks (S1, S3 from standing; S2, S4 from the cycle +0.1 m/s; S2, S4 pushed 0.2,
+            S2 0.3; the optimal controller pushed 1.2) over the priorities 2, 4, 8 and
+            landing from T_i − 0, 0.01, 0.02, 0.05 s and over the whole swing: from T_i on,
+            priority 8 is the one that walks the first four; earlier or over the whole swing
+            S1 fell from standing (the torso pitched to 0.43 rad in step 3: the swing leg no
+            longer shared the angular momentum), priorities 2 and 4 let a perturbed S2 fall.
+            The walks are sensitive: neighbouring settings change which pushed walks recover.
         eps_abs: ProxSuite absolute tolerance, and the tolerance to which the unconstrained
             minimiser must satisfy the inequalities to be accepted. max_iter: ProxSuite cap.
         exact_unconstrained: accept the unconstrained minimiser when it is feasible (the exact
@@ -252,6 +276,15 @@ class WbcParams:
         q_margin_rad: the controller keeps the joints this far inside the URDF position limits
             [rad] (room for what the controller does not command: touchdown impulses, the
             contact solver's corrections).
+        v_margin_radps: the controller keeps the joint speeds this far below the URDF
+            velocity limits [rad/s]. The simulators' actuator model gives a joint *at or above*
+            its rated speed no torque along its motion; a joint the QP held exactly at v_max
+            ended each step a round-off above it (the contact step's v differs from the QP's
+            prediction by ~1e-6 rad/s), lost its drive torque for a step, fell 0.05 rad/s
+            short, was driven back at the next — the swing hip's torque alternated between
+            −24 and −77 N·m at tick rate over whole mid-swings of the main job (785 ticks of
+            alternating > 10 N·m torque steps in its 8713; 0.01 rad/s is 1e4 times that
+            prediction error and 0.1 % of the limit).
         a_brake_support_radps2, a_brake_swing_radps2: the deceleration [rad/s²] (hip, knee,
             ankle) the viability bound assumes a joint can always produce, for the joints of
             a leg whose foot is on the ground (stance or unloading) and of a swinging leg.
@@ -290,6 +323,7 @@ class WbcParams:
     kd_posture: float = 20.0
     kd_contact: float = 20.0
     swing_z_factor: float = 30.0
+    swing_z_priority: float = 8.0
     eps_abs: float = 1e-6
     max_iter: int = 200
     exact_unconstrained: bool = True
@@ -299,6 +333,7 @@ class WbcParams:
     w_tau: float = 1.0
     joint_limits: bool = True
     q_margin_rad: float = 0.05
+    v_margin_radps: float = 0.01
     a_brake_support_radps2: tuple[float, float, float] = (20.0, 40.0, 20.0)
     a_brake_swing_radps2: tuple[float, float, float] = (200.0, 200.0, 200.0)
 
@@ -309,7 +344,7 @@ class WbcParams:
         check_range("f_max_N", self.f_max_N, self.f_min_N, 1e6, lo_open=True, unit="N")
         for n in ("w_lin", "w_ang", "w_swing", "w_torso", "w_posture", "w_force",
                   "kp_swing", "kd_swing", "kp_torso", "kd_torso", "kp_posture", "kd_posture",
-                  "kd_contact", "swing_z_factor"):
+                  "kd_contact", "swing_z_factor", "swing_z_priority"):
             check_range(n, getattr(self, n), 0.0, 1e8)
         # w_acc > 0 makes H positive definite (τ ↦ v̇ is injective)
         check_range("w_acc", self.w_acc, 0.0, 1e8, lo_open=True)
@@ -317,6 +352,7 @@ class WbcParams:
         check_range("max_iter", self.max_iter, 1, 1e6)
         check_range("w_tau", self.w_tau, 0.0, 1e8)
         check_range("q_margin_rad", self.q_margin_rad, 0.0, 0.5, unit="rad")
+        check_range("v_margin_radps", self.v_margin_radps, 0.0, 1.0, unit="rad/s")
         for n in ("a_brake_support_radps2", "a_brake_swing_radps2"):
             a = getattr(self, n)
             if not isinstance(a, tuple) or len(a) != 3:
@@ -337,10 +373,13 @@ class FootTask:
         f_max_scale: cap on the normal force of an unloading foot, in [0, 1].
         pos, vel, acc: swing reference of the sole frame (x, z, pitch) [m, m, rad and rates],
             used in "swing" mode.
+        landing: a swing foot due on the ground: its vertical row takes the landing weight
+            (:class:`WbcParams` ``swing_z_priority``).
     """
 
     mode: str = "stance"
     f_max_scale: float = 1.0
+    landing: bool = False
     pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
     vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
     acc: np.ndarray = field(default_factory=lambda: np.zeros(3))
@@ -578,11 +617,22 @@ class WholeBodyController:
         mid = 0.5 * (robot.q_min + robot.q_max)
         self.q_lo = np.minimum(robot.q_min + p.q_margin_rad, mid)
         self.q_hi = np.maximum(robot.q_max - p.q_margin_rad, mid)
-        self.v_max = robot.v_max.copy()
+        self.v_max = np.maximum(robot.v_max - p.v_margin_radps, 0.0)
         self.joint_kind = [tuple(n.split("_")) for n in ACTUATED_JOINTS]  # (side, kind)
         self._joint_rows = np.arange(N_IN_FEET, self.n_in)
         self._all_rows = np.arange(self.n_in)
         self.M_total = robot.mass
+        # the swing foot's vertical weight (WbcParams.swing_z_factor, swing_z_priority): the
+        # heavier leg's subtree mass
+        d_sub = m.createData()
+        pin.computeSubtreeMasses(m, d_sub)
+        m_leg = max(float(d_sub.mass[m.getJointId(robot.joint_names[f"{s}_hip"])])
+                    for s in SIDES)
+        # √ of the vertical row's weight in flight and landing (set per tick, FootTask.landing)
+        self._sw_z = math.sqrt(p.w_swing * p.swing_z_factor)
+        self.w_swing_z_landing = max(p.w_swing * p.swing_z_factor,
+                                     p.swing_z_priority * p.w_lin * (m_leg / robot.mass) ** 2)
+        self._sw_z_landing = math.sqrt(self.w_swing_z_landing)
         self.g = robot.gravity
         self._sole_ids = [robot.frame_id(f"{s}_sole") for s in SIDES]
         self._toe_ids = [robot.frame_id(f"{s}_toe") for s in SIDES]
@@ -954,9 +1004,10 @@ class WholeBodyController:
         terms = self._pinocchio_terms(q, v, lay)
         feet = task.feet
         refs = [task.hdot_ref]
-        for _, side, _, _ in lay.swings:
+        for _, side, o, _ in lay.swings:
             ft = feet[side]
             refs += (ft.pos, ft.vel, ft.acc)
+            lay.sw[o + 1] = self._sw_z_landing if ft.landing else self._sw_z
         lay.pdref[0] = task.torso_pitch_ref
         if task.q_posture is not None or self._posture_override:
             self._posture_override = task.q_posture is not None

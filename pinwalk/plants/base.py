@@ -96,7 +96,7 @@ class StepLimits:
         D_max_m: largest |D1|, |D2| [m] — the horizontal reach of a straight leg from the hip
             at its walking height, √(ℓ² − z_hip²) (3-37, the robot's leg length ℓ).
         V_swing_max_mps: largest |V̄_swing| [m/s] the swing leg's joint speed limits allow for
-            a quintic swing (peak = 15/8 of the mean speed) with the pelvis still.
+            the plant's own swing reference of its cycle step with the pelvis still.
         limiting_joint: the joint that sets ``V_swing_max_mps``.
     """
 

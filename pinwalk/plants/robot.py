@@ -9,7 +9,8 @@ Each tick (1 kHz):
    z_i + Δz into resultant forces, i.e. the momentum-rate reference
    ``ḣ_ref = (F_x, F_y − M g, −T_z)``;
 3. the whole-body QP (:mod:`pinwalk.multibody.wbc`) realises ḣ_ref with the stance foot (or feet) fixed,
-   the swing foot on its trajectory (:mod:`pinwalk.multibody.swing`) towards ``z_i + L_i`` at ``T_i``;
+   the swing foot on its trajectory (:mod:`pinwalk.multibody.swing`) towards ``z_i + L_i`` at ``T_i``
+   (from ``T_i`` on it is *landing*: its vertical row takes the QP's landing weight);
 4. the contact simulator (:mod:`pinwalk.multibody.simulator`) integrates one step with the QP's torques.
 
 Phases of a step (support switching on *detected* touchdown, not on the clock): a short double
@@ -28,14 +29,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
-from pinwalk.errors import ParameterError, check_range
+from pinwalk.errors import ParameterError, check_choice, check_range
 from pinwalk.lipm.cwm import MomentumReferences
 from pinwalk.lipm.momentum import MomentumGains, momentum_forces
-from pinwalk.multibody.catalogue import walker_for
+from pinwalk.multibody.catalogue import cycle_for, walker_for
 from pinwalk.multibody.model import PostureTargets, Robot, load_robot
 from pinwalk.multibody.mujoco_sim import MujocoParams, make_simulator
 from pinwalk.multibody.simulator import SimParams
-from pinwalk.multibody.swing import SwingTrajectory
+from pinwalk.multibody.swing import SWING_PROFILES, SwingTrajectory
 from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyController
 from pinwalk.params import WalkerParams
 from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, StepLimits, Wrench
@@ -45,6 +46,8 @@ __all__ = ["RobotPlantParams", "RobotPlant", "QP_STATUS_CODES"]
 _OTHER = {"left": "right", "right": "left"}
 _NAN3 = np.full(3, math.nan)
 _NAN3.flags.writeable = False  # shared by every measurement without a swing reference
+#: RobotPlant._step_limits' swing-speed bound per robot and gait parameters (it costs ~0.1 s)
+_SWING_BOUND_CACHE: dict = {}
 #: the logged ``qp_status`` code of each controller status (−1: no tick yet; 99: other)
 QP_STATUS_CODES = {"solved": 0, "max_iter": 1, "primal_infeasible": 2, "dual_infeasible": 3,
                    "closest_primal_feasible": 4, "not_run": 5, "solved_without_torque_limits": 6,
@@ -68,6 +71,13 @@ class RobotPlantParams:
         push_frame: body frame the external push acts on.
         start_lift_m: a walking (moving) start begins in single support with the trailing
             sole this high [m]; a standing start begins in double support.
+        swing_profile, swing_ramp_fraction: the swing foot's horizontal profile and the
+            fraction of the swing in each of its speed ramps
+            (:class:`~pinwalk.multibody.swing.SwingTrajectory`): "cruise" (default, peak
+            speed 1/(1 − α) of the mean) or "quintic" (15/8).
+        landing_lead_s: the swing foot counts as landing (``FootTask.landing``: the QP's
+            landing weight on its vertical row, :class:`~pinwalk.multibody.wbc.WbcParams`
+            ``swing_z_priority``) from this long before the planned landing time T_i on [s].
     """
 
     ds_s: float = 0.05
@@ -80,12 +90,19 @@ class RobotPlantParams:
     push_frame: str = "torso"
     start_lift_m: float = 0.015
     reach_margin_m: float = 0.01
+    swing_profile: str = "cruise"
+    swing_ramp_fraction: float = 0.3
+    landing_lead_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("ds_s", self.ds_s, 0.0, 1.0, unit="s")
         check_range("touchdown_force_N", self.touchdown_force_N, 0.0, 1e4, lo_open=True,
                     unit="N")
         check_range("min_swing_fraction", self.min_swing_fraction, 0.0, 1.0)
+        check_choice("swing_profile", self.swing_profile, SWING_PROFILES)
+        check_range("swing_ramp_fraction", self.swing_ramp_fraction, 0.0, 0.5, lo_open=True,
+                    hi_open=True)
+        check_range("landing_lead_s", self.landing_lead_s, 0.0, 10.0, unit="s")
 
 
 class RobotPlant(Plant):
@@ -134,13 +151,15 @@ class RobotPlant(Plant):
         self.sim = make_simulator(self.robot, sim, dt, self.walker.g)
         self.wbc = WholeBodyController(self.robot, wbc, dt_s=dt)
         self._leg_joints, self._leg_reach = self._stance_leg_reach()
+        self.swing = SwingTrajectory(self.params.clearance_m, self.params.v_touchdown,
+                                     profile=self.params.swing_profile,
+                                     ramp_fraction=self.params.swing_ramp_fraction)
         self.step_limits = self._step_limits()
         self.M = self.robot.mass
         self.refs = MomentumReferences.zero(clock=clock)
         self._data = self.robot.model.createData()
         # live views into self._data, refreshed by computeCentroidalMomentum
         self._com_pos, self._hg = self._data.com[0], self._data.hg.vector
-        self.swing = SwingTrajectory(self.params.clearance_m, self.params.v_touchdown)
         self.stance = "right"
         self._landed = False
         self._step_qp_fail = 0
@@ -212,35 +231,67 @@ class RobotPlant(Plant):
             joints[side], reach[side] = (jh, ja), best
         return joints, reach
 
-    #: peak / mean speed of the swing's quintic rest-to-rest x profile (15/8)
-    QUINTIC_PEAK_FACTOR = 1.875
+    #: samples (fractions of the swing) of the swing-speed bound's evaluation
+    SWING_SAMPLES = 100
 
     def _step_limits(self) -> StepLimits:
         """The thesis's motion constraints with this robot's numbers (spec ch3 §6.4).
 
         * Reach (3-37)–(3-39): |D1|, |D2| < √(ℓ² − z_hip²) = ``robot.step_reach_m`` / 2, the
           straight leg's horizontal reach from the hip at its walking height (ℓ hip–sole).
-        * Swing speed (3-40): the swing foot at its apex (``clearance_m`` above the ground,
-          under the hip, sole flat) moving horizontally relative to the still pelvis at u
-          needs the leg's joint rates q̇ = J⁻¹ (u, 0, 0) (sole x, z, pitch; J over hip, knee,
-          ankle); the quintic's peak speed is 15/8 of its mean, so the mean relative speed
-          the joints allow is min_j v_max,j / (15/8 · |q̇_j / u|). This is the plan's need
-          alone: the executed swing also carries the torso's counter-rotation and the knee's
-          flexion for clearance, which the bound leaves out (it is an upper bound).
+        * Swing speed (3-40): the plant's own swing reference (:attr:`swing`: the horizontal
+          profile and the clearance) for the robot's cycle step — the sole from D = L_c/2
+          behind to D ahead of a still pelvis at walking height, torso upright — followed by
+          the leg's IK at :attr:`SWING_SAMPLES` fractions of the swing: q̇ = J⁻¹ ṗ_ref (sole x,
+          z, pitch; J over hip, knee, ankle). The swing time T at which the largest
+          |q̇_j| / v_max,j is 1 gives the bound 2D / T. The rates scale as 1/T except the
+          fixed landing speed ``v_touchdown``'s part, so T is found by the fixed-point
+          iteration T ← T · r(T) (to 1e-6 relative, 3–4 passes). Kinematics only: the
+          executed swing also carries the torso's counter-rotation, which the bound leaves
+          out (it is an upper bound). Computed once per robot and gait parameters.
         """
-        r = self.robot
+        r, p = self.robot, self.params
+        cyc = cycle_for(r)
+        key = (r.name, r.mass, self.walker.h, cyc.L_c, cyc.T_c, p.clearance_m, p.v_touchdown,
+               p.swing_profile, p.swing_ramp_fraction)
+        if key not in _SWING_BOUND_CACHE:
+            D = 0.5 * cyc.L_c
+            T = cyc.T_c - p.ds_s
+            for _ in range(20):
+                ratio = self._swing_peak_ratios(D, T)
+                T_new = T * float(np.max(ratio))
+                done = abs(T_new - T) <= 1e-6 * T
+                T = T_new
+                if done:
+                    break
+            ratio = self._swing_peak_ratios(D, T)
+            k = int(np.argmax(ratio))
+            _SWING_BOUND_CACHE[key] = (2.0 * D / T, ("hip", "knee", "ankle")[k])
+        v, joint = _SWING_BOUND_CACHE[key]
+        return StepLimits(D_max_m=0.5 * r.step_reach_m, V_swing_max_mps=v, limiting_joint=joint)
+
+    def _swing_peak_ratios(self, D: float, T: float) -> np.ndarray:
+        """Largest |q̇_j| / v_max,j of hip, knee, ankle of the swing leg along the plant's
+        swing reference from D behind to D ahead of a still pelvis in T (:meth:`_step_limits`)."""
+        r, p = self.robot, self.params
         q = r.solve_posture(PostureTargets(step_length_m=0.0, com_height_m=self.walker.h))
         side = "left"
-        q = self._lift_foot(q, side, self.params.clearance_m)
         names = [f"{side}_{j}" for j in ("hip", "knee", "ankle")]
-        J = r.frame_jacobian_planar(q, f"{side}_sole")[:, [r.idx_v[n] for n in names]]
-        rate = np.abs(np.linalg.solve(J, np.array([1.0, 0.0, 0.0])))
-        vmax = np.array([r.v_max[list(r.actuated_v).index(r.idx_v[n])] for n in names])
-        with np.errstate(divide="ignore"):
-            allowed = vmax / (self.QUINTIC_PEAK_FACTOR * rate)
-        k = int(np.argmin(allowed))
-        return StepLimits(D_max_m=0.5 * r.step_reach_m, V_swing_max_mps=float(allowed[k]),
-                          limiting_joint=names[k].split("_", 1)[1])
+        cols = [r.idx_v[n] for n in names]
+        vmax = np.array([r.v_max[list(r.actuated_v).index(c)] for c in cols])
+        x0 = r.sole_pose(q, side)
+        sw = SwingTrajectory(p.clearance_m, p.v_touchdown, profile=p.swing_profile,
+                             ramp_fraction=p.swing_ramp_fraction)
+        start = x0 - np.array([D, 0.0, 0.0])
+        q = self._move_foot(q, side, start)
+        sw.start(start, 0.0, T, x0[0] + D)
+        worst = np.zeros(3)
+        for f in np.linspace(0.0, 1.0, self.SWING_SAMPLES + 1):
+            pos, vel, _ = sw.update(float(f * T), T, x0[0] + D)
+            q = self._move_foot(q, side, pos)
+            J = r.frame_jacobian_planar(q, f"{side}_sole")[:, cols]
+            worst = np.maximum(worst, np.abs(np.linalg.solve(J, vel)) / vmax)
+        return worst
 
     def _height_cap(self, y: float, yd: float) -> tuple[float, float] | None:
         """The highest CoM height the stance leg reaches now, and its rate: with the hip at
@@ -263,9 +314,12 @@ class RobotPlant(Plant):
 
     def _lift_foot(self, q: np.ndarray, side: str, dz: float) -> np.ndarray:
         """Raise one sole by ``dz`` (same x, flat) by Gauss-Newton on that leg's three joints."""
+        return self._move_foot(q, side, self.robot.sole_pose(q, side) + np.array([0.0, dz, 0.0]))
+
+    def _move_foot(self, q: np.ndarray, side: str, target: np.ndarray) -> np.ndarray:
+        """Put one sole at ``target`` (x, z, pitch) by Gauss-Newton on that leg's three joints."""
         r = self.robot
         q = q.copy()
-        target = r.sole_pose(q, side) + np.array([0.0, dz, 0.0])
         cols = [r.idx_v[f"{side}_{j}"] for j in ("hip", "knee", "ankle")]
         for _ in range(50):
             err = target - r.sole_pose(q, side)
@@ -377,6 +431,7 @@ class RobotPlant(Plant):
                 self._swinging = True
             ft = self._ft_swing
             ft.pos, ft.vel, ft.acc = self.swing.update(t_i, T_i, x_land)
+            ft.landing = t_i >= T_i - p.landing_lead_s
             feet[other] = ft
         out = self.wbc.solve(self.sim.q, self.sim.v, task)
         if out.fallback:
