@@ -582,6 +582,8 @@ class Simulator:
         self._act_v = np.array([int(c) for c in robot.actuated_v])
         self._v_rated = np.asarray(robot.v_max, dtype=float).copy()
         self._neg_tau_max = -self._tau_max
+        self._tau_max_l = self._tau_max.tolist()
+        self._v_rated_l = list(zip(self._act_v.tolist(), self._v_rated.tolist(), strict=True))
         self._tau_full = np.zeros(nv)
         self._Jc = np.zeros((8, nv))
         self._pushes: list[Push] = []
@@ -725,14 +727,28 @@ class Simulator:
         if tau.shape != (6,):
             raise ParameterError(f"tau must have shape (6,) for joints {ACTUATED_JOINTS}, got "
                                  f"{tau.shape}")
-        if p.clip_torques:
-            tau = np.minimum(np.maximum(tau, self._neg_tau_max), self._tau_max)
-        if p.actuator_speed_limit:
-            va = self.v[self._act_v]
-            drive = (np.abs(va) >= self._v_rated) & (tau * va > 0.0)
-            if drive.any():
-                tau = np.where(drive, 0.0, tau)
-        return tau
+        clip, speed = p.clip_torques, p.actuator_speed_limit
+        if not (clip or speed):
+            return tau
+        # on Python floats (six joints: ~1 µs, against ~6 µs for the eight NumPy calls of
+        # np.minimum / np.maximum / the drive mask); the same comparisons, so the same values
+        # (NaN kept, as np.maximum / np.minimum keep it)
+        tl = tau.tolist()
+        if clip:
+            for k, hi in enumerate(self._tau_max_l):
+                x = tl[k]
+                if x > hi:
+                    tl[k] = hi
+                elif x < -hi:
+                    tl[k] = -hi
+        if speed:
+            vl = self.v.tolist()
+            for k, (c, vr) in enumerate(self._v_rated_l):
+                va = vl[c]
+                if abs(va) >= vr and tl[k] * va > 0.0:
+                    tl[k] = 0.0
+                    clip = True
+        return np.array(tl) if clip else tau
 
     def _step_numpy(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray, Minv: np.ndarray,
                     gen: np.ndarray | None):
