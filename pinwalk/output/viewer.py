@@ -892,9 +892,30 @@ def _compress_tracks(anim: Animation) -> None:
 
 
 def _js_list(T: np.ndarray) -> tuple[list[float], list[float]]:
-    """Meshcat's (position, quaternion xyzw) of a transform, as plain floats."""
-    q = tf.quaternion_from_matrix(T)
-    return [float(v) for v in T[:3, 3]], [float(q[1]), float(q[2]), float(q[3]), float(q[0])]
+    """Meshcat's (position, quaternion xyzw) of a rigid transform, as plain floats.
+
+    The quaternion by Shepperd's method on the largest of its four squared components, in
+    Python floats (~1.5 µs; ``meshcat.transformations.quaternion_from_matrix``, an eigen-
+    decomposition of a 4 × 4 matrix, ~45 µs: with ~50 nodes × 30 frames/s it was most of
+    the replay's time). Same sign convention (w ≥ 0); for a rotation matrix the two agree to
+    a few ulp (``tests/test_viewer.py``)."""
+    (m00, m01, m02, px), (m10, m11, m12, py), (m20, m21, m22, pz), _ = T.tolist()
+    tr = m00 + m11 + m22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        w, x, y, z = 0.25 * s, (m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s
+    elif m00 > m11 and m00 > m22:
+        s = 2.0 * math.sqrt(1.0 + m00 - m11 - m22)
+        w, x, y, z = (m21 - m12) / s, 0.25 * s, (m01 + m10) / s, (m02 + m20) / s
+    elif m11 > m22:
+        s = 2.0 * math.sqrt(1.0 + m11 - m00 - m22)
+        w, x, y, z = (m02 - m20) / s, (m01 + m10) / s, 0.25 * s, (m12 + m21) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + m22 - m00 - m11)
+        w, x, y, z = (m10 - m01) / s, (m02 + m20) / s, (m12 + m21) / s, 0.25 * s
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    return [px, py, pz], [x, y, z, w]
 
 
 def build_replay_html(frames: ReplayFrames, *, fps: float = DEFAULT_FPS,
