@@ -247,17 +247,21 @@ class StreamedSignals(Mapping):
 
 
 def write_npz(path: str | Path, signals: Mapping[str, np.ndarray]) -> Path:
-    """Write ``signals`` to the ``.npz`` file ``path`` (deflated; through a temporary name).
+    """Write ``signals`` to the ``.npz`` file ``path`` (stored, not deflated; through a
+    temporary name).
 
-    A :class:`StreamedSignals` is copied file by file in chunks (memory independent of the
-    walk's length); a dict is written as ``np.savez_compressed`` does. ``np.load(path)`` or
+    Every signal keeps its dtype (float64 for q, v, τ and the forces: the log is the run's
+    evidence). Not deflated: deflating the main job's 4.3 MB log took 0.15–0.2 s of its
+    outputs (zlib level 1 or 6 alike) for 28 % fewer bytes (3.1 MB); stored it takes
+    ~0.01 s. A :class:`StreamedSignals` is copied file by file in chunks (memory
+    independent of the walk's length); a dict is written as ``np.savez`` does. ``np.load(path)`` or
     :func:`load_log` reads either.
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
         if isinstance(signals, StreamedSignals):
-            with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED,
+            with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_STORED,
                                  allowZip64=True) as zf:
                 for name in signals.names:
                     with open(signals.path(name), "rb") as src, \
@@ -265,7 +269,7 @@ def write_npz(path: str | Path, signals: Mapping[str, np.ndarray]) -> Path:
                         shutil.copyfileobj(src, dst, COPY_CHUNK_BYTES)
         else:
             with open(tmp, "wb") as f:
-                np.savez_compressed(f, **signals)
+                np.savez(f, **signals)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
