@@ -5,11 +5,17 @@
 * Figures drawn in :class:`~pinwalk.studies.runner.FigureWorkers` are the figures drawn in the
   main process, byte for byte (the same code on the same data; Agg is deterministic).
 * ``pinwalk walk --profile`` reports every part, none counted twice.
+* The replay's quaternions (Shepperd's method in floats) are Meshcat's (an eigendecomposition)
+  to a few ulp; ``log.npz`` is stored, not deflated, and reads back exactly.
 """
 
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
+
+import meshcat.transformations as tf
+import numpy as np
 
 from pinwalk.cli import main
 from pinwalk.studies.runner import FigureWorkers, WalkSpec, run, write_run
@@ -66,3 +72,47 @@ def test_walk_profile_reports_every_part(tmp_path, capsys):
     # and the 2-decimal rounding
     assert vals["other"] >= -0.03
     assert vals["walk"] + vals["outputs"] <= vals["total"]
+
+
+def test_replay_quaternions_are_meshcats():
+    """``viewer._js_list`` against ``meshcat.transformations.quaternion_from_matrix`` on
+    planar rotations (the robot's), random ones, and each branch of Shepperd's method (trace
+    ≤ 0: rotations by ~π about each axis). Both are normalised and take w ≥ 0; a rotation
+    matrix from Pinocchio is orthonormal to ~1e-16, so they agree to a few ulp: 1e-14."""
+    from pinwalk.output.viewer import _js_list
+
+    rng = np.random.default_rng(7)
+    mats = [tf.rotation_matrix(a, [0.0, 1.0, 0.0]) for a in rng.uniform(-np.pi, np.pi, 200)]
+    mats += [tf.random_rotation_matrix(rng.random(3)) for _ in range(300)]
+    mats += [tf.rotation_matrix(np.pi - 1e-3 * rng.random(), axis + 0.1 * rng.normal(size=3))
+             for axis in np.eye(3) for _ in range(50)]
+    mats.append(np.eye(4))
+    for T in mats:
+        T = T.copy()
+        T[:3, 3] = rng.normal(size=3)
+        q = tf.quaternion_from_matrix(T)
+        pos, quat = _js_list(T)
+        assert pos == T[:3, 3].tolist()
+        assert quat[3] >= 0.0
+        np.testing.assert_allclose(quat, [q[1], q[2], q[3], q[0]], rtol=0, atol=1e-14)
+
+
+def test_log_npz_is_stored_and_exact(tmp_path):
+    from pinwalk.signals import SignalStore, load_log, write_npz
+
+    rng = np.random.default_rng(3)
+    rows = [(float(k), k, rng.normal(size=9), bool(k % 2)) for k in range(50)]
+    for sink in (None, tmp_path / "sink"):
+        store = SignalStore(sink, block_ticks=16)
+        store.start(("t", "step", "robot_q", "push"))
+        for r in rows:
+            store.append(r)
+        sig = store.finish()
+        path = write_npz(tmp_path / f"log_{sink is None}.npz", sig)
+        with zipfile.ZipFile(path) as zf:
+            assert {i.compress_type for i in zf.infolist()} == {zipfile.ZIP_STORED}
+        back = load_log(path)
+        assert back["robot_q"].dtype == np.float64
+        np.testing.assert_array_equal(back["robot_q"], np.array([r[2] for r in rows]))
+        np.testing.assert_array_equal(back["step"], np.arange(50))
+        np.testing.assert_array_equal(back["push"], np.arange(50) % 2 == 1)

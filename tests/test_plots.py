@@ -302,3 +302,29 @@ def test_the_push_label_names_step_duration_and_force(torso_run):
     f = math.hypot(res.push.force_x_N, res.push.force_z_N)
     assert f"push (step 3, 0.05 s, {f:.0f} N)" in texts
     plt.close(fig)
+
+
+def test_shared_text_metrics_give_the_same_png_bytes(robot_run, tmp_path):
+    """The process-wide Agg text-metric cache (issue 18) measures every text as Matplotlib's
+    per-renderer cache does: a figure with plain and math text (momentum: ``$\\dot h$``
+    labels, a log axis) saved with and without it is the same file, byte for byte, and the
+    cache is removed again on leaving the context."""
+    import matplotlib.text as mtext
+
+    before = mtext._get_text_metrics_with_cache
+    plain = plots.save(plots.robot_momentum(robot_run.result), tmp_path / "plain.png")
+    with plots.shared_text_metrics():
+        assert mtext._get_text_metrics_with_cache is not before
+        shared = plots.save(plots.robot_momentum(robot_run.result), tmp_path / "shared.png")
+        again = plots.save(plots.robot_momentum(robot_run.result), tmp_path / "again.png")
+    assert mtext._get_text_metrics_with_cache is before
+    assert plots._agg_text_metrics.cache_info().hits > 0  # the second figure was served
+    assert plain.read_bytes() == shared.read_bytes() == again.read_bytes()
+
+
+def test_figures_are_made_at_the_resolution_they_are_saved_at(swm_run):
+    fig = plots.walk_continuous(swm_run.result)
+    try:
+        assert fig.dpi == plots.DPI
+    finally:
+        plt.close(fig)

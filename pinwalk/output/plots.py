@@ -28,6 +28,8 @@ q (spec ch2 A14).
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 from pathlib import Path
 
@@ -35,7 +37,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.text as _mtext  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.backends.backend_agg import RendererAgg  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 from scipy.ndimage import median_filter  # noqa: E402
@@ -47,7 +51,7 @@ from pinwalk.params import Limits, WalkerParams  # noqa: E402
 
 __all__ = ["phase_plane", "walk_phase_plane", "walk_discrete", "walk_continuous",
            "robot_torques", "robot_contact_forces", "robot_momentum", "compare_phase_plane",
-           "robust_limits", "save"]
+           "robust_limits", "save", "shared_text_metrics", "DPI"]
 
 CYCLE_COLOR = "#d62728"
 PATH_COLOR = "#1f77b4"
@@ -61,19 +65,78 @@ LOADED_N = 20.0
 
 
 def save(fig, path: str | Path) -> Path:
-    """Write ``fig`` as PNG to ``path`` (atomically: a temporary file, then renamed).
+    """Write ``fig`` as PNG to ``path`` (atomically: a temporary file, then renamed), at
+    :data:`DPI`.
 
     zlib level 1 instead of PIL's 6: the main job's six PNGs take 0.1–0.25 s less CPU
     (of ~2.8 s for their savefig calls) for 7 % more bytes (1.32 MB instead of 1.24)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, bbox_inches="tight",
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=DPI, bbox_inches="tight",
                                                    format="png",
                                                    pil_kwargs={"compress_level": 1}))
     finally:
         plt.close(fig)
     return path
+
+
+#: the resolution the figures are made and saved at [dots per inch]. Made at the resolution
+#: they are saved at, a figure's layout (``tight_layout``) and its saving measure every text
+#: at one size, so Matplotlib's text and mathtext caches (keyed by the resolution) serve
+#: both: the main job's six figures took 3–7 % less CPU than made at 100 and saved at 120
+#: (issue 18, interleaved runs), the same layout up to sub-pixel text extents.
+DPI = 120
+
+
+def _subplots(*args, **kw):
+    """``plt.subplots`` at :data:`DPI`."""
+    return plt.subplots(*args, dpi=DPI, **kw)
+
+
+_ORIGINAL_TEXT_METRICS = getattr(_mtext, "_get_text_metrics_with_cache", None)
+
+
+@functools.lru_cache(16)
+def _agg_renderer(dpi: float) -> RendererAgg:
+    return RendererAgg(1, 1, dpi)
+
+
+@functools.lru_cache(16384)
+def _agg_text_metrics(text, fontprop, ismath, dpi: float):
+    return _agg_renderer(dpi).get_text_width_height_descent(text, fontprop, ismath)
+
+
+def _shared_text_metrics(renderer, text, fontprop, ismath, dpi):
+    # an Agg renderer's text metrics depend on the text, the font and the resolution only
+    # (RendererAgg.get_text_width_height_descent: FreeType at renderer.dpi), not on the
+    # renderer instance that Matplotlib's own cache is keyed by
+    if type(renderer) is RendererAgg:
+        return _agg_text_metrics(text, fontprop.copy(), ismath, renderer.dpi)
+    return _ORIGINAL_TEXT_METRICS(renderer, text, fontprop, ismath, dpi)
+
+
+@contextlib.contextmanager
+def shared_text_metrics():
+    """While active, Agg text metrics are cached across renderers (process-wide, by text,
+    font, math mode and resolution) instead of per renderer instance.
+
+    A figure saved with ``bbox_inches="tight"`` is measured by three renderers (its layout,
+    the tight-box pass, the saved drawing) and every figure by new ones, so Matplotlib 3.11's
+    per-renderer cache measured each label anew — with the text shaping of 3.11
+    (``FT2Font.set_text``) at ~0.3–0.8 ms a string. The metrics are the same numbers, so the
+    PNG bytes are the same (``tests/test_plots.py``); with :data:`DPI` the main job's six
+    figures took 10–23 % less CPU than before (issue 18). Without Matplotlib's private
+    ``text._get_text_metrics_with_cache`` (another version) this does nothing. Not
+    re-entrant across threads: figures are drawn in one thread per process here."""
+    if _ORIGINAL_TEXT_METRICS is None:  # pragma: no cover - another Matplotlib
+        yield
+        return
+    _mtext._get_text_metrics_with_cache = _shared_text_metrics
+    try:
+        yield
+    finally:
+        _mtext._get_text_metrics_with_cache = _ORIGINAL_TEXT_METRICS
 
 
 # ---------------------------------------------------------------------------------- helpers
@@ -295,7 +358,7 @@ def phase_plane(cycles: list[tuple[float, float]] | None = None,
     w = walker.omega
     cycles = cycles or [(0.5, 0.4)]
     box = (-lim, lim, -lim, lim)
-    fig, ax = plt.subplots(figsize=(9.6, 6.0))
+    fig, ax = _subplots(figsize=(9.6, 6.0))
     _hyperbolas(ax, w, box)
     p = np.linspace(-lim, -1e-6, 400)
     lo, hi = admissible_q_range(p, w, limits)
@@ -326,7 +389,7 @@ def walk_phase_plane(result, title: str | None = None):
     """Phase plane of one walk: measured in-step paths (logged p, q), the touchdown transfers,
     the step initial points, the desired cycle on top, the pushed step and the push marked;
     the axes fit the walk."""
-    fig, ax = plt.subplots(figsize=(9.6, 6.0))
+    fig, ax = _subplots(figsize=(9.6, 6.0))
     sig = result.signals
     pq0 = result.initial_states()
     has = bool(sig) and len(sig.get("p", [])) > 0
@@ -391,7 +454,7 @@ def walk_phase_plane(result, title: str | None = None):
 def compare_phase_plane(results: dict, title: str | None = None):
     """Per-step initial points (p_{i,0}, q_{i,0}) of several walks (one per model) on one
     phase plane, joined in step order, with the desired cycle of the first."""
-    fig, ax = plt.subplots(figsize=(9.6, 6.0))
+    fig, ax = _subplots(figsize=(9.6, 6.0))
     first = next(iter(results.values()))
     pts = np.vstack([r.initial_states() for r in results.values()])
     tc = np.linspace(0.0, first.T_c, 50)
@@ -419,7 +482,7 @@ def walk_discrete(result, limits: Limits | None = None, title: str | None = None
     st = result.completed_steps
     i = np.array([s.i for s in st])
     g = (lambda k: np.array([getattr(s, k) for s in st], dtype=float))
-    fig, axs = plt.subplots(3, 2, figsize=(10, 8), sharex=True)
+    fig, axs = _subplots(3, 2, figsize=(10, 8), sharex=True)
     ax = axs[0, 0]
     ax.plot(i, g("L"), "o-", label="L_i")
     ax.axhline(result.L_c, color=CYCLE_COLOR, lw=1.5, alpha=0.6, label="L_c (cycle)")
@@ -530,7 +593,7 @@ def walk_continuous(result, title: str | None = None):
             dropped.append(f"{text}: {why}")
     n = len(panels)
     rows = max(1, math.ceil(n / 2))
-    fig, axs = plt.subplots(rows, 2, figsize=(10, 2.3 * rows + 0.4), sharex=True,
+    fig, axs = _subplots(rows, 2, figsize=(10, 2.3 * rows + 0.4), sharex=True,
                             squeeze=False)
     t = np.asarray(s["t"], dtype=float)
     for ax, (name, lab, text, v) in zip(axs.flat, panels, strict=False):
@@ -570,7 +633,7 @@ def robot_torques(result, joint_names, tau_max=None, title: str | None = None):
     tau = np.asarray(s["tau"], dtype=float)
     t = np.asarray(s["t"], dtype=float)
     sides = sorted({n.split("_")[0] for n in joint_names})
-    fig, axs = plt.subplots(len(sides), 1, figsize=(10, 2.8 * len(sides)), sharex=True,
+    fig, axs = _subplots(len(sides), 1, figsize=(10, 2.8 * len(sides)), sharex=True,
                             squeeze=False)
     styles = ("--", "-.", ":")
     for ax, side in zip(axs[:, 0], sides, strict=True):
@@ -620,7 +683,7 @@ def robot_contact_forces(result, point_names, title: str | None = None,
         side = name.split("_")[0]
         if side not in sides:
             sides.append(side)
-    fig, axs = plt.subplots(len(sides) + 1, 1, figsize=(12, 2.6 * len(sides) + 2.2),
+    fig, axs = _subplots(len(sides) + 1, 1, figsize=(12, 2.6 * len(sides) + 2.2),
                             sharex=True, squeeze=False,
                             gridspec_kw={"height_ratios": [2.6] * len(sides) + [1.8]})
     use_ax = axs[-1, 0]
@@ -676,7 +739,7 @@ def robot_momentum(result, title: str | None = None):
               (r"$\dot h_z$ [N]", "N", "rate of linear momentum, up (z)"),
               (r"$\dot k_{pitch}$ [N·m]", "N·m",
                "rate of angular momentum about the CoM, pitch (about +y)"))
-    fig, axs = plt.subplots(4, 1, figsize=(12, 9), sharex=True)
+    fig, axs = _subplots(4, 1, figsize=(12, 9), sharex=True)
     for j, ax in enumerate(axs[:3]):
         ax.plot(t, ref[:, j], lw=1.2, label=r"reference $\dot h_{ref}$ (3-34)")
         ax.plot(t, ach[:, j], lw=0.8, ls="--",

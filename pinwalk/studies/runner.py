@@ -434,9 +434,17 @@ def _draw(kind: str, shown: WalkResult, args: tuple, path: str) -> str:
     make = {"phase_plane": plots.walk_phase_plane, "discrete": plots.walk_discrete,
             "continuous": plots.walk_continuous, "torques": plots.robot_torques,
             "contact_forces": plots.robot_contact_forces, "momentum": plots.robot_momentum}[kind]
-    if kind == "contact_forces":
-        return str(plots.save(make(shown, args[0], mu=args[1]), path))
-    return str(plots.save(make(shown, *args), path))
+    with plots.shared_text_metrics():
+        if kind == "contact_forces":
+            return str(plots.save(make(shown, args[0], mu=args[1]), path))
+        return str(plots.save(make(shown, *args), path))
+
+
+#: the figures in the order given to the figure workers: the most expensive first (their CPU
+#: time in the main job, issue 18: momentum 0.85 s, discrete 0.69, contact forces 0.54,
+#: continuous 0.58, phase plane 0.51, torques 0.29), so that the two workers end together
+#: (longest first) instead of one drawing the momentum figure last
+_DRAW_ORDER = ("momentum", "discrete", "continuous", "contact_forces", "phase_plane", "torques")
 
 
 def auto_figure_workers() -> int:
@@ -536,7 +544,7 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True,
                     ("contact_forces", (CONTACT_POINTS, mu)), ("momentum", ())]
     if workers is not None and workers.pool is not None:
         futures = {kind: workers.submit(kind, shown, args, str(out / f"{kind}.png"))
-                   for kind, args in figures}
+                   for kind, args in sorted(figures, key=lambda f: _DRAW_ORDER.index(f[0]))}
     else:
         futures = dict.fromkeys(k for k, _ in figures)
     later = []
