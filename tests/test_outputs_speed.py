@@ -116,3 +116,16 @@ def test_log_npz_is_stored_and_exact(tmp_path):
         np.testing.assert_array_equal(back["robot_q"], np.array([r[2] for r in rows]))
         np.testing.assert_array_equal(back["step"], np.arange(50))
         np.testing.assert_array_equal(back["push"], np.arange(50) % 2 == 1)
+
+
+def test_python_mode_solves_load_scipys_lapack_without_scipy_linalg():
+    """The simulator's Python mode solves (the NumPy path, the compiled path's Gauss-Seidel
+    fallback) use ``scipy.linalg._flapack`` loaded on its own: the same function objects as
+    ``scipy.linalg.lapack``'s, without importing the ``scipy.linalg`` package (0.2–0.44 s)."""
+    code = ("import sys; from pinwalk.multibody import simulator as S; m = S._lapack(); "
+            "print(sorted(k for k in sys.modules if k.startswith('scipy.linalg'))); "
+            "from scipy.linalg import lapack; print(lapack.dposv is m.dposv, "
+            "lapack.dgesv is m.dgesv)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout.splitlines()
+    assert out == ["['scipy.linalg._flapack']", "True True"]

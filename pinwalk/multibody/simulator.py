@@ -224,6 +224,44 @@ _NO_MODES = [_SEP] * 4 + [_LSEP] * _NLR
 _NO_LIMIT_MODES = np.full(_NLR, _LSEP, dtype=np.int64)
 
 
+_FLAPACK = None
+
+
+def _lapack():
+    """SciPy's LAPACK wrappers (``dposv``, ``dgesv``) for the mode solves of the Python paths
+    (the NumPy step, and the compiled step's rare Gauss-Seidel fallback): the extension
+    ``scipy.linalg._flapack`` itself — the module ``scipy.linalg.lapack`` re-exports these
+    functions from, the same function objects — loaded without ``scipy.linalg``'s package,
+    whose import (its whole API) took 0.2–0.44 s of the main job's walk at its one
+    Gauss-Seidel tick, against ~0.035 s for ``scipy`` and the extension (issue 18). If that
+    file is not where SciPy keeps it, ``from scipy.linalg import lapack``."""
+    global _FLAPACK
+    if _FLAPACK is None:
+        # lazy: scipy only when a Python-path mode solve runs (most walks never do)
+        import importlib.machinery
+        import importlib.util
+        import pathlib
+        import sys
+
+        import scipy  # lazy: the package alone (~0.03 s), for the extension's path
+
+        name = "scipy.linalg._flapack"
+        mod = sys.modules.get(name)
+        if mod is None:
+            try:
+                path = str(next((pathlib.Path(scipy.__file__).parent / "linalg")
+                                .glob("_flapack.*")))
+                loader = importlib.machinery.ExtensionFileLoader(name, path)
+                spec = importlib.util.spec_from_file_location(name, path, loader=loader)
+                mod = importlib.util.module_from_spec(spec)
+                loader.exec_module(mod)
+                mod.dposv, mod.dgesv  # noqa: B018 - the two used here
+            except (StopIteration, ImportError, OSError, AttributeError):  # pragma: no cover
+                from scipy.linalg import lapack as mod  # lazy: as above, the public module
+        _FLAPACK = mod
+    return _FLAPACK
+
+
 @dataclass(frozen=True)
 class SimParams:
     """Simulator parameters (SI units).
@@ -1279,8 +1317,7 @@ class _ModeSolver:
     def solve(W: np.ndarray, b: np.ndarray, G: np.ndarray | None, E: np.ndarray | None
               ) -> np.ndarray | None:
         """Impulses of the mode system ``(G, E)``: one linear solve; None if singular."""
-        from scipy.linalg import lapack  # lazy: scipy only for the NumPy path (import: ~0.2 s)
-
+        lapack = _lapack()
         if G is None:
             _, x, info = lapack.dposv(W, -b)
             return x if info == 0 else None
