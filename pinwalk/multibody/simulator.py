@@ -475,13 +475,16 @@ class StepResult:
     @property
     def cop_x(self) -> float:
         """CoP on the ground z = 0 [m]: ``sum(x_i f_zi - z_i f_xi) / sum(f_zi)``; NaN if no load."""
-        num = fz = 0.0
-        for (fx, fzi), (px, _, pz) in zip(self.forces.tolist(), self.positions.tolist(),
-                                          strict=True):
-            num += px * fzi - pz * fx
-            fz += fzi
+        # the four points unrolled (the zip over nested lists cost ~3 µs a tick, logged
+        # every tick); the same operations in the same order as the loop it replaces
+        # (num = 0.0, then num += x_i f_zi - z_i f_xi for i = 0..3; likewise Σ f_zi)
+        fx0, fz0, fx1, fz1, fx2, fz2, fx3, fz3 = self.forces.ravel().tolist()
+        x0, _, z0, x1, _, z1, x2, _, z2, x3, _, z3 = self.positions.ravel().tolist()
+        fz = 0.0 + fz0 + fz1 + fz2 + fz3
         if fz <= 0.0:
             return math.nan
+        num = 0.0 + (x0 * fz0 - z0 * fx0) + (x1 * fz1 - z1 * fx1) + (x2 * fz2 - z2 * fx2) \
+            + (x3 * fz3 - z3 * fx3)
         return num / fz
 
 
