@@ -148,3 +148,27 @@ def test_walk_cli_json_only_stdout(tmp_path):
     data = json.loads(p.stdout)
     assert data["summary"]["steps"] == 8 and len(data["steps"]) == 8
     assert math.isfinite(data["summary"]["delivered_impulse_Ns"][0])
+
+
+def test_reproduce_on_the_dask_engine_gives_the_same_rows():
+    """``workers`` > 1 runs the walks on the Dask engine of the sweeps (a local cluster of
+    processes): the same summaries as the walks in this process, bit for bit (compared as
+    their JSON text, NaN included)."""
+    from pinwalk.output.files import jsonable
+    from pinwalk.progress import Progress
+    from pinwalk.studies.reproduce import _map
+
+    kw = {"ratio_step": 0.5, "ratio_max": 1.0, "clocks": ("step",),
+          "controllers": ("s2", "optimal_online"), "figures": False}
+    rows = {}
+    for workers in (1, 2):
+        cfg = ReproduceConfig(workers=workers, **kw)
+        tasks = [(("scan", "step", k, r), k, "step", r, ReproduceConfig(workers=1, **kw),
+                  "benchmark", {}) for k in cfg.controllers for r in cfg.ratios]
+        with Progress(len(tasks), "t", enabled=False) as bar:
+            rows[workers] = _map(tasks, cfg, bar)
+    assert len(rows[1]) == 6
+    assert set(rows[1]) == set(rows[2])
+    for tag, r in rows[1].items():
+        assert json.dumps(jsonable(r), sort_keys=True) == \
+            json.dumps(jsonable(rows[2][tag]), sort_keys=True), tag

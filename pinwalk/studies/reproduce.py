@@ -31,7 +31,6 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -46,6 +45,7 @@ from pinwalk.params import Cycle, Limits, PushSpec, WalkerParams
 from pinwalk.plants.torso import TorsoWalker
 from pinwalk.progress import Progress
 from pinwalk.stabilizers import make_stabilizer
+from pinwalk.studies.cluster import ClusterSpec, Engine, Job
 from pinwalk.studies.scenarios import backward_initial_state, benchmark_initial_state
 
 __all__ = ["THESIS", "THESIS_BACKWARD", "CONTROLLERS", "REPORT_CLOCKS", "ReproduceConfig",
@@ -99,7 +99,8 @@ class ReproduceConfig:
         controllers: report keys of :data:`CONTROLLERS` to run.
         tol_cycle_m: a settled step starts within this distance of q_c [m].
         settle_steps: a run is settled when this many last steps are.
-        workers: processes for the walks (1 = in this process).
+        workers: processes for the walks (1 = in this process; more: a local cluster of the
+            Dask engine the sweep and the campaign run on, :mod:`pinwalk.studies.cluster`).
         figures: write the thesis-style figures of the named runs when an output directory is
             given (the scan's strip plot is always written).
     """
@@ -223,8 +224,17 @@ def _task(args) -> tuple:
     return tag, summarize_run(run_case(key, clock, ratio, cfg, start, shared=True, **kw), cfg)
 
 
+def walk_batch(cfg: ReproduceConfig, tasks: list) -> list[dict]:
+    """The Dask engine's job function (:class:`pinwalk.studies.cluster.Job`): the summaries of
+    ``tasks`` as rows ``{"tag", "summary"}``. A worker keeps its pre-push snapshots between
+    tasks (``run_case(shared=True)``: the same walks bit for bit), so the rows do not depend on
+    the batching or on which worker ran a task."""
+    return [{"tag": tag, "summary": r} for tag, r in map(_task, tasks)]
+
+
 def _map(tasks: list, cfg: ReproduceConfig, bar: Progress, done0: int = 0) -> dict:
-    """Run ``tasks`` (in a process pool if ``cfg.workers`` > 1); {tag: summary}."""
+    """Run ``tasks`` (on the sweep's Dask engine, a local cluster of ``cfg.workers``
+    processes, if ``cfg.workers`` > 1); {tag: summary}."""
     out = {}
     if cfg.workers == 1:
         for n, t in enumerate(tasks):
@@ -232,13 +242,17 @@ def _map(tasks: list, cfg: ReproduceConfig, bar: Progress, done0: int = 0) -> di
             out[tag] = r
             bar.update(done0 + n + 1)
         return out
+    def sink(rows: list[dict]) -> None:
+        for row in rows:
+            out[row["tag"]] = row["summary"]
+        bar.update(done0 + len(out))
+
     # the online optimal controller's walks cost several times the others: start them first
     order = sorted(tasks, key=lambda t: CONTROLLERS[t[1]][1] != "continuous")
-    with ProcessPoolExecutor(max_workers=cfg.workers) as pool:
-        for n, (tag, r) in enumerate(pool.map(_task, order, chunksize=2)):
-            out[tag] = r
-            bar.update(done0 + n + 1)
-    return out
+    spec = ClusterSpec(workers=cfg.workers, scheduler="local", dashboard=False)
+    with Engine(spec, verbose=False) as eng:
+        eng.run([Job(walk_batch, cfg, order, sink, name="reproduce")], progress=False)
+    return {t[0]: out[t[0]] for t in order}  # (the order the process pool gave)
 
 
 def max_push_ratio(ratios: list[float], recovered: list[bool]) -> float | None:
