@@ -447,6 +447,12 @@ def _draw(kind: str, shown: WalkResult, args: tuple, path: str) -> str:
 _DRAW_ORDER = ("momentum", "discrete", "continuous", "contact_forces", "phase_plane", "torques")
 
 
+def _draw_rank(figure: tuple[str, tuple]) -> int:
+    """A figure's place in :data:`_DRAW_ORDER` (a kind not listed: last)."""
+    kind = figure[0]
+    return _DRAW_ORDER.index(kind) if kind in _DRAW_ORDER else len(_DRAW_ORDER)
+
+
 def auto_figure_workers() -> int:
     """Figure workers worth starting now: the cores the 1-minute load average leaves free,
     rounded, at most 2; 0 (draw in this process) on a busy machine, where workers only add
@@ -544,7 +550,7 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True,
                     ("contact_forces", (CONTACT_POINTS, mu)), ("momentum", ())]
     if workers is not None and workers.pool is not None:
         futures = {kind: workers.submit(kind, shown, args, str(out / f"{kind}.png"))
-                   for kind, args in sorted(figures, key=lambda f: _DRAW_ORDER.index(f[0]))}
+                   for kind, args in sorted(figures, key=_draw_rank)}
     else:
         futures = dict.fromkeys(k for k, _ in figures)
     later = []
