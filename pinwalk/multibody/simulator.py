@@ -224,6 +224,44 @@ _NO_MODES = [_SEP] * 4 + [_LSEP] * _NLR
 _NO_LIMIT_MODES = np.full(_NLR, _LSEP, dtype=np.int64)
 
 
+_FLAPACK = None
+
+
+def _lapack():
+    """SciPy's LAPACK wrappers (``dposv``, ``dgesv``) for the mode solves of the Python paths
+    (the NumPy step, and the compiled step's rare Gauss-Seidel fallback): the extension
+    ``scipy.linalg._flapack`` itself — the module ``scipy.linalg.lapack`` re-exports these
+    functions from, the same function objects — loaded without ``scipy.linalg``'s package,
+    whose import (its whole API) took 0.2–0.44 s of the main job's walk at its one
+    Gauss-Seidel tick, against ~0.035 s for ``scipy`` and the extension (issue 18). If that
+    file is not where SciPy keeps it, ``from scipy.linalg import lapack``."""
+    global _FLAPACK
+    if _FLAPACK is None:
+        # lazy: scipy only when a Python-path mode solve runs (most walks never do)
+        import importlib.machinery
+        import importlib.util
+        import pathlib
+        import sys
+
+        import scipy  # lazy: the package alone (~0.03 s), for the extension's path
+
+        name = "scipy.linalg._flapack"
+        mod = sys.modules.get(name)
+        if mod is None:
+            try:
+                path = str(next((pathlib.Path(scipy.__file__).parent / "linalg")
+                                .glob("_flapack.*")))
+                loader = importlib.machinery.ExtensionFileLoader(name, path)
+                spec = importlib.util.spec_from_file_location(name, path, loader=loader)
+                mod = importlib.util.module_from_spec(spec)
+                loader.exec_module(mod)
+                mod.dposv, mod.dgesv  # noqa: B018 - the two used here
+            except (StopIteration, ImportError, OSError, AttributeError):  # pragma: no cover
+                from scipy.linalg import lapack as mod  # lazy: as above, the public module
+        _FLAPACK = mod
+    return _FLAPACK
+
+
 @dataclass(frozen=True)
 class SimParams:
     """Simulator parameters (SI units).
@@ -437,13 +475,16 @@ class StepResult:
     @property
     def cop_x(self) -> float:
         """CoP on the ground z = 0 [m]: ``sum(x_i f_zi - z_i f_xi) / sum(f_zi)``; NaN if no load."""
-        num = fz = 0.0
-        for (fx, fzi), (px, _, pz) in zip(self.forces.tolist(), self.positions.tolist(),
-                                          strict=True):
-            num += px * fzi - pz * fx
-            fz += fzi
+        # the four points unrolled (the zip over nested lists cost ~3 µs a tick, logged
+        # every tick); the same operations in the same order as the loop it replaces
+        # (num = 0.0, then num += x_i f_zi - z_i f_xi for i = 0..3; likewise Σ f_zi)
+        fx0, fz0, fx1, fz1, fx2, fz2, fx3, fz3 = self.forces.ravel().tolist()
+        x0, _, z0, x1, _, z1, x2, _, z2, x3, _, z3 = self.positions.ravel().tolist()
+        fz = 0.0 + fz0 + fz1 + fz2 + fz3
         if fz <= 0.0:
             return math.nan
+        num = 0.0 + (x0 * fz0 - z0 * fx0) + (x1 * fz1 - z1 * fx1) + (x2 * fz2 - z2 * fx2) \
+            + (x3 * fz3 - z3 * fx3)
         return num / fz
 
 
@@ -582,6 +623,8 @@ class Simulator:
         self._act_v = np.array([int(c) for c in robot.actuated_v])
         self._v_rated = np.asarray(robot.v_max, dtype=float).copy()
         self._neg_tau_max = -self._tau_max
+        self._tau_max_l = self._tau_max.tolist()
+        self._v_rated_l = list(zip(self._act_v.tolist(), self._v_rated.tolist(), strict=True))
         self._tau_full = np.zeros(nv)
         self._Jc = np.zeros((8, nv))
         self._pushes: list[Push] = []
@@ -725,14 +768,28 @@ class Simulator:
         if tau.shape != (6,):
             raise ParameterError(f"tau must have shape (6,) for joints {ACTUATED_JOINTS}, got "
                                  f"{tau.shape}")
-        if p.clip_torques:
-            tau = np.minimum(np.maximum(tau, self._neg_tau_max), self._tau_max)
-        if p.actuator_speed_limit:
-            va = self.v[self._act_v]
-            drive = (np.abs(va) >= self._v_rated) & (tau * va > 0.0)
-            if drive.any():
-                tau = np.where(drive, 0.0, tau)
-        return tau
+        clip, speed = p.clip_torques, p.actuator_speed_limit
+        if not (clip or speed):
+            return tau
+        # on Python floats (six joints: ~1 µs, against ~6 µs for the eight NumPy calls of
+        # np.minimum / np.maximum / the drive mask); the same comparisons, so the same values
+        # (NaN kept, as np.maximum / np.minimum keep it)
+        tl = tau.tolist()
+        if clip:
+            for k, hi in enumerate(self._tau_max_l):
+                x = tl[k]
+                if x > hi:
+                    tl[k] = hi
+                elif x < -hi:
+                    tl[k] = -hi
+        if speed:
+            vl = self.v.tolist()
+            for k, (c, vr) in enumerate(self._v_rated_l):
+                va = vl[c]
+                if abs(va) >= vr and tl[k] * va > 0.0:
+                    tl[k] = 0.0
+                    clip = True
+        return np.array(tl) if clip else tau
 
     def _step_numpy(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray, Minv: np.ndarray,
                     gen: np.ndarray | None):
@@ -1263,8 +1320,7 @@ class _ModeSolver:
     def solve(W: np.ndarray, b: np.ndarray, G: np.ndarray | None, E: np.ndarray | None
               ) -> np.ndarray | None:
         """Impulses of the mode system ``(G, E)``: one linear solve; None if singular."""
-        from scipy.linalg import lapack  # lazy: scipy only for the NumPy path (import: ~0.2 s)
-
+        lapack = _lapack()
         if G is None:
             _, x, info = lapack.dposv(W, -b)
             return x if info == 0 else None
