@@ -153,13 +153,26 @@ def cmd_compare(args) -> int:
     return cmd_compare(args)
 
 
-def _add_sim(p, both: bool = False) -> None:
-    """The ``--sim`` option: which simulator integrates the multibody robot."""
+def _add_sim(p, both: bool = False, params: bool = False) -> None:
+    """The ``--sim`` option: which simulator integrates the multibody robot; with ``params``
+    also ``--sim-param`` and ``--mujoco-param`` (their parameters)."""
     p.add_argument("--sim", default="project",
                    help="simulator of the robot: project (default: the project's exact "
                         "contact simulator) | mujoco (MuJoCo, pinwalk.multibody.mujoco_sim; "
                         "needs the mujoco extra)" + (" | both (the same walks in each, side by "
                                                      "side)" if both else ""))
+    if not params:
+        return
+    p.add_argument("--sim-param", dest="sim_param", action="append", metavar="NAME=VALUE",
+                   help="a SimParams field of the robot's simulator, either one (repeat): "
+                        "e.g. position_limits=false, fall_pelvis_height_m=0.4, mu=0.7; with "
+                        "MuJoCo the project solver's own settings (contact_gap_m, baumgarte, "
+                        "regularization, max_mode_solves, max_iterations, tolerance, kernel) "
+                        "and velocity_limits=true are refused")
+    p.add_argument("--mujoco-param", dest="mujoco_param", action="append",
+                   metavar="NAME=VALUE",
+                   help="a MujocoParams field (repeat; --sim mujoco or both): e.g. "
+                        "solref=0.002,3, substeps=2, cone=pyramidal, impratio=1")
 
 
 def _add_compare(sub) -> None:
@@ -178,7 +191,7 @@ def _add_compare(sub) -> None:
     p.add_argument("--stabilizer", default="s2,s4,optimal",
                    help="comma list of stabilizers for the convergence/push comparisons "
                         f"({', '.join(STABILIZERS)}; default s2,s4,optimal)")
-    _add_sim(p, both=True)
+    _add_sim(p, both=True, params=True)
     p.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
     p.add_argument("--perturb-xd", dest="perturb_xd", type=float, default=0.10,
                    help="perturbed start: cycle start + this CoM velocity [m/s] (default 0.1)")
@@ -283,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "seven-link one walks its own Froude-scaled cycle")
     p.add_argument("--stabilizer", default="s4",
                    help=f"stabilizer: {' | '.join(STABILIZERS)} (default s4)")
-    _add_sim(p)
+    _add_sim(p, params=True)
     p.add_argument("--steps", type=int, default=20,
                    help="number of steps, 1..10000 (default 20)")
     p.add_argument("--x0", type=float, default=None,

@@ -90,3 +90,38 @@ def test_compare_cli_prints_json_for_another_robot(capsys):
     assert out["robot"]["name"] == "talos_legs"
     assert isinstance(out["step_to_step"]["fell"], bool)
     assert "mean_m" in out["step_to_step"] and "max_m" in out["step_to_step"]
+
+
+def test_push_scan_refined_in_its_last_bracket():
+    """The sim-to-sim push tolerance: the scan at 0.025 up to its first failure, then that
+    bracket at 0.005 up to its first failure, each pushed walk resumed from one snapshot at
+    the push step (on the SWM, fast and exact). The answer is a recovered ratio of the fine
+    grid whose successor on it fails, and the scan walked only the coarse prefix and the
+    bracket; the SWM's recovery is monotone in the push here, so the answer is the plain
+    0.005 scan's from 0 (walks from scratch, no snapshot)."""
+    from pinwalk.gait import walk
+    from pinwalk.params import PushSpec
+    from pinwalk.plants.swm import SwmPlant
+    from pinwalk.studies.compare import _max_push, _stab
+    from pinwalk.studies.scenarios import cycle_initial_state
+
+    cfg = CompareConfig(stabilizers=("s2",), resolution=0.025, max_ratio=3.0)
+    scan: list = []
+    best = _max_push(SwmPlant, "s2", cfg, 50.0, refine=0.005, scan=scan)
+    walked = dict(scan)
+    coarse = [r for r, _ in scan if round(r / 0.025, 6).is_integer()]
+    assert coarse == [round(0.025 * k, 9) for k in range(len(coarse))]
+    assert not walked[coarse[-1]] and len(scan) <= len(coarse) + 4  # (the bracket's 4)
+    assert walked[best] and walked[round(best + 0.005, 9)] is False
+    assert all(ok for r, ok in scan if r <= best)
+
+    def recovered(r):
+        st = _stab("s2", cfg)
+        init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+        return walk(SwmPlant(), st, init, cfg.n_steps, PushSpec(ratio=r, step=7) if r else None,
+                    record_signals=False).recovered
+
+    plain = 0.0
+    while recovered(round(plain + 0.005, 9)):
+        plain = round(plain + 0.005, 9)
+    assert best == plain

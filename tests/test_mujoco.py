@@ -3,8 +3,11 @@ simulator: the same model, the same free flight, the same rest forces, the same 
 
 from __future__ import annotations
 
+import copy
 import functools
 import json
+import re
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -276,6 +279,67 @@ def test_make_simulator_and_summary(robot):
     assert mujoco_available()
 
 
+def test_plant_takes_both_parameter_sets(robot):
+    """``RobotPlant(sim=MujocoParams(...), sim_params=SimParams(...))``: MuJoCo gets the
+    shared switches (joint limits off: its joints unlimited), the fall bounds (the penetration
+    bound scaled from the given one) and friction from SimParams, its contact from
+    MujocoParams; the plant's tick is the simulator's step."""
+    mp = MujocoParams(solref=(0.002, 3.0))
+    sp = SimParams(position_limits=False, fall_pelvis_height_m=0.4, mu=0.7,
+                   fall_penetration_m=0.01)
+    plant = RobotPlant(robot, sim=mp, sim_params=sp, dt=5e-4)
+    s = plant.sim
+    assert isinstance(s, MujocoSimulator) and s.mj_params == mp
+    assert s.params.dt_s == 5e-4 and s.mj_model.opt.timestep == 5e-4
+    assert not s.params.position_limits and not s.mj_model.jnt_limited.any()
+    assert s.params.fall_pelvis_height_m == 0.4
+    assert s.penetration_bound_m == pytest.approx(0.01 + mp.impact_speed_mps * 0.002, abs=1e-15)
+    assert np.all(s.mj_model.geom_friction[s.mj_model.geom_contype == 1, 0] == 0.7)
+    summ = simulator_summary(s)
+    assert not summ["position_limits"] and summ["mu"] == 0.7 and summ["solref"] == [0.002, 3.0]
+    # the project's simulator takes the same sim_params (and "mujoco" the default MujocoParams)
+    p = RobotPlant(robot, sim="project", sim_params=sp)
+    assert type(p.sim) is Simulator and p.sim.params == replace(sp, gravity_mps2=G)
+    assert RobotPlant(robot, sim="mujoco", sim_params=sp).sim.mj_params == MujocoParams()
+
+
+@pytest.mark.parametrize("sim, sim_params, msg", [
+    (SimParams(), SimParams(), "give the SimParams once"),
+    ("mujoco", SimParams(baumgarte=0.5), "SimParams.baumgarte = 0.5 is a setting of the "
+                                         "project simulator's contact solver"),
+    ("mujoco", SimParams(kernel="numpy"), "SimParams.kernel"),
+    ("mujoco", SimParams(velocity_limits=True), "no MuJoCo counterpart"),
+    (MujocoParams(mu=0.6), SimParams(mu=0.5), "friction given twice"),
+    ("project", SimParams(dt_s=5e-4), "SimParams.dt_s = 0.0005 s differs from the plant's"),
+    ("mujoco", SimParams(gravity_mps2=9.81), "SimParams.gravity_mps2 = 9.81"),
+    ("project", MujocoParams(), "is not a SimParams"),
+])
+def test_plant_parameter_combinations_that_do_not_apply(robot, sim, sim_params, msg):
+    with pytest.raises(ParameterError, match=re.escape(msg)) as e:
+        RobotPlant(robot, sim=sim, sim_params=sim_params)
+    assert len(str(e.value).splitlines()) == 1
+
+
+def test_walk_and_compare_take_both_parameter_sets(tmp_path, capsys):
+    """``pinwalk walk --sim mujoco --sim-param ... --mujoco-param ...`` (one step): the
+    summary's simulator has both; ``compare --sim both`` hands them to its walks."""
+    out = tmp_path / "run"
+    assert main(["walk", "--sim", "mujoco", "--steps", "1", "--viz", "none", "--json",
+                 "--sim-param", "position_limits=false", "--sim-param", "mu=0.7",
+                 "--mujoco-param", "solref=0.002,3", "--mujoco-param", "cone=pyramidal",
+                 "--out", str(out)]) == 0
+    sim = json.loads(capsys.readouterr().out)["summary"]["simulator"]
+    assert sim["name"] == "mujoco" and not sim["position_limits"] and sim["mu"] == 0.7
+    assert sim["solref"] == [0.002, 3.0] and sim["cone"] == "pyramidal"
+    assert main(["compare", "--sim", "both", "--stabilizer", "s2", "--steps", "2", "--json",
+                 "--sim-param", "position_limits=false", "--mujoco-param", "substeps=2"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert not res["simulators"]["project"]["position_limits"]
+    assert not res["simulators"]["mujoco"]["position_limits"]
+    assert res["simulators"]["mujoco"]["substeps"] == 2
+    assert res["config"]["mujoco_params"]["substeps"] == 2
+
+
 @needs_erd
 def test_reduced_robot_is_refused():
     with pytest.raises(ParameterError, match="reduced model"):
@@ -286,11 +350,27 @@ def test_reduced_robot_is_refused():
     (["walk", "--sim", "bullet"], "--sim = 'bullet' is not a known --sim"),
     (["walk", "--sim", "mujoco", "--plant", "swm"], "needs --plant robot"),
     (["compare", "--sim", "ode"], "--sim = 'ode'"),
+    (["walk", "--sim", "mujoco", "--sim-param", "baumgarte=0.5"],
+     "SimParams.baumgarte = 0.5 is a setting of the project simulator's contact solver"),
+    (["walk", "--mujoco-param", "substeps=2"], "--mujoco-param sets MuJoCo's parameters: it "
+                                               "needs --sim mujoco (or both), got --sim project"),
+    (["walk", "--plant", "swm", "--sim-param", "mu=0.5"], "they need --plant robot"),
+    (["walk", "--sim", "mujoco", "--mujoco-param", "solref=1"],
+     "--mujoco-param solref=1: 1 numbers; allowed: 2 numbers"),
+    (["walk", "--sim", "mujoco", "--mujoco-param", "foo=1"], "allowed NAME=VALUE with NAME "
+                                                            "one of substeps, solref"),
+    (["walk", "--sim-param", "position_limits=maybe"], "'maybe' is not true or false"),
+    (["walk", "--sim-param", "dt_s=0.0005"], "SimParams.dt_s = 0.0005 s differs"),
+    (["walk", "--sim-param", "max_iterations=1.5"], "'1.5' is not a whole number"),
+    (["compare", "--sim", "both", "--sim-param", "kernel=numpy"], "SimParams.kernel"),
+    (["walk", "--sim", "mujoco", "--mujoco-param", "solref=0.002,-1"],
+     "MujocoParams.solref[1] (damping ratio) = -1 is outside"),
 ])
 def test_cli_bad_sim_is_one_line(argv, msg, capsys, tmp_path):
     assert main([*argv, "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert msg in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "o").exists()  # refused before anything is written
 
 
 # ------------------------------------------------------------------ walks
@@ -397,6 +477,44 @@ def test_main_job_walks_in_mujoco(tmp_path, capsys, robot):
     assert json.loads((out / "summary.json").read_text())["simulator"]["name"] == "mujoco"
     log = np.load(out / "log.npz")
     assert limit_violations(log, robot)["position_ticks"] == 0
+
+
+@pytest.mark.parametrize("sim_cls", [Simulator, MujocoSimulator])
+def test_copied_simulator_steps_on_bit_for_bit(robot, sim_cls):
+    """``copy.deepcopy`` of a simulator mid-motion (0.3 s of a joint PD with a 7 rad/s torque
+    ripple from the standing pose, feet on the ground; then a push): the copy and the original,
+    given the same torques, keep the same state, impulses and contact flags, bit for bit, for
+    0.7 s more — MuJoCo's data (state, warm start, contacts, sensors) copied whole, the views
+    into it and into Pinocchio's data re-made on the copy."""
+    qa = robot.joint_angles(robot.q_standing)
+
+    def ctrl(t, q, v):
+        return 300.0 * (qa - q[robot.actuated_q]) - 5.0 * v[robot.actuated_v] \
+            + 20.0 * np.sin(7.0 * t)
+
+    a = sim_cls(robot, pushes=[Push("torso", 0.5, 0.05, (60.0, 0.0))])
+    for _ in range(300):
+        a.step(ctrl(a.t, a.q, a.v))
+    b = copy.deepcopy(a)
+    contacts = 0
+    for _ in range(700):
+        ra, rb = a.step(ctrl(a.t, a.q, a.v)), b.step(ctrl(b.t, b.q, b.v))
+        assert np.array_equal(a.q, b.q) and np.array_equal(a.v, b.v) and a.t == b.t
+        assert np.array_equal(ra.impulses, rb.impulses)
+        assert np.array_equal(ra.in_contact, rb.in_contact)
+        contacts += bool(np.any(ra.in_contact))
+    assert contacts == 700 and not a.fallen
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, ratio", [("s2", 0.0), ("optimal", 1.0)])
+def test_mujoco_walk_resumes_from_a_snapshot(name, ratio):
+    """The robot plant in MuJoCo snapshotted at step 7 and resumed (unpushed, and with the main
+    job's 1.0 push in step 7) equals the whole walk bit for bit, as in the project's
+    simulator (``tests/test_robot_walk.py``)."""
+    from test_robot_walk import _resume_matches
+
+    _resume_matches("mujoco", name, ratio, 9)
 
 
 def test_non_finite_state_is_a_fall(robot, tmp_path, monkeypatch):

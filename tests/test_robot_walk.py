@@ -3,11 +3,13 @@
 These are scenario tests (a few seconds each): marked ``slow``, still run in CI.
 """
 
+import copy
+
 import numpy as np
 import pytest
 from limits import assert_within_joint_limits
 
-from pinwalk.gait import walk
+from pinwalk.gait import resume, walk
 from pinwalk.lipm.step import step_map
 from pinwalk.params import PushSpec
 from pinwalk.plants.base import InitialState
@@ -91,3 +93,67 @@ def test_step_to_step_matches_the_swm():
     cop = s["cop"][1:]
     loaded = s["contact_forces"][1:, :, 1].sum(1) > 100.0
     assert np.max(np.abs(z_pe[loaded] - cop[loaded])) < 5e-3
+
+
+def _resume_matches(sim: str, name: str, ratio: float, n_steps: int) -> None:
+    """The walk of ``name`` (pushed by ``ratio`` x the mass-scaled Table 3-2 push in step 7,
+    or unpushed) equals, bit for bit, the walk resumed from a snapshot at step 7 of the same
+    walk unpushed (records, verdict, every signal but the wall-clock timings)."""
+    def stab():
+        return make_stabilizer(name, replan="continuous" if name == "optimal" else "touchdown")
+
+    st = stab()
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    push = PushSpec(ratio=ratio * RobotPlant().M / 50.0, step=7) if ratio else None
+    a = walk(RobotPlant(sim=sim), stab(), init, n_steps, push)
+    base = walk(RobotPlant(sim=sim), stab(), init, 7, snapshot_step=7)
+    for _ in range(2):  # (the snapshot is left unchanged: resumed twice, the same walk)
+        b = resume(base.snapshot, n_steps, push)
+        assert a.summary() == b.summary()
+        for k in a.signals:
+            if not k.endswith("_us"):
+                assert np.array_equal(a.signals[k], b.signals[k], equal_nan=True), k
+
+
+@pytest.mark.parametrize("name, ratio", [("s2", 0.0),
+                                         pytest.param("optimal", 1.0, marks=pytest.mark.slow)])
+def test_robot_walk_resumes_from_a_snapshot(name, ratio):
+    """The robot plant in the project's simulator can be snapshotted (``walk(...,
+    snapshot_step=)``, :func:`pinwalk.gait.resume`): its simulator, whole-body controller and
+    their views into Pinocchio's data and the kernels' workspaces copy themselves; the pushed
+    optimal walk runs ProxSuite after the snapshot (measured 179 ticks, 158 re-inits)."""
+    _resume_matches("project", name, ratio, 9)
+
+
+@pytest.mark.slow
+def test_copied_controller_solves_on_bit_for_bit():
+    """``copy.deepcopy`` of the whole-body controller after its ProxSuite QP has been used
+    (the 5th ProxSuite tick of the pushed optimal walk): the copy, fed the same ticks, returns
+    the same torques, status and iteration counts on every later tick, ProxSuite's warm
+    started and re-initialised ones included (ProxSuite's QP does not copy: the copy rebuilds
+    it from its init problem, model, proximal parameters and last solution)."""
+    plant = RobotPlant()
+    wbc = plant.wbc
+    state = {"copy": None, "proxsuite": 0, "compared": 0}
+    solve = wbc.solve
+
+    def twin_solve(q, v, task):
+        twin = state["copy"]
+        out2 = type(twin).solve(twin, q, v, task) if twin is not None else None  # (its own)
+        out = solve(q, v, task)
+        if twin is not None:
+            assert np.array_equal(out.tau, out2.tau, equal_nan=True)
+            assert (out.status, out.iterations) == (out2.status, out2.iterations)
+            state["compared"] += wbc.last_path == "proxsuite"
+        elif wbc.last_path == "proxsuite":
+            state["proxsuite"] += 1
+            if state["proxsuite"] == 5:
+                state["copy"] = copy.deepcopy(wbc)
+        return out
+
+    wbc.solve = twin_solve
+    st = make_stabilizer("optimal", replan="continuous")
+    res = walk(plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), 9,
+               PushSpec(ratio=plant.M / 50.0, step=7), record_signals=False)
+    assert not res.fell
+    assert state["compared"] >= 50, state  # measured 174

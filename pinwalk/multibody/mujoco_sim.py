@@ -82,8 +82,11 @@ from pinwalk.multibody.model import ACTUATED_JOINTS, BASE_JOINTS, CONTACT_POINTS
 from pinwalk.multibody.simulator import BODY_CHECK_FRAMES, Push, SimParams, Simulator, StepResult
 from pinwalk.params import SIMULATORS
 
-__all__ = ["CONES", "INTEGRATORS", "MujocoParams", "MujocoSimulator", "build_mujoco_model",
-           "mujoco_available", "simulator_name", "simulator_summary", "make_simulator",
+__all__ = ["CONES", "INTEGRATORS", "PROJECT_ONLY", "MujocoParams", "MujocoSimulator",
+           "build_mujoco_model", "check_mujoco_sim_params", "check_plant_tick",
+           "check_sim_options",
+           "mujoco_available",
+           "params_from_options", "simulator_name", "simulator_summary", "make_simulator",
            "SIMULATORS"]
 
 CONES = ("elliptic", "pyramidal")
@@ -203,6 +206,63 @@ class MujocoParams:
         """JSON-ready parameters (for run summaries)."""
         return {f.name: (list(v) if isinstance(v := getattr(self, f.name), tuple) else v)
                 for f in fields(self)}
+
+
+#: the SimParams of the project simulator's contact solve and kernel, which MuJoCo does not
+#: use (its contact is :class:`MujocoParams`); velocity_limits, the hard speed rows, has no
+#: MuJoCo counterpart either
+PROJECT_ONLY = ("contact_gap_m", "baumgarte", "regularization", "max_mode_solves",
+                "max_iterations", "tolerance", "kernel")
+
+
+def check_mujoco_sim_params(sim: SimParams, mj: MujocoParams) -> None:
+    """Refuse a SimParams / MujocoParams pair MuJoCo cannot honour, with one line: a setting
+    of the project's contact solver (:data:`PROJECT_ONLY`) away from its default,
+    ``velocity_limits = True``, or a friction coefficient given differently in both."""
+    if sim.velocity_limits:
+        raise ParameterError("SimParams.velocity_limits = True (hard speed rows) has no "
+                             "MuJoCo counterpart; allowed: False (the actuator speed "
+                             "model, SimParams.actuator_speed_limit, acts in both)")
+    for name in PROJECT_ONLY:
+        v, d = getattr(sim, name), getattr(_SIM_DEFAULTS, name)
+        if v != d:
+            raise ParameterError(f"SimParams.{name} = {v!r} is a setting of the project "
+                                 f"simulator's contact solver, unused by MuJoCo; allowed with "
+                                 f"sim = 'mujoco': its default {d!r} (MuJoCo's contact is set "
+                                 "by MujocoParams)")
+    if mj.mu is not None and sim.mu != _SIM_DEFAULTS.mu and sim.mu != mj.mu:
+        raise ParameterError(f"friction given twice: SimParams.mu = {sim.mu:g} and "
+                             f"MujocoParams.mu = {mj.mu:g}; allowed: one of them (or equal)")
+
+
+_SIM_DEFAULTS = SimParams()
+
+
+def check_plant_tick(sim: SimParams, dt_s: float, gravity_mps2: float | None = None) -> None:
+    """A SimParams' ``dt_s`` and ``gravity_mps2`` at their defaults follow the plant's tick and
+    gravity; set to another value they must equal them (one-line ParameterError)."""
+    for name, plant, unit in (("dt_s", dt_s, "s"), ("gravity_mps2", gravity_mps2, "m/s^2")):
+        v = getattr(sim, name)
+        if plant is not None and v != getattr(_SIM_DEFAULTS, name) and v != plant:
+            raise ParameterError(f"SimParams.{name} = {v:g} {unit} differs from the plant's "
+                                 f"{plant:g} {unit}; allowed: the plant's (or the default, "
+                                 "which follows it)")
+
+
+def check_sim_options(plant: str, sim: str, sim_params: SimParams | None,
+                      mujoco_params: MujocoParams | None) -> None:
+    """The simulator options of a walk or comparison (``--sim``, ``--sim-param``,
+    ``--mujoco-param``) that do not go together, as one-line ParameterErrors, before anything
+    is built: parameters of a simulator for a plant without one, MuJoCo's parameters for the
+    project's simulator alone, and :func:`check_mujoco_sim_params` for MuJoCo."""
+    if (sim_params is not None or mujoco_params is not None) and plant != "robot":
+        raise ParameterError(f"--sim-param / --mujoco-param set the multibody robot's "
+                             f"simulator: they need --plant robot, got --plant {plant}")
+    if mujoco_params is not None and sim not in ("mujoco", "both"):
+        raise ParameterError(f"--mujoco-param sets MuJoCo's parameters: it needs --sim mujoco "
+                             f"(or both), got --sim {sim}")
+    if sim in ("mujoco", "both") and sim_params is not None:
+        check_mujoco_sim_params(sim_params, mujoco_params or MujocoParams())
 
 
 def _urdf_source(robot: Robot) -> tuple[str, str]:
@@ -353,11 +413,8 @@ class MujocoSimulator(Simulator):
                  urdf_xml: str | None = None) -> None:
         self._mj = mujoco = _mujoco()
         sp = params if params is not None else SimParams()
-        if sp.velocity_limits:
-            raise ParameterError("SimParams.velocity_limits = True (hard speed rows) has no "
-                                 "MuJoCo counterpart; allowed: False (the actuator speed "
-                                 "model, SimParams.actuator_speed_limit, acts in both)")
         mp = mj_params if mj_params is not None else MujocoParams()
+        check_mujoco_sim_params(sp, mp)
         self.mj_params = mp
         self.penetration_bound_m = sp.fall_penetration_m + mp.impact_speed_mps * mp.solref[0]
         self.mj_model = build_mujoco_model(robot, sp, mp, urdf_xml)
@@ -370,16 +427,34 @@ class MujocoSimulator(Simulator):
         p = self.params
         self._screen = (p.fall_max_speed, p.fall_penetration_m, p.fall_pelvis_height_m,
                         p.fall_body_clearance_m)
+        if self.mj_data.sensordata.shape != (_NF + 3 * len(_SITES),):
+            raise ParameterError(f"MuJoCo sensor layout {self.mj_data.sensordata.shape} is not "
+                                 "the expected one")
+        self._h = float(self.mj_model.opt.timestep)
+
+    #: the views into MuJoCo's arrays and the module's handles, re-made by :meth:`_bind_views`
+    _VIEWS = Simulator._VIEWS + ("_mj", "_mj_step", "_qpos", "_qvel", "_ctrl", "_niter",
+                                 "_qfrc_applied", "_warn", "_sensed_f", "_sensed_found",
+                                 "_sensed_pos", "_sensed_z", "mj_data")
+
+    def _bind_views(self, source: Simulator | None = None) -> None:
+        """The base's views, then views of MuJoCo's arrays (fixed size, fetched once); on a
+        copy of ``source`` (:meth:`Simulator.__deepcopy__`) first a new MjData with the
+        contents of the source's (``mj_copyData``: state, warm start, contacts, sensors), so
+        the copy steps on bit for bit as the source."""
+        if source is not None:
+            self._mj = source._mj
+            self.mj_data = self._mj.MjData(self.mj_model)
+            self._mj.mj_copyData(self.mj_data, self.mj_model, source.mj_data)
+        super()._bind_views(source)
         d = self.mj_data
-        sd = d.sensordata  # views of MuJoCo's arrays (fixed size), fetched once
-        if sd.shape != (_NF + 3 * len(_SITES),):
-            raise ParameterError(f"MuJoCo sensor layout {sd.shape} is not the expected one")
+        sd = d.sensordata
         self._qpos, self._qvel, self._ctrl, self._niter = d.qpos, d.qvel, d.ctrl, d.solver_niter
         self._qfrc_applied = d.qfrc_applied
         self._warn = d.warning.number  # per mjtWarning: how often it was raised
         sensed = sd[:_NF].reshape(len(CONTACT_POINTS), 4)  # (found, f_x, f_y, f_z) per point
         self._sensed_f, self._sensed_found = sensed[:, 1:4:2], sensed[:, 0]
-        self._mj_step, self._n = mujoco.mj_step, self.mj_params.substeps
+        self._mj_step, self._n = self._mj.mj_step, self.mj_params.substeps
         self._sensed_pos = sd[_NF: _NF + 3 * len(CONTACT_POINTS)].reshape(-1, 3)
         # the fall check of Simulator reads these: live views of the sensed site positions
         self._body_pos = [sd[_NF + 3 * k: _NF + 3 * k + 3]
@@ -387,7 +462,6 @@ class MujocoSimulator(Simulator):
         self._pelvis_pos = self._body_pos[BODY_CHECK_FRAMES.index("pelvis")]
         self._sensed_z = sd[_NF + 2::3]  # z of every site, contact points first
         self._pelvis_k = len(CONTACT_POINTS) + BODY_CHECK_FRAMES.index("pelvis")
-        self._h = float(self.mj_model.opt.timestep)
 
     def _mj_index(self, robot: Robot) -> None:
         """Index maps between Pinocchio's (q, v) and MuJoCo's (qpos, qvel), the site, contact
@@ -577,19 +651,84 @@ def simulator_summary(sim: Simulator) -> dict:
 
 
 def make_simulator(robot: Robot, sim: SimParams | MujocoParams | str | None, dt_s: float,
-                   gravity_mps2: float) -> Simulator:
-    """The robot's simulator: ``None``, ``"project"`` or a :class:`SimParams` = the project's
-    :class:`Simulator`; ``"mujoco"`` or a :class:`MujocoParams` = :class:`MujocoSimulator`
-    (with the default :class:`SimParams`). ``dt_s`` and ``gravity_mps2`` override the
-    parameters' (the plant's tick and gravity)."""
+                   gravity_mps2: float, sim_params: SimParams | None = None) -> Simulator:
+    """The robot's simulator.
+
+    Args:
+        sim: the engine: ``None``, ``"project"`` or a :class:`SimParams` = the project's
+            :class:`Simulator`; ``"mujoco"`` or a :class:`MujocoParams` = :class:`MujocoSimulator`.
+        dt_s, gravity_mps2: the plant's tick and gravity (the simulator steps once per tick).
+        sim_params: the shared :class:`SimParams` of either engine (joint-limit and torque
+            switches, fall bounds, friction; with MuJoCo the project solver's settings must
+            stay at their defaults, :func:`check_mujoco_sim_params`); default
+            ``SimParams()``. Its ``dt_s`` and ``gravity_mps2`` at their defaults follow the
+            plant's; set to another value they must equal it (ParameterError otherwise).
+            Not together with ``sim`` a SimParams (give it once).
+    """
     if isinstance(sim, str):
         check_choice("sim", sim, SIMULATORS)
         sim = MujocoParams() if sim == "mujoco" else None
-    shared = sim if isinstance(sim, SimParams) else SimParams()
+    if isinstance(sim, SimParams):
+        if sim_params is not None:
+            raise ParameterError("sim is a SimParams and sim_params is given: give the "
+                                 "SimParams once (sim = 'project', sim_params = SimParams(...))")
+        sim, sim_params = None, sim
+    if sim is not None and not isinstance(sim, MujocoParams):
+        raise ParameterError(f"sim = {sim!r} is not a simulator; allowed: "
+                             f"{', '.join(SIMULATORS)}, a SimParams or a MujocoParams")
+    if sim_params is not None and not isinstance(sim_params, SimParams):
+        raise ParameterError(f"sim_params = {sim_params!r} is not a SimParams")
+    shared = sim_params if sim_params is not None else SimParams()
+    check_plant_tick(shared, dt_s, gravity_mps2)
     shared = replace(shared, dt_s=dt_s, gravity_mps2=gravity_mps2)
     if isinstance(sim, MujocoParams):
         return MujocoSimulator(robot, shared, sim)
-    if sim is not None and not isinstance(sim, SimParams):
-        raise ParameterError(f"sim = {sim!r} is not a simulator; allowed: "
-                             f"{', '.join(SIMULATORS)}, a SimParams or a MujocoParams")
     return Simulator(robot, params=shared)
+
+
+def _option_value(option: str, cls, name: str, text: str):
+    """``text`` as the type of ``cls``'s field ``name`` (its default's: bool, int, float, str,
+    a tuple of numbers written with commas; None-default fields: a number or ``none``)."""
+    d = getattr(cls(), name)
+    t = text.strip()
+    where = f"{option} {name}={text}"
+    try:
+        if isinstance(d, bool):
+            if t.lower() not in ("true", "false", "1", "0", "on", "off"):
+                raise ValueError
+            return t.lower() in ("true", "1", "on")
+        if isinstance(d, tuple):
+            v = tuple(float(x) for x in t.split(","))
+            if len(v) != len(d):
+                raise ParameterError(f"{where}: {len(v)} numbers; allowed: {len(d)} numbers "
+                                     f"separated by commas, e.g. {','.join(f'{x:g}' for x in d)}")
+            return v
+        if isinstance(d, int):
+            return int(t)
+        if isinstance(d, float) or d is None:
+            return None if d is None and t.lower() == "none" else float(t)
+        return t
+    except ParameterError:
+        raise
+    except ValueError:
+        kind = ("true or false" if isinstance(d, bool) else "a whole number"
+                if isinstance(d, int) else "a number" + (" or none" if d is None else ""))
+        raise ParameterError(f"{where}: {text!r} is not {kind}") from None
+
+
+def params_from_options(cls, items: Sequence[str] | None, option: str):
+    """A :class:`SimParams` or :class:`MujocoParams` from command-line ``NAME=VALUE`` items
+    (None when there are none); unknown names and bad values are one-line ParameterErrors
+    (the dataclass's own range checks follow)."""
+    if not items:
+        return None
+    names = [f.name for f in fields(cls)]
+    kw = {}
+    for item in items:
+        name, eq, text = item.partition("=")
+        name = name.strip()
+        if not eq or name not in names:
+            raise ParameterError(f"{option} {item!r}: allowed NAME=VALUE with NAME one of "
+                                 f"{', '.join(names)}")
+        kw[name] = _option_value(option, cls, name, text)
+    return cls(**kw)

@@ -148,6 +148,7 @@ upper row (the generalized impulse on the joint is ``lambda_lower - lambda_upper
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -542,13 +543,8 @@ class Simulator:
             if fid is None:
                 raise ParameterError(f"robot has no frame {n!r} needed by the fall detector")
             body_fids.append(fid)
-        # live views of the frame positions in self.data (pinocchio returns references into
-        # data.oMf): refreshed by the one updateFramePlacements of each step
-        oMf = self.data.oMf
-        self._contact_pos = [oMf[fid].translation for fid in self._contact_fids]
-        self._body_pos = [oMf[fid].translation for fid in body_fids]
-        self._pelvis_pos = oMf[robot.frame_id("pelvis")].translation
-        self._frame_pos = (*self._contact_pos, self._pelvis_pos, *self._body_pos)
+        self._body_fids = body_fids
+        self._pelvis_fid = robot.frame_id("pelvis")
         self._v_names = [""] * self._nv
         for name in BASE_JOINTS + ACTUATED_JOINTS:
             self._v_names[robot.idx_v[name]] = name
@@ -564,16 +560,11 @@ class Simulator:
         self._ws, self._meta = _kernel_workspace(self.params, model, self._contact_fids,
                                                  self._lim_c, self._lim_lo, self._lim_hi,
                                                  self._lim_vmax)
-        o, nv = self._meta, self._nv
-        self._ws_vfree = self._ws[o[_M_OVF]: o[_M_OVF] + nv]
-        self._ws_phi = self._ws[o[_M_OPHI]: o[_M_OPHI] + 4]
-        self._ws_cl = self._ws[o[_M_OCL]: o[_M_OCL] + _NLR]
-        self._ws_jc = self._ws[o[_M_OJC]: o[_M_OJC] + 8 * nv].reshape(8, nv)
         # warm start of the solve, shared by both paths: per contact point the mode of the last
         # step, then the modes of the limit rows (logged; a candidate limit row starts active),
-        # and the impulses (8 contact, then 12 limit)
+        # and the impulses (8 contact, then 12 limit: _lam_prev, a view of the workspace)
         self._modes = np.zeros(4 + _NLR, dtype=np.int64)
-        self._lam_prev = self._ws[o[_M_OLAM]: o[_M_OLAM] + _NROW]
+        self._bind_views()
         av = robot.actuated_v
         contiguous = bool(np.all(np.diff(av) == 1))
         self._act = slice(int(av[0]), int(av[-1]) + 1) if contiguous else av
@@ -582,12 +573,47 @@ class Simulator:
         self._act_v = np.array([int(c) for c in robot.actuated_v])
         self._v_rated = np.asarray(robot.v_max, dtype=float).copy()
         self._neg_tau_max = -self._tau_max
-        self._tau_full = np.zeros(nv)
-        self._Jc = np.zeros((8, nv))
+        self._tau_full = np.zeros(self._nv)
+        self._Jc = np.zeros((8, self._nv))
         self._pushes: list[Push] = []
         for push in pushes:
             self.add_push(push)
         self.reset(q0, v0)
+
+    #: attributes that are views (into ``data.oMf``, the kernel workspace ``_ws``), re-made by
+    #: :meth:`_bind_views`, never copied
+    _VIEWS = ("_contact_pos", "_body_pos", "_pelvis_pos", "_frame_pos", "_ws_vfree",
+              "_ws_phi", "_ws_cl", "_ws_jc", "_lam_prev")
+
+    def _bind_views(self, source: Simulator | None = None) -> None:
+        """The live views: frame positions in ``self.data`` (Pinocchio returns references into
+        ``data.oMf``, refreshed by the one updateFramePlacements of each step) and the parts
+        of the kernel workspace the step reads (``source``: the simulator this one is a copy
+        of, for subclasses whose engine state is not an attribute deepcopy copies)."""
+        oMf = self.data.oMf
+        self._contact_pos = [oMf[fid].translation for fid in self._contact_fids]
+        self._body_pos = [oMf[fid].translation for fid in self._body_fids]
+        self._pelvis_pos = oMf[self._pelvis_fid].translation
+        self._frame_pos = (*self._contact_pos, self._pelvis_pos, *self._body_pos)
+        o, nv, ws = self._meta, self._nv, self._ws
+        self._ws_vfree = ws[o[_M_OVF]: o[_M_OVF] + nv]
+        self._ws_phi = ws[o[_M_OPHI]: o[_M_OPHI] + 4]
+        self._ws_cl = ws[o[_M_OCL]: o[_M_OCL] + _NLR]
+        self._ws_jc = ws[o[_M_OJC]: o[_M_OJC] + 8 * nv].reshape(8, nv)
+        self._lam_prev = ws[o[_M_OLAM]: o[_M_OLAM] + _NROW]
+
+    def __deepcopy__(self, memo: dict) -> Simulator:
+        """A copy that steps on exactly as this simulator would (bit for bit; the walking
+        loop's snapshots, :class:`pinwalk.gait.WalkSnapshot`): every attribute deep-copied
+        but the views, which are re-made on the copies (a deep copy of a view is a detached
+        array the next step would not refresh)."""
+        new = self.__class__.__new__(self.__class__)
+        memo[id(self)] = new
+        skip = self._VIEWS
+        new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items()
+                             if k not in skip})
+        new._bind_views(self)
+        return new
 
     def _init_limits(self) -> None:
         """The limit rows' data: per actuated joint its velocity (= configuration) index and

@@ -126,6 +126,7 @@ its timings.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field
@@ -453,9 +454,9 @@ class _Layout:
         sizes = [math.prod(shapes[a]) for a in self._ARRAYS]
         offsets = np.cumsum([0] + sizes)
         self.ws = np.zeros(int(offsets[-1]))
-        for a, off, shp in zip(self._ARRAYS, offsets, (shapes[a] for a in self._ARRAYS),
-                               strict=False):
-            setattr(self, a, self.ws[off: off + math.prod(shp)].reshape(shp))
+        self._shapes, self._offsets = shapes, offsets
+        self._out_len = k + 3 + 8 + na
+        self._bind_views()
         nj = ctrl.n_joint_rows
         dims = dict(nv=nv, na=na, k=k, nr=nr, o_swing=o, n_swing=n_sw, n_pd=n_pd, n2=n2, nD=nD,
                     nj=nj)
@@ -527,7 +528,6 @@ class _Layout:
                            else p.a_brake_support_radps2)[kinds.index(kind)]
                           for side, kind in ctrl.joint_kind]
         self.sw[:] = np.sqrt(w)
-        self.sw_col = self.sw[:, None]
         self.SelD[:] = np.vstack([Sel, -Sel])
         self.bnd[:] = np.r_[uc, -lc]  # (the unload cap, row cap_row, is written per tick)
         self.D[n2:, :na] = np.vstack([np.eye(na), -np.eye(na)])
@@ -539,9 +539,41 @@ class _Layout:
         for _, _, o_r, s_in in self.swings:
             meta += [o_r, s_in]
         self.meta = np.array(meta, dtype=np.int64)
-        # the outputs xs, hdot, fl, τ are contiguous in ws: one copy per tick hands them out
+
+    def _bind_views(self) -> None:
+        """Every array as its view of ``ws``, ``sw_col`` and ``out`` (the outputs xs, hdot,
+        fl, τ are contiguous in ws: one copy per tick hands them out)."""
+        shapes, offsets = self._shapes, self._offsets
+        for a, off in zip(self._ARRAYS, offsets, strict=False):
+            setattr(self, a, self.ws[off: off + math.prod(shapes[a])].reshape(shapes[a]))
+        self.sw_col = self.sw[:, None]
         o_xs = int(offsets[self._ARRAYS.index("xs")])
-        self.out = self.ws[o_xs: o_xs + k + 3 + 8 + na]
+        self.out = self.ws[o_xs: o_xs + self._out_len]
+
+    def __deepcopy__(self, memo: dict) -> _Layout:
+        """A copy with its own workspace and the views re-made on it (a deep copy of a view
+        is a detached array the kernel would not write)."""
+        new = _Layout.__new__(_Layout)
+        memo[id(self)] = new
+        skip = (*self._ARRAYS, "sw_col", "out")
+        new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items()
+                             if k not in skip})
+        new._bind_views()
+        return new
+
+
+#: the ProxSuite settings a copied QP takes over (:meth:`WholeBodyController.__deepcopy__`)
+_QP_SETTINGS = ("alpha_bcl", "alpha_gpdal", "bcl_update", "beta_bcl", "check_duality_gap",
+                "cold_reset_mu_eq", "cold_reset_mu_in", "compute_preconditioner",
+                "compute_timings", "default_H_eigenvalue_estimate", "default_mu_eq",
+                "default_mu_in", "default_rho", "eps_abs", "eps_dual_inf", "eps_duality_gap_abs",
+                "eps_duality_gap_rel", "eps_primal_inf", "eps_rel",
+                "frequence_infeasibility_check", "initial_guess", "max_iter", "max_iter_in",
+                "merit_function_type", "mu_max_eq_inv", "mu_max_in_inv", "mu_min_eq",
+                "mu_min_in", "mu_update_factor", "nb_iterative_refinement",
+                "preconditioner_accuracy", "preconditioner_max_iter",
+                "primal_infeasibility_solving", "refactor_dual_feasibility_threshold",
+                "refactor_rho_threshold", "update_preconditioner", "verbose")
 
 
 class WholeBodyController:
@@ -823,9 +855,41 @@ class WholeBodyController:
         vs 2062."""
         qp = self._new_qp()
         qp.settings.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
-        qp.init(lay.H, lay.g, None, None, lay.C, lay.lo, lay.up, self._neg_tau_max,
-                self._tau_max)
+        self._init_qp(qp, lay.H, lay.g, lay.C, lay.lo, lay.up)
         return qp
+
+    def _init_qp(self, qp: proxqp.dense.QP, H, g, C, lo, up) -> None:
+        """``qp.init`` on a problem, kept (``_qp_init``): ProxSuite's equilibration comes from
+        the problem of its init (later updates keep it), which a copy must repeat."""
+        self._qp_init = tuple(a.copy() for a in (H, g, C, lo, up, self._neg_tau_max,
+                                                 self._tau_max))
+        qp.init(H, g, None, None, C, lo, up, self._neg_tau_max, self._tau_max)
+
+    def __deepcopy__(self, memo: dict) -> WholeBodyController:
+        """A copy that solves on exactly as this controller would (bit for bit; the walking
+        loop's snapshots): every attribute deep-copied but the ProxSuite QP, which does not
+        copy (nor pickle with its box constraints and workspace); the copy's QP is initialised
+        on this one's init problem (the same equilibration), updated to its current model and
+        proximal parameters (rho, mu_eq, mu_in), with its settings and last solution (x, y, z)
+        — the state its warm start (``WARM_START_WITH_PREVIOUS_RESULT``) reads."""
+        new = WholeBodyController.__new__(WholeBodyController)
+        memo[id(self)] = new
+        new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items()
+                             if k != "qp"})
+        new.qp = qp = new._new_qp()
+        if self._initialized or hasattr(self, "_qp_init"):
+            src = self.qp
+            H, g, C, lo, up, lb, ub = new._qp_init
+            qp.init(H, g, None, None, C, lo, up, lb, ub)
+            m, info = src.model, src.results.info
+            qp.update(m.H, m.g, None, None, m.C, m.l, m.u, m.l_box, m.u_box,
+                      update_preconditioner=False, rho=info.rho, mu_eq=info.mu_eq,
+                      mu_in=info.mu_in)
+            for name in _QP_SETTINGS:
+                setattr(qp.settings, name, getattr(src.settings, name))
+            r = src.results
+            qp.results.x[:], qp.results.y[:], qp.results.z[:] = r.x, r.y, r.z
+        return new
 
     def _run_qp(self) -> tuple[str, int]:
         self.qp.solve()
@@ -841,7 +905,7 @@ class WholeBodyController:
         H, g, C, lo, up = lay.H, lay.g, lay.C, lay.lo, lay.up
         qp = self.qp
         if not self._initialized:
-            qp.init(H, g, None, None, C, lo, up, self._neg_tau_max, self._tau_max)
+            self._init_qp(qp, H, g, C, lo, up)
             self._initialized = True
             self._box_dirty = False
         elif self._box_dirty:

@@ -21,6 +21,7 @@ more than ``touchdown_force_N`` after at least ``min_swing_fraction`` of its swi
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, replace
@@ -99,7 +100,11 @@ class RobotPlant(Plant):
         wbc: QP parameters. sim: the simulator: the project's (None, ``"project"`` or its
             :class:`SimParams`) or MuJoCo (``"mujoco"`` or a
             :class:`~pinwalk.multibody.mujoco_sim.MujocoParams`), behind one interface
-            (:func:`~pinwalk.multibody.mujoco_sim.make_simulator`). params: gait-execution
+            (:func:`~pinwalk.multibody.mujoco_sim.make_simulator`). sim_params: the
+            :class:`SimParams` of either simulator (joint-limit and torque switches, fall
+            bounds, friction; MuJoCo refuses the project solver's own settings away from their
+            defaults), e.g. ``sim=MujocoParams(solref=(0.002, 3)),
+            sim_params=SimParams(position_limits=False)``. params: gait-execution
             parameters.
             ``wbc`` and ``params`` default to the robot description's (``robot.description``,
             :mod:`pinwalk.multibody.catalogue`), else to the :class:`WbcParams` / :class:`RobotPlantParams`
@@ -119,7 +124,7 @@ class RobotPlant(Plant):
                  wbc: WbcParams | None = None,
                  sim: SimParams | MujocoParams | str | None = None,
                  params: RobotPlantParams | None = None, dt: float = 1e-3,
-                 clock: str = "printed") -> None:
+                 clock: str = "printed", sim_params: SimParams | None = None) -> None:
         super().__init__(dt)
         self.robot = robot or load_robot(gravity_mps2=(walker or WalkerParams()).g)
         self.walker = walker or walker_for(self.robot)
@@ -131,7 +136,7 @@ class RobotPlant(Plant):
         self.params = params or replace(RobotPlantParams(), **getattr(desc, "plant", {}))
         if wbc is None:
             wbc = replace(WbcParams(), **getattr(desc, "wbc", {}))
-        self.sim = make_simulator(self.robot, sim, dt, self.walker.g)
+        self.sim = make_simulator(self.robot, sim, dt, self.walker.g, sim_params)
         self.wbc = WholeBodyController(self.robot, wbc, dt_s=dt)
         self._leg_joints, self._leg_reach = self._stance_leg_reach()
         self.step_limits = self._step_limits()
@@ -154,6 +159,18 @@ class RobotPlant(Plant):
 
     def __repr__(self) -> str:
         return f"RobotPlant(M={self.M:.2f} kg, dt={self.dt:g} s, params={self.params})"
+
+    def __deepcopy__(self, memo: dict) -> RobotPlant:
+        """A copy that walks on exactly as this plant would (bit for bit; the walking loop's
+        snapshots, :func:`pinwalk.gait.resume`): its simulator and controller copy themselves
+        (:meth:`Simulator.__deepcopy__`, :meth:`WholeBodyController.__deepcopy__`); the views
+        into the plant's Pinocchio data are re-made on the copy's."""
+        new = RobotPlant.__new__(RobotPlant)
+        memo[id(self)] = new
+        new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items()
+                             if k not in ("_com_pos", "_hg")})
+        new._com_pos, new._hg = new._data.com[0], new._data.hg.vector
+        return new
 
     # ------------------------------------------------------------------ state
     def reset(self, init: InitialState) -> None:

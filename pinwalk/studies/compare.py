@@ -37,16 +37,22 @@ from __future__ import annotations
 import math
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, is_dataclass, replace
 
 import numpy as np
 
 from pinwalk.errors import ParameterError, check_choice, check_int, check_range
-from pinwalk.gait import WalkResult, walk
+from pinwalk.gait import WalkResult, resume, walk
 from pinwalk.lipm.step import step_map
 from pinwalk.multibody import catalogue
 from pinwalk.multibody.model import limit_violations, load_robot
-from pinwalk.multibody.mujoco_sim import simulator_summary
+from pinwalk.multibody.mujoco_sim import (
+    MujocoParams,
+    check_sim_options,
+    params_from_options,
+    simulator_summary,
+)
+from pinwalk.multibody.simulator import SimParams
 from pinwalk.output.files import ensure_out_dir, print_json, write_json
 from pinwalk.params import SIMULATORS, PushSpec
 from pinwalk.plants.base import InitialState
@@ -61,8 +67,10 @@ __all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking
            "principal_equation_residual", "sim_to_sim", "step_by_step"]
 
 THESIS_PUSH = {"s1": 0.9, "s2": 0.5, "s3": 1.3, "s4": 1.4, "optimal": 1.2}
-#: scan resolution of the push tolerances compared between simulators (--sim both)
+#: scan step of the push tolerances compared between simulators (--sim both), and the
+#: finer step of the scan of its last bracket (the tolerances' resolution)
 SIM_TO_SIM_RESOLUTION = 0.025
+SIM_TO_SIM_REFINE = 0.005
 #: --sim both's sensitivity floor: the project's walk against itself from a start this much
 #: faster [m/s] (1 mm/s, far below any simulator difference at touchdown): a step-by-step
 #: difference between the simulators at the level of this one says nothing about them, only
@@ -92,6 +100,9 @@ class CompareConfig:
         robot: registered robot name (:data:`pinwalk.multibody.catalogue.ROBOTS`); its gait
             comes from ``catalogue.walker_for/cycle_for/limits_for``.
         sim: simulator of the robot, "project" or "mujoco"; "both" = :func:`sim_to_sim`.
+        sim_params: the robot simulator's :class:`~pinwalk.multibody.simulator.SimParams`
+            (either simulator; None: the defaults). mujoco_params: MuJoCo's
+            :class:`~pinwalk.multibody.mujoco_sim.MujocoParams` (sim "mujoco" or "both").
     """
 
     stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
@@ -103,10 +114,13 @@ class CompareConfig:
     optimal_replan: str = "continuous"
     robot: str = "seven_link"
     sim: str = "project"
+    sim_params: SimParams | None = None
+    mujoco_params: MujocoParams | None = None
 
     def __post_init__(self) -> None:
         check_choice("robot", self.robot, catalogue.robot_names())
         check_choice("--sim", self.sim, (*SIMULATORS, "both"))
+        check_sim_options("robot", self.sim, self.sim_params, self.mujoco_params)
         for s in self.stabilizers:
             check_choice("stabilizer", s, STABILIZERS)
         check_int("--steps", self.n_steps, 2, 10000)
@@ -171,22 +185,53 @@ def _perturbed(st, dxd: float) -> InitialState:
 
 
 def _max_push(make_plant, name: str, cfg: CompareConfig, mass_kg: float,
-              gait: dict | None = None) -> float | None:
+              gait: dict | None = None, refine: float | None = None,
+              scan: list | None = None) -> float | None:
     """Largest push ratio (of the mass-scaled Table 3-2 push) of the scan 0, resolution, …,
     max_ratio such that every ratio up to it is recovered (None if not even the unpushed walk
-    is); the scan stops at the first failure, which fixes the answer."""
+    is); the scan stops at the first failure, which fixes the answer. ``refine``: then the
+    bracket between the last recovered ratio and that failure is scanned at this finer step
+    (again up to its first failure), so the answer has the resolution ``refine``. The pushed
+    walks continue from one snapshot of the walk at the push step
+    (:func:`pinwalk.gait.resume`, bit for bit the whole walk). ``scan``: a list that gets
+    the (ratio, recovered) pairs walked."""
+    st = _stab(name, cfg, gait)
+    init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
+    step = 7
+    base = walk(make_plant(), st, init, step, snapshot_step=step, record_signals=False)
+
+    def recovered(r: float) -> bool:
+        if base.snapshot is None:  # (ended before the push step)
+            return False
+        push = PushSpec(ratio=r * mass_kg / 50.0, step=step) if r > 0 else None
+        ok = resume(base.snapshot, cfg.n_steps, push, record_signals=False).recovered
+        if scan is not None:
+            scan.append((r, ok))
+        return ok
+
     n = int(math.floor(cfg.max_ratio / cfg.resolution + 1e-9))
     ratios = [round(k * cfg.resolution, 9) for k in range(n + 1)]
     rec = []
     for r in ratios:
-        st = _stab(name, cfg, gait)
-        init = cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega)
-        push = PushSpec(ratio=r * mass_kg / 50.0, step=7) if r > 0 else None
-        rec.append(walk(make_plant(), st, init, cfg.n_steps, push,
-                        record_signals=False).recovered)
+        rec.append(recovered(r))
         if not rec[-1]:
             break
-    return max_push_ratio(ratios[:len(rec)], rec)
+    best = max_push_ratio(ratios[:len(rec)], rec)
+    if refine is None or best is None or len(rec) == len(ratios):
+        return best
+    finest = best
+    for k in range(1, int(round(cfg.resolution / refine))):
+        r = round(best + k * refine, 9)
+        if not recovered(r):
+            break
+        finest = r
+    return finest
+
+
+def _robot_plant(robot, walker, cfg: CompareConfig, sim: str) -> RobotPlant:
+    """The robot plant in simulator ``sim`` with the configuration's simulator parameters."""
+    return RobotPlant(robot, walker, sim=(cfg.mujoco_params or sim) if sim == "mujoco" else sim,
+                      sim_params=cfg.sim_params)
 
 
 def _gait(robot) -> dict:
@@ -265,12 +310,13 @@ def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
     simulator and in MuJoCo (:func:`step_by_step`, each walk's completion, fall and joint-limit
     counts), the sensitivity floor (the project's walk against its own from a start
     :data:`SENSITIVITY_DXD_MPS` faster), and with
-    ``cfg.push`` the push tolerance of each stabilizer in each simulator, bisected to
-    :data:`SIM_TO_SIM_RESOLUTION`, and their ratio MuJoCo / project (the issue's goal: >= 0.8)."""
+    ``cfg.push`` the push tolerance of each stabilizer in each simulator, scanned at
+    :data:`SIM_TO_SIM_RESOLUTION` and its last bracket at :data:`SIM_TO_SIM_REFINE`, and their
+    ratio MuJoCo / project (the issue's goal: >= 0.8)."""
     robot = load_robot(cfg.robot)
     gait = _gait(robot)
     walker = gait["walker"]
-    plants = {name: (lambda name=name: RobotPlant(robot, walker, sim=name))
+    plants = {name: (lambda name=name: _robot_plant(robot, walker, cfg, name))
               for name in SIMULATORS}
     out: dict = {"simulators": {n: simulator_summary(f().sim) for n, f in plants.items()}}
     rows = {}
@@ -302,11 +348,18 @@ def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
         M = plants["project"]().M
         out["push_tolerance"] = {}
         # a ratio of two scans needs a finer step than the comparison's 0.1: at a
-        # tolerated ratio of 0.5 a 0.1 step alone is 20 % of it
+        # tolerated ratio of 0.5 a 0.1 step alone is 20 % of it, and at S2's 0.125 one
+        # 0.025 step is; so the scan at 0.025 is refined in its last bracket to 0.005
         fine = replace(cfg, resolution=min(cfg.resolution, SIM_TO_SIM_RESOLUTION))
-        out["push_resolution"] = fine.resolution
+        out["push_resolution"] = SIM_TO_SIM_REFINE
+        out["push_scan_step"] = fine.resolution
         for name in cfg.stabilizers:
-            pt = {sim: _max_push(make, name, fine, M, gait) for sim, make in plants.items()}
+            pt, scans = {}, {}
+            for sim, make in plants.items():
+                scans[sim] = []
+                pt[sim] = _max_push(make, name, fine, M, gait, refine=SIM_TO_SIM_REFINE,
+                                    scan=scans[sim])
+            pt["scans"] = {sim: [[r, ok] for r, ok in sc] for sim, sc in scans.items()}
             pt["ratio"] = (pt["mujoco"] / pt["project"] if pt["project"] and pt["mujoco"]
                            is not None else math.nan)
             out["push_tolerance"][name] = pt
@@ -316,8 +369,8 @@ def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
 def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dict:
     """Run the comparison (see the module docstring); returns a JSON-ready dict."""
     t0 = time.perf_counter()
-    out: dict = {"config": {k: (list(v) if isinstance(v, tuple) else v)
-                            for k, v in cfg.__dict__.items()}}
+    out: dict = {"config": {k: (list(v) if isinstance(v, tuple) else asdict(v)
+                                if is_dataclass(v) else v) for k, v in cfg.__dict__.items()}}
     if cfg.sim == "both":
         out.update(sim_to_sim(cfg, progress))
         out["runtime_s"] = time.perf_counter() - t0
@@ -327,7 +380,7 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
     walker = gait["walker"]
 
     def make_robot_plant() -> RobotPlant:
-        return RobotPlant(robot, walker, sim=cfg.sim)
+        return _robot_plant(robot, walker, cfg, cfg.sim)
 
     robot_plant = make_robot_plant()
     out["simulator"] = simulator_summary(robot_plant.sim)
@@ -454,7 +507,11 @@ def cmd_compare(args) -> int:
     if not names:
         raise ParameterError("--stabilizer is empty; give a comma list of stabilizer names")
     cfg = CompareConfig(stabilizers=names, n_steps=args.steps, perturb_xd=args.perturb_xd,
-                        push=args.push, robot=args.robot, sim=args.sim)
+                        push=args.push, robot=args.robot, sim=args.sim,
+                        sim_params=params_from_options(SimParams, args.sim_param,
+                                                       "--sim-param"),
+                        mujoco_params=params_from_options(MujocoParams, args.mujoco_param,
+                                                          "--mujoco-param"))
     out = ensure_out_dir(args.out, args.force)  # after the checks: nothing written on bad input
     res = compare(cfg, progress=not args.json)
     if cfg.sim == "both":

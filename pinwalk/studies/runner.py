@@ -48,7 +48,15 @@ from pinwalk.errors import CliError, ParameterError, check_choice, check_range
 from pinwalk.gait import WalkResult, walk
 from pinwalk.multibody.catalogue import ROBOTS, cycle_for, limits_for, walker_for
 from pinwalk.multibody.model import ACTUATED_JOINTS, CONTACT_POINTS, limit_violations, load_robot
-from pinwalk.multibody.mujoco_sim import simulator_name, simulator_summary
+from pinwalk.multibody.mujoco_sim import (
+    MujocoParams,
+    check_plant_tick,
+    check_sim_options,
+    params_from_options,
+    simulator_name,
+    simulator_summary,
+)
+from pinwalk.multibody.simulator import SimParams
 from pinwalk.output.files import (
     INCOMPLETE_MARKER,
     claim_run_dir,
@@ -122,6 +130,11 @@ class WalkSpec:
         sim: for ``plant="robot"``, the simulator: ``"project"`` (the project's exact contact
             simulator) or ``"mujoco"`` (:mod:`pinwalk.multibody.mujoco_sim`, default
             :class:`~pinwalk.multibody.mujoco_sim.MujocoParams`).
+        sim_params: for ``plant="robot"``, the :class:`~pinwalk.multibody.simulator.SimParams`
+            of either simulator (None: the defaults; ``pinwalk walk --sim-param``).
+        mujoco_params: for ``sim="mujoco"``, MuJoCo's own
+            :class:`~pinwalk.multibody.mujoco_sim.MujocoParams` (None: the defaults;
+            ``--mujoco-param``).
     """
 
     plant: str = "swm"
@@ -139,6 +152,8 @@ class WalkSpec:
     robot: str = "seven_link"
     clock: str = "printed"
     sim: str = "project"
+    sim_params: SimParams | None = None
+    mujoco_params: MujocoParams | None = None
 
     def validate(self) -> None:
         """Check names and numbers without building anything (cheap, before any output)."""
@@ -147,6 +162,9 @@ class WalkSpec:
         if self.sim != "project" and self.plant != "robot":
             raise ParameterError(f"--sim {self.sim} simulates the multibody robot: it needs "
                                  f"--plant robot, got --plant {self.plant}")
+        check_sim_options(self.plant, self.sim, self.sim_params, self.mujoco_params)
+        if self.sim_params is not None:
+            check_plant_tick(self.sim_params, self.dt)
         check_choice("plant", self.plant, PLANTS)
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
         check_choice("--clock", self.clock, CLOCK_CHOICES)
@@ -279,7 +297,9 @@ def prepare(spec: WalkSpec, robot=None):
     walker, limits, cycle = spec.walker, spec.limits, Cycle()
     plant_kw = {"clock": spec.clock} if spec.plant in CLOCKED_PLANTS else {}
     if spec.plant == "robot" and spec.sim != "project":
-        plant_kw["sim"] = spec.sim
+        plant_kw["sim"] = spec.mujoco_params or spec.sim
+    if spec.plant == "robot" and spec.sim_params is not None:
+        plant_kw["sim_params"] = spec.sim_params
     if spec.plant == "robot" and spec.robot != "seven_link":
         robot = robot or load_robot(spec.robot)
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
@@ -778,7 +798,11 @@ def run_walk(args, profile: dict | None = None) -> int:
                     limits=limits,
                     robot=getattr(args, "robot", "seven_link"),
                     clock=getattr(args, "clock", "printed"),
-                    sim=getattr(args, "sim", "project"))
+                    sim=getattr(args, "sim", "project"),
+                    sim_params=params_from_options(SimParams, getattr(args, "sim_param", None),
+                                                   "--sim-param"),
+                    mujoco_params=params_from_options(
+                        MujocoParams, getattr(args, "mujoco_param", None), "--mujoco-param"))
     spec.validate()  # before touching the disk
     out = _out_dir(args)
     _begin(out)
