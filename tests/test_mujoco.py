@@ -428,6 +428,15 @@ def test_step_by_step_of_a_walk_with_itself_is_zero():
     assert sb["single_support_force_rms_N"] == {"x": 0.0, "z": 0.0}
     row = sb["steps"][0]
     assert row["T_s"][0] == row["T_s"][1] and row["com_touchdown"]["z_m"][0] > 0.9
+    # the landing diagnostics: the same for a walk and itself, one per touchdown, physical
+    sb = step_by_step(res, res, RobotPlantParams().ds_s, load_robot())
+    la, lb = sb["landings"]
+    assert la == lb and la["landings"] == 2
+    for r in sb["steps"][1:]:
+        a, b = r["landing"]
+        assert a == b and a["first_point"] in ("heel", "toe", "both")
+        assert abs(a["slide_m"]) < 0.01 and 0 <= a["unloaded_ticks"] <= 10
+        assert 0.0 < a["foot_vx_mps"] < 2.0  # (the swing foot lands moving forward)
 
 
 def test_compare_sim_both_reports_each_simulator(tmp_path, capsys):
@@ -445,6 +454,7 @@ def test_compare_sim_both_reports_each_simulator(tmp_path, capsys):
         assert w[sim]["completed_steps"] == 3 and not w[sim]["fell"]
         assert w[sim]["joint_limits"]["position_ticks"] == 0
     assert w["step_by_step"]["compared_steps"] == 3
+    assert [la["landings"] for la in w["step_by_step"]["landings"]] == [2, 2]
     fl = w["sensitivity_floor"]
     assert fl["dxd0_mps"] > 0 and fl["compared_steps"] == 3 and fl["mean_abs_dT_s"] >= 0.0
     assert set(res["simulators"]) == {"project", "mujoco"}

@@ -248,12 +248,68 @@ def _limit_counts(res: WalkResult, robot) -> dict:
     return out
 
 
-def step_by_step(a: WalkResult, b: WalkResult, ds_s: float) -> dict:
+#: landing diagnostics (:func:`landings`): the landing foot's slide is measured over this
+#: long after the touchdown tick [s], its unloaded ticks over this long [s]
+LANDING_SLIDE_S, LANDING_BOUNCE_S = 0.05, 0.01
+
+
+def landings(res: WalkResult, robot) -> dict[int, dict]:
+    """How each foot landed (the tick-level causes of a step-by-step difference between
+    simulators), per step ``i`` >= 2 that starts with a touchdown: ``first_point`` — which of
+    the landing foot's points carries force in the touchdown tick ("heel", "toe", "both");
+    ``foot_vx_mps`` — the sole's horizontal speed in the tick before; ``slide_m`` — how far the
+    sole centre moves in x over :data:`LANDING_SLIDE_S` after the touchdown (the project's
+    rigid contact stops a foot in 1-2 ticks; a soft contact lets it slide while the force
+    builds up); ``unloaded_ticks`` — ticks of :data:`LANDING_BOUNCE_S` after the touchdown in
+    which neither point of the landing foot carries 1 N (a bounce, or the heel-toe seesaw of
+    a heel-only first contact that the stance-foot QP then drives)."""
+    s = res.signals
+    t = np.asarray(s["t"])
+    if len(t) < 2:
+        return {}
+    dt = float(t[1] - t[0])
+    F, Q, V, left = (np.asarray(s[k]) for k in ("contact_forces", "robot_q", "robot_v",
+                                                  "stance_left"))
+    n_slide, n_bounce = int(round(LANDING_SLIDE_S / dt)), int(round(LANDING_BOUNCE_S / dt))
+    out = {}
+    for r in res.steps[1:]:
+        k = int(np.searchsorted(t, r.t_start_s - 1e-9))  # the touchdown tick's state
+        if k < 1 or k + n_slide >= len(t):
+            continue
+        side = "right" if left[k - 1] else "left"  # (the stance before the touchdown)
+        pts = [0, 1] if side == "left" else [2, 3]
+        fz = F[:, pts, 1]
+        loaded = fz[k] > 1.0
+        out[r.i] = {
+            "first_point": "both" if loaded.all() else "heel" if loaded[0] else "toe"
+            if loaded[1] else "none",
+            "foot_vx_mps": float(robot.foot_velocities(Q[k - 1], V[k - 1])[side][0]),
+            "slide_m": float(robot.sole_pose(Q[k + n_slide], side)[0]
+                             - robot.sole_pose(Q[k], side)[0]),
+            "unloaded_ticks": int(np.sum(fz[k + 1: k + 1 + n_bounce].max(axis=1) < 1.0))}
+    return out
+
+
+def _landing_means(d: dict[int, dict]) -> dict:
+    vals = list(d.values())
+    if not vals:
+        return {}
+    return {"landings": len(vals),
+            "mean_abs_slide_m": float(np.mean([abs(v["slide_m"]) for v in vals])),
+            "max_abs_slide_m": float(np.max([abs(v["slide_m"]) for v in vals])),
+            "mean_unloaded_ticks": float(np.mean([v["unloaded_ticks"] for v in vals])),
+            "first_point": {p: sum(v["first_point"] == p for v in vals)
+                            for p in ("heel", "toe", "both", "none")}}
+
+
+def step_by_step(a: WalkResult, b: WalkResult, ds_s: float, robot=None) -> dict:
     """Two walks of the same stabilizer from the same start compared step by step: per step
     T_i [s], L_i [m], the CoM (x, z) [m] and velocity x [m/s] at the step's touchdown, the mean
     ground force (f_x, f_z) [N] in single support (``t_i >= ds_s``); the mean and max |ΔT_i|,
     |ΔL_i| over the steps both completed, and the RMS of the tick-by-tick ground-force
-    difference in single support (ticks aligned by the time in the step)."""
+    difference in single support (ticks aligned by the time in the step). With ``robot``
+    (the walks' :class:`~pinwalk.multibody.model.Robot`) each row also has ``landing``, the
+    two walks' :func:`landings` of that step, and the result their means (``landings``)."""
     def touchdown_state(res: WalkResult) -> dict[int, tuple]:
         s = res.signals
         t = np.asarray(s["t"])
@@ -274,6 +330,7 @@ def step_by_step(a: WalkResult, b: WalkResult, ds_s: float) -> dict:
     fa, fb = stance_forces(a), stance_forces(b)
     last = min(a.n_steps or a.steps[-1].i, b.n_steps or b.steps[-1].i)
     sb = {r.i: r for r in b.steps}
+    la, lb = (landings(a, robot), landings(b, robot)) if robot is not None else ({}, {})
     for ra in a.steps:
         rb = sb.get(ra.i)
         if rb is None or ra.i > last:
@@ -286,6 +343,8 @@ def step_by_step(a: WalkResult, b: WalkResult, ds_s: float) -> dict:
                                           else None,
                                           fb[rb.i].mean(axis=0).tolist() if len(fb[rb.i])
                                           else None]}
+        if ra.i in la or ra.i in lb:
+            row["landing"] = [la.get(ra.i), lb.get(ra.i)]
         rows.append(row)
         if ra.complete and rb.complete:
             dT.append(abs(ra.T - rb.T))
@@ -295,7 +354,8 @@ def step_by_step(a: WalkResult, b: WalkResult, ds_s: float) -> dict:
                 df.append(fa[ra.i][:n] - fb[rb.i][:n])
     dT, dL = np.array(dT), np.array(dL)
     e = np.concatenate(df) if df else np.zeros((0, 2))
-    return {"steps": rows, "compared_steps": len(dT),
+    extra = {"landings": [_landing_means(la), _landing_means(lb)]} if robot is not None else {}
+    return {"steps": rows, "compared_steps": len(dT), **extra,
             "mean_abs_dT_s": float(dT.mean()) if len(dT) else math.nan,
             "max_abs_dT_s": float(dT.max()) if len(dT) else math.nan,
             "mean_abs_dL_m": float(dL.mean()) if len(dL) else math.nan,
@@ -338,7 +398,7 @@ def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
                      "joint_limits": _limit_counts(w, robot)}
                for sim, w in walks.items()}
         ds_s = plants["project"]().params.ds_s
-        row["step_by_step"] = step_by_step(a, b, ds_s)
+        row["step_by_step"] = step_by_step(a, b, ds_s, robot)
         floor = step_by_step(a, near, ds_s)
         row["sensitivity_floor"] = {"dxd0_mps": SENSITIVITY_DXD_MPS,
                                     **{k: v for k, v in floor.items() if k != "steps"}}
