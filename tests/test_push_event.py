@@ -180,3 +180,19 @@ def test_walk_push_start_reaches_the_walk(tmp_path):
     assert 0.0 < pushed[0] - (start + 0.21) <= spec.dt + 1e-12
     with pytest.raises(ParameterError, match="--push-t"):
         WalkSpec(plant="swm", push_ratio=1.0, push_t_s=-0.1).validate()
+
+
+def test_dcm_qp_resumes_bit_for_bit():
+    """The DCM step-timing QP keeps a warm-started ProxSuite QP, which does not deep-copy (its
+    pickle drops the box constraints; a snapshot's copy crashed in its next solve): its own
+    copy rebuilds the QP, and a walk resumed at the push step equals the whole walk, bit for
+    bit, unpushed and pushed."""
+    init = benchmark_initial_state("s2", physical=True)
+    base = walk(TorsoWalker(), make_stabilizer("dcm_qp"), init, 7, snapshot_step=7)
+    for ratio in (0.0, 0.5):
+        push = PushSpec(ratio) if ratio else None
+        a = walk(TorsoWalker(), make_stabilizer("dcm_qp"), init, 14, push)
+        b = resume(base.snapshot, 14, push)
+        assert a.summary() == b.summary()
+        for k in a.signals:
+            assert np.array_equal(a.signals[k], b.signals[k], equal_nan=True), k

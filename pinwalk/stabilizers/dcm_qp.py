@@ -44,6 +44,7 @@ against ProxSuite. It exists so push sweeps over 10⁵ cases do not call the sol
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -118,7 +119,7 @@ class DcmStepTimingQP(StepStabilizer):
             qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
             qp.init(self._H, self._g, A, np.zeros(1), None, None, None,
                     self._l_box, self._u_box)
-            self._qp = qp
+            self._qp, self._A_init = qp, A.copy()
         else:
             self._qp.update(A=A)
         return self._qp
@@ -142,6 +143,30 @@ class DcmStepTimingQP(StepStabilizer):
     def reset(self) -> None:
         super().reset()
         self._qp = None
+
+    def __deepcopy__(self, memo: dict) -> DcmStepTimingQP:
+        """A copy that plans on exactly as this one would (the walking loop's snapshots,
+        :func:`pinwalk.gait.resume`). ProxSuite's QP does not deep-copy (its pickle drops the
+        box constraints and the workspace; a copied one crashed in its next solve): the copy's
+        QP is initialised on this one's init problem (the same equilibration), updated to its
+        current constraint row and proximal parameters, with its settings and last solution —
+        the state ``WARM_START_WITH_PREVIOUS_RESULT`` reads."""
+        new = self.__class__.__new__(self.__class__)
+        memo[id(self)] = new
+        new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items()
+                             if k != "_qp"})
+        new._qp = None
+        src = self._qp
+        if src is not None:
+            new._solver(new._A_init)  # (a fresh QP, initialised as this one was)
+            qp, info = new._qp, src.results.info
+            qp.update(A=src.model.A, rho=info.rho, mu_eq=info.mu_eq, mu_in=info.mu_in)
+            for name in ("eps_abs", "eps_rel", "max_iter", "verbose", "initial_guess",
+                         "default_rho", "default_mu_eq", "default_mu_in"):
+                setattr(qp.settings, name, getattr(src.settings, name))
+            r = src.results
+            qp.results.x[:], qp.results.y[:], qp.results.z[:] = r.x, r.y, r.z
+        return new
 
     def _fallback(self, q0: float) -> tuple[float, float]:
         L = min(max(q0 * self.E_c - self.q_c, -self.L_max), self.L_max)
