@@ -367,7 +367,8 @@ def _slack(sim, rows, lam_max):
 
 def test_knee_stop_is_inelastic_and_never_adds_energy(robot, kernel):
     """A constant -5 N m drives the suspended robot's left knee into its lower stop (q = 0); it
-    arrives at ~8 rad/s, below its speed limit (10 rad/s; a larger torque reaches that first).
+    arrives at ~8 rad/s after ~256 ms (the knee's 0.1 kg m² armature included), below its speed
+    limit (10 rad/s; a larger torque reaches that first).
 
     - the knee never passes the stop by more than the solver's slack allows (``_slack``:
       3e-9 rad here; measured 7e-12 rad), and after the impact it rests on it;
@@ -384,12 +385,12 @@ def test_knee_stop_is_inelastic_and_never_adds_energy(robot, kernel):
     tau = np.zeros(6)
     tau[knee] = -5.0
     sim = _suspended(robot, kernel)
-    rows = _drive(sim, tau, 300)
+    rows = _drive(sim, tau, 400)
     lam = np.array([r[2].limit_impulses for r in rows])
     assert np.all(lam >= 0.0)
     knee_lam = lam[:, knee, 0]
     hit = int(np.argmax(knee_lam > 0.0))
-    assert knee_lam[hit] > 0.0 and 10 < hit < 250  # the knee reaches its stop (measured 182)
+    assert knee_lam[hit] > 0.0 and 10 < hit < 350  # the knee reaches its stop (measured 256)
     dt, beta, q_min = sim.params.dt_s, sim.params.baumgarte, robot.q_min[knee]
     slack = _slack(sim, rows, lam.max())
     q_after = np.array([r[0][c] for r in rows[1:]] + [sim.q[c]])

@@ -109,7 +109,9 @@ def test_compiled_step_equals_numpy_step_through_impacts_and_pushes():
     assert paths == {"none", "mode"}
     paths, _, _ = _lockstep(robot, SimParams(mu=0.5, max_mode_solves=1), q0,
                             np.zeros(robot.nv), steps, pushes)
-    assert paths == {"none", "mode", "gs"}
+    # with the armature some impacts leave Gauss-Seidel unpolished ("gs-inexact"): both paths
+    # must take it on the same steps (checked by _lockstep)
+    assert {"none", "mode", "gs"} <= paths <= {"none", "mode", "gs", "gs-inexact"}
 
 
 @needs_kernel
@@ -143,7 +145,7 @@ def test_compiled_step_equals_numpy_step_with_limit_rows():
     tau[0] = -200.0
     flight = SimParams(gravity_mps2=0.0, velocity_limits=True)  # the hard speed rows
     paths, n_lim, _ = _lockstep(robot, flight, q0, np.zeros(robot.nv), [(tau, None)] * 400)
-    assert paths == {"none", "mode"} and n_lim > 300
+    assert paths == {"none", "mode"} and n_lim > 250  # measured 281 (armature on the hip)
     rows = {"velocity_limits": True, "actuator_speed_limit": False}  # every kind of limit row
     sim = Simulator(robot, params=SimParams(kernel="numpy", **rows))
     qa0 = robot.joint_angles(robot.q_standing)

@@ -53,6 +53,7 @@ class GaitScale(Protocol):
 
 __all__ = [
     "ROBOTS",
+    "TALOS_LEG_ARMATURE_KGM2",
     "THESIS_H_M",
     "FootSpec",
     "RobotDescription",
@@ -147,6 +148,14 @@ class RobotDescription:
             as ``{field: value}``; applied by :class:`~pinwalk.plants.robot.RobotPlant`.
         plant: gait-execution parameters that differ from the
             :class:`~pinwalk.plants.robot.RobotPlantParams` defaults, as ``{field: value}``.
+        armature_kgm2: reflected rotor inertia ("armature") of each actuated joint, per
+            canonical joint name [kg m²]: a geared motor's rotor of inertia I_r behind a
+            reduction N adds I_r N² to the joint's diagonal of the joint-space inertia M
+            (Featherstone, *Rigid Body Dynamics Algorithms*, 2008, §9.8; MuJoCo's joint
+            ``armature``); missing = 0. Ignored when ``rotor_params`` is given.
+        rotor_params: SRDF path (relative like ``urdf``) whose ``<rotor_params>`` give each
+            joint's rotor inertia (the attribute ``mass``, as ``pin.loadRotorParameters`` reads
+            it) [kg m²] and gear ratio; armature = inertia × ratio² (:meth:`armature`).
         notes: provenance of the numbers (foot size source, ...).
     """
 
@@ -173,6 +182,8 @@ class RobotDescription:
     gait_time_scale: float = 1.0
     wbc: Mapping[str, float] = field(default_factory=dict)
     plant: Mapping[str, float] = field(default_factory=dict)
+    armature_kgm2: Mapping[str, float] = field(default_factory=dict)
+    rotor_params: str | None = None
     notes: str = ""
 
     def __post_init__(self) -> None:
@@ -194,6 +205,35 @@ class RobotDescription:
                                      "0.2..5")
         if self.reference_posture is None and self.com_height_m is None:
             raise ParameterError(f"robot {self.name!r}: give com_height_m or reference_posture")
+        bad = sorted(set(self.armature_kgm2) - set(_CANONICAL_JOINTS))
+        if bad:
+            raise ParameterError(f"robot {self.name!r}: armature_kgm2 names unknown joints "
+                                 f"{bad}; allowed: {', '.join(_CANONICAL_JOINTS)}")
+        for n, a in self.armature_kgm2.items():
+            if not 0.0 <= a <= 100.0:
+                raise ParameterError(f"robot {self.name!r}: armature_kgm2[{n!r}] = {a}; "
+                                     "allowed: 0..100 kg m^2")
+
+    def armature(self) -> dict[str, float]:
+        """Canonical actuated joint -> armature [kg m²]: from the SRDF ``<rotor_params>`` if
+        ``rotor_params`` is set (inertia × gear ratio², :class:`ModelError` if a joint is not
+        listed there), else ``armature_kgm2`` (missing joints 0)."""
+        if self.rotor_params is None:
+            return {c: float(self.armature_kgm2.get(c, 0.0)) for c in _CANONICAL_JOINTS}
+        p = pathlib.Path(self.rotor_params)
+        path = p if p.is_absolute() else self._root() / p
+        if not path.is_file():
+            raise ModelError(f"robot {self.name!r}: SRDF not found: {path}")
+        rows = {j.get("name"): j for rp in ET.parse(path).getroot().iter("rotor_params")
+                for j in rp.iter("joint")}
+        out = {}
+        for c in _CANONICAL_JOINTS:
+            j = rows.get(self.model_joint(c))
+            if j is None:
+                raise ModelError(f"{path}: <rotor_params> has no joint "
+                                 f"{self.model_joint(c)!r}")
+            out[c] = float(j.get("mass")) * float(j.get("gear_ratio")) ** 2
+        return out
 
     # ------------------------------------------------------------------ files
     def _root(self) -> pathlib.Path:
@@ -260,6 +300,15 @@ def erd_share_dir() -> pathlib.Path:
 
 
 # ---------------------------------------------------------------------------------- registry
+#: Rotor inertia [kg m²] and gear ratio of every Talos leg actuator: example-robot-data's
+#: ``talos_data/srdf/talos.srdf`` ``<rotor_params>`` (``mass="1e-5" gear_ratio="100."`` for
+#: leg_{left,right}_{1..6}_joint; tests/test_armature.py re-reads them from the file).
+TALOS_LEG_ROTOR_INERTIA_KGM2 = 1e-5
+TALOS_LEG_GEAR_RATIO = 100.0
+#: Their reflected inertia I_r N² = 0.1 kg m² per joint.
+TALOS_LEG_ARMATURE_KGM2 = TALOS_LEG_ROTOR_INERTIA_KGM2 * TALOS_LEG_GEAR_RATIO ** 2
+
+
 def _seven_link() -> RobotDescription:
     ident = ("torso", "pelvis", "shoulder", "head_top") + tuple(
         f"{s}_{k}" for s in _SIDES for k in ("thigh", "shank", "foot"))
@@ -274,7 +323,12 @@ def _seven_link() -> RobotDescription:
         standing_com_height_m=1.03,
         walking_step_m=0.5,
         ik_seed_base_below_com_m=0.1,
-        notes="Winter (2009) anthropometry, robots/README.md; thesis h = 1 m.",
+        # the URDF has no actuator data: its six joints are taken to be driven by Talos's leg
+        # actuators (rotor 1e-5 kg m² behind a 100:1 reduction, talos.srdf), 0.1 kg m² each —
+        # 21x the foot's own 4.9e-3 kg m² about the ankle
+        armature_kgm2=MappingProxyType({c: TALOS_LEG_ARMATURE_KGM2 for c in _CANONICAL_JOINTS}),
+        notes=("Winter (2009) anthropometry, robots/README.md; thesis h = 1 m; actuators "
+               "(armature) Talos's leg actuators (example-robot-data talos.srdf)."),
     )
 
 
@@ -314,6 +368,7 @@ def _talos_legs() -> RobotDescription:
         reference_posture=("example-robot-data/robots/talos_data/srdf/talos.srdf",
                            "half_sitting"),
         ik_seed=(-0.4, 0.85, -0.45),
+        rotor_params="example-robot-data/robots/talos_data/srdf/talos.srdf",
         # tuned here (tests/test_talos.py, robots/README.md): the legs are 72 % of the mass, so
         # the swing leg's angular momentum is large; a strong angular-momentum task (the
         # seven-link's w_ang = 600) tilts the light pelvis, none lets the CoP saturate at the heel

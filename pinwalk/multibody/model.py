@@ -153,6 +153,13 @@ class Robot:
         frame_ids: Pinocchio frame index by name for every frame in the model.
         tau_max: actuated torque limits [N m] (6,), from the URDF ``effort``.
         q_min, q_max: actuated position limits [rad] (6,); v_max: velocity limits [rad/s] (6,).
+        armature: reflected rotor inertia of the actuated joints [kg m²] (6,), ``model.armature``
+            (set by :func:`load_robot` from the description,
+            :meth:`~pinwalk.multibody.catalogue.RobotDescription.armature`). Pinocchio's crba,
+            aba, rnea, computeMinverse and computeKineticEnergy include it: M gains it on the
+            actuated joints' diagonal, so the simulator, the QP and the energy see one M. It
+            adds no momentum to the bodies: the centroidal momentum map A_G and the base rows
+            of M are unchanged (the rotors' own spin is not part of the thesis's H).
         q_standing, q_walking: nominal postures (nq,) found by :meth:`solve_posture` at load.
         description: the :class:`~pinwalk.multibody.catalogue.RobotDescription` it was built from
             (default: the seven-link robot's).
@@ -183,6 +190,7 @@ class Robot:
     q_min: np.ndarray = field(init=False)
     q_max: np.ndarray = field(init=False)
     v_max: np.ndarray = field(init=False)
+    armature: np.ndarray = field(init=False)
     q_standing: np.ndarray = field(init=False)
     q_walking: np.ndarray = field(init=False)
 
@@ -217,6 +225,7 @@ class Robot:
         self.q_min = np.asarray(m.lowerPositionLimit)[self.actuated_q].copy()
         self.q_max = np.asarray(m.upperPositionLimit)[self.actuated_q].copy()
         self.v_max = np.asarray(m.velocityLimit)[self.actuated_v].copy()
+        self.armature = np.asarray(m.armature)[self.actuated_v].copy()
         for k, n in enumerate(ACTUATED_JOINTS):
             if n in desc.tau_max_Nm:
                 self.tau_max[k] = float(desc.tau_max_Nm[n])
@@ -660,6 +669,15 @@ def _add_canonical_frames(model: pin.Model, desc, origin: str) -> None:
                                  f"the sole frame, the description says x = {x}")
 
 
+def _set_armature(model: pin.Model, desc) -> None:
+    """``model.armature`` of each actuated joint from the description (reflected rotor inertia,
+    :meth:`~pinwalk.multibody.catalogue.RobotDescription.armature`); the base joints keep 0."""
+    arm = np.zeros(model.nv)
+    for c, a in desc.armature().items():
+        arm[model.joints[model.getJointId(desc.model_joint(c))].idx_v] = a
+    model.armature = arm
+
+
 def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str | None = None,
                gravity_mps2: float = 9.8, description=None) -> Robot:
     """Load a planar biped with a planar floating base x -> z -> pitch.
@@ -743,6 +761,7 @@ def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str 
                                    pin.SE3.Identity())
     model.name = fixed.name
     _add_canonical_frames(model, desc, origin)
+    _set_armature(model, desc)
     model.gravity.linear = np.array([0.0, 0.0, -check_range("gravity_mps2", gravity_mps2, 0.0,
                                                             100.0, unit="m/s^2")])
     return Robot(model=model, visual_model=vis_model, collision_model=col_model, urdf=origin,

@@ -31,7 +31,9 @@ independently), then, through ``MjSpec``:
   of radius ``point_radius_m`` whose lowest point is the heel/toe point (the sole flat), against
   a ground plane z = 0; every URDF collision geometry is excluded from collisions
   (``contype = conaffinity = 0``), as in the project's simulator, where only these points touch.
-  No armature, damping or friction loss: the URDF has none, and Pinocchio's model has none.
+  The actuated joints' ``armature`` = ``Robot.armature`` (the reflected rotor inertia that
+  Pinocchio's ``model.armature`` adds to M, so both simulators integrate the same M); no damping
+  or friction loss: the URDF has none, and Pinocchio's model has none.
   Sites at the contact points and at the fall-check body points (pelvis, knees, shoulder, head
   top) give their positions.
 
@@ -285,6 +287,7 @@ def build_mujoco_model(robot: Robot, sim: SimParams, params: MujocoParams,
         j.limited = (mujoco.mjtLimited.mjLIMITED_TRUE if sim.position_limits
                      else mujoco.mjtLimited.mjLIMITED_FALSE)
         j.range = [float(robot.q_min[k]), float(robot.q_max[k])]
+        j.armature = float(robot.armature[k])
         j.solref_limit, j.solimp_limit = list(params.solref), list(params.solimp)
         t = float(robot.tau_max[k])
         j.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
