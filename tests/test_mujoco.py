@@ -119,8 +119,9 @@ def test_knee_stops_at_its_limit_in_mujoco(robot):
     constraint with the contact's reference dynamics: its damping alone, b = 2 / (d_max tau)
     (``solref`` = (tau, ratio), d_max = solimp[1]), stops a joint hitting it at v within v / b =
     v d_max tau / 2 (the stiffness term only stops it sooner): ~12 mrad here. The reported
-    limit impulse is on the lower side, >= 0, and carries the knee from the hit on; the knee comes to rest on the limit (within the
-    same bound, the torque pushing). Without the limit the same torque passes q = 0."""
+    limit impulse is on the lower side, >= 0, and carries the knee from the hit on; the knee
+    comes to rest on the limit (within the same bound, the torque pushing). Without the limit
+    the same torque passes q = 0."""
     knee = ACTUATED_JOINTS.index("left_knee")
     c = robot.actuated_v[knee]
     tau = np.zeros(6)
