@@ -44,6 +44,7 @@ __all__ = [
     "Robot",
     "limit_violations",
     "load_robot",
+    "share_robot",
 ]
 
 #: Default URDF shipped with the repository.
@@ -766,3 +767,12 @@ def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str 
                                                             100.0, unit="m/s^2")])
     return Robot(model=model, visual_model=vis_model, collision_model=col_model, urdf=origin,
                  description=desc)
+
+
+def share_robot(robot: Robot, memo: dict) -> None:
+    """Make ``copy.deepcopy`` with ``memo`` share ``robot`` and its Pinocchio model instead of
+    copying them (the snapshots of a walk: the robot is read-only — its model, limits and
+    description; its ``data`` is scratch space every method refills — and its description
+    holds read-only mappings that do not copy)."""
+    memo.setdefault(id(robot), robot)
+    memo.setdefault(id(robot.model), robot.model)

@@ -158,7 +158,7 @@ import numpy as np
 import pinocchio as pin
 
 from pinwalk.errors import ModelError, ParameterError, check_choice, check_range
-from pinwalk.multibody.model import ACTUATED_JOINTS, BASE_JOINTS, CONTACT_POINTS, Robot
+from pinwalk.multibody.model import ACTUATED_JOINTS, BASE_JOINTS, CONTACT_POINTS, Robot, share_robot
 
 try:  # the compiled step numerics (setup.py builds them; optional: NumPy does the same)
     from pinwalk.multibody import _sim_kernel
@@ -610,6 +610,7 @@ class Simulator:
         new = self.__class__.__new__(self.__class__)
         memo[id(self)] = new
         skip = self._VIEWS
+        share_robot(self.robot, memo)
         new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items()
                              if k not in skip})
         new._bind_views(self)

@@ -136,7 +136,7 @@ import pinocchio as pin
 from proxsuite import proxqp
 
 from pinwalk.errors import ParameterError, check_choice, check_range
-from pinwalk.multibody.model import ACTUATED_JOINTS, SIDES, Robot
+from pinwalk.multibody.model import ACTUATED_JOINTS, SIDES, Robot, share_robot
 
 try:  # the compiled assembly (setup.py builds it; optional: NumPy does the same otherwise)
     from pinwalk.multibody import _wbc_kernel
@@ -874,6 +874,7 @@ class WholeBodyController:
         — the state its warm start (``WARM_START_WITH_PREVIOUS_RESULT``) reads."""
         new = WholeBodyController.__new__(WholeBodyController)
         memo[id(self)] = new
+        share_robot(self.robot, memo)
         new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items()
                              if k != "qp"})
         new.qp = qp = new._new_qp()

@@ -33,7 +33,7 @@ from pinwalk.errors import ParameterError, check_range
 from pinwalk.lipm.cwm import MomentumReferences
 from pinwalk.lipm.momentum import MomentumGains, momentum_forces
 from pinwalk.multibody.catalogue import walker_for
-from pinwalk.multibody.model import PostureTargets, Robot, load_robot
+from pinwalk.multibody.model import PostureTargets, Robot, load_robot, share_robot
 from pinwalk.multibody.mujoco_sim import MujocoParams, make_simulator
 from pinwalk.multibody.simulator import SimParams
 from pinwalk.multibody.swing import SwingTrajectory
@@ -167,6 +167,7 @@ class RobotPlant(Plant):
         into the plant's Pinocchio data are re-made on the copy's."""
         new = RobotPlant.__new__(RobotPlant)
         memo[id(self)] = new
+        share_robot(self.robot, memo)
         new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items()
                              if k not in ("_com_pos", "_hg")})
         new._com_pos, new._hg = new._data.com[0], new._data.hg.vector
