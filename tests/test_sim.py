@@ -434,6 +434,77 @@ def test_speed_limit_holds_under_a_constant_torque(robot, kernel):
         assert dk <= 1e-12 * (1.0 + k_free)
 
 
+def _governed(robot, kernel, T_Nm, n, cap=True):
+    """The suspended robot (no gravity), no actuator torque, an external moment ``T_Nm`` about
+    +y on its left foot for ``n`` steps, the speed rows on (``governor_effort_cap`` = ``cap``).
+    No position limits (the speed rows alone). Per step (as :func:`_drive`): the state before,
+    the result, the impulses' kinetic-energy change at fixed q, ``1/2 (v+^T M v+ - v_free^T M
+    v_free)``, the free kinetic energy and ``diag(M^-1)``."""
+    sim = _suspended(robot, kernel, velocity_limits=True, governor_effort_cap=cap,
+                     actuator_speed_limit=False, position_limits=False)
+    m, d = sim.model, sim.model.createData()
+    fid = robot.frame_id("left_foot")
+    out = []
+    for _ in range(n):
+        q, v = sim.q.copy(), sim.v.copy()
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        gen = T_Nm * pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[4]
+        v_free = v + sim.params.dt_s * pin.aba(m, d, q, v, gen)
+        M = pin.crba(m, d, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        res = sim.step(np.zeros(6), {"left_foot": (0.0, 0.0, T_Nm)})
+        k_free = 0.5 * v_free @ M @ v_free
+        out.append((q, v, res, 0.5 * sim.v @ M @ sim.v - k_free, k_free,
+                    np.diag(np.linalg.inv(M))))
+    return sim, out
+
+
+def test_governor_brakes_with_its_effort_and_is_overpowered_beyond_it(robot, kernel):
+    """The speed governor capped by the effort (``governor_effort_cap``): a 300 N m moment on
+    the suspended robot's left foot spins its ankle (effort 200 N m, rated 8 rad/s). The
+    governor brakes it with at most what the drive has, ``lambda <= dt (tau_max - s tau)`` =
+    0.2 N m s per step here (no commanded torque): once the ankle passes its rated speed the
+    row saturates (impulse = the cap, to the impulse slack ``tolerance``) and the ankle keeps
+    accelerating, slower than without the brake (by the brake's impulses times (M^-1)_cc, at
+    least half of it: M varies along the motion). The impulses never add energy (an impulse
+    opposing the motion; 1e-12 of the kinetic energy: round-off). With the hard rows
+    (uncapped) the same moment is held at 8 rad/s (the solver's slack, ``_slack``), braking
+    beyond the actuator's effort."""
+    ank = ACTUATED_JOINTS.index("left_ankle")
+    c = robot.actuated_v[ank]
+    sim, rows = _governed(robot, kernel, 300.0, 40)
+    dt, tol = sim.params.dt_s, sim.params.tolerance
+    cap = dt * robot.tau_max[ank]
+    lam = np.array([r[2].limit_impulses for r in rows])
+    assert np.all(lam >= 0.0)
+    assert np.all(lam[:, ank] <= cap + tol)
+    v = np.array([r[1][c] for r in rows[1:]] + [sim.v[c]])
+    over = np.abs(v) > robot.v_max[ank] * 1.01
+    assert over.sum() > 20  # overpowered: beyond its rated speed for most of the 40 ms
+    sat = lam[:, ank].max(axis=1) >= cap - tol
+    assert sat.sum() > 20 and np.all(sat[1:][over[:-1]])  # braking at its full effort then
+    assert {r[2].solver for r in rows} <= {"none", "mode", "gs"}  # saturated rows: polished
+    for _, _, _, dk, k_free, _ in rows:
+        assert dk <= 1e-12 * (1.0 + k_free)
+    free = _suspended(robot, kernel, velocity_limits=False, actuator_speed_limit=False,
+                      position_limits=False)
+    for _ in range(40):
+        free.step(np.zeros(6), {"left_foot": (0.0, 0.0, 300.0)})
+    braked = sum(float(lam[k, ank].sum()) * rows[k][5][c] for k in range(40))
+    assert abs(free.v[c]) - abs(sim.v[c]) > 0.5 * braked > 0.0
+    hard, hrows = _governed(robot, kernel, 300.0, 40, cap=False)
+    hl = np.array([r[2].limit_impulses for r in hrows])
+    hv = np.array([r[1][c] for r in hrows[1:]] + [hard.v[c]])
+    assert np.all(np.abs(hv) <= robot.v_max[ank] + _slack(hard, hrows, hl.max()))
+    assert hl[:, ank].max() > cap  # the hard row brakes beyond the actuator's effort
+
+
+def test_governor_needs_the_speed_rows():
+    with pytest.raises(ParameterError, match="governor_effort_cap = True needs velocity_limits"):
+        SimParams(governor_effort_cap=True)
+
+
 def test_actuator_gives_no_torque_beyond_its_rated_speed(robot, kernel):
     """The default actuator model of the velocity limits: a constant -200 N m on the suspended
     robot's left hip. Once the hip reaches its rated 8 rad/s the actuator's drive is cut, so

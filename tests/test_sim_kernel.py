@@ -165,6 +165,25 @@ def test_compiled_step_equals_numpy_step_with_limit_rows():
 
 
 @needs_kernel
+def test_compiled_step_equals_numpy_step_with_a_saturated_governor():
+    """The effort-capped speed governor (``governor_effort_cap``): a 300 N m moment on the
+    suspended robot's left foot overpowers its ankle's 200 N m brake. The kernel rejects a mode
+    solution above a row's cap, as the NumPy path does, and both finish the step alike in
+    Python (Gauss-Seidel with the box projection, the polish with saturated rows): same paths,
+    modes, impulses and state in lock-step; then the ankle is stopped by its stop (position
+    rows too) and a torque drives the knee at its speed (an active, unsaturated row)."""
+    robot = load_robot()
+    q0 = robot.q_standing.copy()
+    q0[robot.idx_q["base_z"]] += 1.0
+    params = SimParams(gravity_mps2=0.0, velocity_limits=True, governor_effort_cap=True)
+    tau = np.zeros(6)
+    tau[1] = -60.0
+    steps = [(np.zeros(6), {"left_foot": (0.0, 0.0, 300.0)})] * 30 + [(tau, None)] * 200
+    paths, n_lim, _ = _lockstep(robot, params, q0, np.zeros(robot.nv), steps)
+    assert "gs" in paths and n_lim > 100
+
+
+@needs_kernel
 def test_kernel_rejects_wrong_inputs():
     """Wrong buffers reach the kernel as clear errors, never as a crash."""
     robot = load_robot()
@@ -184,7 +203,7 @@ def test_kernel_rejects_wrong_inputs():
     bad = list(args)
     bad[1] = sim._meta[:5]
     with pytest.raises(TypeError, match="meta must be a contiguous array of format 'q' and at "
-                                        "least 20 items"):
+                                        "least 21 items"):
         k.step(*bad)
     bad = list(args)
     bad[10] = np.zeros(9)[::2]

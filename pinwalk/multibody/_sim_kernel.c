@@ -19,7 +19,8 @@
  *   5. the mode solve warm-started from the previous step's contact modes (limit rows start
  *      active): the active-set iterations of sim._ModeSolver.iterate (all-stick by Cholesky,
  *      else the reduced mode system by LU with partial pivoting), accepted only if every NCP
- *      condition holds; then v+ = v_free + M^-1 J^T lambda;
+ *      condition holds and no limit row exceeds its impulse cap (+inf unless the governor is
+ *      effort-capped); then v+ = v_free + M^-1 J^T lambda;
  *   6. the post-check: a row left out that v+ violates by more than VIOLATION (a contact
  *      point with phi/dt + u_n < -VIOLATION, a limit row with s v+ + c < -VIOLATION: another
  *      row's impulse drove it there) joins the candidates and steps 4-6 run again (at most
@@ -48,7 +49,7 @@
 /* meta: sizes and workspace offsets, the velocity index of each limited joint (NLMAX slots),
    then the support mask (4 x nv: 1 if joint velocity c moves contact point k) */
 enum { M_NV, M_NWS, M_NL, M_OPAR, M_OVF, M_OPHI, M_OCL, M_OUTOL, M_OB, M_OW, M_OMJT, M_OLAM,
-       M_OJC, M_OLIM, M_LIDX };
+       M_OJC, M_OLIM, M_OCAP, M_LIDX };
 /* parameters at ws[meta[M_OPAR]] */
 enum { P_DT, P_MU, P_GAP, P_BETA, P_REG, P_TOL, P_VMAX, P_PEN, P_PELVIS, P_CLEAR, P_MAXSOLVE,
        N_PAR };
@@ -224,6 +225,7 @@ static int step_impl(double *ws, const long long *meta, const mat *in, const mat
     double *utol = ws + meta[M_OUTOL], *b = ws + meta[M_OB], *W = ws + meta[M_OW];
     double *MJt = ws + meta[M_OMJT], *lam_prev = ws + meta[M_OLAM], *Jc = ws + meta[M_OJC];
     const double *lim = ws + meta[M_OLIM]; /* q_min, q_max, v_max (NLMAX each) */
+    const double *cap = ws + meta[M_OCAP]; /* limit rows' impulse caps (NLR; +inf: none) */
     const double dt = par[P_DT], mu = par[P_MU], tol = par[P_TOL], beta = par[P_BETA];
     const mat q = in[0], v = in[1], a = in[2], Minv = in[3], J = in[4];
 
@@ -354,6 +356,14 @@ static int step_impl(double *ws, const long long *meta, const mat *in, const mat
             *nsolve = total;
             return 2;
         }
+        /* a limit row above its impulse cap (the effort-capped governor): the mode solve knows
+           no caps; Python finishes the step (Gauss-Seidel with the box, then the mode polish
+           with saturated rows), as Simulator._over_cap does on the NumPy path */
+        for (int i = 0; i < nl; i++)
+            if (la[2 * n + i] > cap[lr[i]] + tol) {
+                *nsolve = total;
+                return 2;
+            }
         total += ns;
         status = 1;
         for (int k = 0; k < NPT; k++) modes_io[k] = SEP;

@@ -62,9 +62,19 @@ stiff limit of a motor's torque-speed envelope with back-EMF braking (the envelo
 driving torque to zero at the no-load speed and brakes above it; here the braking is as strong
 as needed). It only ever removes energy (``c_l = v_max > 0``), it is deterministic, and it is one
 more row of the same NCP. Its impulse is logged (``StepResult.limit_impulses``); the braking it
-needs is *not* bounded by the effort limit (a boxed row ``lambda <= dt (tau_max + tau)`` would
-be the refinement: the speed is then exceeded when the drive is overpowered). The commanded
-torque itself is clipped to the effort limits as before.
+needs is *not* bounded by the effort limit unless ``governor_effort_cap``: then a speed row (one
+whose bound is the speed, ``c_pos >= v_max``; a stop row is a mechanical stop and stays
+uncapped) is a *box* row, ``0 <= lambda_l <= lambda_max = dt max(0, tau_max - s tau)`` with
+``tau`` the applied torque of the joint (after the effort clip and the speed model): the brake
+has what the drive has left of its effort along the braking sense. Its modes: inactive
+(``lambda = 0``, ``u_l >= 0``), active (``u_l = 0``, ``0 <= lambda <= lambda_max``) and
+saturated (``lambda = lambda_max``, ``u_l <= 0``: the drive is overpowered - an impact, a link
+swung by the others - and the joint exceeds its rated speed, braked at full effort). The mode
+solve of the compiled kernel and of the NumPy path knows no caps; a solution above a cap is
+finished by the shared Python fallback (Gauss-Seidel with the projection onto ``[0,
+lambda_max]``, then the mode polish with saturated rows), so both paths stay identical. A
+saturated impulse opposes the motion (``s v_c+ < -v_max < 0``), so it too only removes energy.
+The commanded torque itself is clipped to the effort limits as before.
 
 Why the project's own rows and not Pinocchio 4.1's ``JointLimitConstraintModel``: that model is
 a position-level constraint set for Pinocchio's own constraint solvers (ADMM/PGS over its
@@ -202,7 +212,8 @@ _STATUS_SOLVER = ("none", "mode", None)
 #: the worst solver path of a step's passes is reported
 _PATH_RANK = {"none": 0, "mode": 1, "gs": 2, "gs-inexact": 3}
 # meta entries holding workspace offsets (enum M_OVF.. M_OLIM in pinwalk/multibody/_sim_kernel.c)
-_M_OVF, _M_OPHI, _M_OCL, _M_OUTOL, _M_OB, _M_OW, _M_OMJT, _M_OLAM, _M_OJC, _M_OLIM = range(4, 14)
+_M_OVF, _M_OPHI, _M_OCL, _M_OUTOL, _M_OB, _M_OW, _M_OMJT, _M_OLAM, _M_OJC, _M_OLIM, _M_OCAP = \
+    range(4, 15)
 #: limited joints the kernel holds (NLMAX), limit rows (NLR: lower, upper of each) and rows of
 #: the largest NCP (NROW: 4 contact points x 2 + NLR)
 _NLMAX = len(ACTUATED_JOINTS)
@@ -218,7 +229,7 @@ _MAX_PASSES = 4 + _NLR + 1
 # contact modes of one point
 _SEP, _STICK, _SLIDE_POS, _SLIDE_NEG = 0, 1, 2, 3  # slide+: lambda_t = +mu lambda_n (u_t <= 0)
 # modes of a limit row (values after the contact modes: a mode tuple tells its row kinds)
-_LSEP, _LACT = 4, 5
+_LSEP, _LACT, _LSAT = 4, 5, 6  # inactive, active (u = 0), saturated (lambda = its cap)
 #: the modes of a step with no candidate row (4 contact points, then the limit rows)
 _NO_MODES = [_SEP] * 4 + [_LSEP] * _NLR
 _NO_LIMIT_MODES = np.full(_NLR, _LSEP, dtype=np.int64)
@@ -251,6 +262,13 @@ class SimParams:
             speed, and a hard row then brakes them with unbounded torque, which no actuator can
             (measured: S2 from a +0.1 m/s start falls in step 8 with the rows, walks 20 steps
             without).
+        governor_effort_cap: with ``velocity_limits``, the speed rows are the actuator's speed
+            governor *capped by its effort* (module docstring, "Velocity limits"): the braking
+            impulse of a row held by the speed bound is at most what the drive has left,
+            ``lambda <= dt (tau_max - s tau)`` (tau: the applied torque, s the row's sign), a
+            box row (inactive / active / saturated); overpowered (an impact, a heavy link
+            swinging it), the joint exceeds its rated speed, braked at the full effort. The
+            stop rows (the position bound binding) are mechanical and uncapped. Off by default.
         actuator_speed_limit: the actuator model of the velocity limits (default): a joint at
             or above its URDF speed limit gets no torque that would drive it faster (the
             commanded torque's component along the motion is set to zero; braking torque
@@ -279,6 +297,7 @@ class SimParams:
     clip_torques: bool = True
     position_limits: bool = True
     velocity_limits: bool = False
+    governor_effort_cap: bool = False
     actuator_speed_limit: bool = True
     fall_pelvis_height_m: float = 0.45
     fall_body_clearance_m: float = 0.02
@@ -301,10 +320,13 @@ class SimParams:
                 raise ParameterError(f"{name} = {getattr(self, name)!r} is not a whole number")
         check_range("tolerance", self.tolerance, 0.0, 1.0, lo_open=True, unit="N s")
         for name in ("clip_torques", "position_limits", "velocity_limits",
-                     "actuator_speed_limit"):
+                     "governor_effort_cap", "actuator_speed_limit"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name} = {getattr(self, name)!r} is not a bool; allowed: "
                                      "True, False")
+        if self.governor_effort_cap and not self.velocity_limits:
+            raise ParameterError("governor_effort_cap = True needs velocity_limits = True (it "
+                                 "caps the speed rows' braking); allowed: False, or both True")
         check_range("fall_pelvis_height_m", self.fall_pelvis_height_m, -1.0, 5.0, unit="m")
         check_range("fall_body_clearance_m", self.fall_body_clearance_m, -1.0, 1.0, unit="m")
         check_range("fall_penetration_m", self.fall_penetration_m, 0.0, 1.0, lo_open=True,
@@ -568,6 +590,9 @@ class Simulator:
         self._ws_vfree = self._ws[o[_M_OVF]: o[_M_OVF] + nv]
         self._ws_phi = self._ws[o[_M_OPHI]: o[_M_OPHI] + 4]
         self._ws_cl = self._ws[o[_M_OCL]: o[_M_OCL] + _NLR]
+        # the limit rows' impulse caps (governor_effort_cap; +inf: uncapped), set every step
+        self._ws_cap = self._ws[o[_M_OCAP]: o[_M_OCAP] + _NLR]
+        self._caps: list[float] | None = None
         self._ws_jc = self._ws[o[_M_OJC]: o[_M_OJC] + 8 * nv].reshape(8, nv)
         # warm start of the solve, shared by both paths: per contact point the mode of the last
         # step, then the modes of the limit rows (logged; a candidate limit row starts active),
@@ -700,6 +725,8 @@ class Simulator:
         J = pin.computeJointJacobians(m, d)
         pin.updateFramePlacements(m, d)  # refreshes the views self._contact_pos, _body_pos
         gen = self._generalized_wrench(f_ext) if self._pushes or f_ext else None
+        if p.governor_effort_cap:
+            self._set_caps(q, tau)
         # --- steps 2-5 of the module docstring
         if self.kernel == "compiled":
             act, lam, P, phi, solver, iters = self._step_compiled(q, v, a_free, Minv, J, gen)
@@ -733,6 +760,27 @@ class Simulator:
             if drive.any():
                 tau = np.where(drive, 0.0, tau)
         return tau
+
+    def _set_caps(self, q: np.ndarray, tau: np.ndarray) -> None:
+        """The impulse cap of every limit row (``governor_effort_cap``): a row held by the speed
+        bound (``c_pos >= v_max``, module docstring) brakes with what the drive has left of its
+        effort, ``dt max(0, tau_max - s tau)`` (``s`` = +1 lower row, -1 upper row; ``tau`` the
+        applied torque); a stop row (``c_pos < v_max``) is uncapped (+inf)."""
+        p = self.params
+        dt = p.dt_s
+        ql, tl, caps = q.tolist(), tau.tolist(), self._ws_cap
+        out = [math.inf] * _NLR
+        for r, c, lo, hi, vmax in self._lim_data:
+            j = r >> 1
+            # c_pos >= v_max <=> phi >= v_max dt (phi < 0 never: then c_pos < 0 < v_max)
+            if ql[c] - lo >= vmax * dt:
+                x = self._tau_max[j] - tl[j]
+                out[r] = dt * x if x > 0.0 else 0.0
+            if hi - ql[c] >= vmax * dt:
+                x = self._tau_max[j] + tl[j]
+                out[r + 1] = dt * x if x > 0.0 else 0.0
+        caps[:] = out
+        self._caps = out
 
     def _step_numpy(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray, Minv: np.ndarray,
                     gen: np.ndarray | None):
@@ -1038,11 +1086,22 @@ class Simulator:
         modes = [_STICK if prev[k] == _SEP and bn[j] < 0.0 else prev[k]
                  for j, k in enumerate(idx)] + [_LACT] * nl
         lam, modes, nsolve = self._mode_solver.iterate(W, b, modes, utol)
-        if lam is not None:
+        if lam is not None and not self._over_cap(lam, lim, n2):
             self._store(idx, lim, modes)
             return lam, MJt, "mode", nsolve
         lam, solver, iters = self._gauss_seidel(idx, lim, W, b, utol)
         return lam, MJt, solver, iters
+
+    def _over_cap(self, lam: np.ndarray, lim: list[int], n2: int) -> bool:
+        """A limit row's impulse above its cap (+ the impulse slack): the mode solve, which
+        knows no caps (as the compiled kernel's), is not the solution; Gauss-Seidel with the
+        box projection and the mode polish with saturated rows finish the step."""
+        caps = self._caps
+        if caps is None or not lim:
+            return False
+        tol = self.params.tolerance
+        ll = lam.tolist()
+        return any(ll[n2 + i] > caps[r] + tol for i, r in enumerate(lim))
 
     def _gauss_seidel(self, idx: tuple[int, ...], lim: list[int], W: np.ndarray, b: np.ndarray,
                       utol: list[float]) -> tuple[np.ndarray, str, int]:
@@ -1061,6 +1120,8 @@ class Simulator:
                   + [pl[8 + r] for r in lim])
         Wl = W.tolist()
         bl = b.tolist()
+        caps = self._caps
+        cap_l = [math.inf] * nl if caps is None else [caps[r] for r in lim]
         it = 0
         for it in range(1, p.max_iterations + 1):  # noqa: B007
             delta = 0.0
@@ -1085,14 +1146,16 @@ class Simulator:
                 ll = -r / Wr[ri]
                 if not ll > 0.0:
                     ll = 0.0
+                elif ll > cap_l[ri - n2]:
+                    ll = cap_l[ri - n2]
                 delta = max(delta, abs(ll - lam_gs[ri]))
                 lam_gs[ri] = ll
             if delta < tol:
                 break
         lam_arr = np.array(lam_gs)
         # polish: mode iterations started from the modes of the Gauss-Seidel result
-        modes = _modes_of(lam_arr, W @ lam_arr + b, mu, tol, n)
-        lam, modes2, _ = self._mode_solver.iterate(W, b, modes, utol)
+        modes = _modes_of(lam_arr, W @ lam_arr + b, mu, tol, n, cap_l)
+        lam, modes2, _ = self._mode_solver.iterate(W, b, modes, utol, cap_l)
         if lam is not None:
             self._store(idx, lim, modes2)
             return lam, "gs", it
@@ -1229,7 +1292,7 @@ class _ModeSolver:
         if sys_ is not None:
             return sys_
         if all(mk == _STICK or mk == _LACT for mk in modes):
-            sys_ = (None, None)
+            sys_ = (None, None)  # (no saturated row: its impulse is fixed, not free)
         else:
             eq_rows: list[int] = []
             gcols: list[tuple[int, float | None]] = []  # (row of lambda_n or t, friction slope)
@@ -1260,22 +1323,26 @@ class _ModeSolver:
         return sys_
 
     @staticmethod
-    def solve(W: np.ndarray, b: np.ndarray, G: np.ndarray | None, E: np.ndarray | None
-              ) -> np.ndarray | None:
-        """Impulses of the mode system ``(G, E)``: one linear solve; None if singular."""
+    def solve(W: np.ndarray, b: np.ndarray, G: np.ndarray | None, E: np.ndarray | None,
+              g0: np.ndarray | None = None) -> np.ndarray | None:
+        """Impulses of the mode system ``(G, E)`` (``lambda = G x + g0``; ``g0``: the fixed
+        impulses of saturated limit rows, None: none): one linear solve; None if singular."""
         from scipy.linalg import lapack  # lazy: scipy only for the NumPy path (import: ~0.2 s)
 
         if G is None:
             _, x, info = lapack.dposv(W, -b)
             return x if info == 0 else None
-        if not len(E):  # every row separates
-            return np.zeros(len(b))
+        if g0 is not None:
+            b = b + W @ g0
+        if not len(E):  # every row separates or is saturated
+            return np.zeros(len(b)) if g0 is None else g0.copy()
         _, _, x, info = lapack.dgesv((W @ G)[E], -b[E])
         if info != 0:
             return None
-        return G @ x
+        return G @ x if g0 is None else G @ x + g0
 
-    def iterate(self, W: np.ndarray, b: np.ndarray, modes: list[int], utol: Sequence[float]
+    def iterate(self, W: np.ndarray, b: np.ndarray, modes: list[int], utol: Sequence[float],
+                caps: Sequence[float] | None = None
                 ) -> tuple[np.ndarray | None, list[int], int]:
         """Active-set iterations on the modes (primal-dual active-set style).
 
@@ -1287,8 +1354,11 @@ class _ModeSolver:
         cycle (a heel toggling between stick and separate while a limit row settles); when the
         switched modes were already visited, from then on only the first offending entry
         switches (Murty's least-index rule, finite for the LCP part; :func:`_single_switch`).
-        ``utol``: the velocity slack of each row. Returns ``(lambda, modes, number of solves)``
-        or ``(None, modes, n)``.
+        ``utol``: the velocity slack of each row. ``caps``: per limit row the cap of its impulse
+        (``governor_effort_cap``; None: uncapped): an active row above its cap saturates
+        (``_LSAT``: lambda = cap, its velocity free but not above the bound), a saturated row
+        whose velocity satisfies the bound with room becomes active. Returns ``(lambda, modes,
+        number of solves)`` or ``(None, modes, n)``.
 
         The mode solve makes the mode's equalities hold exactly (stick: u = 0; slide: u_n = 0,
         lambda_t = +-mu lambda_n; separate: lambda = 0; limit row: u_l = 0 or lambda_l = 0),
@@ -1300,9 +1370,17 @@ class _ModeSolver:
         modes = list(modes)
         seen = None  # the modes visited (from the first switch on)
         single = False
+        nc = len(modes) - (0 if caps is None else len(caps))  # entries before the limit rows
+        m = len(b)
         for ns in range(1, max_solves + 1):
             G, E = self._system(tuple(modes))
-            lam = self.solve(W, b, G, E)
+            g0 = None
+            if caps is not None and _LSAT in modes:
+                g0 = np.zeros(m)
+                for i, mk in enumerate(modes[nc:]):
+                    if mk == _LSAT:
+                        g0[m - len(caps) + i] = caps[i]
+            lam = self.solve(W, b, G, E, g0)
             if lam is None:
                 return None, modes, ns
             u = (W @ lam + b).tolist() if G is not None else None
@@ -1315,8 +1393,13 @@ class _ModeSolver:
                     if mk == _LSEP:
                         if u[row] < -utol[row]:
                             new = _LACT
+                    elif mk == _LSAT:
+                        if u[row] > utol[row]:
+                            new = _LACT
                     elif ll[row] < -tol:
                         new = _LSEP
+                    elif caps is not None and ll[row] > caps[j - nc] + tol:
+                        new = _LSAT
                     row += 1
                 else:
                     jt, jn = row, row + 1
@@ -1376,9 +1459,10 @@ def _single_switch(modes: list[int], switches: list[tuple[int, int]], ll: list[f
     return trial
 
 
-def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float, n: int) -> list[int]:
+def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float, n: int,
+              caps: Sequence[float] | None = None) -> list[int]:
     """The modes of impulses ``lam`` with row velocities ``u``: ``n`` contact points, then the
-    limit rows."""
+    limit rows (saturated at their ``caps``, if given)."""
     ll, uu = lam.tolist(), u.tolist()
     modes = []
     for j in range(n):
@@ -1390,7 +1474,11 @@ def _modes_of(lam: np.ndarray, u: np.ndarray, mu: float, tol: float, n: int) -> 
         else:
             modes.append(_SLIDE_POS if lt > 0.0 or (lt == 0.0 and uu[2 * j] < 0.0)
                          else _SLIDE_NEG)
-    modes += [_LACT if x > tol else _LSEP for x in ll[2 * n:]]
+    if caps is None:
+        modes += [_LACT if x > tol else _LSEP for x in ll[2 * n:]]
+    else:
+        modes += [_LSAT if x >= c - tol else _LACT if x > tol else _LSEP
+                  for x, c in zip(ll[2 * n:], caps, strict=True)]
     return modes
 
 
@@ -1404,7 +1492,8 @@ def _kernel_workspace(p: SimParams, model: pin.Model, contact_fids: Sequence[int
     limit rows' biases c_l (12), the per-row velocity slack (20), b (20), W (20 x 20), M^-1 J^T
     (nv x 20) - the last four packed for the pass's m candidate rows, (m,), (m,), (m, m),
     (nv, m) - the warm-start impulses (8 contact + 12 limit), the contact Jacobian rows (8 x nv)
-    and the limits (q_min, q_max, v_max: 6 each; +-inf where switched off). Meta holds nv, the
+    and the limits (q_min, q_max, v_max: 6 each; +-inf where switched off), then the limit
+    rows' impulse caps (12; +inf: uncapped; :meth:`Simulator._set_caps`). Meta holds nv, the
     workspace size, the number of limited joints, the offsets, the velocity index of each
     limited joint (6 slots), then the support mask (4 x nv): 1 where joint velocity c moves
     contact point k (the columns of its frame Jacobian).
@@ -1413,9 +1502,9 @@ def _kernel_workspace(p: SimParams, model: pin.Model, contact_fids: Sequence[int
     par = (p.dt_s, p.mu, p.contact_gap_m, p.baumgarte, p.regularization, p.tolerance,
            p.fall_max_speed, p.fall_penetration_m, p.fall_pelvis_height_m,
            p.fall_body_clearance_m, float(p.max_mode_solves))
-    # par, v_free, phi, c_l, utol, b, W, MJt, lam, Jc, limits
+    # par, v_free, phi, c_l, utol, b, W, MJt, lam, Jc, limits, caps
     sizes = (len(par), nv, 4, _NLR, _NROW, _NROW, _NROW * _NROW, _NROW * nv, _NROW, 8 * nv,
-             3 * _NLMAX)
+             3 * _NLMAX, _NLR)
     offsets = np.cumsum((0, *sizes))
     mask = np.zeros((4, nv), dtype=np.int64)
     for k, fid in enumerate(contact_fids):
@@ -1431,5 +1520,6 @@ def _kernel_workspace(p: SimParams, model: pin.Model, contact_fids: Sequence[int
     ws = np.zeros(int(offsets[-1]))
     ws[: len(par)] = par
     pad = [0.0] * (_NLMAX - nl)
-    ws[offsets[-2]:] = [*lo, *pad, *hi, *pad, *vmax, *pad]
+    ws[offsets[-3]: offsets[-2]] = [*lo, *pad, *hi, *pad, *vmax, *pad]
+    ws[offsets[-2]:] = math.inf  # the limit rows' impulse caps: none
     return ws, meta
