@@ -109,7 +109,9 @@ def test_compiled_step_equals_numpy_step_through_impacts_and_pushes():
     assert paths == {"none", "mode"}
     paths, _, _ = _lockstep(robot, SimParams(mu=0.5, max_mode_solves=1), q0,
                             np.zeros(robot.nv), steps, pushes)
-    assert paths == {"none", "mode", "gs"}
+    # with the armature some impacts leave Gauss-Seidel unpolished ("gs-inexact"): both paths
+    # must take it on the same steps (checked by _lockstep)
+    assert {"none", "mode", "gs"} <= paths <= {"none", "mode", "gs", "gs-inexact"}
 
 
 @needs_kernel
@@ -143,7 +145,7 @@ def test_compiled_step_equals_numpy_step_with_limit_rows():
     tau[0] = -200.0
     flight = SimParams(gravity_mps2=0.0, velocity_limits=True)  # the hard speed rows
     paths, n_lim, _ = _lockstep(robot, flight, q0, np.zeros(robot.nv), [(tau, None)] * 400)
-    assert paths == {"none", "mode"} and n_lim > 300
+    assert paths == {"none", "mode"} and n_lim > 250  # measured 281 (armature on the hip)
     rows = {"velocity_limits": True, "actuator_speed_limit": False}  # every kind of limit row
     sim = Simulator(robot, params=SimParams(kernel="numpy", **rows))
     qa0 = robot.joint_angles(robot.q_standing)
@@ -160,6 +162,25 @@ def test_compiled_step_equals_numpy_step_with_limit_rows():
     paths, _, n_both = _lockstep(robot, SimParams(max_mode_solves=1, **rows), robot.q_standing, z,
                                  steps)
     assert "gs" in paths and n_both > 100
+
+
+@needs_kernel
+def test_compiled_step_equals_numpy_step_with_a_saturated_governor():
+    """The effort-capped speed governor (``governor_effort_cap``): a 300 N m moment on the
+    suspended robot's left foot overpowers its ankle's 200 N m brake. The kernel rejects a mode
+    solution above a row's cap, as the NumPy path does, and both finish the step alike in
+    Python (Gauss-Seidel with the box projection, the polish with saturated rows): same paths,
+    modes, impulses and state in lock-step; then the ankle is stopped by its stop (position
+    rows too) and a torque drives the knee at its speed (an active, unsaturated row)."""
+    robot = load_robot()
+    q0 = robot.q_standing.copy()
+    q0[robot.idx_q["base_z"]] += 1.0
+    params = SimParams(gravity_mps2=0.0, velocity_limits=True, governor_effort_cap=True)
+    tau = np.zeros(6)
+    tau[1] = -60.0
+    steps = [(np.zeros(6), {"left_foot": (0.0, 0.0, 300.0)})] * 30 + [(tau, None)] * 200
+    paths, n_lim, _ = _lockstep(robot, params, q0, np.zeros(robot.nv), steps)
+    assert "gs" in paths and n_lim > 100
 
 
 @needs_kernel
@@ -182,7 +203,7 @@ def test_kernel_rejects_wrong_inputs():
     bad = list(args)
     bad[1] = sim._meta[:5]
     with pytest.raises(TypeError, match="meta must be a contiguous array of format 'q' and at "
-                                        "least 20 items"):
+                                        "least 21 items"):
         k.step(*bad)
     bad = list(args)
     bad[10] = np.zeros(9)[::2]
