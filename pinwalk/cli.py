@@ -162,6 +162,14 @@ def _add_sim(p, both: bool = False) -> None:
                                                      "side)" if both else ""))
 
 
+def _add_armature(p) -> None:
+    """The ``--armature`` switch: the robot model with its actuators' rotor inertia."""
+    p.add_argument("--armature", action="store_true",
+                   help="robot model with the leg actuators' reflected rotor inertia (Talos's, "
+                        "talos.srdf: 0.1 kg m^2 per joint; default off: the URDF's rigid "
+                        "bodies alone)")
+
+
 def _add_compare(sub) -> None:
     """Register ``pinwalk compare``."""
     p = sub.add_parser(
@@ -179,6 +187,7 @@ def _add_compare(sub) -> None:
                    help="comma list of stabilizers for the convergence/push comparisons "
                         f"({', '.join(STABILIZERS)}; default s2,s4,optimal)")
     _add_sim(p, both=True)
+    _add_armature(p)
     p.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
     p.add_argument("--perturb-xd", dest="perturb_xd", type=float, default=0.10,
                    help="perturbed start: cycle start + this CoM velocity [m/s] (default 0.1)")
@@ -206,6 +215,7 @@ def _add_sweep(subparsers) -> None:
     p.add_argument("--stabilizer", default="s1,s2,s3,s4",
                    help=f"comma list of {', '.join(STABILIZERS)}, or all (default s1,s2,s3,s4)")
     _add_sim(p)
+    _add_armature(p)
     p.add_argument("--grid", default=str(Grid()),
                    help="IMPULSE_MIN:IMPULSE_MAX:N,T_MIN:T_MAX:M — impulses [N s] (signed, "
                         "> 0 forward) and push start times in the step [s], both inclusive "
@@ -284,6 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stabilizer", default="s4",
                    help=f"stabilizer: {' | '.join(STABILIZERS)} (default s4)")
     _add_sim(p)
+    _add_armature(p)
     p.add_argument("--steps", type=int, default=20,
                    help="number of steps, 1..10000 (default 20)")
     p.add_argument("--x0", type=float, default=None,

@@ -44,6 +44,9 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
     ap.add_argument("--robot", default="seven_link",
                     help="robot of the catalogue (default seven_link)")
+    ap.add_argument("--armature", action="store_true",
+                    help="robot model with the leg actuators' reflected rotor inertia "
+                         "(talos.srdf: 0.1 kg m^2 per joint; default off)")
     ap.add_argument("--q-tol", dest="q_tol", type=float, default=1e-3,
                     help="a tick counts outside a position limit beyond this [rad] "
                          "(default 1e-3)")
@@ -80,7 +83,7 @@ def main(argv=None) -> int:
     cfg = campaign.CampaignConfig(seed=a.seed, cases=a.cases, stabilizers=stabs,
                          push_ratio_max=a.push_max, push_step_min=lo, push_step_max=hi,
                          push_t_max_s=a.push_t_max, steps=a.steps, robot=a.robot,
-                         q_tol_rad=a.q_tol, v_tol=a.v_tol)
+                         armature=a.armature, q_tol_rad=a.q_tol, v_tol=a.v_tol)
     cluster = ClusterSpec(workers=a.workers, scheduler=a.scheduler, in_process=a.serial)
     ensure_out_dir(a.out, force=True)  # resuming into a non-empty one is the point
     rep = campaign.run_campaign(cfg, a.out, cluster=cluster, force=a.force,

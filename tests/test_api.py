@@ -187,11 +187,6 @@ def test_com_velocity_is_the_rate_of_the_com_position(robot_walk):
     assert np.all(err <= 0.5 * dt * 2.0 * omega ** 2 + 1e-9)
 
 
-@pytest.mark.xfail(strict=True, reason="armature (0.1 kg m^2 per joint, Talos leg actuators): "
-                   "the S4 walk's stop no longer comes to rest within 0.6 s (the CoM's "
-                   "vertical speed changes by 0.25 m/s in the last 0.4 s), so the premise of "
-                   "standing joint speeds fails (residual 0.48 N s against 0.29) - issue 15's "
-                   "gait work")
 def test_contact_forces_carry_the_weight_when_standing(robot_walk):
     """Linear-momentum balance over the last 0.4 s of standing: Σ F_z dt − M g T = M Δż and
     Σ F_x dt = M Δẋ (contact forces are the step impulses / dt). The velocity-level step

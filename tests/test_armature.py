@@ -2,9 +2,10 @@
 
 A rotor of inertia I_r behind a reduction N adds I_r N² to its joint's diagonal of M; the
 seven-link robot is given Talos's leg actuators (talos.srdf ``<rotor_params>``: 1e-5 kg m²,
-100:1 -> 0.1 kg m²), Talos reads its own. Tolerances: every comparison below is between two
-double-precision evaluations of the same rigid-body quantities (entries up to ~75 kg), so
-1e-10 relative leaves five orders of magnitude over their ~1e-15 rounding.
+100:1 -> 0.1 kg m²), Talos reads its own. The armature is a model option, off by default
+(``load_robot(..., armature=True)``, ``--armature``). Tolerances: every comparison below is
+between two double-precision evaluations of the same rigid-body quantities (entries up to
+~75 kg), so 1e-10 relative leaves five orders of magnitude over their ~1e-15 rounding.
 """
 
 from __future__ import annotations
@@ -41,7 +42,15 @@ def _rel(a, b) -> float:
 @pytest.fixture(scope="module", params=["seven_link",
                                         pytest.param("talos_legs", marks=needs_erd)])
 def robot(request):
-    return load_robot(request.param)
+    return load_robot(request.param, armature=True)
+
+
+def test_armature_is_off_by_default():
+    """The default model has no rotor inertia (the walks are tuned without it): the option
+    ``armature=True`` adds it."""
+    r = load_robot()
+    np.testing.assert_array_equal(np.asarray(r.model.armature), np.zeros(r.nv))
+    np.testing.assert_array_equal(r.armature, np.zeros(6))
 
 
 def test_talos_srdf_rotor_params_are_the_constants():
@@ -131,3 +140,44 @@ def test_missing_rotor_joint_is_a_model_error(tmp_path):
     d = dataclasses.replace(robots.describe("talos_legs"), rotor_params=str(srdf))
     with pytest.raises(ModelError, match="has no joint 'leg_left_4_joint'"):
         d.armature()
+
+
+# ------------------------------------------------------------------ the option on the commands
+@pytest.mark.parametrize("argv", [["walk", "--plant", "swm", "--armature"],
+                                  ["sweep", "--plant", "torso", "--armature"]])
+def test_armature_on_a_point_mass_is_one_line(argv, capsys, tmp_path):
+    from pinwalk.cli import main
+
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--armature" in err and "needs --plant robot" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+def test_walk_with_armature_names_it(capsys, tmp_path):
+    """``pinwalk walk --plant robot --armature``: the plant's robot carries the armature
+    (the summary lists it per joint); without the switch the list is zeros."""
+    import json
+
+    from pinwalk.cli import main
+
+    for flag, expect in (([], 0.0), (["--armature"], robots.TALOS_LEG_ARMATURE_KGM2)):
+        out = tmp_path / f"run{len(flag)}"
+        assert main(["walk", "--plant", "robot", "--steps", "1", "--viz", "none", "--json",
+                     "--out", str(out), *flag]) == 0
+        s = json.loads(capsys.readouterr().out)["summary"]
+        assert s["armature_kgm2"] == [expect] * 6
+
+
+def test_sweep_and_campaign_store_armature_results_apart():
+    """A sweep or campaign with the armature is another experiment: its own file tag / header
+    (the headers without it are those written before the option existed)."""
+    from pinwalk.studies.campaign import CampaignConfig
+    from pinwalk.studies.sweep import SweepConfig
+
+    off, on = SweepConfig(plant="robot"), SweepConfig(plant="robot", armature=True)
+    assert (off.tag, on.tag) == ("robot", "robot-armature")
+    assert "armature" not in off.header() and on.header()["armature"] is True
+    assert SweepConfig(plant="robot", sim="mujoco", armature=True).tag == "robot-mujoco-armature"
+    c_off, c_on = CampaignConfig(), CampaignConfig(armature=True)
+    assert "armature" not in c_off.header() and c_on.header()["armature"] is True

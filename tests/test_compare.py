@@ -12,9 +12,6 @@ from pinwalk.studies.compare import CompareConfig, compare
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="armature (0.1 kg m^2 per joint, Talos leg actuators; "
-                   "measured: step-to-step mean error 0.285 m against 0.015): S2's steady walk "
-                   "loses its margin - issue 15's gait work")
 def test_compare_figures():
     """The issue's acceptance figures (q error mean 0.86 cm / max 1.24 cm before the joint
     limits; with them honoured 1.03 / 1.76 cm, test_robot_walk.py says why); the steady

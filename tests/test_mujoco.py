@@ -57,11 +57,17 @@ def _rel(a, b):
 
 
 # ------------------------------------------------------------------ model agreement
-def test_model_matches_pinocchio(robot, mj_sim):
+@pytest.mark.parametrize("armature", [False, True])
+def test_model_matches_pinocchio(robot, mj_sim, armature):
     """M, bias forces, CoM, contact points and their Jacobians of MuJoCo's model (built from
     the URDF by MuJoCo's own parser) equal Pinocchio's: both evaluate the same rigid-body
     quantities in double precision (agreement ~1e-16 relative), so 1e-10 relative leaves six
-    orders of magnitude for round-off."""
+    orders of magnitude for round-off. With the armature option (``load_robot(armature=True)``)
+    MuJoCo's joint ``armature`` and Pinocchio's ``model.armature`` give the same M."""
+    if armature:
+        robot = load_robot(armature=True)
+        assert np.all(robot.armature > 0.0)
+        mj_sim = MujocoSimulator(robot)
     m, d = mj_sim.mj_model, mujoco.MjData(mj_sim.mj_model)
     pm, pd = robot.model, robot.model.createData()
     perm = mj_sim._perm
@@ -114,21 +120,20 @@ def _suspended(sim_cls, robot, **params):
 
 
 def test_knee_stops_at_its_limit_in_mujoco(robot):
-    """A constant -5 N m drives the suspended robot's left knee into its lower limit (q = 0)
-    after ~256 ms (its 0.1 kg m² armature included) at ~8 rad/s. MuJoCo's limit is a soft
-    constraint with the contact's reference dynamics: its damping alone, b = 2 / (d_max tau)
-    (``solref`` = (tau, ratio), d_max = solimp[1]), stops a joint hitting it at v within v / b =
-    v d_max tau / 2 (the stiffness term only stops it sooner): ~12 mrad here. The reported
-    limit impulse is on the lower side, >= 0, and carries the knee from the hit on; the knee
-    comes to rest on the limit (within the same bound, the torque pushing). Without the limit
-    the same torque passes q = 0."""
+    """A constant -5 N m drives the suspended robot's left knee into its lower limit (q = 0) at
+    ~8.9 rad/s. MuJoCo's limit is a soft constraint with the contact's reference dynamics: its
+    damping alone, b = 2 / (d_max tau) (``solref`` = (tau, ratio), d_max = solimp[1]), stops a
+    joint hitting it at v within v / b = v d_max tau / 2 (the stiffness term only stops it
+    sooner): 13 mrad here (measured 9.2). The reported limit impulse is on the lower side,
+    >= 0, and carries the knee from the hit on; the knee comes to rest on the limit (within the
+    same bound, the torque pushing). Without the limit the same torque passes q = 0."""
     knee = ACTUATED_JOINTS.index("left_knee")
     c = robot.actuated_v[knee]
     tau = np.zeros(6)
     tau[knee] = -5.0
     sim = _suspended(MujocoSimulator, robot)
     q, v, lam = [], [], []
-    for _ in range(400):
+    for _ in range(300):
         q.append(sim.q[c])
         v.append(sim.v[c])
         lam.append(sim.step(tau).limit_impulses.copy())
@@ -137,14 +142,14 @@ def test_knee_stops_at_its_limit_in_mujoco(robot):
     others = np.delete(lam, knee, axis=1)
     assert not others.any()
     hit = int(np.argmax(lam[:, knee, 0] > 0.0))
-    assert 10 < hit < 350 and -robot.v_max[knee] < v[hit] < -1.0  # measured 256
+    assert 10 < hit < 250 and -robot.v_max[knee] < v[hit] < -1.0  # measured 180, -8.9 rad/s
     mp = sim.mj_params
     bound = abs(v[hit]) * mp.solimp[1] * mp.solref[0] / 2.0
     assert q.min() >= robot.q_min[knee] - bound
     assert np.all(lam[hit + 5:, knee, 0] > 0.0)  # resting on the limit
     assert abs(sim.q[c] - robot.q_min[knee]) < bound and abs(sim.v[c]) < 0.1 * abs(v[hit])
     free = _suspended(MujocoSimulator, robot, position_limits=False)
-    for _ in range(400):
+    for _ in range(300):
         free.step(tau)
     assert free.q[c] < robot.q_min[knee] - 10 * bound
 
@@ -307,19 +312,8 @@ def _walks(name: str) -> dict:
     return walks
 
 
-#: the unpushed walks that the armature broke (measured on this commit, both simulators)
-_ARMATURE_XFAIL = {
-    "s2": "703 QP-fallback ticks from step 13 (project), S2's step lengths oscillate",
-    "s4": "QP-fallback ticks", "capture_point": "QP-fallback ticks",
-    "dcm_qp": "the project simulator's walk falls in step 15 (pelvis low)"}
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("name", [
-    pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=(
-        f"armature (0.1 kg m^2 per joint, Talos leg actuators; measured: {_ARMATURE_XFAIL[n]}): "
-        "the controller and swing tuned without it lose their margin - issue 15's gait work")))
-    if n in _ARMATURE_XFAIL else n for n in STABILIZERS])
+@pytest.mark.parametrize("name", list(STABILIZERS))
 def test_every_stabilizer_walks_20_steps_in_mujoco(name, robot):
     """The issue's first goal, per stabilizer: the unpushed 20-step walk from the cycle
     completes in MuJoCo with the controller unchanged, without a fall or a numerical failure

@@ -116,9 +116,6 @@ def check_figure(fig, *, push: bool, time_axis: bool = True, fit: bool = True) -
 
 
 # ------------------------------------------------------------------ every figure of a run
-@pytest.mark.xfail(strict=True, reason="armature (0.1 kg m^2 per joint, Talos leg actuators): "
-                   "the run's contact-force spikes set the scale (99 % of the data in 30 % of "
-                   "y) - issue 15's gait work")
 def test_robot_run_figures_read_at_a_glance(robot_run):
     res = robot_run.result
     mu = robot_run.plant.sim.params.mu

@@ -31,10 +31,7 @@ def step_to_step_errors(res):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["s1", pytest.param("s2", marks=pytest.mark.xfail(
-    strict=True, reason="armature (0.1 kg m^2 per joint, Talos leg actuators; measured: falls "
-    "at 7.33 s, pelvis low): the controller and swing tuned without it lose their margin - "
-    "issue 15's gait work")), "s3", "s4"])
+@pytest.mark.parametrize("name", ["s1", "s2", "s3", "s4"])
 def test_each_stabilizer_walks_20_steps_from_standing(name):
     plant = RobotPlant()
     r = walk(plant, make_stabilizer(name), STANDING, 20)
@@ -65,10 +62,6 @@ def test_optimal_recovers_half_the_scaled_table_3_2_push():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="armature (0.1 kg m^2 per joint, Talos leg actuators; "
-                   "measured: 265 velocity-limit ticks, 703 QP fallbacks from step 13, S2's "
-                   "step lengths oscillate): the controller and swing tuned without it lose "
-                   "their margin - issue 15's gait work")
 def test_step_to_step_matches_the_swm():
     """20 steps of steady walking (S2 from the cycle): at each touchdown the robot's measured
     (p, q) against the SWM prediction (2-19) from the previous touchdown with the same (L, T):

@@ -24,6 +24,12 @@ def robot():
     return load_robot()
 
 
+@pytest.fixture(scope="module")
+def armature_robot():
+    """The robot with its actuators' rotor inertia (0.1 kg m² per joint, an option)."""
+    return load_robot(armature=True)
+
+
 @pytest.fixture(params=[
     "numpy",
     pytest.param("compiled", marks=pytest.mark.skipif(
@@ -367,8 +373,7 @@ def _slack(sim, rows, lam_max):
 
 def test_knee_stop_is_inelastic_and_never_adds_energy(robot, kernel):
     """A constant -5 N m drives the suspended robot's left knee into its lower stop (q = 0); it
-    arrives at ~8 rad/s after ~256 ms (the knee's 0.1 kg m² armature included), below its speed
-    limit (10 rad/s; a larger torque reaches that first).
+    arrives at ~8 rad/s, below its speed limit (10 rad/s; a larger torque reaches that first).
 
     - the knee never passes the stop by more than the solver's slack allows (``_slack``:
       3e-9 rad here; measured 7e-12 rad), and after the impact it rests on it;
@@ -385,12 +390,12 @@ def test_knee_stop_is_inelastic_and_never_adds_energy(robot, kernel):
     tau = np.zeros(6)
     tau[knee] = -5.0
     sim = _suspended(robot, kernel)
-    rows = _drive(sim, tau, 400)
+    rows = _drive(sim, tau, 300)
     lam = np.array([r[2].limit_impulses for r in rows])
     assert np.all(lam >= 0.0)
     knee_lam = lam[:, knee, 0]
     hit = int(np.argmax(knee_lam > 0.0))
-    assert knee_lam[hit] > 0.0 and 10 < hit < 350  # the knee reaches its stop (measured 256)
+    assert knee_lam[hit] > 0.0 and 10 < hit < 250  # the knee reaches its stop (measured 182)
     dt, beta, q_min = sim.params.dt_s, sim.params.baumgarte, robot.q_min[knee]
     slack = _slack(sim, rows, lam.max())
     q_after = np.array([r[0][c] for r in rows[1:]] + [sim.q[c]])
@@ -460,9 +465,12 @@ def _governed(robot, kernel, T_Nm, n, cap=True):
     return sim, out
 
 
-def test_governor_brakes_with_its_effort_and_is_overpowered_beyond_it(robot, kernel):
+def test_governor_brakes_with_its_effort_and_is_overpowered_beyond_it(armature_robot, kernel):
     """The speed governor capped by the effort (``governor_effort_cap``): a 300 N m moment on
     the suspended robot's left foot spins its ankle (effort 200 N m, rated 8 rad/s). The
+    robot has its actuators' armature (the governor is the drive's, its rotor included;
+    without it the 4.9e-3 kg m² foot is at 21 rad/s after the first 1 ms tick, measured,
+    and the braking is not resolved in time). The
     governor brakes it with at most what the drive has, ``lambda <= dt (tau_max - s tau)`` =
     0.2 N m s per step here (no commanded torque): once the ankle passes its rated speed the
     row saturates (impulse = the cap, to the impulse slack ``tolerance``) and the ankle keeps
@@ -471,6 +479,7 @@ def test_governor_brakes_with_its_effort_and_is_overpowered_beyond_it(robot, ker
     opposing the motion; 1e-12 of the kinetic energy: round-off). With the hard rows
     (uncapped) the same moment is held at 8 rad/s (the solver's slack, ``_slack``), braking
     beyond the actuator's effort."""
+    robot = armature_robot
     ank = ACTUATED_JOINTS.index("left_ankle")
     c = robot.actuated_v[ank]
     sim, rows = _governed(robot, kernel, 300.0, 40)

@@ -109,9 +109,7 @@ def test_compiled_step_equals_numpy_step_through_impacts_and_pushes():
     assert paths == {"none", "mode"}
     paths, _, _ = _lockstep(robot, SimParams(mu=0.5, max_mode_solves=1), q0,
                             np.zeros(robot.nv), steps, pushes)
-    # with the armature some impacts leave Gauss-Seidel unpolished ("gs-inexact"): both paths
-    # must take it on the same steps (checked by _lockstep)
-    assert {"none", "mode", "gs"} <= paths <= {"none", "mode", "gs", "gs-inexact"}
+    assert paths == {"none", "mode", "gs"}
 
 
 @needs_kernel
@@ -145,7 +143,7 @@ def test_compiled_step_equals_numpy_step_with_limit_rows():
     tau[0] = -200.0
     flight = SimParams(gravity_mps2=0.0, velocity_limits=True)  # the hard speed rows
     paths, n_lim, _ = _lockstep(robot, flight, q0, np.zeros(robot.nv), [(tau, None)] * 400)
-    assert paths == {"none", "mode"} and n_lim > 250  # measured 281 (armature on the hip)
+    assert paths == {"none", "mode"} and n_lim > 300
     rows = {"velocity_limits": True, "actuator_speed_limit": False}  # every kind of limit row
     sim = Simulator(robot, params=SimParams(kernel="numpy", **rows))
     qa0 = robot.joint_angles(robot.q_standing)
@@ -171,8 +169,10 @@ def test_compiled_step_equals_numpy_step_with_a_saturated_governor():
     solution above a row's cap, as the NumPy path does, and both finish the step alike in
     Python (Gauss-Seidel with the box projection, the polish with saturated rows): same paths,
     modes, impulses and state in lock-step; then the ankle is stopped by its stop (position
-    rows too) and a torque drives the knee at its speed (an active, unsaturated row)."""
-    robot = load_robot()
+    rows too) and a torque drives the knee at its speed (an active, unsaturated row). With the
+    actuators' armature, as in test_sim's governor test (without it the foot is at 21 rad/s
+    after one tick)."""
+    robot = load_robot(armature=True)
     q0 = robot.q_standing.copy()
     q0[robot.idx_q["base_z"]] += 1.0
     params = SimParams(gravity_mps2=0.0, velocity_limits=True, governor_effort_cap=True)

@@ -154,7 +154,8 @@ class Robot:
         tau_max: actuated torque limits [N m] (6,), from the URDF ``effort``.
         q_min, q_max: actuated position limits [rad] (6,); v_max: velocity limits [rad/s] (6,).
         armature: reflected rotor inertia of the actuated joints [kg m²] (6,), ``model.armature``
-            (set by :func:`load_robot` from the description,
+            (0 unless :func:`load_robot` is asked for it, ``armature=True``: then from the
+            description,
             :meth:`~pinwalk.multibody.catalogue.RobotDescription.armature`). Pinocchio's crba,
             aba, rnea, computeMinverse and computeKineticEnergy include it: M gains it on the
             actuated joints' diagonal, so the simulator, the QP and the energy see one M. It
@@ -679,7 +680,7 @@ def _set_armature(model: pin.Model, desc) -> None:
 
 
 def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str | None = None,
-               gravity_mps2: float = 9.8, description=None) -> Robot:
+               gravity_mps2: float = 9.8, description=None, armature: bool = False) -> Robot:
     """Load a planar biped with a planar floating base x -> z -> pitch.
 
     Args:
@@ -693,6 +694,11 @@ def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str 
             default is 9.81), so the robot and the point-mass models share one g.
         description: a :class:`~pinwalk.multibody.catalogue.RobotDescription` to build instead of a
             registered one.
+        armature: add the actuators' reflected rotor inertia
+            (:meth:`~pinwalk.multibody.catalogue.RobotDescription.armature`, 0.1 kg m² per leg
+            joint for both robots) to ``model.armature``; default False: the rigid-body model
+            of the URDF alone (the controllers and the gait are tuned on it; with the
+            armature the unpushed S2 walk from the cycle loses its margin, issue 15).
 
     Returns:
         :class:`Robot` with nq = nv = 9: base (x, z, pitch) followed by the six pitch joints,
@@ -761,7 +767,8 @@ def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str 
                                    pin.SE3.Identity())
     model.name = fixed.name
     _add_canonical_frames(model, desc, origin)
-    _set_armature(model, desc)
+    if armature:
+        _set_armature(model, desc)
     model.gravity.linear = np.array([0.0, 0.0, -check_range("gravity_mps2", gravity_mps2, 0.0,
                                                             100.0, unit="m/s^2")])
     return Robot(model=model, visual_model=vis_model, collision_model=col_model, urdf=origin,

@@ -73,6 +73,8 @@ class CampaignConfig:
         steps: steps per walk, 2…10000. robot: robot of the catalogue. dt: tick [s].
         q_tol_rad: a tick counts as outside a position limit beyond this [rad], [0, 1].
         v_tol: ... and above a velocity limit by more than this fraction, [0, 10].
+        armature: the robot model with its actuators' reflected rotor inertia
+            (``load_robot(..., armature=True)``); default off.
     """
 
     seed: int = 0
@@ -87,6 +89,7 @@ class CampaignConfig:
     dt: float = 1e-3
     q_tol_rad: float = 1e-3
     v_tol: float = 0.01
+    armature: bool = False
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("seed", 0, 2**63 - 1), ("cases", 1, 10**6), ("steps", 2, 10000),
@@ -114,6 +117,8 @@ class CampaignConfig:
         """What determines the rows (not ``cases``: a longer campaign extends a shorter)."""
         d = asdict(self)
         del d["cases"]
+        if not self.armature:  # (headers written before the option existed stay valid)
+            del d["armature"]
         d["stabilizers"] = list(self.stabilizers)
         d["format"] = FORMAT_VERSION
         return json.loads(json.dumps(d))
@@ -188,13 +193,14 @@ def check_walk(res, robot, q_tol_rad: float = 1e-3, v_tol: float = 0.01,
 def campaign_cases(cfg: CampaignConfig, indices: list[int]) -> list[dict]:
     """Walk and check the cases ``indices``; one row per case (``walk_s``: its wall time,
     ``cpu_s``: the CPU time of this process meanwhile — on a shared machine the two differ)."""
-    robot = worker_cache(("robot", cfg.robot), partial(load_robot, cfg.robot))
+    robot = worker_cache(("robot", cfg.robot, cfg.armature),
+                         partial(load_robot, cfg.robot, armature=cfg.armature))
     rows = []
     for i in indices:
         c = cfg.draw(i)
         spec = WalkSpec(plant="robot", stabilizer=c.stabilizer, steps=cfg.steps,
                         push_ratio=c.push_ratio, push_step=c.push_step, push_t_s=c.push_t_s,
-                        dt=cfg.dt, robot=cfg.robot)
+                        dt=cfg.dt, robot=cfg.robot, armature=cfg.armature)
         plant, stab, init, push = prepare(spec, robot=robot)
         t0, c0 = time.perf_counter(), time.process_time()
         res = walk(plant, stab, init, cfg.steps, push, record_signals=True)

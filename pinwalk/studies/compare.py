@@ -92,6 +92,8 @@ class CompareConfig:
         robot: registered robot name (:data:`pinwalk.multibody.catalogue.ROBOTS`); its gait
             comes from ``catalogue.walker_for/cycle_for/limits_for``.
         sim: simulator of the robot, "project" or "mujoco"; "both" = :func:`sim_to_sim`.
+        armature: the robot model with its actuators' reflected rotor inertia
+            (``load_robot(..., armature=True)``); default off.
     """
 
     stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
@@ -103,6 +105,7 @@ class CompareConfig:
     optimal_replan: str = "continuous"
     robot: str = "seven_link"
     sim: str = "project"
+    armature: bool = False
 
     def __post_init__(self) -> None:
         check_choice("robot", self.robot, catalogue.robot_names())
@@ -267,7 +270,7 @@ def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
     :data:`SENSITIVITY_DXD_MPS` faster), and with
     ``cfg.push`` the push tolerance of each stabilizer in each simulator, bisected to
     :data:`SIM_TO_SIM_RESOLUTION`, and their ratio MuJoCo / project (the issue's goal: >= 0.8)."""
-    robot = load_robot(cfg.robot)
+    robot = load_robot(cfg.robot, armature=cfg.armature)
     gait = _gait(robot)
     walker = gait["walker"]
     plants = {name: (lambda name=name: RobotPlant(robot, walker, sim=name))
@@ -322,7 +325,7 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
         out.update(sim_to_sim(cfg, progress))
         out["runtime_s"] = time.perf_counter() - t0
         return out
-    robot = load_robot(cfg.robot)
+    robot = load_robot(cfg.robot, armature=cfg.armature)
     gait = _gait(robot)
     walker = gait["walker"]
 
@@ -334,6 +337,7 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
     M, g = robot_plant.M, robot_plant.walker.g
     lim = gait["limits"]
     out["robot"] = {"name": robot.name, "mass_kg": M, "com_height_m": robot.com_height,
+                    "armature_kgm2": [float(a) for a in robot.armature],
                     "cycle": {"L_c": gait["cycle"].L_c, "T_c": gait["cycle"].T_c},
                     "limits": {"L_max": lim.L_max, "V_max": lim.V_max, "T_0": lim.T_0,
                                "dz_min": lim.dz_min, "dz_max": lim.dz_max},
@@ -454,7 +458,8 @@ def cmd_compare(args) -> int:
     if not names:
         raise ParameterError("--stabilizer is empty; give a comma list of stabilizer names")
     cfg = CompareConfig(stabilizers=names, n_steps=args.steps, perturb_xd=args.perturb_xd,
-                        push=args.push, robot=args.robot, sim=args.sim)
+                        push=args.push, robot=args.robot, sim=args.sim,
+                        armature=args.armature)
     out = ensure_out_dir(args.out, args.force)  # after the checks: nothing written on bad input
     res = compare(cfg, progress=not args.json)
     if cfg.sim == "both":

@@ -122,6 +122,8 @@ class WalkSpec:
         sim: for ``plant="robot"``, the simulator: ``"project"`` (the project's exact contact
             simulator) or ``"mujoco"`` (:mod:`pinwalk.multibody.mujoco_sim`, default
             :class:`~pinwalk.multibody.mujoco_sim.MujocoParams`).
+        armature: for ``plant="robot"``, the robot model with its actuators' reflected rotor
+            inertia (``load_robot(..., armature=True)``, 0.1 kg m² per leg joint); default off.
     """
 
     plant: str = "swm"
@@ -139,11 +141,15 @@ class WalkSpec:
     robot: str = "seven_link"
     clock: str = "printed"
     sim: str = "project"
+    armature: bool = False
 
     def validate(self) -> None:
         """Check names and numbers without building anything (cheap, before any output)."""
         check_choice("robot", self.robot, ROBOTS)
         check_choice("--sim", self.sim, SIMULATORS)
+        if self.armature and self.plant != "robot":
+            raise ParameterError(f"--armature is the multibody robot's rotor inertia: it needs "
+                                 f"--plant robot, got --plant {self.plant}")
         if self.sim != "project" and self.plant != "robot":
             raise ParameterError(f"--sim {self.sim} simulates the multibody robot: it needs "
                                  f"--plant robot, got --plant {self.plant}")
@@ -219,6 +225,7 @@ class WalkRun:
                        "dt_s": self.plant.dt}
         if self.is_robot:
             s["simulator"] = simulator_summary(self.plant.sim)
+            s["armature_kgm2"] = [float(a) for a in self.plant.robot.armature]
         if self.push is not None and self.spec is not None and self.is_robot:
             s["push_scaled_by_mass"] = {"robot_mass_kg": self.plant.M,
                                         "reference_mass_kg": PUSH_REFERENCE_MASS_KG}
@@ -273,15 +280,17 @@ def standing_start(cycle: Cycle) -> InitialState:
 def prepare(spec: WalkSpec, robot=None):
     """(plant, stabilizer, initial state, push) of ``spec``; raises ParameterError.
 
-    ``robot``: an already loaded :class:`~pinwalk.multibody.model.Robot` of ``spec.robot`` to
-    build the robot plant on (studies that walk many cases load it once per process)."""
+    ``robot``: an already loaded :class:`~pinwalk.multibody.model.Robot` of ``spec.robot`` (with
+    the armature if ``spec.armature``) to build the robot plant on (studies that walk many
+    cases load it once per process)."""
     spec.validate()
     walker, limits, cycle = spec.walker, spec.limits, Cycle()
     plant_kw = {"clock": spec.clock} if spec.plant in CLOCKED_PLANTS else {}
     if spec.plant == "robot" and spec.sim != "project":
         plant_kw["sim"] = spec.sim
+    if spec.plant == "robot" and (spec.robot != "seven_link" or spec.armature):
+        robot = robot or load_robot(spec.robot, armature=spec.armature)
     if spec.plant == "robot" and spec.robot != "seven_link":
-        robot = robot or load_robot(spec.robot)
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
     if spec.plant == "robot" and robot is not None:
         plant_kw["robot"] = robot
@@ -778,7 +787,8 @@ def run_walk(args, profile: dict | None = None) -> int:
                     limits=limits,
                     robot=getattr(args, "robot", "seven_link"),
                     clock=getattr(args, "clock", "printed"),
-                    sim=getattr(args, "sim", "project"))
+                    sim=getattr(args, "sim", "project"),
+                    armature=getattr(args, "armature", False))
     spec.validate()  # before touching the disk
     out = _out_dir(args)
     _begin(out)

@@ -174,6 +174,8 @@ class SweepConfig:
         sim: simulator of the robot plant: "project" or "mujoco"
             (:mod:`pinwalk.multibody.mujoco_sim`); MuJoCo results are stored apart
             (:attr:`tag`).
+        armature: the robot model with its actuators' reflected rotor inertia
+            (``load_robot(..., armature=True)``, default off); stored apart (:attr:`tag`).
     """
 
     plant: str = "swm"
@@ -189,10 +191,14 @@ class SweepConfig:
     tol_cycle_m: float = 0.05
     engine: str = "auto"
     sim: str = "project"
+    armature: bool = False
 
     def __post_init__(self) -> None:
         check_choice("plant", self.plant, PLANTS)
         check_choice("--sim", self.sim, SIMULATORS)
+        if self.armature and self.plant != "robot":
+            raise ParameterError(f"--armature is the multibody robot's rotor inertia: it needs "
+                                 f"--plant robot, got --plant {self.plant}")
         if self.sim != "project" and self.plant != "robot":
             raise ParameterError(f"--sim {self.sim} simulates the multibody robot: it needs "
                                  f"--plant robot, got --plant {self.plant}")
@@ -250,8 +256,10 @@ class SweepConfig:
 
     @property
     def tag(self) -> str:
-        """The plant's name in file names and the summary (``robot-mujoco`` in MuJoCo)."""
-        return self.plant if self.sim == "project" else f"{self.plant}-{self.sim}"
+        """The plant's name in file names and the summary (``robot-mujoco`` in MuJoCo,
+        ``robot-armature`` / ``robot-mujoco-armature`` with the armature)."""
+        tag = self.plant if self.sim == "project" else f"{self.plant}-{self.sim}"
+        return f"{tag}-armature" if self.armature else tag
 
     def make_plant(self, **kwargs):
         if self.sim != "project":
@@ -268,6 +276,8 @@ class SweepConfig:
         d = asdict(self)
         if self.sim == "project":  # (headers written before the option existed stay valid)
             del d["sim"]
+        if not self.armature:
+            del d["armature"]
         d["grid"] = asdict(self.grid)
         d["engine"] = self.resolved_engine
         d["init_state"] = asdict(self.initial_state())
@@ -498,12 +508,13 @@ def simulate_swm_batch(cfg: SweepConfig, J, t0) -> dict[str, np.ndarray]:
 
 
 # -- generic engine: gait.walk per case, on Dask (pinwalk.studies.cluster) -------------------
-def _robot_model():
-    """The seven-link robot's Pinocchio model (loaded once per worker, :func:`worker_cache`)."""
+def _robot_model(armature: bool = False):
+    """The seven-link robot's Pinocchio model (loaded once per worker, :func:`worker_cache`),
+    with the actuators' armature if asked."""
     # lazy: Pinocchio only in the processes that walk the robot
     from pinwalk.multibody.model import load_robot
 
-    return load_robot()
+    return load_robot(armature=armature)
 
 
 #: the fall kind of a walk that ended in a numerical failure (a non-finite or blown-up state,
@@ -550,7 +561,8 @@ def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[
     ``q_last_m``, the divergent component q_{n,0} [m] of the last step started (what the
     verdict is judged on; it pins the whole trajectory to the last bit)."""
     init = cfg.initial_state()
-    kw = {"robot": worker_cache(("robot", "seven_link"), _robot_model)} \
+    kw = {"robot": worker_cache(("robot", "seven_link", cfg.armature),
+                                lambda: _robot_model(cfg.armature))} \
         if cfg.plant == "robot" else {}
     out = []
     for i, J, t0 in cases:
@@ -1028,7 +1040,8 @@ def cmd_sweep(args) -> int:
     for name in names:  # every parameter checked before the output directory is touched
         SweepConfig(plant=args.plant, stabilizer=name, grid=grid, n_steps=args.steps,
                     push_step=args.push_step, duration_s=args.duration, init=args.init,
-                    replan=args.replan, engine=cfg_engine, sim=args.sim)
+                    replan=args.replan, engine=cfg_engine, sim=args.sim,
+                    armature=args.armature)
     for opt, v, hi in (("--workers", args.workers, 1024), ("--batch", args.batch, 10**6)):
         if v is not None:
             check_int(opt, v, 1, hi)
@@ -1038,7 +1051,8 @@ def cmd_sweep(args) -> int:
     table = sweep(args.plant, names, args.out, grid=grid, cluster=cluster, force=args.force,
                   progress=not args.json or sys.stderr.isatty(), n_steps=args.steps,
                   push_step=args.push_step, duration_s=args.duration, init=args.init,
-                  replan=args.replan, engine=cfg_engine, sim=args.sim)
+                  replan=args.replan, engine=cfg_engine, sim=args.sim,
+                  armature=args.armature)
     if args.json:
         print_json(table)
         return 0
