@@ -103,6 +103,8 @@ class CompareConfig:
         sim_params: the robot simulator's :class:`~pinwalk.multibody.simulator.SimParams`
             (either simulator; None: the defaults). mujoco_params: MuJoCo's
             :class:`~pinwalk.multibody.mujoco_sim.MujocoParams` (sim "mujoco" or "both").
+        armature: the robot model with its actuators' reflected rotor inertia
+            (``load_robot(..., armature=True)``); default off.
     """
 
     stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
@@ -116,6 +118,7 @@ class CompareConfig:
     sim: str = "project"
     sim_params: SimParams | None = None
     mujoco_params: MujocoParams | None = None
+    armature: bool = False
 
     def __post_init__(self) -> None:
         check_choice("robot", self.robot, catalogue.robot_names())
@@ -373,7 +376,7 @@ def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
     ``cfg.push`` the push tolerance of each stabilizer in each simulator, scanned at
     :data:`SIM_TO_SIM_RESOLUTION` and its last bracket at :data:`SIM_TO_SIM_REFINE`, and their
     ratio MuJoCo / project (the issue's goal: >= 0.8)."""
-    robot = load_robot(cfg.robot)
+    robot = load_robot(cfg.robot, armature=cfg.armature)
     gait = _gait(robot)
     walker = gait["walker"]
     plants = {name: (lambda name=name: _robot_plant(robot, walker, cfg, name))
@@ -435,7 +438,7 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
         out.update(sim_to_sim(cfg, progress))
         out["runtime_s"] = time.perf_counter() - t0
         return out
-    robot = load_robot(cfg.robot)
+    robot = load_robot(cfg.robot, armature=cfg.armature)
     gait = _gait(robot)
     walker = gait["walker"]
 
@@ -447,6 +450,7 @@ def compare(cfg: CompareConfig = CompareConfig(), progress: bool = False) -> dic
     M, g = robot_plant.M, robot_plant.walker.g
     lim = gait["limits"]
     out["robot"] = {"name": robot.name, "mass_kg": M, "com_height_m": robot.com_height,
+                    "armature_kgm2": [float(a) for a in robot.armature],
                     "cycle": {"L_c": gait["cycle"].L_c, "T_c": gait["cycle"].T_c},
                     "limits": {"L_max": lim.L_max, "V_max": lim.V_max, "T_0": lim.T_0,
                                "dz_min": lim.dz_min, "dz_max": lim.dz_max},
@@ -571,7 +575,8 @@ def cmd_compare(args) -> int:
                         sim_params=params_from_options(SimParams, args.sim_param,
                                                        "--sim-param"),
                         mujoco_params=params_from_options(MujocoParams, args.mujoco_param,
-                                                          "--mujoco-param"))
+                                                          "--mujoco-param"),
+                        armature=args.armature)
     out = ensure_out_dir(args.out, args.force)  # after the checks: nothing written on bad input
     res = compare(cfg, progress=not args.json)
     if cfg.sim == "both":

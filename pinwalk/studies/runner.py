@@ -135,6 +135,8 @@ class WalkSpec:
         mujoco_params: for ``sim="mujoco"``, MuJoCo's own
             :class:`~pinwalk.multibody.mujoco_sim.MujocoParams` (None: the defaults;
             ``--mujoco-param``).
+        armature: for ``plant="robot"``, the robot model with its actuators' reflected rotor
+            inertia (``load_robot(..., armature=True)``, 0.1 kg m² per leg joint); default off.
     """
 
     plant: str = "swm"
@@ -154,11 +156,15 @@ class WalkSpec:
     sim: str = "project"
     sim_params: SimParams | None = None
     mujoco_params: MujocoParams | None = None
+    armature: bool = False
 
     def validate(self) -> None:
         """Check names and numbers without building anything (cheap, before any output)."""
         check_choice("robot", self.robot, ROBOTS)
         check_choice("--sim", self.sim, SIMULATORS)
+        if self.armature and self.plant != "robot":
+            raise ParameterError(f"--armature is the multibody robot's rotor inertia: it needs "
+                                 f"--plant robot, got --plant {self.plant}")
         if self.sim != "project" and self.plant != "robot":
             raise ParameterError(f"--sim {self.sim} simulates the multibody robot: it needs "
                                  f"--plant robot, got --plant {self.plant}")
@@ -237,6 +243,7 @@ class WalkRun:
                        "dt_s": self.plant.dt}
         if self.is_robot:
             s["simulator"] = simulator_summary(self.plant.sim)
+            s["armature_kgm2"] = [float(a) for a in self.plant.robot.armature]
         if self.push is not None and self.spec is not None and self.is_robot:
             s["push_scaled_by_mass"] = {"robot_mass_kg": self.plant.M,
                                         "reference_mass_kg": PUSH_REFERENCE_MASS_KG}
@@ -291,8 +298,9 @@ def standing_start(cycle: Cycle) -> InitialState:
 def prepare(spec: WalkSpec, robot=None):
     """(plant, stabilizer, initial state, push) of ``spec``; raises ParameterError.
 
-    ``robot``: an already loaded :class:`~pinwalk.multibody.model.Robot` of ``spec.robot`` to
-    build the robot plant on (studies that walk many cases load it once per process)."""
+    ``robot``: an already loaded :class:`~pinwalk.multibody.model.Robot` of ``spec.robot`` (with
+    the armature if ``spec.armature``) to build the robot plant on (studies that walk many
+    cases load it once per process)."""
     spec.validate()
     walker, limits, cycle = spec.walker, spec.limits, Cycle()
     plant_kw = {"clock": spec.clock} if spec.plant in CLOCKED_PLANTS else {}
@@ -300,8 +308,9 @@ def prepare(spec: WalkSpec, robot=None):
         plant_kw["sim"] = spec.mujoco_params or spec.sim
     if spec.plant == "robot" and spec.sim_params is not None:
         plant_kw["sim_params"] = spec.sim_params
+    if spec.plant == "robot" and (spec.robot != "seven_link" or spec.armature):
+        robot = robot or load_robot(spec.robot, armature=spec.armature)
     if spec.plant == "robot" and spec.robot != "seven_link":
-        robot = robot or load_robot(spec.robot)
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
     if spec.plant == "robot" and robot is not None:
         plant_kw["robot"] = robot
@@ -816,7 +825,8 @@ def run_walk(args, profile: dict | None = None) -> int:
                     sim_params=params_from_options(SimParams, getattr(args, "sim_param", None),
                                                    "--sim-param"),
                     mujoco_params=params_from_options(
-                        MujocoParams, getattr(args, "mujoco_param", None), "--mujoco-param"))
+                        MujocoParams, getattr(args, "mujoco_param", None), "--mujoco-param"),
+                    armature=getattr(args, "armature", False))
     spec.validate()  # before touching the disk
     out = _out_dir(args)
     _begin(out)
