@@ -770,6 +770,11 @@ def close_live_view(view, info=sys.stdout) -> None:
 
 
 # ---------------------------------------------------------------------------------- CLI
+def _steps(n: int) -> str:
+    """``"1 step"``, ``"2 steps"``."""
+    return f"{n} step" if n == 1 else f"{n} steps"
+
+
 def _table(wr: WalkRun) -> None:
     res = wr.result
     summary = res.summary()
@@ -794,11 +799,11 @@ def _table(wr: WalkRun) -> None:
                if res.numerical_failure else
                f"INTERRUPTED (Ctrl-C) in step {res.steps[-1].i}: the outputs are of the "
                "partial walk" if res.interrupted else
-               f"converged after {summary['steps_to_converge']} steps"
+               f"converged after {_steps(summary['steps_to_converge'])}"
                if summary["steps_to_converge"] is not None else "did not converge")
     print(verdict)
     if wr.push is not None and not res.ended_early:
-        print(f"recovered {summary['steps_to_recover']} steps after the push"
+        print(f"recovered {_steps(summary['steps_to_recover'])} after the push"
               if summary["steps_to_recover"] is not None else "did not recover from the push")
     if wr.push is not None:
         got, full = summary["delivered_impulse_Ns"], summary["push_impulse_Ns"]
