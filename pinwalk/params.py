@@ -15,11 +15,23 @@ from dataclasses import dataclass
 
 from pinwalk.errors import CycleInfeasibleError, ParameterError, check_range
 
-__all__ = ["WalkerParams", "Limits", "Cycle", "PushSpec", "PUSH_SNAP_S", "SIMULATORS"]
+__all__ = ["WalkerParams", "Limits", "Cycle", "PushSpec", "PUSH_SNAP_S", "SIMULATORS",
+           "check_robot_options"]
 
 #: simulators of the multibody robot (``--sim``): the project's exact contact simulator
 #: (:mod:`pinwalk.multibody.simulator`) and MuJoCo (:mod:`pinwalk.multibody.mujoco_sim`)
 SIMULATORS = ("project", "mujoco")
+
+
+def check_robot_options(plant: str, sim: str, armature: bool) -> None:
+    """The options that only the multibody robot has (``--sim`` other than the project's
+    simulator, ``--armature``) with another plant: one :class:`ParameterError` line."""
+    if armature and plant != "robot":
+        raise ParameterError(f"--armature is the multibody robot's rotor inertia: it needs "
+                             f"--plant robot, got --plant {plant}")
+    if sim != "project" and plant != "robot":
+        raise ParameterError(f"--sim {sim} simulates the multibody robot: it needs "
+                             f"--plant robot, got --plant {plant}")
 
 
 @dataclass(frozen=True)

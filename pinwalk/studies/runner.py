@@ -66,7 +66,7 @@ from pinwalk.output.files import (
     print_json,
     write_json,
 )
-from pinwalk.params import SIMULATORS, Cycle, Limits, PushSpec, WalkerParams
+from pinwalk.params import SIMULATORS, Cycle, Limits, PushSpec, WalkerParams, check_robot_options
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState, Plant
 from pinwalk.plants.robot import QP_STATUS_CODES
@@ -162,12 +162,7 @@ class WalkSpec:
         """Check names and numbers without building anything (cheap, before any output)."""
         check_choice("robot", self.robot, ROBOTS)
         check_choice("--sim", self.sim, SIMULATORS)
-        if self.armature and self.plant != "robot":
-            raise ParameterError(f"--armature is the multibody robot's rotor inertia: it needs "
-                                 f"--plant robot, got --plant {self.plant}")
-        if self.sim != "project" and self.plant != "robot":
-            raise ParameterError(f"--sim {self.sim} simulates the multibody robot: it needs "
-                                 f"--plant robot, got --plant {self.plant}")
+        check_robot_options(self.plant, self.sim, self.armature)
         check_sim_options(self.plant, self.sim, self.sim_params, self.mujoco_params)
         if self.sim_params is not None:
             check_plant_tick(self.sim_params, self.dt)

@@ -60,7 +60,7 @@ from pinwalk.gait import (
 )
 from pinwalk.lipm.capturability import capturable_impulse_range
 from pinwalk.output.files import ensure_out_dir, print_json
-from pinwalk.params import PUSH_SNAP_S, SIMULATORS, PushSpec
+from pinwalk.params import PUSH_SNAP_S, SIMULATORS, PushSpec, check_robot_options
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.swm import SwmPlant
@@ -196,12 +196,7 @@ class SweepConfig:
     def __post_init__(self) -> None:
         check_choice("plant", self.plant, PLANTS)
         check_choice("--sim", self.sim, SIMULATORS)
-        if self.armature and self.plant != "robot":
-            raise ParameterError(f"--armature is the multibody robot's rotor inertia: it needs "
-                                 f"--plant robot, got --plant {self.plant}")
-        if self.sim != "project" and self.plant != "robot":
-            raise ParameterError(f"--sim {self.sim} simulates the multibody robot: it needs "
-                                 f"--plant robot, got --plant {self.plant}")
+        check_robot_options(self.plant, self.sim, self.armature)
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
         for name, lo in (("n_steps", 2), ("push_step", 1)):
             v = getattr(self, name)
