@@ -140,6 +140,12 @@ def test_campaign_reports_resumes_and_extends(tmp_path):
     assert set(a["goals"]) == {"cases", "q_limit_ticks", "v_limit_ticks",
                                "numerical_failures", "falls_without_physical_cause"}
     assert json.loads((tmp_path / "report.json").read_text())["cases"] == 3
+    by = a["limit_ticks_by_outcome"]
+    assert set(by) == set(a["outcomes"])
+    assert sum(b["cases"] for b in by.values()) == 3
+    assert sum(b["v_limit_ticks"] for b in by.values()) == a["v_limit_ticks"]
+    assert sum(b["v_limit_ticks"] - b["v_limit_ticks_outside_impacts"]
+               for b in by.values()) == a["v_limit_ticks_near_impact"]
     b = run_campaign(CampaignConfig(cases=3, **kw), tmp_path, cluster=serial, progress=False)
     assert b["n_computed"] == 0 and b["n_stored"] == 3
     c = run_campaign(CampaignConfig(cases=4, **kw), tmp_path, cluster=serial, progress=False)
@@ -171,3 +177,6 @@ def test_rerun_command_gives_pinwalk_walk_the_case_exactly():
     assert (a.plant, a.robot, a.stabilizer, a.steps, a.dt) == ("robot", cfg.robot,
                                                                c.stabilizer, cfg.steps, cfg.dt)
     assert (a.push, a.push_step, a.push_t) == (c.push_ratio, c.push_step, c.push_t_s)  # exact
+    assert not a.armature
+    arm = CampaignConfig(seed=5, cases=10, armature=True)
+    assert build_parser().parse_args(rerun_command(row, arm).split()[1:]).armature

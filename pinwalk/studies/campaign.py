@@ -253,7 +253,8 @@ def rerun_command(row: dict, cfg: CampaignConfig) -> str:
     replay in a run directory): the same walk, to the last bit."""
     return (f"pinwalk walk --plant robot --robot {cfg.robot} --stabilizer {row['stabilizer']} "
             f"--steps {cfg.steps} --dt {cfg.dt!r} --push {row['push_ratio']!r} "
-            f"--push-step {row['push_step']} --push-t {row['push_t_s']!r}")
+            f"--push-step {row['push_step']} --push-t {row['push_t_s']!r}"
+            + (" --armature" if cfg.armature else ""))
 
 
 #: the campaign's goals (issue 15, item 6), checked by :func:`report`
@@ -264,7 +265,8 @@ GOALS = {"cases": ">= 300", "q_limit_ticks": "0", "v_limit_ticks": "0",
 def report(rows: list[dict], cfg: CampaignConfig) -> dict:
     """Totals of a campaign's rows: outcomes (per stabilizer too), falls by cause, numerical
     failures, limit ticks (those within :data:`IMPACT_WINDOW_S` after a touchdown apart too;
-    cases with any), QP fallbacks by status, wall and CPU time per
+    cases with any; per outcome: a falling robot's joints are driven past their rated speed by
+    gravity and the ground, which no actuator model can prevent), QP fallbacks by status, wall and CPU time per
     case, and :data:`GOALS` met or not."""
     def total(key):
         return int(sum(r[key] for r in rows))
@@ -299,6 +301,14 @@ def report(rows: list[dict], cfg: CampaignConfig) -> dict:
         "v_limit_ticks_by_joint": add(r["v_limit_ticks_by_joint"] for r in rows),
         "q_excess_max_rad": max((r["q_excess_max_rad"] for r in rows), default=0.0),
         "v_ratio_max": max((r["v_ratio_max"] for r in rows), default=0.0),
+        "limit_ticks_by_outcome": {
+            o: {"cases": n,
+                "q_limit_ticks": sum(r["q_limit_ticks"] for r in rows if r["outcome"] == o),
+                "v_limit_ticks": sum(r["v_limit_ticks"] for r in rows if r["outcome"] == o),
+                "v_limit_ticks_outside_impacts": sum(
+                    r["v_limit_ticks"] - r["v_limit_ticks_near_impact"]
+                    for r in rows if r["outcome"] == o)}
+            for o, n in outcomes.items()},
         "qp_fallbacks_by_status": add(r["qp_fallbacks"] for r in rows),
         "wall_s_per_case": {"mean": float(walk_s.mean()) if rows else None,
                             "median": float(np.median(walk_s)) if rows else None,
