@@ -16,6 +16,7 @@ same step as contacts) are compared like the normal impulses, to 1e-12 of the st
 impulse (measured 4e-14 of it).
 """
 
+import copy
 
 import numpy as np
 import pytest
@@ -228,3 +229,45 @@ def test_kernel_choice_is_validated(monkeypatch):
     with pytest.raises(ParameterError, match="is not built"):
         Simulator(robot, params=SimParams(kernel="compiled"))
     assert Simulator(robot).kernel == "numpy"
+
+
+@needs_kernel
+@pytest.mark.parametrize("clip,speed", [(True, True), (True, False), (False, True),
+                                        (False, False)])
+def test_compiled_applied_torque_equals_python(clip, speed):
+    """The kernel's applied torques (effort clipping, then the actuator speed model) are the
+    Python ones bit for bit, on torques within, at and beyond the effort limits (NaN too) and
+    velocities below, at and beyond the rated speeds of either sign; also what the step's
+    Pinocchio pass reads (``_tau_full``)."""
+    robot = load_robot()
+    sim = Simulator(robot, params=SimParams(kernel="compiled", clip_torques=clip,
+                                            actuator_speed_limit=speed))
+    rng = np.random.default_rng(3)
+    tm, vr, av = sim._tau_max, sim._v_rated, sim._act_v
+    for _ in range(300):
+        tau = rng.choice([-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5], 6) * tm
+        tau[rng.random(6) < 0.1] = np.nan
+        v = np.zeros(robot.nv)
+        v[av] = rng.choice([-1.2, -1.0, -0.3, 0.0, 0.3, 1.0, 1.2], 6) * vr
+        sim.v = v
+        ref = sim._applied_torque(tau)
+        got = sim._applied_torque_compiled(sim._ctx, tau)
+        assert np.array_equal(got, ref, equal_nan=True)
+        assert np.array_equal(sim._tau_full[av], ref, equal_nan=True)
+
+
+@needs_kernel
+def test_copy_of_a_compiled_simulator_steps_on_alike():
+    """``copy.deepcopy`` binds the copy's kernel to its own buffers (workspace, warm start,
+    Pinocchio data): copy and original, stepped alike, stay bit-identical, and stepping one
+    leaves the other untouched."""
+    robot = load_robot()
+    sim = Simulator(robot, params=SimParams(kernel="compiled"))
+    steps = _posture_inputs(robot, sim, 150, 300.0, 3.0)
+    twin = copy.deepcopy(sim)
+    q_before = twin.q.copy()
+    a = sim.step(steps[-1][0])
+    assert np.array_equal(twin.q, q_before)
+    b = twin.step(steps[-1][0])
+    assert np.array_equal(sim.q, twin.q) and np.array_equal(sim.v, twin.v)
+    assert np.array_equal(a.impulses, b.impulses) and np.array_equal(sim._modes, twin._modes)

@@ -453,6 +453,24 @@ static int get_mat(PyObject *o, Py_buffer *b, mat *m, Py_ssize_t rows, Py_ssize_
     return -1;
 }
 
+/* meta's sizes checked against the kernel's bounds; 0 if valid */
+static int check_meta(const Py_buffer *bmeta)
+{
+    const long long *meta = (const long long *)bmeta->buf;
+    const Py_ssize_t nv = meta[M_NV], nl = meta[M_NL];
+    int bad_idx = 0;
+    for (Py_ssize_t j = 0; j < nl && j < NLMAX; j++)
+        bad_idx |= meta[M_LIDX + j] < 0 || meta[M_LIDX + j] >= nv;
+    if (nv < 1 || nv > NVMAX || nl < 0 || nl > NLMAX || bad_idx
+        || bmeta->len / 8 < M_MASK + NPT * nv) {
+        PyErr_Format(PyExc_ValueError, "_sim_kernel.step: meta holds nv = %zd (allowed 1..%d), "
+                     "%zd limited joints (allowed 0..%d, velocity indices in 0..nv-1) and needs "
+                     "%zd items", nv, (int)NVMAX, nl, (int)NLMAX, (Py_ssize_t)(M_MASK + NPT * nv));
+        return -1;
+    }
+    return 0;
+}
+
 enum { A_WS, A_META, A_Q, A_V, A_AFREE, A_MINV, A_J, A_GEN, A_MODES, A_QN, A_VN, A_LAM, A_P,
        A_POS, NARGS = A_POS + NPOS };
 
@@ -472,19 +490,12 @@ static PyObject *step(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     int nin = 0, nout = 0, npos = 0, has_ws = 0, has_gen = 0, code = -1, act = 0, nsolve = 0;
     int suspect = 0, lim_act = 0;
     if (get_buf(args[A_META], &bmeta, 0, "q", M_MASK, "meta") != 0) return NULL;
-    const long long *meta = (const long long *)bmeta.buf;
-    const Py_ssize_t nv = meta[M_NV], nl = meta[M_NL];
-    int bad_idx = 0;
-    for (Py_ssize_t j = 0; j < nl && j < NLMAX; j++)
-        bad_idx |= meta[M_LIDX + j] < 0 || meta[M_LIDX + j] >= nv;
-    if (nv < 1 || nv > NVMAX || nl < 0 || nl > NLMAX || bad_idx
-        || bmeta.len / 8 < M_MASK + NPT * nv) {
-        PyErr_Format(PyExc_ValueError, "_sim_kernel.step: meta holds nv = %zd (allowed 1..%d), "
-                     "%zd limited joints (allowed 0..%d, velocity indices in 0..nv-1) and needs "
-                     "%zd items", nv, (int)NVMAX, nl, (int)NLMAX, (Py_ssize_t)(M_MASK + NPT * nv));
+    if (check_meta(&bmeta) != 0) {
         PyBuffer_Release(&bmeta);
         return NULL;
     }
+    const long long *meta = (const long long *)bmeta.buf;
+    const Py_ssize_t nv = meta[M_NV];
     if (get_buf(args[A_WS], &bws, 1, "d", meta[M_NWS], "ws") != 0) goto rel;
     has_ws = 1;
     const Py_ssize_t in_rows[5] = {nv, nv, nv, nv, 6}, in_cols[5] = {0, 0, 0, nv, nv};
@@ -517,11 +528,212 @@ rel:
     return Py_BuildValue("(iiiii)", act, lim_act, code, nsolve, suspect);
 }
 
+/* ---------------------------------------------------------------- the bound step
+ * bind(ws, meta, modes, ddq, Minv, J, tau_full, act_v, tau_max, v_rated, clip, speed,
+ * 10 frame positions) -> a capsule holding the buffers that live as long as the simulator (its
+ * workspace, warm-start modes, the views of its Pinocchio Data's ddq, Minv and J, the full
+ * torque vector aba reads, the frame positions in data.oMf) and the actuators' data, so that
+ * a step passes only what changes: torque(ctx, tau, v, tau_out) and
+ * step_bound(ctx, q, v, gen, q_new, v_new, lam, P). Same numerics as step() (step_impl). */
+enum { B_META, B_WS, B_MODES, B_DDQ, B_MINV, B_J, B_TF, B_POS, NBOUND = B_POS + NPOS };
+typedef struct {
+    Py_buffer buf[NBOUND];
+    int nbuf;
+    mat in_a, in_minv, in_j, pos[NPOS];
+    int clip, speed, act_v[NLMAX];
+    double tau_max[NLMAX], v_rated[NLMAX];
+} bound_t;
+
+static const char CAPSULE[] = "pinwalk.multibody._sim_kernel.bound";
+
+static void bound_free(PyObject *cap)
+{
+    bound_t *b = (bound_t *)PyCapsule_GetPointer(cap, CAPSULE);
+    if (!b) return;
+    for (int i = 0; i < b->nbuf; i++) PyBuffer_Release(&b->buf[i]);
+    PyMem_Free(b);
+}
+
+enum { C_WS, C_META, C_MODES, C_DDQ, C_MINV, C_J, C_TF, C_ACTV, C_TMAX, C_VRATED, C_CLIP,
+       C_SPEED, C_POS, NBIND = C_POS + NPOS };
+
+static PyObject *bind(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != NBIND) {
+        PyErr_Format(PyExc_TypeError, "_sim_kernel.bind(ws, meta, modes, ddq, Minv, J, tau_full, "
+                     "act_v, tau_max, v_rated, clip, speed, 10 frame positions) takes %d "
+                     "arguments, got %zd", (int)NBIND, nargs);
+        return NULL;
+    }
+    bound_t *b = PyMem_Calloc(1, sizeof(bound_t));
+    if (!b) return PyErr_NoMemory();
+    Py_buffer tmp;
+    mat mtmp;
+    /* buf[0] = meta, then in the order of the B_* slots; nbuf counts what to release */
+    if (get_buf(args[C_META], &b->buf[B_META], 0, "q", M_MASK, "meta") != 0) goto fail;
+    b->nbuf = 1;
+    if (check_meta(&b->buf[B_META]) != 0) goto fail;
+    const long long *meta = (const long long *)b->buf[B_META].buf;
+    const Py_ssize_t nv = meta[M_NV];
+    if (get_buf(args[C_WS], &b->buf[B_WS], 1, "d", meta[M_NWS], "ws") != 0) goto fail;
+    b->nbuf = 2;
+    if (get_buf(args[C_MODES], &b->buf[B_MODES], 1, "q", NPT + NLR, "modes") != 0) goto fail;
+    b->nbuf = 3;
+    if (get_mat(args[C_DDQ], &b->buf[B_DDQ], &b->in_a, nv, 0, "ddq") != 0) goto fail;
+    b->nbuf = 4;
+    if (get_mat(args[C_MINV], &b->buf[B_MINV], &b->in_minv, nv, nv, "Minv") != 0) goto fail;
+    b->nbuf = 5;
+    if (get_mat(args[C_J], &b->buf[B_J], &b->in_j, 6, nv, "J") != 0) goto fail;
+    b->nbuf = 6;
+    if (get_buf(args[C_TF], &b->buf[B_TF], 1, "d", nv, "tau_full") != 0) goto fail;
+    b->nbuf = 7;
+    for (int k = 0; k < NPOS; k++) {
+        if (get_mat(args[C_POS + k], &b->buf[B_POS + k], &b->pos[k], 3, 0, "a frame position")
+            != 0) goto fail;
+        b->nbuf = B_POS + k + 1;
+    }
+    /* the actuators: velocity index, effort limit, rated speed (copied) */
+    if (get_buf(args[C_ACTV], &tmp, 0, "q", NLMAX, "act_v") != 0) goto fail;
+    const long long *av = (const long long *)tmp.buf;
+    int bad = 0;
+    for (int k = 0; k < NLMAX; k++) {
+        bad |= av[k] < 0 || av[k] >= nv;
+        b->act_v[k] = bad ? 0 : (int)av[k];
+    }
+    PyBuffer_Release(&tmp);
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "_sim_kernel.bind: act_v holds a velocity index "
+                        "outside 0..nv-1");
+        goto fail;
+    }
+    if (get_mat(args[C_TMAX], &tmp, &mtmp, NLMAX, 0, "tau_max") != 0) goto fail;
+    for (int k = 0; k < NLMAX; k++) b->tau_max[k] = AT(mtmp, k, 0);
+    PyBuffer_Release(&tmp);
+    if (get_mat(args[C_VRATED], &tmp, &mtmp, NLMAX, 0, "v_rated") != 0) goto fail;
+    for (int k = 0; k < NLMAX; k++) b->v_rated[k] = AT(mtmp, k, 0);
+    PyBuffer_Release(&tmp);
+    b->clip = PyObject_IsTrue(args[C_CLIP]);
+    b->speed = PyObject_IsTrue(args[C_SPEED]);
+    if (b->clip < 0 || b->speed < 0) goto fail;
+    PyObject *cap = PyCapsule_New(b, CAPSULE, bound_free);
+    if (!cap) goto fail;
+    return cap;
+fail:
+    for (int i = 0; i < b->nbuf; i++) PyBuffer_Release(&b->buf[i]);
+    PyMem_Free(b);
+    return NULL;
+}
+
+static bound_t *get_bound(PyObject *o)
+{
+    bound_t *b = PyCapsule_GetPointer(o, CAPSULE);
+    if (!b) {
+        PyErr_Clear();
+        PyErr_SetString(PyExc_TypeError, "_sim_kernel: ctx must be the capsule of bind()");
+    }
+    return b;
+}
+
+/* torque(ctx, tau, v, tau_out): the torques the actuators apply (Simulator._applied_torque:
+ * effort clipping, then no drive along the motion at or above the rated speed; the same
+ * comparisons in the same order), into tau_out (6) and the actuated entries of tau_full */
+static PyObject *torque(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    if (nargs != 4) {
+        PyErr_Format(PyExc_TypeError, "_sim_kernel.torque(ctx, tau, v, tau_out) takes 4 "
+                     "arguments, got %zd", nargs);
+        return NULL;
+    }
+    bound_t *b = get_bound(args[0]);
+    if (!b) return NULL;
+    const Py_ssize_t nv = ((const long long *)b->buf[B_META].buf)[M_NV];
+    Py_buffer bt, bv, bo;
+    mat t, v;
+    if (get_mat(args[1], &bt, &t, NLMAX, 0, "tau") != 0) return NULL;
+    if (get_mat(args[2], &bv, &v, nv, 0, "v") != 0) { PyBuffer_Release(&bt); return NULL; }
+    if (get_buf(args[3], &bo, 1, "d", NLMAX, "tau_out") != 0) {
+        PyBuffer_Release(&bv); PyBuffer_Release(&bt); return NULL;
+    }
+    double *out = (double *)bo.buf, *tf = (double *)b->buf[B_TF].buf;
+    for (int k = 0; k < NLMAX; k++) {
+        double x = AT(t, k, 0);
+        if (b->clip) {
+            const double hi = b->tau_max[k];
+            if (x > hi) x = hi;
+            else if (x < -hi) x = -hi;
+        }
+        if (b->speed) {
+            const double va = AT(v, b->act_v[k], 0);
+            if (fabs(va) >= b->v_rated[k] && x * va > 0.0) x = 0.0;
+        }
+        out[k] = x;
+        tf[b->act_v[k]] = x;
+    }
+    PyBuffer_Release(&bo);
+    PyBuffer_Release(&bv);
+    PyBuffer_Release(&bt);
+    Py_RETURN_NONE;
+}
+
+/* step_bound(ctx, q, v, gen, q_new, v_new, lam, P) -> as step() */
+static PyObject *step_bound(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
+{
+    (void)self;
+    static const char *out_names[] = {"q_new", "v_new", "lam", "P"};
+    if (nargs != 8) {
+        PyErr_Format(PyExc_TypeError, "_sim_kernel.step_bound(ctx, q, v, gen, q_new, v_new, lam, "
+                     "P) takes 8 arguments, got %zd", nargs);
+        return NULL;
+    }
+    bound_t *b = get_bound(args[0]);
+    if (!b) return NULL;
+    const long long *meta = (const long long *)b->buf[B_META].buf;
+    const Py_ssize_t nv = meta[M_NV];
+    Py_buffer bq, bv, bgen, bout[4];
+    mat in[5], gen;
+    int nout = 0, has_q = 0, has_v = 0, has_gen = 0, code = -1, act = 0, nsolve = 0;
+    int suspect = 0, lim_act = 0;
+    if (get_mat(args[1], &bq, &in[0], nv, 0, "q") != 0) goto rel;
+    has_q = 1;
+    if (get_mat(args[2], &bv, &in[1], nv, 0, "v") != 0) goto rel;
+    has_v = 1;
+    in[2] = b->in_a; in[3] = b->in_minv; in[4] = b->in_j;
+    if (args[3] != Py_None) {
+        if (get_mat(args[3], &bgen, &gen, nv, 0, "gen") != 0) goto rel;
+        has_gen = 1;
+    }
+    const Py_ssize_t out_n[4] = {nv, nv, 2 * NPT + NLR, 3 * NPT};
+    for (; nout < 4; nout++)
+        if (get_buf(args[4 + nout], &bout[nout], 1, "d", out_n[nout], out_names[nout]) != 0)
+            goto rel;
+    code = step_impl((double *)b->buf[B_WS].buf, meta, in, has_gen ? &gen : NULL, b->pos,
+                     (long long *)b->buf[B_MODES].buf, (double *)bout[0].buf,
+                     (double *)bout[1].buf, (double *)bout[2].buf, (double *)bout[3].buf, &act,
+                     &lim_act, &nsolve, &suspect);
+rel:
+    for (int i = 0; i < nout; i++) PyBuffer_Release(&bout[i]);
+    if (has_gen) PyBuffer_Release(&bgen);
+    if (has_v) PyBuffer_Release(&bv);
+    if (has_q) PyBuffer_Release(&bq);
+    if (code < 0) return NULL;
+    return Py_BuildValue("(iiiii)", act, lim_act, code, nsolve, suspect);
+}
+
 static PyMethodDef methods[] = {
     {"step", (PyCFunction)(void (*)(void))step, METH_FASTCALL,
      "step(ws, meta, q, v, a_free, Minv, J, gen, modes, q_new, v_new, lam, P, *frame_positions)"
      " -> (contact candidate mask, limit candidate mask, status, mode solves, fall suspected)."
      " See pinwalk/multibody/_sim_kernel.c."},
+    {"bind", (PyCFunction)(void (*)(void))bind, METH_FASTCALL,
+     "bind(ws, meta, modes, ddq, Minv, J, tau_full, act_v, tau_max, v_rated, clip, speed,"
+     " *frame_positions) -> ctx: the buffers a simulator keeps, acquired once."},
+    {"torque", (PyCFunction)(void (*)(void))torque, METH_FASTCALL,
+     "torque(ctx, tau, v, tau_out): the applied torques (Simulator._applied_torque) into"
+     " tau_out and tau_full."},
+    {"step_bound", (PyCFunction)(void (*)(void))step_bound, METH_FASTCALL,
+     "step_bound(ctx, q, v, gen, q_new, v_new, lam, P) -> as step(), the rest from ctx."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -137,7 +137,10 @@ built by ``pip install``), or, if it is not built or ``SimParams.kernel = "numpy
 :meth:`Simulator._step_numpy` - the readable reference of the same steps
 (``tests/test_sim_kernel.py`` compares them). The rare Gauss-Seidel fallback is Python on both
 paths (in a walk every step is a mode solve). The limit rows and the post-check are part of
-these steps.
+these steps. The compiled path binds, once per simulator (``_bind_views``), the buffers that
+live as long as it (workspace, warm start, the Data's ``ddq``, ``Minv``, ``J`` and frame
+positions, the full torque vector): a step hands the kernel only the state and its outputs,
+and the applied torques (:meth:`Simulator._applied_torque`) are computed there too.
 
 Falls and numerical failures (``sim.fallen`` + ``sim.fall_reason``, one line; ``sim.fall_kind``
 tells them apart; :meth:`Simulator.step` then refuses to integrate):
@@ -628,19 +631,19 @@ class Simulator:
         # step, then the modes of the limit rows (logged; a candidate limit row starts active),
         # and the impulses (8 contact, then 12 limit: _lam_prev, a view of the workspace)
         self._modes = np.zeros(4 + _NLR, dtype=np.int64)
-        self._bind_views()
         av = robot.actuated_v
         contiguous = bool(np.all(np.diff(av) == 1))
         self._act = slice(int(av[0]), int(av[-1]) + 1) if contiguous else av
-        self._tau_max = robot.tau_max.copy()
+        self._tau_max = np.array(robot.tau_max, dtype=float)
         # rated speeds of the actuated joints (the actuator's speed limit)
-        self._act_v = np.array([int(c) for c in robot.actuated_v])
-        self._v_rated = np.asarray(robot.v_max, dtype=float).copy()
+        self._act_v = np.array([int(c) for c in robot.actuated_v], dtype=np.int64)
+        self._v_rated = np.array(robot.v_max, dtype=float)
         self._neg_tau_max = -self._tau_max
         self._tau_max_l = self._tau_max.tolist()
         self._v_rated_l = list(zip(self._act_v.tolist(), self._v_rated.tolist(), strict=True))
         self._tau_full = np.zeros(self._nv)
         self._Jc = np.zeros((8, self._nv))
+        self._bind_views()
         self._pushes: list[Push] = []
         for push in pushes:
             self.add_push(push)
@@ -649,7 +652,7 @@ class Simulator:
     #: attributes that are views (into ``data.oMf``, the kernel workspace ``_ws``), re-made by
     #: :meth:`_bind_views`, never copied
     _VIEWS = ("_contact_pos", "_body_pos", "_pelvis_pos", "_frame_pos", "_ws_vfree",
-              "_ws_phi", "_ws_cl", "_ws_cap", "_ws_jc", "_lam_prev")
+              "_ws_phi", "_ws_cl", "_ws_cap", "_ws_jc", "_lam_prev", "_ctx")
 
     def _bind_views(self, source: Simulator | None = None) -> None:
         """The live views: frame positions in ``self.data`` (Pinocchio returns references into
@@ -669,6 +672,14 @@ class Simulator:
         self._ws_cap = ws[o[_M_OCAP]: o[_M_OCAP] + _NLR]
         self._ws_jc = ws[o[_M_OJC]: o[_M_OJC] + 8 * nv].reshape(8, nv)
         self._lam_prev = ws[o[_M_OLAM]: o[_M_OLAM] + _NROW]
+        # the compiled step's bound buffers (views of this Data's ddq, Minv, J, the frame
+        # positions, the workspace, the warm start, the full torque vector): a step then
+        # passes the kernel only q, v and its outputs
+        d = self.data
+        self._ctx = None if self.kernel != "compiled" else _sim_kernel.bind(
+            ws, o, self._modes, d.ddq, d.Minv, d.J, self._tau_full, self._act_v,
+            self._tau_max, self._v_rated, self.params.clip_torques,
+            self.params.actuator_speed_limit, *self._frame_pos)
 
     def __deepcopy__(self, memo: dict) -> Simulator:
         """A copy that steps on exactly as this simulator would (bit for bit; the walking
@@ -783,23 +794,29 @@ class Simulator:
         """
         p = self.params
         dt = p.dt_s
-        tau = self._applied_torque(tau)
-        if self.fallen:
-            return self._result_fallen(tau)
+        ctx = self._ctx
         m, d, q, v = self.model, self.data, self.q, self.v
         tf = self._tau_full
-        tf[self._act] = tau
+        if ctx is None:
+            tau = self._applied_torque(tau)
+            if self.fallen:
+                return self._result_fallen(tau)
+            tf[self._act] = tau
+        else:  # the same torques, in the kernel (also into tf)
+            tau = self._applied_torque_compiled(ctx, tau)
+            if self.fallen:
+                return self._result_fallen(tau)
         # --- one Pinocchio pass: kinematics + free acceleration (ABA), M^-1, joint Jacobians
         a_free = pin.aba(m, d, q, v, tf, _WORLD)  # WORLD convention: needed by computeMinverse
         Minv = pin.computeMinverse(m, d)
-        J = pin.computeJointJacobians(m, d)
+        pin.computeJointJacobians(m, d)  # (into d.J; the compiled step reads it there)
         pin.updateFramePlacements(m, d)  # refreshes the views self._contact_pos, _body_pos
         gen = self._generalized_wrench(f_ext) if self._pushes or f_ext else None
         if p.governor_effort_cap:
             self._set_caps(q, tau)
         # --- steps 2-5 of the module docstring
-        if self.kernel == "compiled":
-            act, lam, P, phi, solver, iters = self._step_compiled(q, v, a_free, Minv, J, gen)
+        if ctx is not None:  # a_free, Minv, J: read by the kernel from d.ddq, d.Minv, d.J
+            act, lam, P, phi, solver, iters = self._step_compiled(ctx, q, v, Minv, gen)
         else:
             act, lam, P, phi, solver, iters = self._step_numpy(q, v, a_free, Minv, gen)
         self.t += dt
@@ -844,6 +861,21 @@ class Simulator:
                     tl[k] = 0.0
                     clip = True
         return np.array(tl) if clip else tau
+
+    def _applied_torque_compiled(self, ctx, tau) -> np.ndarray:
+        """:meth:`_applied_torque` in the kernel (the same comparisons in the same order: the
+        same values, NaN kept), written also into ``_tau_full``; always a new array."""
+        tau = np.asarray(tau, dtype=float)
+        if tau.shape != (6,):
+            raise ParameterError(f"tau must have shape (6,) for joints {ACTUATED_JOINTS}, got "
+                                 f"{tau.shape}")
+        out = np.empty(6)
+        try:
+            _sim_kernel.torque(ctx, tau, self.v, out)
+        except TypeError as e:
+            raise ParameterError(f"{e}: Simulator.q and .v must be float64 numpy arrays of "
+                                 f"shape ({self._nv},)") from None
+        return out
 
     def _set_caps(self, q: np.ndarray, tau: np.ndarray) -> None:
         """The impulse cap of every limit row (``governor_effort_cap``): a row held by the speed
@@ -934,19 +966,19 @@ class Simulator:
                 lim.append(r + 1)
         return cl, lim
 
-    def _step_compiled(self, q: np.ndarray, v: np.ndarray, a_free: np.ndarray,
-                       Minv: np.ndarray, J: np.ndarray, gen: np.ndarray | None):
-        """Steps 2-5 in :mod:`pinwalk.multibody._sim_kernel`; when a mode solve fails, the step is
-        finished here (the Gauss-Seidel fallback on the kernel's W and b, then any further
-        pass in Python). Same effects and result as :meth:`_step_numpy`; ``phi`` is None when
-        the kernel's fall screen is clear."""
+    def _step_compiled(self, ctx, q: np.ndarray, v: np.ndarray, Minv: np.ndarray,
+                       gen: np.ndarray | None):
+        """Steps 2-5 in :mod:`pinwalk.multibody._sim_kernel` (``ctx``: the buffers bound by
+        :meth:`_bind_views`, the Pinocchio pass's results among them); when a mode solve
+        fails, the step is finished here (the Gauss-Seidel fallback on the kernel's W and b,
+        then any further pass in Python). Same effects and result as :meth:`_step_numpy`;
+        ``phi`` is None when the kernel's fall screen is clear."""
         nv = self._nv
         q_new, v_new, P = np.empty(nv), np.empty(nv), np.empty((4, 3))
         lam = np.empty((_NROW // 2, 2))  # (the kernel's 20 impulses, the shape of the result)
         try:
-            bits, lbits, status, iters, suspect = _sim_kernel.step(
-                self._ws, self._meta, q, v, a_free, Minv, J, gen, self._modes, q_new, v_new,
-                lam, P, *self._frame_pos)
+            bits, lbits, status, iters, suspect = _sim_kernel.step_bound(
+                ctx, q, v, gen, q_new, v_new, lam, P)
         except TypeError as e:
             raise ParameterError(f"{e}: Simulator.q and .v must be float64 numpy arrays of "
                                  f"shape ({nv},)") from None
