@@ -47,6 +47,22 @@ def test_figures_in_workers_equal_figures_drawn_here(tmp_path):
         assert Path(here[k]).read_bytes() == Path(there[k]).read_bytes(), k
 
 
+def test_shared_drawing_hands_back_every_figure_and_its_error(tmp_path):
+    """The helper and its fork take the figures from one queue: every figure is drawn once
+    (by one of the two processes), and a figure that raises comes back as its exception."""
+    from pinwalk.studies.runner import _draw_shared
+
+    wr = run(WalkSpec(plant="torso", stabilizer="s4", steps=3), progress=False)
+    tasks = [("phase_plane", wr.result, ("t",), str(tmp_path / "a.png")),
+             ("no_such_figure", wr.result, (), str(tmp_path / "b.png")),
+             ("discrete", wr.result, (wr.stabilizer.limits,), str(tmp_path / "c.png"))]
+    out = _draw_shared(tasks, 2)
+    assert set(out) == {"phase_plane", "no_such_figure", "discrete"}
+    assert out["phase_plane"] == tasks[0][3] and out["discrete"] == tasks[2][3]
+    assert isinstance(out["no_such_figure"], KeyError)
+    assert not (tmp_path / "b.png").exists()
+
+
 def test_auto_figure_workers_leave_a_busy_machine_alone(monkeypatch):
     from pinwalk.studies import runner
 

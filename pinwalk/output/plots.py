@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import io
 import math
 from pathlib import Path
 
@@ -51,7 +52,7 @@ from pinwalk.params import Limits, WalkerParams  # noqa: E402
 
 __all__ = ["phase_plane", "walk_phase_plane", "walk_discrete", "walk_continuous",
            "robot_torques", "robot_contact_forces", "robot_momentum", "compare_phase_plane",
-           "robust_limits", "save", "shared_text_metrics", "DPI"]
+           "robust_limits", "save", "shared_text_metrics", "warm_up", "DPI"]
 
 CYCLE_COLOR = "#d62728"
 PATH_COLOR = "#1f77b4"
@@ -114,6 +115,22 @@ def _shared_text_metrics(renderer, text, fontprop, ismath, dpi):
     if type(renderer) is RendererAgg:
         return _agg_text_metrics(text, fontprop.copy(), ismath, renderer.dpi)
     return _ORIGINAL_TEXT_METRICS(renderer, text, fontprop, ismath, dpi)
+
+
+def warm_up() -> None:
+    """Draw (and discard) a small figure with what every figure has - ticks, a legend, a
+    title, a footnote, mathtext - so that a process's first-use costs (the font files, the
+    mathtext parser, the Agg renderer) are paid before its first real figure: in a figure
+    worker while the walk runs, and once before it forks (its forks inherit them)."""
+    fig, ax = _subplots(figsize=(3, 2))
+    ax.plot([0.0, 1.0], [0.0, 1.0], label=r"$\dot h_{ref}$ [N·m]")
+    ax.set_title("warm-up", fontsize=8, loc="left")
+    ax.set_xlabel("t [s]")
+    _legend(ax, **_OUTSIDE)
+    fig.text(0.01, 0.002, "note", fontsize=7)
+    with shared_text_metrics():
+        fig.savefig(io.BytesIO(), dpi=DPI, bbox_inches="tight", format="png")
+    plt.close(fig)
 
 
 @contextlib.contextmanager

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import os
+import pickle
 import re
 import signal
 import sys
@@ -447,7 +448,9 @@ def _preload_plots() -> None:
     runs), Ctrl-C left to the main process (which stops the walk and still writes)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     # lazy: matplotlib only in the figure workers and when figures are drawn
-    from pinwalk.output import plots  # noqa: F401
+    from pinwalk.output import plots
+
+    plots.warm_up()
 
 
 def _draw(kind: str, shown: WalkResult, args: tuple, path: str) -> str:
@@ -481,7 +484,10 @@ def auto_figure_workers() -> int:
     """Figure workers worth starting now: the cores the 1-minute load average leaves free,
     rounded, at most 2; 0 (draw in this process) on a busy machine, where workers only add
     their own matplotlib import — measured at load 8 on 2 cores, the main job took 27–37 s
-    with two workers against 16–20 s without. The figures are the same bytes either way."""
+    with two workers against 16–20 s without (when each worker imported matplotlib; the
+    helper of :class:`FigureWorkers` now imports it once for both, and at load 4–5 the
+    main job with it and without it were within the machine's noise, issue 18). The figures
+    are the same bytes either way."""
     try:
         free = len(os.sched_getaffinity(0)) - os.getloadavg()[0]
     except (AttributeError, OSError):  # pragma: no cover - not Linux
@@ -490,18 +496,20 @@ def auto_figure_workers() -> int:
 
 
 class FigureWorkers:
-    """Worker processes that draw a run's PNG figures beside the main process.
+    """Processes that draw a run's PNG figures beside the main process, with one matplotlib
+    import between them.
 
-    Started before the walk (``fork``, before the robot, a viewer or a progress thread
-    exist: the workers import matplotlib while the walk runs, on the other core), given the
-    figures after it; the main process meanwhile writes ``steps.json``, ``replay.html`` and
-    ``log.npz`` and never imports matplotlib. The six figures of the main job (``pinwalk walk
-    --plant robot --stabilizer optimal --push 1``) are ~2.7 s of CPU (issue 18, a quiet
-    machine), so two workers on two free cores halve their wall time; on a machine whose
-    cores are busy the workers only add their own matplotlib import (README, "Speed").
-    Without ``fork`` (not Linux/macOS), or if the workers cannot start or break,
+    One helper process is forked before the walk (before the robot, a viewer or a progress
+    thread exist) and imports matplotlib and the figures module while the walk runs; given
+    the figures after it (:meth:`draw`), it draws them in ``n`` processes: itself and
+    ``n - 1`` forks of itself made then, which inherit the import (copy-on-write), each
+    taking the next figure, the most expensive first (:data:`_DRAW_ORDER`). The main process
+    meanwhile writes ``steps.json``, ``replay.html`` and ``log.npz`` and never imports
+    matplotlib. Two drawing processes each importing matplotlib (the former design) cost
+    the walk that import twice on a busy 2-core machine (issue 18: the walk 1.6 → 2.9 s at
+    load 4). Without ``fork`` (not Linux/macOS), or if the helper cannot start or breaks,
     :func:`write_run` draws in the main process as before. Use as a context manager (the
-    workers end with it).
+    helper ends with it).
     """
 
     def __init__(self, n: int = 2) -> None:
@@ -509,23 +517,26 @@ class FigureWorkers:
         import concurrent.futures
         import multiprocessing
 
+        self.n = max(1, min(int(n), len(_DRAW_ORDER)))
         self.pool = None
         if "fork" not in multiprocessing.get_all_start_methods():  # pragma: no cover
             return
         try:
             self.pool = concurrent.futures.ProcessPoolExecutor(
-                n, mp_context=multiprocessing.get_context("fork"), initializer=_preload_plots)
-            self.ready = [self.pool.submit(int) for _ in range(n)]  # start them now
+                1, mp_context=multiprocessing.get_context("fork"), initializer=_preload_plots)
+            self.ready = self.pool.submit(int)  # start it now
         except OSError:  # pragma: no cover - no processes to be had
             self.close()
 
-    def submit(self, *args):
-        """A future of ``_draw(*args)``, or None (draw it in the main process)."""
+    def draw(self, tasks: list[tuple]):
+        """A future of ``{kind: path or the exception drawing it raised}`` for ``tasks``
+        [(kind, shown, args, path)] (a kind missing from it: a drawing process died), or
+        None (draw them in the main process)."""
         if self.pool is None:
             return None
         try:
-            return self.pool.submit(_draw, *args)
-        except RuntimeError:  # a broken pool (a worker died)
+            return self.pool.submit(_draw_shared, sorted(tasks, key=_draw_rank), self.n)
+        except RuntimeError:  # a broken pool (the helper died)
             self.close()
             return None
 
@@ -539,6 +550,55 @@ class FigureWorkers:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _take_figures(tasks: list[tuple], queue_fd: int) -> dict:
+    """Draw the figures whose indices this process reads from the pipe ``queue_fd``, one
+    byte each (a pipe read of one byte is atomic: no figure is drawn twice), until it is
+    empty; ``{kind: path or exception}``."""
+    done: dict = {}
+    while b := os.read(queue_fd, 1):
+        kind, shown, args, path = tasks[b[0]]
+        try:
+            done[kind] = _draw(kind, shown, args, path)
+        except Exception as e:  # noqa: BLE001 - handed to the main process, raised there
+            done[kind] = e
+    return done
+
+
+def _draw_shared(tasks: list[tuple], n: int) -> dict:
+    """In the helper of :class:`FigureWorkers`: draw ``tasks`` in this process and ``n - 1``
+    forks of it, each taking the next figure from one queue (in the order given)."""
+    r, w = os.pipe()
+    os.write(w, bytes(range(len(tasks))))  # (at most 6 figures: within a pipe's buffer)
+    os.close(w)
+    kids = []
+    for _ in range(n - 1):
+        rk, wk = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # a drawing fork: its results to the pipe, then exit without cleanup
+            code = 1
+            try:
+                os.close(rk)
+                with os.fdopen(wk, "wb") as f:
+                    pickle.dump(_take_figures(tasks, r), f)
+                code = 0
+            finally:
+                os._exit(code)
+        os.close(wk)
+        kids.append((pid, rk))
+    out = _take_figures(tasks, r)
+    os.close(r)
+    for pid, rk in kids:
+        with os.fdopen(rk, "rb") as f:
+            data = f.read()
+        os.waitpid(pid, 0)
+        if data:
+            try:
+                out.update(pickle.loads(data))
+            except Exception:  # noqa: BLE001 - a fork died mid-write: drawn in the main process
+                pass
+    return out
 
 
 def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True,
@@ -572,15 +632,10 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True,
         mu = getattr(getattr(getattr(wr.plant, "sim", None), "params", None), "mu", None)
         figures += [("torques", (ACTUATED_JOINTS, getattr(robot, "tau_max", None))),
                     ("contact_forces", (CONTACT_POINTS, mu)), ("momentum", ())]
-    if workers is not None and workers.pool is not None:
-        futures = {kind: workers.submit(kind, shown, args, str(out / f"{kind}.png"))
-                   for kind, args in sorted(figures, key=_draw_rank)}
-    else:
-        futures = dict.fromkeys(k for k, _ in figures)
-    later = []
-    for kind, args in figures:  # the ones no worker took, drawn here after the others
-        if futures[kind] is None:
-            later.append((kind, args))
+    batch = None
+    if workers is not None:
+        batch = workers.draw([(kind, shown, args, str(out / f"{kind}.png"))
+                              for kind, args in figures])
     if replay and sig:
         # lazy: matplotlib / meshcat only when outputs are written
         from pinwalk.output.viewer import write_replay_html
@@ -597,13 +652,17 @@ def write_run(wr: WalkRun, out: str | Path, *, replay: bool = True,
         summary["plot_stride"] = stride
         summary["replay_window_s"] = list(window) if window is not None else None
         log = str(write_npz(out / "log.npz", res.signals))
-    drawn = {kind: _draw(kind, shown, args, str(out / f"{kind}.png")) for kind, args in later}
-    for kind, args in figures:
-        if futures[kind] is not None:
-            try:
-                drawn[kind] = futures[kind].result()
-            except _broken_pool():  # a worker died: drawn here
-                drawn[kind] = _draw(kind, shown, args, str(out / f"{kind}.png"))
+    drawn: dict = {}
+    if batch is not None:
+        try:
+            drawn = batch.result()
+        except _broken_pool():  # the helper died: drawn here
+            drawn = {}
+    for kind, args in figures:  # the ones no drawing process returned, drawn here
+        if kind not in drawn:
+            drawn[kind] = _draw(kind, shown, args, str(out / f"{kind}.png"))
+        elif isinstance(drawn[kind], Exception):
+            raise drawn[kind]
     del sig, shown
     files = {"steps": files["steps"], **{k: drawn[k] for k, _ in figures}, **files}
     if res.signals:
