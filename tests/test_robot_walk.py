@@ -12,6 +12,7 @@ from limits import assert_within_joint_limits
 from pinwalk.gait import resume, walk
 from pinwalk.lipm.step import step_map
 from pinwalk.multibody.model import load_robot
+from pinwalk.multibody.wbc import WbcParams
 from pinwalk.params import PushSpec
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.robot import RobotPlant
@@ -127,27 +128,16 @@ def test_robot_walk_resumes_from_a_snapshot(name, ratio):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "measured after the cruise-swing merge: on the default model the verified active-set step "
-    "solves every constrained tick of this walk (0 ProxSuite ticks); with the armature robot "
-    "15 ProxSuite ticks follow the copy and its torques differ from the original's by up to "
-    "2.4e-12 N m (the same status on every tick): the rebuilt ProxSuite QP is exact to round-off, "
-    "not bit for bit - issue 22"))
 def test_copied_controller_solves_on_bit_for_bit():
     """``copy.deepcopy`` of the whole-body controller after its ProxSuite QP has been used
     (the 5th ProxSuite tick of the pushed optimal walk): the copy, fed the same ticks, returns
-    the same torques and status on every later tick, ProxSuite's warm started and
-    re-initialised ones included, and the same iteration counts on the ticks whose solve
-    succeeded (ProxSuite's QP does not copy: the copy rebuilds it from its init problem, model,
-    proximal parameters and last solution). Not on a tick whose warm-started solve failed and
-    fell back to the relaxed rows: there the failing solve's iteration count may differ
-    (measured once with the rotor armature: 928 vs 1229 in total), the torques do not — some
-    ProxSuite state after a failed solve is not rebuilt. On the robot with its rotor armature
-    (``load_robot(armature=True)``): on the default model, with the cruise swing, the verified
-    active-set step solves every constrained tick of this walk and ProxSuite is never reached.
-    (With that step switched off, so that ProxSuite solves every constrained tick, the copy's
-    torques differ from the original's in the last bits: measured, not covered here.)"""
-    plant = RobotPlant(load_robot(armature=True))
+    the same torques, status and iteration counts on every later tick, bit for bit — warm
+    started, cold-restarted and relaxed ProxSuite ticks included (each ProxSuite tick builds
+    its QP from the tick's problem and the previous solution, ``WholeBodyController._new_qp``,
+    so nothing the copy cannot see lives inside ProxSuite). The verified active-set step is
+    switched off so that ProxSuite solves every constrained tick of the walk (with it on, it
+    solves all but a few)."""
+    plant = RobotPlant(load_robot(), wbc=WbcParams(exact_active_set=False))
     wbc = plant.wbc
     state = {"copy": None, "proxsuite": 0, "compared": 0}
     solve = wbc.solve
@@ -158,9 +148,7 @@ def test_copied_controller_solves_on_bit_for_bit():
         out = solve(q, v, task)
         if twin is not None:
             assert np.array_equal(out.tau, out2.tau, equal_nan=True)
-            assert out.status == out2.status
-            if out.status == "solved":  # (see the docstring for the relaxed ticks)
-                assert out.iterations == out2.iterations
+            assert (out.status, out.iterations) == (out2.status, out2.iterations)
             state["compared"] += wbc.last_path == "proxsuite"
         elif wbc.last_path == "proxsuite":
             state["proxsuite"] += 1

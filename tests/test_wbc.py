@@ -172,7 +172,7 @@ lay = types.SimpleNamespace(**{k: d[k] for k in ("H", "g", "C", "lo", "up")})
 junk, out = [], set()
 for k in range(12):
     junk += [np.empty(7 * k + 1), bytearray(13 * k + 5)]  # each object on other addresses
-    qp = ctrl._cold_qp(lay)
+    qp = ctrl._new_qp(lay, False)
     qp.solve()
     r = qp.results
     out.add((int(r.info.iter), str(r.info.status), r.x.tobytes(), r.z.tobytes()))

@@ -101,17 +101,16 @@ constrained tick of a 4-step S2 walk verifies, and all but 29 of the ~2750 of th
 (``pinwalk walk --plant robot --stabilizer optimal --push 1``); the step costs about as much
 as the unconstrained check in the kernel (~3 µs with the outputs, against ProxSuite's
 ~50–100 µs). Path ``active_set``. Otherwise ProxSuite — the solver of
-record — solves the QP, warm-started from the previous result
-(x, and the duals ProxSuite keeps itself; pinwalk passes none), to ``eps_abs`` plus ``eps_rel``
+record — solves the QP on a QP object built for the tick (``_new_qp``: nothing of earlier
+solves survives inside ProxSuite, so a copy of the controller solves on bit for bit),
+warm-started from the previous ProxSuite solution's x, to ``eps_abs`` plus ``eps_rel``
 relative (the cost's gradient reaches ~1e5 in single support, where an absolute 1e-6 on the
 dual residual is below what double precision resolves: those solves used to end at the
 iteration cap). Fallbacks, each flagged ``fallback=True`` except the first:
 
-1. the warm-started solve failed: a new ProxSuite QP is initialised on this tick's problem
-   (its own preconditioner) and solved cold from zero (``_cold_qp``) — the state a failed
-   solve leaves behind is dropped (it made the next solves fail too, and ProxSuite's
-   vectorised builds compute it differently from run to run, see
-   ``pinwalk._use_generic_proxsuite``);
+1. the warm-started solve failed: a new ProxSuite QP on this tick's problem is solved cold
+   from zero (ProxSuite's vectorised builds compute a failed solve's state differently from
+   run to run, see ``pinwalk._use_generic_proxsuite``: it is never reused);
 2. the tick is infeasible: the rows are relaxed by the least amount that makes it feasible
    with the torque limits held (:meth:`WholeBodyController._least_violation`) — the
    joint-limit rows alone (``solved_relaxed_joint_limits``), else every row
@@ -601,20 +600,6 @@ class _Layout:
         return new
 
 
-#: the ProxSuite settings a copied QP takes over (:meth:`WholeBodyController.__deepcopy__`)
-_QP_SETTINGS = ("alpha_bcl", "alpha_gpdal", "bcl_update", "beta_bcl", "check_duality_gap",
-                "cold_reset_mu_eq", "cold_reset_mu_in", "compute_preconditioner",
-                "compute_timings", "default_H_eigenvalue_estimate", "default_mu_eq",
-                "default_mu_in", "default_rho", "eps_abs", "eps_dual_inf", "eps_duality_gap_abs",
-                "eps_duality_gap_rel", "eps_primal_inf", "eps_rel",
-                "frequence_infeasibility_check", "initial_guess", "max_iter", "max_iter_in",
-                "merit_function_type", "mu_max_eq_inv", "mu_max_in_inv", "mu_min_eq",
-                "mu_min_in", "mu_update_factor", "nb_iterative_refinement",
-                "preconditioner_accuracy", "preconditioner_max_iter",
-                "primal_infeasibility_solving", "refactor_dual_feasibility_threshold",
-                "refactor_rho_threshold", "update_preconditioner", "verbose")
-
-
 class WholeBodyController:
     """Centroidal-momentum QP over the joint torques of a planar :class:`~pinwalk.multibody.model.Robot`
     (see the module docstring).
@@ -679,8 +664,8 @@ class WholeBodyController:
         self._zero_v = np.zeros(nv)
         self._posture_override = False
         self.tau_max = robot.tau_max.copy()  # (a property: keeps the QP's bounds in step)
-        self.qp = self._new_qp()
-        self._initialized = False
+        self.qp: proxqp.dense.QP | None = None  # the last tick's ProxSuite QP (its duals)
+        self._x_warm: np.ndarray | None = None   # the last ProxSuite solution (its warm start)
         self.reinits = 0  # fallback-1 re-initialisations of the QP (diagnostics)
         self._last_tau = np.zeros(na)
         self.last_pinocchio_us = 0.0
@@ -712,7 +697,6 @@ class WholeBodyController:
             raise ParameterError(f"tau_max = {value!r}: needs {self.na} limits >= 0 N m")
         self._tau_max = tm
         self._neg_tau_max = -tm
-        self._box_dirty = True
         for lay in self._layouts.values():
             self.write_torque_rows(lay)
 
@@ -883,98 +867,77 @@ class WholeBodyController:
         np.dot(lay.F, lay.xs, out=lay.fl)
 
     # ------------------------------------------------------------------ solve
-    def _new_qp(self) -> proxqp.dense.QP:
-        """A ProxSuite dense QP of this controller's size and settings (warm start)."""
+    def _new_qp(self, lay: _Layout, warm: bool) -> proxqp.dense.QP:
+        """A ProxSuite dense QP of this controller's size and settings, initialised on the
+        tick's problem ``lay`` (its own preconditioner, the torque limits as its box), to be
+        solved warm from :attr:`_x_warm` or cold from zero (``NO_INITIAL_GUESS``).
+
+        Every ProxSuite tick builds its QP afresh: the solver's state is then a function of
+        the tick's problem and of ``_x_warm`` alone (a NumPy array), so a copy of the
+        controller solves on bit for bit (:meth:`__deepcopy__`), and a walk does not depend on
+        what earlier solves left inside ProxSuite. Only x is warm-started: passing the
+        inequality duals back to ProxSuite 0.8 corrupted its heap (notes §11). ProxSuite
+        solves a few ticks of a walk (the active-set step takes the others), so the
+        preconditioner's set-up on each is cheap. The cold start is ``NO_INITIAL_GUESS``, not
+        ProxSuite's default ``EQUALITY_CONSTRAINED_INITIAL_GUESS``: with the vectorised (AVX2)
+        build, that start's solve of one stored hard QP took 1144 or 1235 iterations in fresh
+        objects of one process (heap alignment), the zero start always the same; with the
+        generic build pinwalk loads both are reproducible (``tests/test_wbc.py``). Measured on
+        444 fallback-1 QPs of four pushed walks: the same 23 solved with either start, median
+        iterations 1960 (zero start) vs 2062."""
         qp = proxqp.dense.QP(self.na, 0, self.n_in, True)
         s = qp.settings
         s.eps_abs = self.params.eps_abs
         s.eps_rel = self.params.eps_rel
         s.max_iter = int(self.params.max_iter)
         s.verbose = False
-        s.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        s.initial_guess = (proxqp.InitialGuess.WARM_START if warm
+                           else proxqp.InitialGuess.NO_INITIAL_GUESS)
+        qp.init(lay.H, lay.g, None, None, lay.C, lay.lo, lay.up, self._neg_tau_max,
+                self._tau_max)
         return qp
-
-    def _cold_qp(self, lay: _Layout) -> proxqp.dense.QP:
-        """Fallback 1's fresh QP, initialised on the tick's problem ``lay`` for a cold solve
-        from ``NO_INITIAL_GUESS`` (x = y = z = 0). Not ProxSuite's default
-        ``EQUALITY_CONSTRAINED_INITIAL_GUESS``: with the vectorised (AVX2) build, that start's
-        solve of one stored hard QP took 1144 or 1235 iterations in fresh objects of one process
-        (heap alignment), the zero start always the same; with the generic build pinwalk loads
-        both are reproducible (``tests/test_wbc.py``). Measured on 444 fallback-1 QPs of four
-        pushed walks: the same 23 solved with either start, median iterations 1960 (zero start)
-        vs 2062."""
-        qp = self._new_qp()
-        qp.settings.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
-        self._init_qp(qp, lay.H, lay.g, lay.C, lay.lo, lay.up)
-        return qp
-
-    def _init_qp(self, qp: proxqp.dense.QP, H, g, C, lo, up) -> None:
-        """``qp.init`` on a problem, kept (``_qp_init``): ProxSuite's equilibration comes from
-        the problem of its init (later updates keep it), which a copy must repeat."""
-        self._qp_init = tuple(a.copy() for a in (H, g, C, lo, up, self._neg_tau_max,
-                                                 self._tau_max))
-        qp.init(H, g, None, None, C, lo, up, self._neg_tau_max, self._tau_max)
 
     def __deepcopy__(self, memo: dict) -> WholeBodyController:
         """A copy that solves on exactly as this controller would (bit for bit; the walking
-        loop's snapshots): every attribute deep-copied but the ProxSuite QP, which does not
-        copy (nor pickle with its box constraints and workspace); the copy's QP is initialised
-        on this one's init problem (the same equilibration), updated to its current model and
-        proximal parameters (rho, mu_eq, mu_in), with its settings and last solution (x, y, z)
-        — the state its warm start (``WARM_START_WITH_PREVIOUS_RESULT``) reads."""
+        loop's snapshots): every attribute deep-copied but the last tick's ProxSuite QP, which
+        does not copy (nor pickle with its box constraints and workspace) and which no later
+        tick reads — each ProxSuite tick builds its own from the tick's problem and the warm
+        start ``_x_warm`` (:meth:`_new_qp`)."""
         new = WholeBodyController.__new__(WholeBodyController)
         memo[id(self)] = new
         share_robot(self.robot, memo)
         new.__dict__.update({k: copy.deepcopy(v, memo) for k, v in self.__dict__.items()
                              if k != "qp"})
-        new.qp = qp = new._new_qp()
-        if self._initialized or hasattr(self, "_qp_init"):
-            src = self.qp
-            H, g, C, lo, up, lb, ub = new._qp_init
-            qp.init(H, g, None, None, C, lo, up, lb, ub)
-            m, info = src.model, src.results.info
-            qp.update(m.H, m.g, None, None, m.C, m.l, m.u, m.l_box, m.u_box,
-                      update_preconditioner=False, rho=info.rho, mu_eq=info.mu_eq,
-                      mu_in=info.mu_in)
-            for name in _QP_SETTINGS:
-                setattr(qp.settings, name, getattr(src.settings, name))
-            r = src.results
-            qp.results.x[:], qp.results.y[:], qp.results.z[:] = r.x, r.y, r.z
+        new.qp = None
         return new
 
-    def _run_qp(self) -> tuple[str, int]:
-        self.qp.solve()
-        info = self.qp.results.info
+    def _run_qp(self, qp: proxqp.dense.QP, x0: np.ndarray | None = None) -> tuple[str, int]:
+        if x0 is None:
+            qp.solve()
+        else:
+            qp.solve(x0, None, None)
+        info = qp.results.info
         return _STATUS.get(info.status) or str(info.status), int(info.iter)
 
     def _proxsuite_solve(self, lay: _Layout) -> tuple[np.ndarray | None, str, int, str]:
-        """ProxSuite on the reduced QP, warm-started from the previous tick, with the fallbacks
-        of the module docstring. Returns ``(τ or None, status, iterations, relaxed)``;
-        ``relaxed``: "" (every constraint held), "joint_limits" or "torque_limits" (the rows
-        dropped to find a solution)."""
+        """ProxSuite on the reduced QP, warm-started from the previous ProxSuite solution,
+        with the fallbacks of the module docstring. Returns ``(τ or None, status, iterations,
+        relaxed)``; ``relaxed``: "" (every constraint held), "joint_limits" or
+        "torque_limits" (the rows dropped to find a solution)."""
         na = self.na
-        H, g, C, lo, up = lay.H, lay.g, lay.C, lay.lo, lay.up
-        qp = self.qp
-        if not self._initialized:
-            self._init_qp(qp, H, g, C, lo, up)
-            self._initialized = True
-            self._box_dirty = False
-        elif self._box_dirty:
-            qp.update(H, g, None, None, C, lo, up, self._neg_tau_max, self._tau_max,
-                      update_preconditioner=False)
-            self._box_dirty = False
-        else:  # boxes unchanged: not passed (ProxSuite keeps them)
-            qp.update(H, g, None, None, C, lo, up, update_preconditioner=False)
-        status, iters = self._run_qp()
+        lo, up = lay.lo, lay.up
+        warm = self._x_warm
+        qp = self.qp = self._new_qp(lay, warm is not None)
+        status, iters = self._run_qp(qp, warm)
         relaxed = ""
-        if status != "solved":
-            # fallback 1: a fresh start — a new QP object initialised on this tick's problem
-            # (its own preconditioner; the warm start and the proximal parameters of earlier
-            # ticks, which a failed solve leaves behind, are dropped), solved cold
+        if status != "solved" and warm is not None:
+            # fallback 1: a cold start — a new QP on this tick's problem, solved from zero
+            # (the previous solution, far from this tick's, can make the solve fail)
             self.reinits += 1
-            qp = self.qp = self._cold_qp(lay)
-            status, it = self._run_qp()
+            qp = self.qp = self._new_qp(lay, False)
+            status, it = self._run_qp(qp)
             iters += it
+        if status != "solved":
             # fallback 2: the tick is infeasible — relax the inequality rows by the least
             # amount that makes it feasible with the torque limits held (an auxiliary QP):
             # first the joint-limit rows alone, then every row
@@ -987,24 +950,22 @@ class WholeBodyController:
                 if least is None:
                     continue
                 relax, tau_feasible = least
-                relaxed = "relaxed_" + name  # (restored by the next tick's update)
+                relaxed = "relaxed_" + name
                 qp.update(l=lo - relax, u=up + relax, update_preconditioner=False)
-                status, it = self._run_qp()
+                status, it = self._run_qp(qp)
                 iters += it
                 if status != "solved":  # the relaxed problem's feasible point, not optimised
-                    qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
                     return tau_feasible, "solved", iters, relaxed + "_feasible_point"
             if status != "solved":  # fallback 3: without the torque limits (τ clipped)
                 big = np.full(na, INF)
                 qp.update(l_box=-big, u_box=big, update_preconditioner=False)
-                self._box_dirty = True  # (restored at the next update)
-                status, it = self._run_qp()
+                status, it = self._run_qp(qp)
                 iters += it
                 relaxed = "without_torque_limits"
-            qp.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         if status != "solved":
             return None, status, iters, ""
-        return qp.results.x.copy(), status, iters, relaxed
+        self._x_warm = qp.results.x.copy()
+        return self._x_warm.copy(), status, iters, relaxed
 
     def _set_active(self, lay: _Layout) -> None:
         """The rows of ``D`` active at ProxSuite's solution (a nonzero multiplier: ProxSuite's
