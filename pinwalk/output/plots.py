@@ -214,8 +214,10 @@ def _fit_ylim(ax, data, lines: dict[str, list[float]] | None = None, pad: float 
 
 
 def _running_median(y: np.ndarray, n: int) -> np.ndarray:
-    """Centred running median over n samples (edges: the nearest sample repeated); a NaN
-    sample takes the previous finite value, leading NaNs the first finite one."""
+    """Centred running median over n samples (edges: the signal mirrored about its end
+    sample, so that a spike in the last or first tick — a walk that ends at a touchdown —
+    counts once, as anywhere else, not repeated over half the window); a NaN sample takes the
+    previous finite value, leading NaNs the first finite one."""
     y = np.asarray(y, dtype=float)
     ok = np.isfinite(y)
     if not ok.any():
@@ -228,7 +230,7 @@ def _running_median(y: np.ndarray, n: int) -> np.ndarray:
         y[:first] = y[first]
     if n <= 1 or len(y) < n:
         return y
-    return median_filter(y, size=n, mode="nearest")
+    return median_filter(y, size=n, mode="mirror")
 
 
 def robust_limits(t, ys, window_s: float = SPIKE_WINDOW_S, pad: float = 0.12
