@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from pinwalk.errors import ParameterError, check_range
+from pinwalk.lipm.feasibility import StepFeasibility
 from pinwalk.lipm.step import index_p_star, swing_speed
 from pinwalk.params import Limits, PushSpec
 from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, Wrench
@@ -62,6 +63,9 @@ NUMERICAL_FAILURE_PREFIXES = ("numerical_failure", "penetration")
 HARD_LIMITS = ("L_max", "T_min", "D1", "D2", "V_swing")
 #: a walk is settled when at least this many consecutive last steps are settled (the window)
 SETTLE_STEPS = 5
+#: the longest step the projection onto a plant's step limits considers, in cycle periods
+#: (the optimal controller's fallback grid ends there too)
+FEASIBLE_T_HI_OVER_T_C = 3.0
 #: the signals the loop records every tick (then the plant's ``Measurement.extra`` ones)
 LOOP_SIGNALS = ("t", "step", "t_i", "x", "xd", "xdd", "y", "yd", "H", "theta", "z_i", "dz",
                 "cop", "p", "q", "push")
@@ -104,6 +108,13 @@ class StepRecord:
     #: the motion constraints this step broke with the plant's own numbers (``Plant.
     #: step_limits``, a robot's reach and swing speed): "D1", "D2", "V_swing"; flags only
     robot_limits: list = field(default_factory=list)
+    #: CoM speed at touchdown [m/s] (the stance reach D1 depends on it)
+    xdT: float = math.nan
+    #: the constraints (:data:`pinwalk.lipm.feasibility.CONSTRAINTS`) the stabilizer's own
+    #: plan of this step broke with the plant's numbers, so that the executed plan is its
+    #: projection (``info``: ``L_asked``, ``T_asked`` and ``L_plan``, ``T_plan``); empty
+    #: when it was executed as asked (always on a plant without ``step_limits``)
+    projected: list = field(default_factory=list)
 
     @property
     def hard_violations(self) -> list[str]:
@@ -305,12 +316,15 @@ class WalkResult:
             # stabilizer itself flags is refused, and the walk falls
             "degenerate_plans": sum(s.info.get("degenerate_plans", 0) for s in self.steps),
             "degenerate_plans_refused": sum(s.degenerate_plan for s in self.steps),
+            # steps whose plan was projected onto the plant's step limits (the asked plan
+            # broke them: StepRecord.projected, steps.json L_asked/T_asked)
+            "projected_steps": sum(bool(s.projected) for s in self.steps),
         }
 
     def step_table(self) -> list[dict]:
         keys = ("i", "z_i", "p0", "q0", "L", "T", "V_avg", "D1", "D2", "V_swing", "p_star",
                 "alpha", "saturated", "feasible", "violations", "optimal_fallback",
-                "degenerate_plan", "robot_limits")
+                "degenerate_plan", "robot_limits", "projected", "xdT")
         return [{k: getattr(s, k) for k in keys} for s in self.steps]
 
 
@@ -370,10 +384,13 @@ def _violations(rec: StepRecord, limits: Limits) -> list[str]:
 
 def robot_limit_flags(rec: StepRecord, lim) -> list[str]:
     """The thesis's motion constraints with a robot's own numbers (``lim``: a
-    :class:`~pinwalk.plants.base.StepLimits`): |D1|, |D2| (3-38, 3-39) against the leg's
-    reach ``D_max_m``, |V̄_swing| (3-40) against the swing speed its joints allow."""
+    :class:`~pinwalk.plants.base.StepLimits`): |D1| (3-38) against the stance leg's reach at
+    the measured touchdown speed (``lim.D1_max_m(rec.xdT)``; ``D_max_m`` if the speed is not
+    known), |D2| (3-39) against the leg's reach ``D_max_m``, |V̄_swing| (3-40) against the
+    swing speed its joints allow."""
     v = []
-    if abs(rec.D1) > lim.D_max_m:
+    d1 = lim.D1_max_m(rec.xdT) if math.isfinite(rec.xdT) else lim.D_max_m
+    if abs(rec.D1) > d1:
         v.append("D1")
     if abs(rec.D2) > lim.D_max_m:
         v.append("D2")
@@ -477,6 +494,10 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
     limits = stabilizer.limits
     w = stabilizer.omega
     stab0 = stabilizer
+    legs = plant.step_limits
+    # the plans are projected onto what the plant's legs can do (none for the point masses)
+    feasibility = (None if legs is None else
+                   StepFeasibility(legs, limits, w, FEASIBLE_T_HI_OVER_T_C * stabilizer.T_c))
     stopping = False
     if snapshot_step is not None and push is not None and push.ratio > 0 \
             and push.step < snapshot_step:
@@ -491,6 +512,7 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
     if _resume is None:
         plant.record_signals = record_signals
         plant.reset(init)
+        stabilizer.feasibility = feasibility
         stabilizer.reset()
         z_i = init.z_stance
         L_prev = init.L_prev
@@ -612,7 +634,7 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
             if landed:
                 z_new = plant.touchdown(z_i + plan.L)
                 rec.L, rec.T = z_new - z_i, t_i
-                rec.xT = m.x
+                rec.xT, rec.xdT = m.x, m.xd
                 rec.V_avg = (rec.xT - rec.x0) / rec.T
                 rec.D1 = rec.xT - z_i
                 rec.D2 = z_new - rec.xT
@@ -622,6 +644,7 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
                 rec.alpha, rec.gains = d.alpha, dict(d.gains)
                 rec.saturated, rec.feasible, rec.info = d.saturated, d.feasible, dict(d.info)
                 rec.info["L_plan"], rec.info["T_plan"] = d.L, d.T
+                rec.projected = list(d.info.get("projected", ()))
                 close_counts()
                 extra = plant.step_extra()
                 rec.violations = _violations(rec, limits) + list(extra.pop("violations", []))
@@ -637,6 +660,7 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
                 if i == n_steps:  # stop step 1: onto the capture point
                     stabilizer = CapturePointStepping(stab0.cycle, stab0.walker, stab0.limits,
                                                       offset=0.0)
+                    stabilizer.feasibility = feasibility
                 elif i == n_steps + 1:  # stop step 2: feet together
                     stabilizer = StandStill(stab0.cycle, stab0.walker, stab0.limits, stop_gain)
                 i += 1

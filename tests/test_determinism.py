@@ -11,8 +11,10 @@ Three fresh interpreters, each with another hash seed and another heap layout (a
 different size allocated before anything else), walk the main job's first 4 steps (2.2 s,
 the optimal controller from standing) and log q, v and τ; the three logs must be equal bit
 for bit. Twice: with the controller's active-set step off, so that ProxSuite solves every
-constrained tick (471 of the 1969, 24 %), and as the main job runs (the verified active-set
-step solves all of them in these 4 steps, so ProxSuite's bits are the first run's).
+constrained tick (225 of the 1603, 14 %; 471 of 1969 before the optimal controller's plans
+were kept within the robot's step limits, which made these steps shorter and its QP's bounds
+bind less), and as the main job runs (the verified active-set step solves all of them in
+these 4 steps, so ProxSuite's bits are the first run's).
 """
 
 import os
@@ -58,8 +60,8 @@ def test_same_walk_in_three_fresh_processes_is_bit_identical(tmp_path, active_se
     assert str(logs[0]["build"]) == "proxsuite_pywrap"  # the alignment-independent build
     first = logs[0]
     assert len(first["q"]) > 4 * 300  # 4 steps, each at least T_min = 0.3 s (1 ms ticks)
-    if active_set == "off":  # ProxSuite solved a fifth of the ticks at least
-        assert np.count_nonzero(first["iterations"]) > 0.2 * len(first["q"])
+    if active_set == "off":  # ProxSuite solved a tenth of the ticks at least
+        assert np.count_nonzero(first["iterations"]) > 0.1 * len(first["q"])
     for other in logs[1:]:
         for key in ("q", "v", "tau", "iterations"):
             assert first[key].shape == other[key].shape

@@ -110,20 +110,39 @@ def test_point_masses_have_no_robot_flags():
 
 @pytest.mark.slow
 def test_steps_json_and_summary_carry_the_flags(tmp_path):
-    """From standing, pushed 1.5 × in step 2, the optimal controller ends steps 3 and 4 with
-    the CoM 0.42 and 0.52 m ahead of the trailing foot (D1), beyond the 0.40 m the legs
-    reach: those steps are flagged in steps.json and counted in summary.json."""
-    spec = WalkSpec(plant="robot", stabilizer="optimal", steps=4, push_ratio=1.5, push_step=2)
+    """From standing, pushed 1.5 × in step 2, S4 asks for L_max in its shortest time in steps
+    3 and 4, with the CoM beyond the stance leg's reach at touchdown: steps.json has the
+    asked plan (L_asked, T_asked: the constraints it breaks are ``projected``) beside the
+    executed one (L_plan, T_plan, feasible); the measured steps beyond the robot's limits
+    (a step ends where the foot lands) are flagged and counted in summary.json."""
+    from pinwalk.lipm.feasibility import StepFeasibility
+
+    spec = WalkSpec(plant="robot", stabilizer="s4", steps=4, push_ratio=1.5, push_step=2)
     wr = run(spec, progress=False)
     write_run(wr, tmp_path, replay=False)
     steps = json.loads((tmp_path / "steps.json").read_text())
     steps = steps["steps"] if isinstance(steps, dict) else steps
     summary = json.loads((tmp_path / "summary.json").read_text())
     summary = summary.get("summary", summary)
+    st = wr.stabilizer
+    F = StepFeasibility(wr.plant.step_limits, st.limits, st.omega, 3 * st.T_c)
+    L_prev = wr.init.L_prev
+    n_projected = 0
+    for s in steps:
+        if s["projected"]:
+            n_projected += 1
+            inf = s["info"]
+            assert F.violations(inf["L_asked"], inf["T_asked"], s["p0"], s["q0"],
+                                L_prev) == s["projected"]
+            assert F.feasible(inf["L_plan"], inf["T_plan"], s["p0"], s["q0"], L_prev)
+        else:
+            assert "L_asked" not in s["info"]
+        L_prev = s["L"]
+    assert n_projected >= 1 and summary["projected_steps"] == n_projected
     lim = wr.plant.step_limits
     counts = {"D1": 0, "D2": 0, "V_swing": 0}
     for s in steps:
-        want = [k for k, val, bound in (("D1", s["D1"], lim.D_max_m),
+        want = [k for k, val, bound in (("D1", s["D1"], lim.D1_max_m(s["xdT"])),
                                         ("D2", s["D2"], lim.D_max_m),
                                         ("V_swing", s["V_swing"], lim.V_swing_max_mps))
                 if abs(val) > bound]

@@ -17,6 +17,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 from pinwalk.errors import check_finite, check_range
+from pinwalk.lipm.feasibility import StepLimits
 
 __all__ = ["InitialState", "Measurement", "Wrench", "Plant", "StepLimits"]
 
@@ -87,24 +88,6 @@ class Measurement:
     extra: dict = field(default_factory=dict)
 
 
-@dataclass(frozen=True)
-class StepLimits:
-    """The thesis's motion constraints (3-37)–(3-40) evaluated with a multibody robot's own
-    numbers instead of the point mass's L_max and V_max.
-
-    Attributes:
-        D_max_m: largest |D1|, |D2| [m] — the horizontal reach of a straight leg from the hip
-            at its walking height, √(ℓ² − z_hip²) (3-37, the robot's leg length ℓ).
-        V_swing_max_mps: largest |V̄_swing| [m/s] the swing leg's joint speed limits allow for
-            the plant's own swing reference of its cycle step with the pelvis still.
-        limiting_joint: the joint that sets ``V_swing_max_mps``.
-    """
-
-    D_max_m: float
-    V_swing_max_mps: float
-    limiting_joint: str = ""
-
-
 class Plant(ABC):
     """Base class of every walkable plant.
 
@@ -117,9 +100,12 @@ class Plant(ABC):
         record_signals: set by the walking loop: whether it logs each tick's
             ``Measurement.cop`` and ``Measurement.extra``; a plant whose signals are costly may
             leave them out (NaN, empty) when False.
-        step_limits: None, or what this plant's legs can do, as :class:`StepLimits`: each
-            step's D1, D2 (3-38, 3-39) and V̄_swing (3-40) are then checked against it too
-            (``StepRecord.robot_limits``), beside the thesis's L_max/2 and V_max.
+        step_limits: None, or what this plant's legs can do, as :class:`StepLimits`
+            (:mod:`pinwalk.lipm.feasibility`): the walking loop then projects every plan of
+            the stabilizer onto it before executing it (:meth:`~pinwalk.stabilizers.base.
+            StepStabilizer.project`), and each step's D1, D2 (3-38, 3-39) and V̄_swing (3-40)
+            are checked against it too (``StepRecord.robot_limits``), beside the thesis's
+            L_max/2 and V_max. None (the point masses): plans are executed as decided.
     """
 
     name: str = "plant"

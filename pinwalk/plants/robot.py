@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pinocchio as pin
 
-from pinwalk.errors import ParameterError, check_choice, check_range
+from pinwalk.errors import ModelError, ParameterError, check_choice, check_range
 from pinwalk.lipm.cwm import MomentumReferences
 from pinwalk.lipm.momentum import MomentumGains, momentum_forces
 from pinwalk.multibody.catalogue import cycle_for, walker_for
@@ -49,6 +49,8 @@ _NAN3 = np.full(3, math.nan)
 _NAN3.flags.writeable = False  # shared by every measurement without a swing reference
 #: RobotPlant._step_limits' swing-speed bound per robot and gait parameters (it costs ~0.1 s)
 _SWING_BOUND_CACHE: dict = {}
+#: RobotPlant._stance_reach per robot, gait and controller limits
+_STANCE_REACH_CACHE: dict = {}
 #: the logged ``qp_status`` code of each controller status (−1: no tick yet; 99: other)
 QP_STATUS_CODES = {"solved": 0, "max_iter": 1, "primal_infeasible": 2, "dual_infeasible": 3,
                    "closest_primal_feasible": 4, "not_run": 5, "solved_without_torque_limits": 6,
@@ -256,7 +258,9 @@ class RobotPlant(Plant):
         """The thesis's motion constraints with this robot's numbers (spec ch3 §6.4).
 
         * Reach (3-37)–(3-39): |D1|, |D2| < √(ℓ² − z_hip²) = ``robot.step_reach_m`` / 2, the
-          straight leg's horizontal reach from the hip at its walking height (ℓ hip–sole).
+          straight leg's horizontal reach from the hip at its walking height (ℓ hip–sole);
+          |D1| also below the stance leg's reach at the touchdown speed
+          (``stance_reach``, :meth:`_stance_reach`: where a stance joint stops being viable).
         * Swing speed (3-40): the plant's own swing reference (:attr:`swing`: the horizontal
           profile and the clearance) for the robot's cycle step — the sole from D = L_c/2
           behind to D ahead of a still pelvis at walking height, torso upright — followed by
@@ -286,7 +290,110 @@ class RobotPlant(Plant):
             k = int(np.argmax(ratio))
             _SWING_BOUND_CACHE[key] = (2.0 * D / T, ("hip", "knee", "ankle")[k])
         v, joint = _SWING_BOUND_CACHE[key]
-        return StepLimits(D_max_m=0.5 * r.step_reach_m, V_swing_max_mps=v, limiting_joint=joint)
+        D_max = 0.5 * r.step_reach_m
+        w = self.wbc
+        key_st = (r.name, r.mass, self.walker.h, D_max, tuple(w.q_lo), tuple(w.q_hi),
+                  tuple(w.v_max), tuple(w.params.a_brake_support_radps2))
+        if key_st not in _STANCE_REACH_CACHE:
+            _STANCE_REACH_CACHE[key_st] = self._stance_reach(D_max)
+        table, st_joint = _STANCE_REACH_CACHE[key_st]
+        return StepLimits(D_max_m=D_max, V_swing_max_mps=v, limiting_joint=joint,
+                          stance_reach=table, stance_limiting_joint=st_joint)
+
+    #: CoM speeds [m/s] at which the stance leg's reach is tabulated (:meth:`_stance_reach`)
+    STANCE_REACH_SPEEDS = tuple(0.25 * k for k in range(17))
+    #: the reach's search: march step [m], then bisection to this [m]
+    STANCE_REACH_STEP_M, STANCE_REACH_TOL_M = 0.01, 1e-5
+
+    def _stance_reach(self, D_max: float) -> tuple[tuple, str]:
+        """The stance leg's reach at touchdown (3-38) as a function of the CoM speed: per
+        speed ẋ of :data:`STANCE_REACH_SPEEDS`, the largest D ≤ ``D_max`` at which the stance
+        leg is within the controller's limits and *viable* as the QP keeps it
+        (:func:`~pinwalk.multibody.wbc.joint_acceleration_bounds`: |q̇| ≤ v_max and
+        q̇² ≤ 2 A d, d the distance to the limit the joint moves towards, A the support leg's
+        braking deceleration ``a_brake_support_radps2``), in the touchdown state of a step:
+
+        * posture: double support with the stance sole D behind the CoM and the landing
+          sole the cycle's L_c/2 ahead, CoM at walking height, torso upright
+          (:meth:`Robot.solve_posture`);
+        * velocity: the CoM moving at (ẋ, 0), the stance sole still, the landing leg's joints
+          still, and the centroidal angular momentum zero — the SWM's Assumption 3, which the
+          QP's angular row keeps: the torso counter-rotates as the stance leg swings back
+          under it, and the stance hip, measured from the torso, moves faster for it.
+
+        A faster CoM reaches less far: the hip's braking room and the straightening knee's
+        rate (q̇_knee = −D ẋ/(a b sin q_knee) on a two-link leg) both bind earlier. The state
+        at D itself is judged (touchdown ends the stance): the largest viable D of a 1 cm
+        grid, then bisection to :data:`STANCE_REACH_TOL_M`. Returns (((ẋ, D1_max), ...), the
+        joint that binds first at or above the cycle's speed L_c/T_c).
+        """
+        r, w = self.robot, self.wbc
+        m = r.model
+        d = m.createData()
+        cyc = cycle_for(r)
+        D2, xd_c = 0.5 * abs(cyc.L_c), abs(cyc.L_c / cyc.T_c)
+        st, sw = "right", "left"  # solve_posture puts the left foot ahead
+        cols = [r.idx_v[f"{st}_{j}"] for j in ("hip", "knee", "ankle")]
+        qcols = [r.idx_q[f"{st}_{j}"] for j in ("hip", "knee", "ankle")]
+        k = [list(r.actuated_v).index(c) for c in cols]
+        q_lo, q_hi, v_max = w.q_lo[k], w.q_hi[k], w.v_max[k]
+        A = np.asarray(w.params.a_brake_support_radps2, dtype=float)
+        S_sw = np.zeros((3, m.nv))
+        S_sw[[0, 1, 2], [r.idx_v[f"{sw}_{j}"] for j in ("hip", "knee", "ankle")]] = 1.0
+
+        def posture(D: float, q0):
+            """(q, v per unit CoM speed) of the touchdown state with the stance sole D behind
+            the CoM; None if the posture is out of reach or outside the joint limits."""
+            try:
+                q = r.solve_posture(PostureTargets(step_length_m=D + D2,
+                                                   com_height_m=self.walker.h,
+                                                   com_x_m=0.5 * (D - D2)), q0)
+            except ModelError:
+                return None
+            pin.computeCentroidalMap(m, d, q)
+            M = np.vstack([r.frame_jacobian_planar(q, f"{st}_sole"),
+                           pin.jacobianCenterOfMass(m, d, q)[[0, 2]], d.Ag[4:5], S_sw])
+            rhs = np.zeros(m.nv)
+            rhs[3] = 1.0
+            return q, np.linalg.solve(M, rhs)
+
+        def binding(state, xd: float) -> np.ndarray:
+            """The stance-leg joints (hip, knee, ankle) not viable in ``state`` at speed ẋ."""
+            if state is None:
+                return np.ones(3, dtype=bool)
+            q, v1 = state
+            v, qj = xd * v1[cols], q[qcols]
+            room = np.where(v > 0.0, q_hi - qj, qj - q_lo)
+            return (room < 0.0) | (np.abs(v) > v_max) | (v * v > 2.0 * A * np.maximum(room, 0.0))
+
+        # the touchdown states on a grid of D (each IK from the previous), then per speed the
+        # largest grid D whose state is viable, refined by bisection towards the next
+        Ds = list(np.arange(0.0, D_max, self.STANCE_REACH_STEP_M)) + [D_max]
+        states, q_prev = [], None
+        for D in Ds:
+            sd = posture(float(D), q_prev)
+            states.append(sd)
+            q_prev = sd[0] if sd is not None else q_prev
+        table, joint = [], ""
+        for xd in self.STANCE_REACH_SPEEDS:
+            ok = [not binding(sd, xd).any() for sd in states]
+            if ok[-1] or not any(ok):
+                table.append((float(xd), float(D_max) if ok[-1] else 0.0))
+                continue
+            j = max(i for i, good in enumerate(ok) if good)
+            lo, hi, s_ok = float(Ds[j]), float(Ds[j + 1]), states[j]
+            s_hi = states[j + 1]
+            while hi - lo > self.STANCE_REACH_TOL_M:
+                mid = 0.5 * (lo + hi)
+                sm = posture(mid, s_ok[0])
+                if binding(sm, xd).any():
+                    hi, s_hi = mid, sm
+                else:
+                    lo, s_ok = mid, sm
+            table.append((float(xd), lo))
+            if not joint and xd >= xd_c and s_hi is not None:
+                joint = ("hip", "knee", "ankle")[int(np.argmax(binding(s_hi, xd)))]
+        return tuple(table), joint or "none"
 
     def _swing_peak_ratios(self, D: float, T: float) -> np.ndarray:
         """Largest |q̇_j| / v_max,j of hip, knee, ankle of the swing leg along the plant's

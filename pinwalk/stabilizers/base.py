@@ -16,17 +16,25 @@ Two replanning modes (spec ch3 A10):
 
 Subclasses implement :meth:`StepStabilizer.decide` (pure SWM mathematics on step-initial
 components) and, where they modulate the CoP within the step, :meth:`StepStabilizer.cop_offset`.
+
+Steps the legs can take ([not in thesis]): on a plant with its own step limits (a robot,
+:class:`~pinwalk.lipm.feasibility.StepLimits`) the walking loop sets :attr:`StepStabilizer.
+feasibility`, and every decision is projected onto what the legs can do before it is executed
+(:meth:`StepStabilizer.project`: the clip rule by default; S4 re-solves its own equation with
+the bounds active). A feasible decision is kept as it is; without limits (the point masses)
+nothing changes.
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import NamedTuple
 
 from pinwalk.errors import ParameterError, check_finite
 from pinwalk.lipm.cycles import simple_cycle
+from pinwalk.lipm.feasibility import StepFeasibility
 from pinwalk.lipm.step import estimated_initial
 from pinwalk.params import Cycle, Limits, WalkerParams
 
@@ -120,6 +128,9 @@ class StepStabilizer(ABC):
 
     name: str = "base"
     uses_cop: bool = False
+    #: what the plant's legs can do (:class:`~pinwalk.lipm.feasibility.StepFeasibility`), set
+    #: by the walking loop from the plant's ``step_limits``; None: decisions are executed as made
+    feasibility: StepFeasibility | None = None
 
     def __init__(self, cycle: Cycle | None = None, walker: WalkerParams | None = None,
                  limits: Limits | None = None, replan: str = "touchdown") -> None:
@@ -161,6 +172,21 @@ class StepStabilizer(ABC):
         """Open interval of q_{i,0} from which the law converges (thesis (3-16), (3-24), ...)."""
         return (-math.inf, math.inf)
 
+    def project(self, d: StepDecision, L_prev: float) -> StepDecision:
+        """The decision ``d`` projected onto what the plant's legs can do
+        (:attr:`feasibility`): ``d`` itself if it is feasible, else a copy with the clipped
+        (L, T) (:meth:`~pinwalk.lipm.feasibility.StepFeasibility.clip`) and in ``info`` the
+        asked plan (``L_asked``, ``T_asked``) and what it broke (``projected``)."""
+        L, T, broken = self.feasibility.clip(d.L, d.T, d.p0, d.q0, L_prev)
+        return self._projected(d, L, T, broken)
+
+    @staticmethod
+    def _projected(d: StepDecision, L: float, T: float, broken: list) -> StepDecision:
+        if not broken:
+            return d
+        return replace(d, L=L, T=T, info={**d.info, "L_asked": d.L, "T_asked": d.T,
+                                          "projected": list(broken)})
+
     # -- the protocol the walking loop calls -------------------------------------------------
     def reset(self) -> None:
         """Forget the current step's decision (and any warm start)."""
@@ -172,7 +198,8 @@ class StepStabilizer(ABC):
         """The plan to execute at this instant.
 
         In "touchdown" mode the decision is made on the first call of each step (t_i = 0 at
-        touchdown) and held; in "continuous" mode it is re-made every call from (2-21). A
+        touchdown) and held; in "continuous" mode it is re-made every call from (2-21); with
+        :attr:`feasibility` set, each decision is projected (:meth:`project`) once. A
         stabilizer without CoP modulation returns the same (immutable) plan while its decision
         is held.
         """
@@ -192,7 +219,10 @@ class StepStabilizer(ABC):
             p, q = state.pq(self.omega)
             if state.t_i > 0.0:
                 p, q = (float(v) for v in estimated_initial(p, q, state.t_i, self.omega))
-            self._decision = self.decide(p, q, state.L_prev)
+            d = self.decide(p, q, state.L_prev)
+            if self.feasibility is not None:
+                d = self.project(d, state.L_prev)
+            self._decision = d
             self._decision_step = state.step
         decision = self._decision
         assert decision is not None

@@ -55,8 +55,10 @@ a (T, L) grid (:data:`FALLBACK_GRID`: T from T_0 + 5 ms to 3 T_c in 5 ms, L over
 the lowest goal part of U, Σ R_i GF_i (4-12)/(4-13) with the weights of (4-10) (exact ties: the
 point nearest (T_c, L_c)). If no such point exists (the state is beyond the controller's reach),
 the executable points — |L| ≤ L_max, T ≥ T_min(L), |V̄_swing| ≤ V_max: a plan the swing leg
-can carry out — with the smallest leg-distance excess max(|D_1|, |D_2|) − L_max/2; if there is
-none of those either, the point with the smallest largest relative excess over all limits.
+can carry out — with the smallest leg-distance excess max(|D_1| − L_max/2, |D_2| − L_max/2)
+(with a plant's step limits, its own bounds: :meth:`OptimalStabilityController._use_legs`);
+if there is none of those either, the point with the smallest largest relative excess over
+all limits.
 ``info["optimal_fallback"]`` flags such a plan (with ``fallback_rule``), and
 ``info["degenerate"]`` any final plan that is not executable (then no grid point was).
 
@@ -212,6 +214,7 @@ class OptimalStabilityController(StepStabilizer):
                 raise ParameterError(f"L_min = {L_min:.6g} m must be below |L_c| = "
                                      f"{abs(self.L_c):.6g} m, allowed (0, {abs(self.L_c):.6g})")
         self.L_min = L_min
+        self._use_legs(None)
         self.enforce_T_min = bool(enforce_T_min)
         self.warm_start = bool(warm_start)
         self._warm: tuple[float, float] | None = None
@@ -228,9 +231,41 @@ class OptimalStabilityController(StepStabilizer):
                 f"replan={self.replan!r})")
 
     def reset(self) -> None:
-        """Forget the current decision and the warm start."""
+        """Forget the current decision and the warm start; take the leg limits of
+        :attr:`feasibility` (set by the walking loop before it resets the stabilizer)."""
         super().reset()
         self._warm = None
+        self._use_legs(self.feasibility)
+
+    def _use_legs(self, feasibility) -> None:
+        """The bounds of h_3, h_4 (|D_1|, |D_2|) and h_5 (|V̄_swing|) of (4-34): the thesis's
+        L_max/2, L_max/2 and V_max, or with a plant's step limits ([not in thesis],
+        :class:`~pinwalk.lipm.feasibility.StepLimits`) its own: the stance leg's reach at the
+        cycle's touchdown speed ẋ_T = ω(q_c e^{ωT_c} − p_c e^{−ωT_c})/2, the landing leg's
+        reach, the swing speed its joints allow, with the margins Δh_3..5 scaled by the
+        squared ratio of the new limit to the thesis's (the penalty starts at the same
+        fraction of its limit: |V̄| ≈ 0.91 V̄_max, |D| ≈ 0.93 D_max). h_6 (T_min(L) with
+        V_max) stays the thesis's. The plan is then projected like any other
+        (:meth:`project`, the clip rule), which also applies the stance reach at the plan's
+        own touchdown speed."""
+        half = 0.5 * self.L_max
+        o = self.options
+        self._dh3, self._dh4, self._dh5 = o["dh3"], o["dh4"], o["dh5"]
+        if feasibility is None:
+            self.D1_lim, self.D2_lim, self.Vs_lim = half, half, self.V_max
+            self._D1_lim2 = self._D2_lim2 = 0.25 * (self.L_max * self.L_max)
+        else:
+            legs = feasibility.legs
+            xd_c = 0.5 * self.omega * (self.q_c * self.E_c - self.p_c / self.E_c)
+            self.D1_lim = float(legs.D1_max_m(xd_c))
+            self.D2_lim = float(legs.D_max_m)
+            self.Vs_lim = float(legs.V_swing_max_mps)
+            self._D1_lim2, self._D2_lim2 = self.D1_lim ** 2, self.D2_lim ** 2
+            # the margins Δh_3..5 of the table are for the thesis's limits: scaled with the
+            # squared limit, each penalty starts at the same fraction of its limit
+            self._dh3 *= self._D1_lim2 / (half * half)
+            self._dh4 *= self._D2_lim2 / (half * half)
+            self._dh5 *= (self.Vs_lim / self.V_max) ** 2
 
     # -- the index ------------------------------------------------------------------------
     def is_near(self, p0: float, q0: float) -> bool:
@@ -259,9 +294,8 @@ class OptimalStabilityController(StepStabilizer):
         if not T > self.T_0:
             return False
         c = self.constraint_values(T, L, p0, q0, L_prev)
-        half = 0.5 * self.L_max
-        ok = (abs(L) <= self.L_max and abs(c["D1"]) <= half and abs(c["D2"]) <= half
-              and abs(c["V_swing"]) <= self.V_max)
+        ok = (abs(L) <= self.L_max and abs(c["D1"]) <= self.D1_lim
+              and abs(c["D2"]) <= self.D2_lim and abs(c["V_swing"]) <= self.Vs_lim)
         if self.L_min is not None:
             ok = ok and abs(L) >= self.L_min
         if self.enforce_T_min:
@@ -276,7 +310,7 @@ class OptimalStabilityController(StepStabilizer):
             return False
         c = self.constraint_values(T, L, p0, q0, L_prev)
         return (abs(L) <= self.L_max and c["T_margin"] >= 0.0
-                and abs(c["V_swing"]) <= self.V_max)
+                and abs(c["V_swing"]) <= self.Vs_lim)
 
     def _grid(self, p0: float, q0: float, L_prev: float,
               candidate: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
@@ -303,9 +337,9 @@ class OptimalStabilityController(StepStabilizer):
             q_next = q0 * np.exp(w * T) - L                   # g_1 (4-33), (2-19)
             r1 = q_next - self.q_c
             goal = 0.5 * (W1 * r1 * r1 + W2 * (T - self.T_c) ** 2 + W3 * (L - self.L_c) ** 2)
-        executable = ((np.abs(L) <= Lm) & (T_margin >= 0.0) & (np.abs(V) <= Vm)
+        executable = ((np.abs(L) <= Lm) & (T_margin >= 0.0) & (np.abs(V) <= self.Vs_lim)
                       & np.isfinite(goal))
-        d_excess = np.maximum(np.abs(D1), np.abs(D2)) - 0.5 * Lm
+        d_excess = np.maximum(np.abs(D1) - self.D1_lim, np.abs(D2) - self.D2_lim)
         hard = executable & (d_excess <= 0.0)
         if self.L_min is not None:
             hard &= np.abs(L) >= self.L_min
@@ -363,8 +397,8 @@ class OptimalStabilityController(StepStabilizer):
             with np.errstate(invalid="ignore"):
                 worst = np.nanmax(np.vstack([np.abs(L) / self.L_max - 1.0,
                                              -G["T_margin"] / self.T_c,
-                                             np.abs(G["V"]) / self.V_max - 1.0,
-                                             d_excess / (0.5 * self.L_max)]), axis=0)
+                                             np.abs(G["V"]) / self.Vs_lim - 1.0,
+                                             d_excess / self.D2_lim]), axis=0)
             rule, ok, keys = "least_excess", np.isfinite(worst), (near, goal, worst)
         idx = np.flatnonzero(ok)
         best = idx[np.lexsort(tuple(k[idx] for k in keys))[0]]   # last key is the primary
@@ -407,7 +441,6 @@ class OptimalStabilityController(StepStabilizer):
             U += 0.5 * (W2 * dT * dT + W3 * dL * dL)
         # constraints (4-34): (h, σ, h_ext, Δh) with σ = −dir (A1)
         Lmax2 = self.L_max * self.L_max
-        half2 = 0.25 * Lmax2
         h1 = L * L
         D1 = 0.5 * S
         h3 = D1 * D1
@@ -417,9 +450,9 @@ class OptimalStabilityController(StepStabilizer):
         V = N / tau
         h5 = V * V
         s1 = 1.0 + (h1 - Lmax2) / o["dh1"]
-        s3 = 1.0 + (h3 - half2) / o["dh3"]
-        s4 = 1.0 + (h4 - half2) / o["dh4"]
-        s5 = 1.0 + (h5 - self.V_max * self.V_max) / o["dh5"]
+        s3 = 1.0 + (h3 - self._D1_lim2) / self._dh3
+        s4 = 1.0 + (h4 - self._D2_lim2) / self._dh4
+        s5 = 1.0 + (h5 - self.Vs_lim * self.Vs_lim) / self._dh5
         P = 0.0
         if s1 > 0.0:
             P += s1 * s1
@@ -473,17 +506,17 @@ class OptimalStabilityController(StepStabilizer):
         if s2 > 0.0:                                    # h2 = L² (lower bound)
             terms.append(pen(s2, -1.0, o["dh2"], 0.0, 2.0 * L, 0.0, 0.0, 2.0))
         if s3 > 0.0:                                    # h3 = S²/4
-            terms.append(pen(s3, 1.0, o["dh3"], 0.5 * S * ST, 0.0,
+            terms.append(pen(s3, 1.0, self._dh3, 0.5 * S * ST, 0.0,
                              0.5 * (ST * ST + S * STT), 0.0, 0.0))
         if s4 > 0.0:                                    # h4 = D2²
-            terms.append(pen(s4, 1.0, o["dh4"], -D2 * ST, 2.0 * D2,
+            terms.append(pen(s4, 1.0, self._dh4, -D2 * ST, 2.0 * D2,
                              0.5 * ST * ST - D2 * STT, -ST, 2.0))
         if s5 > 0.0:                                    # h5 = V²
             VT = -ST / (2.0 * tau) - N / (tau * tau)
             VL = 1.0 / tau
             VTT = -STT / (2.0 * tau) + ST / (tau * tau) + 2.0 * N / (tau * tau * tau)
             VTL = -1.0 / (tau * tau)
-            terms.append(pen(s5, 1.0, o["dh5"], 2.0 * V * VT, 2.0 * V * VL,
+            terms.append(pen(s5, 1.0, self._dh5, 2.0 * V * VT, 2.0 * V * VL,
                              2.0 * (VT * VT + V * VTT), 2.0 * (VT * VL + V * VTL),
                              2.0 * VL * VL))
         if s6 > 0.0:                                    # h6 = L² − V_max²τ²

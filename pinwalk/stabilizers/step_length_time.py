@@ -19,11 +19,20 @@ minimise α"): the target sum is ``S* = clamp(target, [kL_lo + kT_lo, kL_hi + kT
 ``k_T``; ``split="time_first"`` does the opposite. Length-first makes S4 behave like S2 near the
 cycle (T_i = T_c), which keeps the step timing nominal whenever the length suffices.
 For ``|q_{i,0}| < eps`` the time channel is singular and ``k_T = 0``.
+
+On a plant with its own step limits ([not in thesis], :meth:`StepLengthTime.project`), a plan
+the legs cannot take is replaced by the pair (L_i, T_i) on the boundary of what they can that
+comes nearest S4's own target: the q_{i+1,0} of (3-30) with the target gain sum,
+q_c + (E_c − k)(q_{i,0} − q_c) (deadbeat: q_c), and among those nearest the asked plan
+(:meth:`~pinwalk.lipm.feasibility.StepFeasibility.closest_outcome`, distances in units of
+L_c and T_c) — (3-29)'s two channels
+re-split with the bounds active instead of clipped one by one.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -151,6 +160,20 @@ class StepLengthTime(StepStabilizer):
         return StepDecision(L=self.L_c + kL * e, T=T, p0=p0, q0=q0, alpha=alpha,
                             gains={"k_L": kL, "k_T": kT}, saturated=S != target,
                             feasible=abs(alpha) < 1.0)
+
+    def project(self, d: StepDecision, L_prev: float) -> StepDecision:
+        """``d`` if the legs can take it, else the feasible (L, T) nearest S4's target
+        q_{i+1,0} = q_c + (E_c − k)(q_{i,0} − q_c) of (3-30), then nearest ``d`` (module
+        docstring); the predicted ratio ``alpha`` and ``feasible`` are those of the new pair."""
+        q_target = self.q_c + (self.E_c - self.k_target) * (d.q0 - self.q_c)
+        L, T, broken = self.feasibility.closest_outcome(d.L, d.T, d.p0, d.q0, L_prev, q_target,
+                                                        self.L_c, self.T_c)
+        out = self._projected(d, L, T, broken)
+        if out is d:
+            return d
+        e = d.q0 - self.q_c
+        alpha = (d.q0 * math.exp(self.omega * T) - L - self.q_c) / e if e != 0.0 else 0.0
+        return replace(out, alpha=alpha, feasible=abs(alpha) < 1.0, saturated=True)
 
     def decide_batch(self, p0: ArrayLike, q0: ArrayLike,
                      L_prev: ArrayLike = 0.0) -> tuple[np.ndarray, np.ndarray]:
