@@ -11,7 +11,8 @@ from limits import assert_within_joint_limits
 
 from pinwalk.gait import resume, walk
 from pinwalk.lipm.step import step_map
-from pinwalk.multibody.model import load_robot
+from pinwalk.multibody.model import CONTACT_POINTS, load_robot
+from pinwalk.multibody.wbc import WbcParams
 from pinwalk.params import PushSpec
 from pinwalk.plants.base import InitialState
 from pinwalk.plants.robot import RobotPlant
@@ -42,6 +43,41 @@ def test_each_stabilizer_walks_20_steps_from_standing(name):
     assert len(r.completed_steps) == 20
     assert r.steps[-1].q0 > 0.1  # walking forward on (near) the cycle, q_c = 0.2 m
     assert_within_joint_limits(r.signals, plant.robot)
+
+
+def touchdown_sole_speeds(res, robot):
+    """Per touchdown, the landing sole's horizontal velocity [m/s] in the tick before its
+    first contact force (the state the impact starts from)."""
+    s = res.signals
+    step, sl, f = s["step"], s["stance_left"], s["contact_forces"]
+    out = []
+    for k in (np.flatnonzero(np.diff(step)) + 1).tolist():
+        side = "right" if sl[k - 1] else "left"
+        pts = [CONTACT_POINTS.index(f"{side}_heel"), CONTACT_POINTS.index(f"{side}_toe")]
+        lo = max(k - 200, 1)
+        hit = np.flatnonzero(f[lo: k + 1, pts, 1].sum(1) > 0.0)
+        j = lo + int(hit[0]) - 1
+        out.append(float(robot.foot_velocities(s["robot_q"][j], s["robot_v"][j])[side][0]))
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_landing_foot_meets_the_ground_at_rest_along_it():
+    """The landing weight on the swing foot's horizontal row (``WbcParams.swing_x_priority``):
+    the QP no longer uses a landing leg as a horizontal reaction mass, so the sole lands nearer
+    rest along the ground. S2 from standing, 14 steps, on the robot with its rotor armature
+    (whose landing foot is heavy along the ground): the largest touchdown speed drops by at
+    least a quarter against the controller without the priority (measured 0.54 against
+    1.03 m/s, the RMS over the 13 touchdowns 0.33 against 0.59 m/s; before the hip's support
+    braking went from 20 to 25 rad/s², 0.37 against 1.01 m/s)."""
+    robot = load_robot(armature=True)
+    peak = {}
+    for prio in (0.0, WbcParams().swing_x_priority):
+        r = walk(RobotPlant(robot, wbc=WbcParams(swing_x_priority=prio)), make_stabilizer("s2"),
+                 STANDING, 14)
+        assert not r.fell, r.fall_reason
+        peak[prio] = float(np.max(np.abs(touchdown_sole_speeds(r, robot))))
+    assert peak[WbcParams().swing_x_priority] <= 0.75 * peak[0.0], peak
 
 
 @pytest.mark.slow

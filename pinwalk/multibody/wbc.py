@@ -52,7 +52,8 @@ Cost (weighted least squares of residuals that are affine in (v̇, λ), hence in
   angular, normalised by M²;
 * swing-foot planar acceleration ``J v̇ + J̇ v − a_ref`` (a PD around the swing trajectory), its
   vertical row weighted more (``swing_z_factor``, ``swing_z_priority``: landing on time
-  matters most — see :class:`WbcParams`);
+  matters most), and a landing foot's horizontal row too (``swing_x_priority``: it meets the
+  ground at rest along it) — see :class:`WbcParams`;
 * torso pitch (the base's pitch acceleration) and a weak joint-posture PD;
 * regularisation of v̇ and of λ/(M g) (both 1e-6);
 * **load split** (``w_tau``): ``Σ_j (τ_j / τ_max,j)²``, the actuators' effort relative to
@@ -252,6 +253,24 @@ class WbcParams:
             S1 fell from standing (the torso pitched to 0.43 rad in step 3: the swing leg no
             longer shared the angular momentum), priorities 2 and 4 let a perturbed S2 fall.
             The walks are sensitive: neighbouring settings change which pushed walks recover.
+        swing_x_priority: the horizontal row of a landing swing foot weighs
+            ``max(w_swing, swing_x_priority · w_lin (m_leg/M)²)`` (414 on the seven-link
+            robot), ``w_swing`` in flight. The swing reference comes to rest horizontally at
+            T_i and holds x after it, but with the weight ``w_swing`` (60 times below the
+            ``w_lin (m_leg/M)²`` at which moving the leg costs the QP nothing) the QP used the
+            landing leg as a horizontal reaction mass whenever the stance hip's braking bound
+            and the CoP at the heel bound the stance leg, at the end of the long steps: the
+            sole met the ground at 0.8–2.0 m/s forward (S2 unpushed with the rotor armature,
+            20 steps from standing; 0.5–0.9 m/s without it). With the rotor armature the
+            landing foot's effective mass grows (at the toe 1.8 → 2.7 kg along the ground,
+            0.75 → 8.3 kg normal to it, the ankle's 0.1 kg·m² at the sole's lever) and the
+            touchdown impulse the QP does not predict with it (2–4.6 N·s along x); the
+            alternating long and short steps that followed grew to L 0.26 … 0.80 m.
+            With the priority the same walk lands at 0.1–0.3 m/s and walks L 0.42 … 0.55 m.
+            Measured over the seven stabilizers' unpushed walks from standing (with and
+            without the armature) at 4, 8, 16, 32: all fourteen walk at 4, 16 and 32, at 8
+            S3 fell once (armature); 16 for the smallest step-length alternation of S2/S4.
+            0: the horizontal row keeps ``w_swing`` (the controller of before).
         eps_abs: ProxSuite absolute tolerance, and the tolerance to which the unconstrained
             minimiser must satisfy the inequalities to be accepted. max_iter: ProxSuite cap.
         exact_unconstrained: accept the unconstrained minimiser when it is feasible (the exact
@@ -303,7 +322,17 @@ class WbcParams:
             controller falls in step 10, at 60 the braking comes late and hard, conflicts
             with the contact rows (infeasible ticks relaxed) and it falls in step 8; hip and
             ankle 20 — at 50 S4 and the optimal controller still walk but settle on no cycle
-            within 20 / 10 steps, at 100 (knee 20) S4 fell in step 9.
+            within 20 / 10 steps, at 100 (knee 20) S4 fell in step 9. The hip 25 with the
+            landing foot's horizontal priority (``swing_x_priority``): at the end of the long
+            steps the stance hip's viability bound binds (it moves at ~5 rad/s, 0.75 rad from
+            its limit: at 20 rad/s² it brakes from v² = 2 A d on) with the CoP at the heel, the
+            landing foot then hovers and lands late and long; measured with the priority over
+            the seven stabilizers from standing and S2, S4 from the cycle +0.1 m/s, with and
+            without the rotor armature, at 20, 25, 30, 35, 40: every walk walks at 20 and 25,
+            at 30 S3 (armature) fell in step 8, at 35 and 40 S2 and S4 from the cycle fell in
+            step 4; S2's alternation of step lengths from standing (mean |L_i+1 − L_i| over
+            steps 5–20) is 0.087 m at 20 and 0.009 m at 25 without the armature (0.084 and
+            0.081 m with it; 0.047 m and 0.249 m before the priority, at 20).
     """
 
     mu: float = 0.7
@@ -325,6 +354,7 @@ class WbcParams:
     kd_contact: float = 20.0
     swing_z_factor: float = 30.0
     swing_z_priority: float = 8.0
+    swing_x_priority: float = 16.0
     eps_abs: float = 1e-6
     max_iter: int = 200
     exact_unconstrained: bool = True
@@ -335,7 +365,7 @@ class WbcParams:
     joint_limits: bool = True
     q_margin_rad: float = 0.05
     v_margin_radps: float = 0.01
-    a_brake_support_radps2: tuple[float, float, float] = (20.0, 40.0, 20.0)
+    a_brake_support_radps2: tuple[float, float, float] = (25.0, 40.0, 20.0)
     a_brake_swing_radps2: tuple[float, float, float] = (200.0, 200.0, 200.0)
 
     def __post_init__(self) -> None:
@@ -345,7 +375,7 @@ class WbcParams:
         check_range("f_max_N", self.f_max_N, self.f_min_N, 1e6, lo_open=True, unit="N")
         for n in ("w_lin", "w_ang", "w_swing", "w_torso", "w_posture", "w_force",
                   "kp_swing", "kd_swing", "kp_torso", "kd_torso", "kp_posture", "kd_posture",
-                  "kd_contact", "swing_z_factor", "swing_z_priority"):
+                  "kd_contact", "swing_z_factor", "swing_z_priority", "swing_x_priority"):
             check_range(n, getattr(self, n), 0.0, 1e8)
         # w_acc > 0 makes H positive definite (τ ↦ v̇ is injective)
         check_range("w_acc", self.w_acc, 0.0, 1e8, lo_open=True)
@@ -374,8 +404,8 @@ class FootTask:
         f_max_scale: cap on the normal force of an unloading foot, in [0, 1].
         pos, vel, acc: swing reference of the sole frame (x, z, pitch) [m, m, rad and rates],
             used in "swing" mode.
-        landing: a swing foot due on the ground: its vertical row takes the landing weight
-            (:class:`WbcParams` ``swing_z_priority``).
+        landing: a swing foot due on the ground: its vertical and horizontal rows take the
+            landing weights (:class:`WbcParams` ``swing_z_priority``, ``swing_x_priority``).
     """
 
     mode: str = "stance"
@@ -665,6 +695,11 @@ class WholeBodyController:
         self.w_swing_z_landing = max(p.w_swing * p.swing_z_factor,
                                      p.swing_z_priority * p.w_lin * (m_leg / robot.mass) ** 2)
         self._sw_z_landing = math.sqrt(self.w_swing_z_landing)
+        # √ of the horizontal row's weight in flight and landing (WbcParams.swing_x_priority)
+        self._sw_x = math.sqrt(p.w_swing)
+        self.w_swing_x_landing = max(p.w_swing,
+                                     p.swing_x_priority * p.w_lin * (m_leg / robot.mass) ** 2)
+        self._sw_x_landing = math.sqrt(self.w_swing_x_landing)
         self.g = robot.gravity
         self._sole_ids = [robot.frame_id(f"{s}_sole") for s in SIDES]
         self._toe_ids = [robot.frame_id(f"{s}_toe") for s in SIDES]
@@ -1073,6 +1108,7 @@ class WholeBodyController:
             ft = feet[side]
             refs += (ft.pos, ft.vel, ft.acc)
             lay.sw[o + 1] = self._sw_z_landing if ft.landing else self._sw_z
+            lay.sw[o] = self._sw_x_landing if ft.landing else self._sw_x
         lay.pdref[0] = task.torso_pitch_ref
         if task.q_posture is not None or self._posture_override:
             self._posture_override = task.q_posture is not None

@@ -10,7 +10,8 @@ Each tick (1 kHz):
    ``ḣ_ref = (F_x, F_y − M g, −T_z)``;
 3. the whole-body QP (:mod:`pinwalk.multibody.wbc`) realises ḣ_ref with the stance foot (or feet) fixed,
    the swing foot on its trajectory (:mod:`pinwalk.multibody.swing`) towards ``z_i + L_i`` at ``T_i``
-   (from ``T_i`` on it is *landing*: its vertical row takes the QP's landing weight);
+   (from ``T_i`` on it is *landing*: its vertical and horizontal rows take the QP's landing
+   weights);
 4. the contact simulator (:mod:`pinwalk.multibody.simulator`) integrates one step with the QP's torques.
 
 Phases of a step (support switching on *detected* touchdown, not on the clock): a short double
@@ -77,8 +78,9 @@ class RobotPlantParams:
             (:class:`~pinwalk.multibody.swing.SwingTrajectory`): "cruise" (default, peak
             speed 1/(1 − α) of the mean) or "quintic" (15/8).
         landing_lead_s: the swing foot counts as landing (``FootTask.landing``: the QP's
-            landing weight on its vertical row, :class:`~pinwalk.multibody.wbc.WbcParams`
-            ``swing_z_priority``) from this long before the planned landing time T_i on [s].
+            landing weights on its vertical and horizontal rows,
+            :class:`~pinwalk.multibody.wbc.WbcParams` ``swing_z_priority``,
+            ``swing_x_priority``) from this long before the planned landing time T_i on [s].
     """
 
     ds_s: float = 0.05
