@@ -176,11 +176,12 @@ def _add_sim(p, both: bool = False, params: bool = False) -> None:
 
 
 def _add_armature(p) -> None:
-    """The ``--armature`` switch: the robot model with its actuators' rotor inertia."""
-    p.add_argument("--armature", action="store_true",
+    """The ``--armature`` / ``--no-armature`` switch: the robot model with (default) or
+    without its actuators' rotor inertia."""
+    p.add_argument("--armature", action=argparse.BooleanOptionalAction, default=None,
                    help="robot model with the leg actuators' reflected rotor inertia (Talos's, "
-                        "talos.srdf: 0.1 kg m^2 per joint; default off: the URDF's rigid "
-                        "bodies alone)")
+                        "talos.srdf: 0.1 kg m^2 per joint; default on for --plant robot); "
+                        "--no-armature: the URDF's rigid bodies alone")
 
 
 def _add_compare(sub) -> None:

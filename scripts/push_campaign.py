@@ -14,6 +14,7 @@ Usage: ``python scripts/push_campaign.py --n 300 --seed 0 [--json] [--out DIR]``
 
 from __future__ import annotations
 
+import argparse
 import sys
 
 from pinwalk import (
@@ -44,9 +45,10 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
     ap.add_argument("--robot", default="seven_link",
                     help="robot of the catalogue (default seven_link)")
-    ap.add_argument("--armature", action="store_true",
+    ap.add_argument("--armature", action=argparse.BooleanOptionalAction, default=True,
                     help="robot model with the leg actuators' reflected rotor inertia "
-                         "(talos.srdf: 0.1 kg m^2 per joint; default off)")
+                         "(talos.srdf: 0.1 kg m^2 per joint; default on); --no-armature: "
+                         "the rigid-body robot")
     ap.add_argument("--q-tol", dest="q_tol", type=float, default=1e-3,
                     help="a tick counts outside a position limit beyond this [rad] "
                          "(default 1e-3)")

@@ -2,9 +2,9 @@
 
 A rotor of inertia I_r behind a reduction N adds I_r N² to its joint's diagonal of M; the
 seven-link robot is given Talos's leg actuators (talos.srdf ``<rotor_params>``: 1e-5 kg m²,
-100:1 -> 0.1 kg m²), Talos reads its own. The armature is a model option, off by default
-(``load_robot(..., armature=True)``, ``--armature``). Tolerances: every comparison below is
-between two double-precision evaluations of the same rigid-body quantities (entries up to
+100:1 -> 0.1 kg m²), Talos reads its own. The armature is a model option, on by default
+(``load_robot(..., armature=False)``, ``--no-armature``: the rigid-body robot). Tolerances:
+every comparison below is between two double-precision evaluations of the same rigid-body quantities (entries up to
 ~75 kg), so 1e-10 relative leaves five orders of magnitude over their ~1e-15 rounding.
 """
 
@@ -45,12 +45,16 @@ def robot(request):
     return load_robot(request.param, armature=True)
 
 
-def test_armature_is_off_by_default():
-    """The default model has no rotor inertia (the walks are tuned without it): the option
-    ``armature=True`` adds it."""
+def test_armature_is_on_by_default():
+    """The default model carries the rotor inertia of its leg actuators (0.1 kg m² on each
+    actuated joint, none on the base); ``armature=False`` is the URDF's rigid bodies alone."""
     r = load_robot()
-    np.testing.assert_array_equal(np.asarray(r.model.armature), np.zeros(r.nv))
-    np.testing.assert_array_equal(r.armature, np.zeros(6))
+    expect = np.zeros(r.nv)
+    expect[r.actuated_v] = robots.TALOS_LEG_ARMATURE_KGM2
+    np.testing.assert_array_equal(np.asarray(r.model.armature), expect)
+    np.testing.assert_array_equal(r.armature, np.full(6, robots.TALOS_LEG_ARMATURE_KGM2))
+    bare = load_robot(armature=False)
+    np.testing.assert_array_equal(np.asarray(bare.model.armature), np.zeros(bare.nv))
 
 
 def test_talos_srdf_rotor_params_are_the_constants():
@@ -155,14 +159,17 @@ def test_armature_on_a_point_mass_is_one_line(argv, capsys, tmp_path):
 
 
 def test_walk_with_armature_names_it(capsys, tmp_path):
-    """``pinwalk walk --plant robot --armature``: the plant's robot carries the armature
-    (the summary lists it per joint); without the switch the list is zeros."""
+    """``pinwalk walk --plant robot``: the plant's robot carries the armature by default and
+    with ``--armature`` (the summary lists it per joint); with ``--no-armature`` the list is
+    zeros."""
     import json
 
     from pinwalk.cli import main
 
-    for flag, expect in (([], 0.0), (["--armature"], robots.TALOS_LEG_ARMATURE_KGM2)):
-        out = tmp_path / f"run{len(flag)}"
+    arm = robots.TALOS_LEG_ARMATURE_KGM2
+    for k, (flag, expect) in enumerate((([], arm), (["--armature"], arm),
+                                        (["--no-armature"], 0.0))):
+        out = tmp_path / f"run{k}"
         assert main(["walk", "--plant", "robot", "--steps", "1", "--viz", "none", "--json",
                      "--out", str(out), *flag]) == 0
         s = json.loads(capsys.readouterr().out)["summary"]
@@ -170,14 +177,17 @@ def test_walk_with_armature_names_it(capsys, tmp_path):
 
 
 def test_sweep_and_campaign_store_armature_results_apart():
-    """A sweep or campaign with the armature is another experiment: its own file tag / header
-    (the headers without it are those written before the option existed)."""
+    """A sweep or campaign with the armature is another experiment than one without: its own
+    file tag / header (the headers without the key are the rigid-body robot's, as written
+    before the option existed); the armature is the robot's default, the point masses have
+    none."""
     from pinwalk.studies.campaign import CampaignConfig
     from pinwalk.studies.sweep import SweepConfig
 
-    off, on = SweepConfig(plant="robot"), SweepConfig(plant="robot", armature=True)
+    off, on = SweepConfig(plant="robot", armature=False), SweepConfig(plant="robot")
     assert (off.tag, on.tag) == ("robot", "robot-armature")
     assert "armature" not in off.header() and on.header()["armature"] is True
-    assert SweepConfig(plant="robot", sim="mujoco", armature=True).tag == "robot-mujoco-armature"
-    c_off, c_on = CampaignConfig(), CampaignConfig(armature=True)
+    assert SweepConfig(plant="robot", sim="mujoco").tag == "robot-mujoco-armature"
+    assert SweepConfig(plant="swm").tag == "swm" and not SweepConfig(plant="swm").armature
+    c_off, c_on = CampaignConfig(armature=False), CampaignConfig()
     assert "armature" not in c_off.header() and c_on.header()["armature"] is True

@@ -31,7 +31,9 @@ DT = 1e-3
 
 @pytest.fixture(scope="module")
 def robot():
-    return load_robot()
+    """The rigid-body robot (``armature=False``): the staged scenarios below (torques, tick
+    counts) were set on it; the default model's rotor inertia has its own tests."""
+    return load_robot(armature=False)
 
 
 def _random_states(rng, n):

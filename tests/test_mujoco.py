@@ -40,7 +40,9 @@ G = 9.8
 
 @pytest.fixture(scope="module")
 def robot():
-    return load_robot()
+    """The rigid-body robot (``armature=False``): the staged scenarios below (torques, tick
+    counts) were set on it; the default model's rotor inertia has its own tests."""
+    return load_robot(armature=False)
 
 
 @pytest.fixture(scope="module")
@@ -467,7 +469,8 @@ def test_compare_sim_both_reports_each_simulator(tmp_path, capsys):
 
 
 def test_sweep_config_sim():
-    assert SweepConfig(plant="robot", sim="mujoco").tag == "robot-mujoco"
+    assert SweepConfig(plant="robot", sim="mujoco", armature=False).tag == "robot-mujoco"
+    assert SweepConfig(plant="robot", sim="mujoco").tag == "robot-mujoco-armature"
     assert SweepConfig(plant="robot", sim="mujoco").header()["sim"] == "mujoco"
     assert "sim" not in SweepConfig().header()  # stored project results keep their header
     with pytest.raises(ParameterError, match="needs --plant robot"):

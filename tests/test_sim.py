@@ -21,7 +21,9 @@ G = 9.8  # thesis gravity, load_robot/SimParams default
 
 @pytest.fixture(scope="module")
 def robot():
-    return load_robot()
+    """The rigid-body robot (``armature=False``): the staged scenarios below (torques, tick
+    counts) were set on it; the default model's rotor inertia has its own tests."""
+    return load_robot(armature=False)
 
 
 @pytest.fixture(scope="module")

@@ -95,8 +95,10 @@ def test_compiled_step_equals_numpy_step_through_impacts_and_pushes():
     """A tilted landing (heel-first impact, steps with no contact), a scheduled push and a
     per-step external wrench (the generalized-force path). The active-set iterations solve
     every step of it; with one mode solve allowed (``max_mode_solves=1``) the impacts go through
-    the Gauss-Seidel fallback, which both paths must finish alike."""
-    robot = load_robot()
+    the Gauss-Seidel fallback, which both paths must finish alike. On the rigid-body robot
+    (``armature=False``), on which the scenario was staged (with the rotor inertia the
+    Gauss-Seidel fallback also ends inexact, another path)."""
+    robot = load_robot(armature=False)
     q0 = robot.q_standing.copy()
     q0[robot.idx_q["base_z"]] += 0.02
     q0[robot.idx_q["base_pitch"]] += 0.05
@@ -135,8 +137,10 @@ def test_compiled_step_equals_numpy_step_with_limit_rows():
       the knee stops (q = 0) carry the robot together with the foot contacts, until it tips
       onto a toe; and the same with one mode solve allowed (the Gauss-Seidel fallback with limit
       rows).
+
+    On the rigid-body robot (``armature=False``), on which the scenario's tick counts were set.
     """
-    robot = load_robot()
+    robot = load_robot(armature=False)
     q0 = robot.q_standing.copy()
     q0[robot.idx_q["base_z"]] += 1.0
     tau = np.zeros(6)

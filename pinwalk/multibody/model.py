@@ -681,7 +681,7 @@ def _set_armature(model: pin.Model, desc) -> None:
 
 
 def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str | None = None,
-               gravity_mps2: float = 9.8, description=None, armature: bool = False) -> Robot:
+               gravity_mps2: float = 9.8, description=None, armature: bool = True) -> Robot:
     """Load a planar biped with a planar floating base x -> z -> pitch.
 
     Args:
@@ -697,9 +697,10 @@ def load_robot(name_or_path: str | pathlib.Path | None = None, *, urdf_xml: str 
             registered one.
         armature: add the actuators' reflected rotor inertia
             (:meth:`~pinwalk.multibody.catalogue.RobotDescription.armature`, 0.1 kg m² per leg
-            joint for both robots) to ``model.armature``; default False: the rigid-body model
-            of the URDF alone (the controllers and the gait are tuned on it; with the
-            armature the unpushed S2 walk from the cycle loses its margin, issue 15).
+            joint for both robots) to ``model.armature``; default True: a geared leg's
+            physical model (without it the near-massless feet spin their ankles past
+            100 rad/s in stop impacts: the numerical failures of the push campaign, issue 15).
+            False: the rigid-body model of the URDF alone.
 
     Returns:
         :class:`Robot` with nq = nv = 9: base (x, z, pitch) followed by the six pitch joints,

@@ -74,7 +74,7 @@ class CampaignConfig:
         q_tol_rad: a tick counts as outside a position limit beyond this [rad], [0, 1].
         v_tol: ... and above a velocity limit by more than this fraction, [0, 10].
         armature: the robot model with its actuators' reflected rotor inertia
-            (``load_robot(..., armature=True)``); default off.
+            (``load_robot(..., armature=True)``); default on (False: the rigid-body robot).
     """
 
     seed: int = 0
@@ -89,7 +89,7 @@ class CampaignConfig:
     dt: float = 1e-3
     q_tol_rad: float = 1e-3
     v_tol: float = 0.01
-    armature: bool = False
+    armature: bool = True
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("seed", 0, 2**63 - 1), ("cases", 1, 10**6), ("steps", 2, 10000),

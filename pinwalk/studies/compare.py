@@ -104,7 +104,7 @@ class CompareConfig:
             (either simulator; None: the defaults). mujoco_params: MuJoCo's
             :class:`~pinwalk.multibody.mujoco_sim.MujocoParams` (sim "mujoco" or "both").
         armature: the robot model with its actuators' reflected rotor inertia
-            (``load_robot(..., armature=True)``); default off.
+            (``load_robot(..., armature=True)``); default on (False: the rigid-body robot).
     """
 
     stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
@@ -118,7 +118,7 @@ class CompareConfig:
     sim: str = "project"
     sim_params: SimParams | None = None
     mujoco_params: MujocoParams | None = None
-    armature: bool = False
+    armature: bool = True
 
     def __post_init__(self) -> None:
         check_choice("robot", self.robot, catalogue.robot_names())
@@ -576,7 +576,7 @@ def cmd_compare(args) -> int:
                                                        "--sim-param"),
                         mujoco_params=params_from_options(MujocoParams, args.mujoco_param,
                                                           "--mujoco-param"),
-                        armature=args.armature)
+                        armature=args.armature is not False)
     out = ensure_out_dir(args.out, args.force)  # after the checks: nothing written on bad input
     res = compare(cfg, progress=not args.json)
     if cfg.sim == "both":

@@ -136,7 +136,9 @@ class WalkSpec:
             :class:`~pinwalk.multibody.mujoco_sim.MujocoParams` (None: the defaults;
             ``--mujoco-param``).
         armature: for ``plant="robot"``, the robot model with its actuators' reflected rotor
-            inertia (``load_robot(..., armature=True)``, 0.1 kg m² per leg joint); default off.
+            inertia (``load_robot(..., armature=True)``, 0.1 kg m² per leg joint) or without
+            it (False: the URDF's rigid bodies); None (default): on for the robot, off (not
+            applicable) for the point-mass plants.
     """
 
     plant: str = "swm"
@@ -156,7 +158,11 @@ class WalkSpec:
     sim: str = "project"
     sim_params: SimParams | None = None
     mujoco_params: MujocoParams | None = None
-    armature: bool = False
+    armature: bool | None = None
+
+    def __post_init__(self) -> None:
+        if self.armature is None:  # the robot's default model has the armature
+            object.__setattr__(self, "armature", self.plant == "robot")
 
     def validate(self) -> None:
         """Check names and numbers without building anything (cheap, before any output)."""
@@ -303,7 +309,7 @@ def prepare(spec: WalkSpec, robot=None):
         plant_kw["sim"] = spec.mujoco_params or spec.sim
     if spec.plant == "robot" and spec.sim_params is not None:
         plant_kw["sim_params"] = spec.sim_params
-    if spec.plant == "robot" and (spec.robot != "seven_link" or spec.armature):
+    if spec.plant == "robot":
         robot = robot or load_robot(spec.robot, armature=spec.armature)
     if spec.plant == "robot" and spec.robot != "seven_link":
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
@@ -826,7 +832,7 @@ def run_walk(args, profile: dict | None = None) -> int:
                                                    "--sim-param"),
                     mujoco_params=params_from_options(
                         MujocoParams, getattr(args, "mujoco_param", None), "--mujoco-param"),
-                    armature=getattr(args, "armature", False))
+                    armature=getattr(args, "armature", None))
     spec.validate()  # before touching the disk
     out = _out_dir(args)
     _begin(out)

@@ -175,7 +175,8 @@ class SweepConfig:
             (:mod:`pinwalk.multibody.mujoco_sim`); MuJoCo results are stored apart
             (:attr:`tag`).
         armature: the robot model with its actuators' reflected rotor inertia
-            (``load_robot(..., armature=True)``, default off); stored apart (:attr:`tag`).
+            (``load_robot(..., armature=True)``; None, the default: on for the robot, off for
+            the point-mass plants; False: the rigid-body robot); stored apart (:attr:`tag`).
     """
 
     plant: str = "swm"
@@ -191,10 +192,12 @@ class SweepConfig:
     tol_cycle_m: float = 0.05
     engine: str = "auto"
     sim: str = "project"
-    armature: bool = False
+    armature: bool | None = None
 
     def __post_init__(self) -> None:
         check_choice("plant", self.plant, PLANTS)
+        if self.armature is None:  # the robot's default model has the armature
+            object.__setattr__(self, "armature", self.plant == "robot")
         check_choice("--sim", self.sim, SIMULATORS)
         check_robot_options(self.plant, self.sim, self.armature)
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
@@ -503,7 +506,7 @@ def simulate_swm_batch(cfg: SweepConfig, J, t0) -> dict[str, np.ndarray]:
 
 
 # -- generic engine: gait.walk per case, on Dask (pinwalk.studies.cluster) -------------------
-def _robot_model(armature: bool = False):
+def _robot_model(armature: bool = True):
     """The seven-link robot's Pinocchio model (loaded once per worker, :func:`worker_cache`),
     with the actuators' armature if asked."""
     # lazy: Pinocchio only in the processes that walk the robot
