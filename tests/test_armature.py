@@ -4,8 +4,9 @@ A rotor of inertia I_r behind a reduction N adds I_r N² to its joint's diagonal
 seven-link robot is given Talos's leg actuators (talos.srdf ``<rotor_params>``: 1e-5 kg m²,
 100:1 -> 0.1 kg m²), Talos reads its own. The armature is a model option, on by default
 (``load_robot(..., armature=False)``, ``--no-armature``: the rigid-body robot). Tolerances:
-every comparison below is between two double-precision evaluations of the same rigid-body quantities (entries up to
-~75 kg), so 1e-10 relative leaves five orders of magnitude over their ~1e-15 rounding.
+every comparison below is between two double-precision evaluations of the same rigid-body
+quantities (entries up to ~75 kg), so 1e-10 relative leaves five orders of magnitude over
+their ~1e-15 rounding.
 """
 
 from __future__ import annotations
