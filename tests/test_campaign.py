@@ -177,6 +177,6 @@ def test_rerun_command_gives_pinwalk_walk_the_case_exactly():
     assert (a.plant, a.robot, a.stabilizer, a.steps, a.dt) == ("robot", cfg.robot,
                                                                c.stabilizer, cfg.steps, cfg.dt)
     assert (a.push, a.push_step, a.push_t) == (c.push_ratio, c.push_step, c.push_t_s)  # exact
-    assert not a.armature
-    arm = CampaignConfig(seed=5, cases=10, armature=True)
-    assert build_parser().parse_args(rerun_command(row, arm).split()[1:]).armature
+    assert a.armature in (None, True)                  # the walk's default: with armature
+    rigid = CampaignConfig(seed=5, cases=10, armature=False)
+    assert build_parser().parse_args(rerun_command(row, rigid).split()[1:]).armature is False

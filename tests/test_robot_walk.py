@@ -11,7 +11,7 @@ from limits import assert_within_joint_limits
 
 from pinwalk.gait import resume, walk
 from pinwalk.lipm.step import step_map
-from pinwalk.multibody.model import load_robot
+from pinwalk.multibody.model import CONTACT_POINTS, load_robot
 from pinwalk.multibody.wbc import WbcParams
 from pinwalk.params import PushSpec
 from pinwalk.plants.base import InitialState
@@ -45,6 +45,41 @@ def test_each_stabilizer_walks_20_steps_from_standing(name):
     assert_within_joint_limits(r.signals, plant.robot)
 
 
+def touchdown_sole_speeds(res, robot):
+    """Per touchdown, the landing sole's horizontal velocity [m/s] in the tick before its
+    first contact force (the state the impact starts from)."""
+    s = res.signals
+    step, sl, f = s["step"], s["stance_left"], s["contact_forces"]
+    out = []
+    for k in (np.flatnonzero(np.diff(step)) + 1).tolist():
+        side = "right" if sl[k - 1] else "left"
+        pts = [CONTACT_POINTS.index(f"{side}_heel"), CONTACT_POINTS.index(f"{side}_toe")]
+        lo = max(k - 200, 1)
+        hit = np.flatnonzero(f[lo: k + 1, pts, 1].sum(1) > 0.0)
+        j = lo + int(hit[0]) - 1
+        out.append(float(robot.foot_velocities(s["robot_q"][j], s["robot_v"][j])[side][0]))
+    return np.array(out)
+
+
+@pytest.mark.slow
+def test_landing_foot_meets_the_ground_at_rest_along_it():
+    """The landing weight on the swing foot's horizontal row (``WbcParams.swing_x_priority``):
+    the QP no longer uses a landing leg as a horizontal reaction mass, so the sole lands nearer
+    rest along the ground. S2 from standing, 14 steps, on the robot with its rotor armature
+    (whose landing foot is heavy along the ground): the largest touchdown speed drops by at
+    least a quarter against the controller without the priority (measured 0.54 against
+    1.03 m/s, the RMS over the 13 touchdowns 0.33 against 0.59 m/s; before the hip's support
+    braking went from 20 to 25 rad/s², 0.37 against 1.01 m/s)."""
+    robot = load_robot(armature=True)
+    peak = {}
+    for prio in (0.0, WbcParams().swing_x_priority):
+        r = walk(RobotPlant(robot, wbc=WbcParams(swing_x_priority=prio)), make_stabilizer("s2"),
+                 STANDING, 14)
+        assert not r.fell, r.fall_reason
+        peak[prio] = float(np.max(np.abs(touchdown_sole_speeds(r, robot))))
+    assert peak[WbcParams().swing_x_priority] <= 0.75 * peak[0.0], peak
+
+
 @pytest.mark.slow
 def test_optimal_recovers_half_the_scaled_table_3_2_push():
     """Half the Table 3-2 push × (robot mass / 50 kg) in step 7; the optimal controller
@@ -72,9 +107,12 @@ def test_step_to_step_matches_the_swm():
     worst error ≤ 3 cm (issue goal), mean ≤ 1 cm in p and ≤ 1.5 cm in q. The issue's 1 cm
     mean in q was met (0.86 cm) by a controller that swung the hip at 1.5 × its 8 rad/s
     limit; honouring the limit, the swing leg lags its trajectory mid-swing, its angular
-    momentum departs further from the SWM's assumption 3 and q's mean error is 1.03 cm."""
+    momentum departs further from the SWM's assumption 3 and q's mean error is 1.03 cm.
+    On the rigid-body robot (``armature=False``): with the rotor inertia (the default model)
+    the landing foot's impact, which the SWM does not have, takes p's mean error to 1.16 cm
+    (measured; issue 15)."""
     st = make_stabilizer("s2")
-    plant = RobotPlant()
+    plant = RobotPlant(load_robot(armature=False))
     r = walk(plant, st, cycle_initial_state(st.p_c, st.q_c, st.L_c, st.omega), 20)
     assert not r.fell, r.fall_reason
     assert_within_joint_limits(r.signals, plant.robot)
