@@ -515,6 +515,8 @@ def phase_plane_figure(res: dict):
     ps = np.array(res["step_to_step"]["swm_predicted_pq"])
     fig.set_size_inches(12.0, 6.0)
     ax.set_position([0.05, 0.1, 0.42, 0.8])
+    if ax.get_legend() is not None:  # inside its panel: outside right it would cover the zoom
+        ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
     az = fig.add_axes([0.55, 0.1, 0.42, 0.8])
     az.plot(pr[:, 0], pr[:, 1], "o", color="#1f77b4", ms=6, label="robot (p_{i,0}, q_{i,0})")
     if len(ps):
