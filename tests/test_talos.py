@@ -152,10 +152,10 @@ def test_talos_walks_without_falling():
 TALOS_DIR = "example-robot-data/robots/talos_data"
 TALOS_PUSH_TOO_HARD = (
     "On Talos's slower gait (catalogue: 0.7 x the Froude-scaled step in 1.3 x the time) the "
-    "optimal controller walks the mass-scaled Table 3-2 push x 1.0 for 20 steps without falling "
-    "but does not recover it within them, with 92 ticks outside touchdowns more than 1 % above "
-    "a velocity limit (ankle up to 1.42 x); x 0.5 is recovered, with 22 such ticks (hip 1.01 x)"
-    " (measured on this tree)")
+    "optimal controller does not recover the mass-scaled Table 3-2 push x 1.0: it falls in "
+    "step 14, where from q = 1.04 m its own search finds no (T, L) within T_min, V_max and "
+    "L_max (no executable step); without the rotor inertia the same in step 13 (measured on "
+    "this tree)")
 
 
 @pytest.fixture(scope="module")
@@ -307,8 +307,8 @@ def test_full_talos_steady_walk_matches_the_swm():
 @pytest.mark.xfail(strict=True, reason=TALOS_PUSH_TOO_HARD)
 def test_full_talos_optimal_recovers_the_mass_scaled_push():
     """Table 3-2 push x (90.3 kg / 50 kg) in step 7, the optimal controller replanning
-    continuously, from standing (the seven-link push scenario): recovered. From the cycle it
-    recovers x 0.8 and falls at x 0.9 (robots/README.md)."""
+    continuously, from standing (the seven-link push scenario): recovered (robots/README.md,
+    "Left open on talos")."""
     res = _walk_talos("talos", "optimal", "standing", 20, push_ratio=1.0)
     assert not res.fell, res.fall_reason
     assert res.recovered
