@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from pinwalk.multibody import model as model_mod
-from pinwalk.multibody.model import limit_violations, load_robot
+from pinwalk.multibody.model import ACTUATED_JOINTS, limit_violations, load_robot
 from pinwalk.multibody.simulator import SimParams, Simulator
 from pinwalk.multibody.wbc import (
     N_IN_FEET,
@@ -206,6 +206,29 @@ def test_an_unreachable_swing_target_does_not_drive_a_joint_past_its_limits(robo
     monkeypatch.setattr(model_mod, "LIMIT_CHECK_ROWS", 7)
     assert limit_violations(log, robot) == lim
     assert limit_violations(free_log, robot) == free
+
+
+def test_the_speed_governors_braking_is_counted_apart_from_the_stops(robot):
+    """``limit_violations`` on a ``limit_tau`` signal: a limit torque on a joint away from its
+    stops is the speed rows' braking (counted, and apart when above the joint's effort limit);
+    one on a joint at its stop is the stop's reaction (not counted)."""
+    n = 4
+    q = np.tile(robot.q_standing, (n, 1))
+    hip, knee = (ACTUATED_JOINTS.index(j) for j in ("left_hip", "left_knee"))
+    q[3, robot.actuated_q[hip]] = robot.q_min[hip] + 1e-3  # tick 3: the hip at its stop
+    lt = np.zeros((n, 6))
+    lt[1, hip] = 0.5 * robot.tau_max[hip]
+    lt[2, hip], lt[2, knee] = -1.5 * robot.tau_max[hip], 0.2 * robot.tau_max[knee]
+    lt[3, hip] = 3.0 * robot.tau_max[hip]
+    log = {"t": 1e-3 * np.arange(n), "robot_q": q, "robot_v": np.zeros((n, robot.model.nv)),
+           "limit_tau": lt}
+    lim = limit_violations(log, robot)
+    assert lim["governor_ticks"] == 2 and lim["governor_over_effort_ticks"] == 1
+    ratio = lim["max_governor_torque_ratio"]
+    assert ratio["left_hip"] == pytest.approx(1.5) and ratio["left_knee"] == pytest.approx(0.2)
+    assert ratio["right_hip"] == 0.0
+    del log["limit_tau"]  # a log without the signal (MuJoCo's has it too): nothing counted
+    assert limit_violations(log, robot)["governor_ticks"] == 0
 
 
 def test_a_joint_held_at_its_speed_bound_keeps_its_drive_torque(robot):

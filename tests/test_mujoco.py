@@ -169,7 +169,8 @@ def test_actuator_speed_model_is_the_project_simulators(robot):
     hip = ACTUATED_JOINTS.index("left_hip")
     tau = np.zeros(6)
     tau[hip] = -200.0
-    sims = [_suspended(S, robot, position_limits=False) for S in (Simulator, MujocoSimulator)]
+    sims = [_suspended(S, robot, position_limits=False, velocity_limits=False)
+            for S in (Simulator, MujocoSimulator)]
     c = robot.actuated_v[hip]
     cut, minv, v_max = [[], []], 0.0, 0.0
     for _ in range(120):
@@ -182,8 +183,13 @@ def test_actuator_speed_model_is_the_project_simulators(robot):
     np.testing.assert_allclose(sims[1].q, sims[0].q, rtol=0, atol=1e-10)
     np.testing.assert_allclose(sims[1].v, sims[0].v, rtol=0, atol=1e-10)
     assert v_max <= robot.v_max[hip] + 200.0 * minv * sims[1].params.dt_s  # measured 8.29
-    with pytest.raises(ParameterError, match="velocity_limits = True .* no MuJoCo counterpart"):
-        MujocoSimulator(robot, SimParams(velocity_limits=True))
+    # the project simulator's speed rows (default on) have no MuJoCo counterpart: dropped,
+    # and said so by the simulator's parameters and summary; their effort cap is refused
+    mj = MujocoSimulator(robot, SimParams(velocity_limits=True))
+    assert not mj.params.velocity_limits and not simulator_summary(mj)["velocity_limits"]
+    assert Simulator(robot).params.velocity_limits
+    with pytest.raises(ParameterError, match="governor_effort_cap = True caps the project"):
+        MujocoSimulator(robot, SimParams(governor_effort_cap=True))
 
 
 # ------------------------------------------------------------------ free flight
@@ -316,7 +322,7 @@ def test_plant_takes_both_parameter_sets(robot):
     ("mujoco", SimParams(baumgarte=0.5), "SimParams.baumgarte = 0.5 is a setting of the "
                                          "project simulator's contact solver"),
     ("mujoco", SimParams(kernel="numpy"), "SimParams.kernel"),
-    ("mujoco", SimParams(velocity_limits=True), "no MuJoCo counterpart"),
+    ("mujoco", SimParams(governor_effort_cap=True), "speed rows, which MuJoCo has not"),
     (MujocoParams(mu=0.6), SimParams(mu=0.5), "friction given twice"),
     ("project", SimParams(dt_s=5e-4), "SimParams.dt_s = 0.0005 s differs from the plant's"),
     ("mujoco", SimParams(gravity_mps2=9.81), "SimParams.gravity_mps2 = 9.81"),
@@ -371,6 +377,10 @@ def test_reduced_robot_is_refused():
     (["walk", "--sim-param", "dt_s=0.0005"], "SimParams.dt_s = 0.0005 s differs"),
     (["walk", "--sim-param", "max_iterations=1.5"], "'1.5' is not a whole number"),
     (["compare", "--sim", "both", "--sim-param", "kernel=numpy"], "SimParams.kernel"),
+    (["walk", "--sim", "mujoco", "--sim-param", "velocity_limits=true"],
+     "--sim-param velocity_limits=true: the hard speed rows have no MuJoCo counterpart"),
+    (["compare", "--sim", "both", "--sim-param", "governor_effort_cap=true"],
+     "SimParams.governor_effort_cap = True caps the project simulator's speed rows"),
     (["walk", "--sim", "mujoco", "--mujoco-param", "solref=0.002,-1"],
      "MujocoParams.solref[1] (damping ratio) = -1 is outside"),
 ])

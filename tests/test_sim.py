@@ -415,7 +415,7 @@ def test_knee_stop_is_inelastic_and_never_adds_energy(robot, kernel):
 
 
 def test_speed_limit_holds_under_a_constant_torque(robot, kernel):
-    """The hard speed rows (``velocity_limits=True``, not the default): a constant -200 N m on
+    """The hard speed rows (``velocity_limits=True``, the default): a constant -200 N m on
     the suspended robot's left hip: the hip accelerates to its speed limit (8 rad/s) in ~30 ms,
     is held there until it reaches its stop (-1.9 rad), and stops there. |v| of every joint stays
     within v_max + the solver's slack (``_slack``: 3e-6 rad/s here; measured 6e-10), the limit
@@ -513,7 +513,7 @@ def test_governor_brakes_with_its_effort_and_is_overpowered_beyond_it(armature_r
 
 def test_governor_needs_the_speed_rows():
     with pytest.raises(ParameterError, match="governor_effort_cap = True needs velocity_limits"):
-        SimParams(governor_effort_cap=True)
+        SimParams(velocity_limits=False, governor_effort_cap=True)
 
 
 def test_actuator_gives_no_torque_beyond_its_rated_speed(robot, kernel):
@@ -526,7 +526,7 @@ def test_actuator_gives_no_torque_beyond_its_rated_speed(robot, kernel):
     c = robot.actuated_v[hip]
     tau = np.zeros(6)
     tau[hip] = -200.0
-    sim = _suspended(robot, kernel)
+    sim = _suspended(robot, kernel, velocity_limits=False)  # the actuator model alone
     assert not sim.params.velocity_limits and sim.params.actuator_speed_limit
     rows = _drive(sim, tau, 120)
     dt = sim.params.dt_s
@@ -597,7 +597,7 @@ def test_bad_limit_inputs(robot):
     with pytest.raises(ModelError, match=r"joint 'left_knee' has velocity limit 0 rad/s; "
                                          r"allowed: > 0"):
         Simulator(r2, params=SimParams(velocity_limits=True))
-    assert Simulator(r2).params.velocity_limits is False
+    assert Simulator(r2, params=SimParams(velocity_limits=False)).params.velocity_limits is False
 
 
 # ----------------------------------------------------------------------------- named falls

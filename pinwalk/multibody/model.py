@@ -511,7 +511,13 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
         ``impacts``, per joint by canonical name ``position_ticks_by_joint`` /
         ``velocity_ticks_by_joint`` (ticks beyond), ``max_position_excess_rad`` and
         ``max_velocity_ratio`` (the largest excess beyond the position range, ≤ 0 if never
-        reached, and the largest |v| / v_max).
+        reached, and the largest |v| / v_max). With a ``limit_tau`` signal (the simulator's
+        joint-limit torques, :attr:`~pinwalk.multibody.simulator.StepResult.limit_torques`)
+        also the speed governor's work (``SimParams.velocity_limits``): ``governor_ticks``
+        (ticks with a limit torque on a joint farther than ``2 v_max dt`` from both stops,
+        i.e. a speed row's braking), ``governor_over_effort_ticks`` (... above the joint's
+        effort limit: braking a real drive of that effort could not give by itself) and per
+        joint ``max_governor_torque_ratio`` (its largest |limit torque| / effort limit there).
     """
     # one signal at a time, its derived arrays by blocks of rows: a 2000-step walk's log has
     # 8e5 rows, whole-log temporaries (q, v, excess, ratio, forces) took ~0.3 GB at once
@@ -556,8 +562,30 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
         for k in starts:
             near_impact[k: k + width] = True
         n_impacts = int(len(starts))
+    # the speed governor (SimParams.velocity_limits): a limit torque on a joint away from its
+    # stops is the speed rows' braking (a stop row binds only within v_max dt of the stop; a
+    # joint within 2 v_max dt after the step counts as at its stop)
+    gov_ticks = gov_over = 0
+    gov_ratio = np.zeros(len(ACTUATED_JOINTS))
+    if "limit_tau" in log:
+        lt = np.asarray(log["limit_tau"])
+        qs = np.asarray(log["robot_q"])
+        dt = (float(np.median(np.diff(np.asarray(log["t"], dtype=float))))
+              if "t" in log and n > 1 else 1e-3)
+        for a in range(0, n, rows):
+            q = np.asarray(qs[a:a + rows], dtype=float)[:, robot.actuated_q]
+            free = np.minimum(q - robot.q_min, robot.q_max - q) > 2.0 * robot.v_max * dt
+            r = np.where(free, np.abs(np.asarray(lt[a:a + rows], dtype=float)), 0.0) / robot.tau_max
+            gov_ticks += int(np.sum(np.any(r > 0.0, axis=1)))
+            gov_over += int(np.sum(np.any(r > 1.0, axis=1)))
+            if len(r):
+                gov_ratio = np.maximum(gov_ratio, np.max(r, axis=0))
+        del lt, qs
     return {
         "ticks": int(n),
+        "governor_ticks": gov_ticks,
+        "governor_over_effort_ticks": gov_over,
+        "max_governor_torque_ratio": dict(zip(ACTUATED_JOINTS, gov_ratio.tolist(), strict=True)),
         "position_ticks": int(np.sum(outside)),
         "velocity_ticks": int(np.sum(fast)),
         "position_ticks_outside_impacts": int(np.sum(outside & ~near_impact)),

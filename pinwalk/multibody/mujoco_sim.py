@@ -25,8 +25,13 @@ independently), then, through ``MjSpec``:
   (``SimParams.actuator_speed_limit``): the torque command is passed through the same
   :meth:`Simulator._applied_torque` as the project simulator's (effort clipping, then no drive
   torque along the motion of a joint at or above its rated speed ``Robot.v_max``). The hard
-  speed rows of the project simulator (``SimParams.velocity_limits``) have no MuJoCo
-  counterpart: asking for them is a ParameterError;
+  speed rows of the project simulator (``SimParams.velocity_limits``, on by default there) have
+  no MuJoCo counterpart (MuJoCo has no velocity constraint): a MuJoCo simulator runs with
+  ``velocity_limits = False`` (its ``params`` and the run summary say so), so a joint that
+  gravity, the other links or an impact drive past its rated speed gets no braking beyond the
+  actuator model's; asking for the rows on the command line with ``--sim mujoco`` or ``both``
+  (``--sim-param velocity_limits=true``) is a ParameterError, and so is
+  ``governor_effort_cap = True`` (it caps those rows);
 * contact only at the four points of :data:`~pinwalk.multibody.model.CONTACT_POINTS`: a sphere
   of radius ``point_radius_m`` whose lowest point is the heel/toe point (the sole flat), against
   a ground plane z = 0; every URDF collision geometry is excluded from collisions
@@ -86,7 +91,7 @@ from pinwalk.params import SIMULATORS
 
 __all__ = ["CONES", "INTEGRATORS", "PROJECT_ONLY", "MujocoParams", "MujocoSimulator",
            "build_mujoco_model", "check_mujoco_sim_params", "check_plant_tick",
-           "check_sim_options",
+           "check_sim_param_items", "check_sim_options",
            "mujoco_available",
            "params_from_options", "simulator_name", "simulator_summary", "make_simulator",
            "SIMULATORS"]
@@ -212,7 +217,7 @@ class MujocoParams:
 
 #: the SimParams of the project simulator's contact solve and kernel, which MuJoCo does not
 #: use (its contact is :class:`MujocoParams`); velocity_limits, the hard speed rows, has no
-#: MuJoCo counterpart either
+#: MuJoCo counterpart either (a MuJoCo simulator runs with it off, module docstring)
 PROJECT_ONLY = ("contact_gap_m", "baumgarte", "regularization", "max_mode_solves",
                 "max_iterations", "tolerance", "kernel")
 
@@ -220,11 +225,13 @@ PROJECT_ONLY = ("contact_gap_m", "baumgarte", "regularization", "max_mode_solves
 def check_mujoco_sim_params(sim: SimParams, mj: MujocoParams) -> None:
     """Refuse a SimParams / MujocoParams pair MuJoCo cannot honour, with one line: a setting
     of the project's contact solver (:data:`PROJECT_ONLY`) away from its default,
-    ``velocity_limits = True``, or a friction coefficient given differently in both."""
-    if sim.velocity_limits:
-        raise ParameterError("SimParams.velocity_limits = True (hard speed rows) has no "
-                             "MuJoCo counterpart; allowed: False (the actuator speed "
-                             "model, SimParams.actuator_speed_limit, acts in both)")
+    ``governor_effort_cap = True``, or a friction coefficient given differently in both
+    (``velocity_limits``, on by default, is dropped by the MuJoCo simulator: module
+    docstring; :func:`check_sim_param_items` refuses it asked for on the command line)."""
+    if sim.governor_effort_cap:
+        raise ParameterError("SimParams.governor_effort_cap = True caps the project "
+                             "simulator's speed rows, which MuJoCo has not; allowed with sim = "
+                             "'mujoco': False")
     for name in PROJECT_ONLY:
         v, d = getattr(sim, name), getattr(_SIM_DEFAULTS, name)
         if v != d:
@@ -249,6 +256,20 @@ def check_plant_tick(sim: SimParams, dt_s: float, gravity_mps2: float | None = N
             raise ParameterError(f"SimParams.{name} = {v:g} {unit} differs from the plant's "
                                  f"{plant:g} {unit}; allowed: the plant's (or the default, "
                                  "which follows it)")
+
+
+def check_sim_param_items(sim: str, items: Sequence[str] | None) -> None:
+    """``--sim-param velocity_limits=true`` asked for with ``--sim mujoco`` or ``both``: one
+    ParameterError line (MuJoCo has no speed rows; the default, which MuJoCo drops, is not
+    refused)."""
+    if sim not in ("mujoco", "both"):
+        return
+    for item in items or ():
+        name, _, text = item.partition("=")
+        if name.strip() == "velocity_limits" and text.strip().lower() in ("true", "1", "on"):
+            raise ParameterError(f"--sim-param {item}: the hard speed rows have no MuJoCo "
+                                 f"counterpart (--sim {sim}); allowed: velocity_limits=false, "
+                                 "or --sim project")
 
 
 def check_sim_options(plant: str, sim: str, sim_params: SimParams | None,
@@ -418,6 +439,7 @@ class MujocoSimulator(Simulator):
         sp = params if params is not None else SimParams()
         mp = mj_params if mj_params is not None else MujocoParams()
         check_mujoco_sim_params(sp, mp)
+        sp = replace(sp, velocity_limits=False)  # no speed rows in MuJoCo (module docstring)
         self.mj_params = mp
         self.penetration_bound_m = sp.fall_penetration_m + mp.impact_speed_mps * mp.solref[0]
         self.mj_model = build_mujoco_model(robot, sp, mp, urdf_xml)
@@ -628,8 +650,8 @@ class MujocoSimulator(Simulator):
 
 
 #: the SimParams the MuJoCo backend uses besides dt_s, gravity and mu (its summary names them)
-_SHARED = ("clip_torques", "position_limits", "actuator_speed_limit", "fall_pelvis_height_m",
-           "fall_body_clearance_m", "fall_max_speed")
+_SHARED = ("clip_torques", "position_limits", "velocity_limits", "actuator_speed_limit",
+           "fall_pelvis_height_m", "fall_body_clearance_m", "fall_max_speed")
 
 
 def simulator_name(sim: Simulator) -> str:

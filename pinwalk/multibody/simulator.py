@@ -54,7 +54,8 @@ on a limit row, ``-lambda_n c_i`` on a normal row, and friction opposes the slip
 ``>= 0`` they never add energy (only a Baumgarte push-out, phi < 0, can; it is meant for the
 solver's slack, see :meth:`Simulator.reset`).
 
-*Velocity limits: a speed-governed actuator (the model).* ``v_max`` is the actuator's rated
+*Velocity limits: a speed-governed actuator (the model; ``SimParams.velocity_limits``, on by
+default).* ``v_max`` is the actuator's rated
 speed and the row ``s v_c+ >= -v_max`` is the drive's behaviour at it: it delivers no torque
 that would turn the joint faster (the commanded torque beyond what holds the speed is not
 delivered), and brakes when gravity, the other links or an impact would spin it faster - the
@@ -299,11 +300,15 @@ class SimParams:
         position_limits: the joints' URDF position limits are unilateral rows of the step's NCP
             (hard stops; module docstring); False: joints move freely (the old behaviour).
         velocity_limits: the joints' URDF velocity limits are hard rows of the NCP (an ideal
-            speed governor whose braking is not capped by the effort limit, module docstring);
-            off by default: at a touchdown the impact itself drives joints past their rated
-            speed, and a hard row then brakes them with unbounded torque, which no actuator can
-            (measured: S2 from a +0.1 m/s start falls in step 8 with the rows, walks 20 steps
-            without).
+            speed governor whose braking is not capped by the effort limit, module docstring;
+            default on). No joint ends a step above its rated speed; what the braking costs
+            is logged (``StepResult.limit_impulses``; the robot plant's ``limit_tau`` signal)
+            and counted (:func:`pinwalk.multibody.model.limit_violations`: ticks it brakes,
+            ticks its braking exceeds the joint's effort limit). False: the actuator model alone
+            (``actuator_speed_limit``), under which an impact or a falling robot's links drive
+            joints past their rated speed (measured on the 300-case push campaign with rotor
+            inertia: 23,270 ticks above 1.01 v_max, 260 of them in recovered walks). MuJoCo has
+            no counterpart (:mod:`pinwalk.multibody.mujoco_sim` runs with it off).
         governor_effort_cap: with ``velocity_limits``, the speed rows are the actuator's speed
             governor *capped by its effort* (module docstring, "Velocity limits"): the braking
             impulse of a row held by the speed bound is at most what the drive has left,
@@ -338,7 +343,7 @@ class SimParams:
     tolerance: float = 1e-10
     clip_torques: bool = True
     position_limits: bool = True
-    velocity_limits: bool = False
+    velocity_limits: bool = True
     governor_effort_cap: bool = False
     actuator_speed_limit: bool = True
     fall_pelvis_height_m: float = 0.45

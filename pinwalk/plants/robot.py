@@ -498,13 +498,14 @@ class RobotPlant(Plant):
             return Measurement(x, xd, math.nan, y, yd, H, -float(self.sim.q[2]), math.nan, {})
         res, out = self._last_res, self._last_out
         if out is None:  # no tick yet: no controller output, no contact forces
-            cop, f, tau = math.nan, np.zeros((4, 2)), np.zeros(6)
+            cop, f, tau, lim_tau = math.nan, np.zeros((4, 2)), np.zeros(6), np.zeros(6)
             hdot_achieved = np.full(3, math.nan)
             status, iterations, solve_us, build_us, pin_us, fallback = -1, 0, 0.0, 0.0, 0.0, False
         else:
             # no copies: the simulator replaces sim.q / sim.v every step, and the step result,
             # the controller output, _hdot_ref and the swing task's arrays are new every tick
             cop, f, tau, hdot_achieved = res.cop_x, res.forces, out.tau, out.hdot_achieved
+            lim_tau = res.limit_torques
             status, iterations = QP_STATUS_CODES.get(out.status, 99), out.iterations
             solve_us, build_us, pin_us = (out.solve_time_us, out.build_time_us,
                                           out.pinocchio_time_us)
@@ -512,6 +513,7 @@ class RobotPlant(Plant):
         q = self.sim.q
         extra = {
             "robot_q": q, "robot_v": self.sim.v, "tau": tau, "contact_forces": f,
+            "limit_tau": lim_tau,
             "hdot_ref": self._hdot_ref, "hdot_achieved": hdot_achieved,
             "qp_status": status, "qp_iterations": iterations, "qp_solve_us": solve_us,
             "qp_build_us": build_us, "qp_pinocchio_us": pin_us, "sim_step_us": self._sim_us,

@@ -15,6 +15,9 @@ limits (``Robot.q_min``, ``q_max``, ``v_max``; DESIGN §1.2):
   ``v_tol`` (a fraction) above its velocity limit, per joint, and the worst excess; those
   within 20 ms after a touchdown impact also apart (an inelastic impact changes the joint
   velocities within one step; :func:`pinwalk.multibody.model.limit_violations`);
+* the speed governor's work (the simulator's speed rows, ``SimParams.velocity_limits``):
+  ticks it brakes a joint, ticks its braking exceeds the joint's effort limit (what a real
+  drive of that effort could not give alone) and the largest braking / effort ratio;
 * QP fallback ticks by solver status (the ``qp_status`` / ``qp_fallback`` signals of
   :class:`~pinwalk.plants.robot.RobotPlant`);
 * the outcome: recovered, not recovered, fell — with the fall's cause — or a numerical
@@ -52,7 +55,9 @@ from pinwalk.studies.sweep import NUMERICAL_FAILURE, fall_kind
 __all__ = ["CampaignConfig", "CaseDraw", "campaign_cases", "check_walk", "fall_kind",
            "rerun_command", "run_campaign", "report", "GOALS", "PHYSICAL_FALLS", "FORMAT_VERSION"]
 
-FORMAT_VERSION = 2   # 2: limit ticks near touchdown impacts; falls named as the simulator's
+#: 3: the speed governor's work (the hard speed rows, on by default); 2: limit ticks near
+#: touchdown impacts; falls named as the simulator's
+FORMAT_VERSION = 3
 #: fall kinds with a physical cause (a body on the ground, the pelvis low: the simulator's
 #: ``FALL_KINDS``, DESIGN §1.2); the others (diverged, stalled, ...) are not physical causes
 PHYSICAL_FALLS = FALL_KINDS
@@ -184,6 +189,9 @@ def check_walk(res, robot, q_tol_rad: float = 1e-3, v_tol: float = 0.01,
         "v_limit_ticks_by_joint": {j: n for j, n in lim["velocity_ticks_by_joint"].items() if n},
         "q_excess_max_rad": worst(lim["max_position_excess_rad"], 0.0),
         "v_ratio_max": worst(lim["max_velocity_ratio"], 0.0),
+        "governor_ticks": lim.get("governor_ticks", 0),
+        "governor_over_effort_ticks": lim.get("governor_over_effort_ticks", 0),
+        "governor_torque_ratio_max": worst(lim.get("max_governor_torque_ratio", {}), 0.0),
         "qp_fallbacks": {_STATUS_NAME.get(int(c), "other"): int(n)
                          for c, n in zip(codes, counts, strict=True)},
     }
@@ -265,9 +273,10 @@ GOALS = {"cases": ">= 300", "q_limit_ticks": "0", "v_limit_ticks": "0",
 def report(rows: list[dict], cfg: CampaignConfig) -> dict:
     """Totals of a campaign's rows: outcomes (per stabilizer too), falls by cause, numerical
     failures, limit ticks (those within :data:`IMPACT_WINDOW_S` after a touchdown apart too;
-    cases with any; per outcome: a falling robot's joints are driven past their rated speed by
-    gravity and the ground, which no actuator model can prevent), QP fallbacks by status, wall and CPU time per
-    case, and :data:`GOALS` met or not."""
+    cases with any; per outcome: without the simulator's speed rows a falling robot's joints
+    are driven past their rated speed by gravity and the ground), the speed governor's work
+    (ticks, ticks above the effort limit, per outcome too), QP fallbacks by status, wall and
+    CPU time per case, and :data:`GOALS` met or not."""
     def total(key):
         return int(sum(r[key] for r in rows))
 
@@ -301,13 +310,26 @@ def report(rows: list[dict], cfg: CampaignConfig) -> dict:
         "v_limit_ticks_by_joint": add(r["v_limit_ticks_by_joint"] for r in rows),
         "q_excess_max_rad": max((r["q_excess_max_rad"] for r in rows), default=0.0),
         "v_ratio_max": max((r["v_ratio_max"] for r in rows), default=0.0),
+        "governor_ticks": sum(r.get("governor_ticks", 0) for r in rows),
+        "governor_over_effort_ticks": sum(r.get("governor_over_effort_ticks", 0) for r in rows),
+        "cases_with_governor_over_effort": sum(1 for r in rows
+                                               if r.get("governor_over_effort_ticks", 0)),
+        "governor_torque_ratio_max": max((r.get("governor_torque_ratio_max", 0.0) for r in rows),
+                                         default=0.0),
         "limit_ticks_by_outcome": {
             o: {"cases": n,
                 "q_limit_ticks": sum(r["q_limit_ticks"] for r in rows if r["outcome"] == o),
                 "v_limit_ticks": sum(r["v_limit_ticks"] for r in rows if r["outcome"] == o),
                 "v_limit_ticks_outside_impacts": sum(
                     r["v_limit_ticks"] - r["v_limit_ticks_near_impact"]
-                    for r in rows if r["outcome"] == o)}
+                    for r in rows if r["outcome"] == o),
+                "governor_ticks": sum(r.get("governor_ticks", 0) for r in rows
+                                      if r["outcome"] == o),
+                "governor_over_effort_ticks": sum(r.get("governor_over_effort_ticks", 0)
+                                                  for r in rows if r["outcome"] == o),
+                "governor_torque_ratio_max": max((r.get("governor_torque_ratio_max", 0.0)
+                                                  for r in rows if r["outcome"] == o),
+                                                 default=0.0)}
             for o, n in outcomes.items()},
         "qp_fallbacks_by_status": add(r["qp_fallbacks"] for r in rows),
         "wall_s_per_case": {"mean": float(walk_s.mean()) if rows else None,

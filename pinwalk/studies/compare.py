@@ -49,6 +49,7 @@ from pinwalk.multibody.model import limit_violations, load_robot
 from pinwalk.multibody.mujoco_sim import (
     MujocoParams,
     check_sim_options,
+    check_sim_param_items,
     params_from_options,
     simulator_summary,
 )
@@ -572,6 +573,7 @@ def cmd_compare(args) -> int:
     names = tuple(s.strip() for s in args.stabilizer.split(",") if s.strip())
     if not names:
         raise ParameterError("--stabilizer is empty; give a comma list of stabilizer names")
+    check_sim_param_items(args.sim, args.sim_param)
     cfg = CompareConfig(stabilizers=names, n_steps=args.steps, perturb_xd=args.perturb_xd,
                         push=args.push, robot=args.robot, sim=args.sim,
                         sim_params=params_from_options(SimParams, args.sim_param,

@@ -53,6 +53,7 @@ from pinwalk.multibody.mujoco_sim import (
     MujocoParams,
     check_plant_tick,
     check_sim_options,
+    check_sim_param_items,
     params_from_options,
     simulator_name,
     simulator_summary,
@@ -880,6 +881,7 @@ def run_walk(args, profile: dict | None = None) -> int:
     t0 = time.perf_counter()
     walker, limits = walker_limits(args)
     check_viz(args.viz, args.realtime_factor, args.fps, args.zmq_url)
+    check_sim_param_items(getattr(args, "sim", "project"), getattr(args, "sim_param", None))
     spec = WalkSpec(plant=args.plant, stabilizer=args.stabilizer, steps=args.steps, x0=args.x0,
                     xd0=args.xd0, push_ratio=args.push, push_step=args.push_step,
                     push_t_s=args.push_t, replan=args.replan, dt=args.dt, walker=walker,
