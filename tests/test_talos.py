@@ -153,7 +153,7 @@ TALOS_DIR = "example-robot-data/robots/talos_data"
 TALOS_PUSH_TOO_HARD = (
     "On Talos's slower gait (catalogue: 0.7 x the Froude-scaled step in 1.3 x the time) the "
     "optimal controller does not recover the mass-scaled Table 3-2 push x 1.0: it falls in "
-    "step 14, where from q = 1.04 m its own search finds no (T, L) within T_min, V_max and "
+    "step 14, where from q = 1.07 m its own search finds no (T, L) within T_min, V_max and "
     "L_max (no executable step); without the rotor inertia the same in step 13 (measured on "
     "this tree)")
 
