@@ -167,8 +167,9 @@ def _add_sim(p, both: bool = False, params: bool = False) -> None:
                    help="a SimParams field of the robot's simulator, either one (repeat): "
                         "e.g. position_limits=false, fall_pelvis_height_m=0.4, mu=0.7; with "
                         "MuJoCo the project solver's own settings (contact_gap_m, baumgarte, "
-                        "regularization, max_mode_solves, max_iterations, tolerance, kernel) "
-                        "and velocity_limits=true are refused")
+                        "regularization, max_mode_solves, max_iterations, tolerance, kernel), "
+                        "velocity_limits=true and governor_effort_cap=true are refused (MuJoCo "
+                        "runs without the speed rows)")
     p.add_argument("--mujoco-param", dest="mujoco_param", action="append",
                    metavar="NAME=VALUE",
                    help="a MujocoParams field (repeat; --sim mujoco or both): e.g. "
