@@ -355,6 +355,13 @@ class WalkLog:
         return self._sig("tau")
 
     @property
+    def limit_torques(self) -> np.ndarray:
+        """(n, 6) net torque of the simulator's joint-limit rows on each joint [N·m] (mean over
+        the tick; + toward +q), :attr:`joint_names` order: a stop's reaction, or the speed
+        governor's braking (``SimParams.velocity_limits``); zero in the first row."""
+        return self._sig("limit_tau")
+
+    @property
     def contact_forces(self) -> ContactForces:
         """(n, 4, 2) contact forces per heel/toe point and axis [N]: :class:`ContactForces`."""
         return ContactForces(self._sig("contact_forces"))

@@ -160,7 +160,8 @@ def test_robot_signal_shapes(robot_walk):
     shapes = {"t_s": (n,), "com": (n, 2), "com_velocity": (n, 2), "cop_x": (n,),
               "angular_momentum": (n,), "torques": (n, 6), "configuration": (n, 9),
               "velocity": (n, 9), "momentum_rate_ref": (n, 3), "momentum_rate": (n, 3),
-              "qp_status": (n,), "qp_fallback": (n,), "stance_left": (n,)}
+              "qp_status": (n,), "qp_fallback": (n,), "stance_left": (n,),
+              "limit_torques": (n, 6)}
     for name, shape in shapes.items():
         assert getattr(log, name).shape == shape, name
     f = log.contact_forces
