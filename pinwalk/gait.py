@@ -104,7 +104,11 @@ class StepRecord:
     info: dict = field(default_factory=dict)
     complete: bool = False
     optimal_fallback: bool = False  # a plan of this step came from the optimal's safe fallback
-    degenerate_plan: bool = False   # the stabilizer had no executable plan (the walk fell)
+    degenerate_plan: bool = False   # the stabilizer had no executable plan
+    #: ... and the plant walked it anyway: a plant with legs (``Plant.step_limits``) executes
+    #: it as its legs can (projected onto their limits) and its physics decides; a point mass,
+    #: which would walk any plan, refuses it and the walk ends as a fall
+    degenerate_executed: bool = False
     #: the motion constraints this step broke with the plant's own numbers (``Plant.
     #: step_limits``, a robot's reach and swing speed): "D1", "D2", "V_swing"; flags only
     robot_limits: list = field(default_factory=list)
@@ -313,9 +317,12 @@ class WalkResult:
             "optimal_fallbacks": sum(s.optimal_fallback for s in self.steps),
             # executed plans that broke T_min(L), V_max or L_max (:func:`unexecutable`),
             # checked for the stabilizers that claim to respect the limits; a plan a
-            # stabilizer itself flags is refused, and the walk falls
+            # stabilizer itself flags is refused by a point mass, and the walk falls, and
+            # walked by a plant with legs as they can (StepRecord.degenerate_executed)
             "degenerate_plans": sum(s.info.get("degenerate_plans", 0) for s in self.steps),
-            "degenerate_plans_refused": sum(s.degenerate_plan for s in self.steps),
+            "degenerate_plans_refused": sum(s.degenerate_plan and not s.degenerate_executed
+                                            for s in self.steps),
+            "degenerate_plans_executed": sum(s.degenerate_executed for s in self.steps),
             # steps whose plan was projected onto the plant's step limits (the asked plan
             # broke them: StepRecord.projected, steps.json L_asked/T_asked)
             "projected_steps": sum(bool(s.projected) for s in self.steps),
@@ -324,7 +331,7 @@ class WalkResult:
     def step_table(self) -> list[dict]:
         keys = ("i", "z_i", "p0", "q0", "L", "T", "V_avg", "D1", "D2", "V_swing", "p_star",
                 "alpha", "saturated", "feasible", "violations", "optimal_fallback",
-                "degenerate_plan", "robot_limits", "projected", "xdT")
+                "degenerate_plan", "degenerate_executed", "robot_limits", "projected", "xdT")
         return [{k: getattr(s, k) for k in keys} for s in self.steps]
 
 
@@ -564,8 +571,9 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
     def executed(d: StepDecision) -> bool:
         """Count the flags of a decision about to be executed for the first time in this step
         (a held decision counts once, a continuously re-made one once per tick); False for a
-        plan its stabilizer flags degenerate, which is never executed: no step the legs can
-        make exists, and the walk ends as a fall. For a stabilizer that claims to respect the
+        plan its stabilizer flags degenerate (no step within T_min(L), V_max and L_max
+        exists): a point mass refuses it, and the walk ends as a fall; a plant with legs walks
+        it as they can, and its physics decides. For a stabilizer that claims to respect the
         limits, every executed plan is checked here as well (:func:`unexecutable`)."""
         info = d.info
         if info.get("degenerate"):
@@ -678,10 +686,14 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
             if d is not last_d:
                 last_d = d
                 if (d.info or checks_plans) and not executed(d):
-                    fall_reason = (f"no executable step: from (p, q) = ({d.p0:.3g}, "
-                                   f"{d.q0:.3g}) m the stabilizer found no (T, L) within "
-                                   f"T_min(L), V_max and L_max")
-                    break
+                    if legs is None:  # a point mass would walk it: refused, a fall
+                        fall_reason = (f"no executable step: from (p, q) = ({d.p0:.3g}, "
+                                       f"{d.q0:.3g}) m the stabilizer found no (T, L) within "
+                                       f"T_min(L), V_max and L_max")
+                        break
+                    # legs: the plan is walked as they can (projected onto their limits,
+                    # StepFeasibility), and the fall, if it comes, is physical
+                    rec.degenerate_executed = True
             wrench = push_tick(h)
             plant.advance(z_i + plan.dz, z_i, t_i, h, wrench, plan)
             t_i += h

@@ -295,10 +295,11 @@ def test_safe_plan_is_the_best_hard_feasible_grid_point():
     assert c.lowest_next_q(p0, q0, L_prev) > q0   # beyond once-per-step recovery
 
 
-def test_a_degenerate_plan_is_never_walked():
+def test_a_degenerate_plan_is_never_walked_by_a_point_mass():
     """From a state where no (T, L) is executable (the body at ~5 m/s ahead of a short last
     step: V̄_swing ≤ V_max needs the foot faster than T ≥ T_min(L) allows), the controller flags
-    its plan degenerate and the walking loop ends the walk as a fall instead of walking it."""
+    its plan degenerate and the walking loop ends the walk as a fall instead of letting the
+    point mass, which has no legs to fail, walk it."""
     from pinwalk.gait import walk
     from pinwalk.plants.base import InitialState
     from pinwalk.plants.swm import SwmPlant
@@ -314,3 +315,33 @@ def test_a_degenerate_plan_is_never_walked():
     s = r.summary()
     assert s["degenerate_plans"] == 0 and s["degenerate_plans_refused"] == 1
     assert r.steps[0].degenerate_plan
+
+
+@pytest.mark.slow
+def test_a_robot_walks_a_degenerate_plan_and_falls_physically():
+    """The same kind of state on the seven-link robot (CoM over the stance foot at 5 m/s, q =
+    1.6 m, a 0.1 m last step): the controller's plan is degenerate, and the robot, whose legs
+    and contacts decide what the plan becomes, walks it — and falls by a physical cause (a body
+    on the ground or the pelvis low), not by a verdict of the walking loop; its joints stay
+    within their limits throughout."""
+    from limits import assert_within_joint_limits
+
+    from pinwalk.gait import walk
+    from pinwalk.multibody.model import load_robot
+    from pinwalk.multibody.simulator import FALL_KINDS
+    from pinwalk.plants.base import InitialState
+    from pinwalk.plants.robot import RobotPlant
+    from pinwalk.studies.sweep import fall_kind
+
+    p0, q0, L_prev = -1.6, 1.6, 0.1
+    c = OptimalStabilityController()
+    assert c.decide(p0, q0, L_prev).info["degenerate"]
+    init = InitialState(x0=0.0, xd0=0.5 * c.omega * (q0 - p0), z_swing=-L_prev, z_stance=0.0)
+    plant = RobotPlant(load_robot("seven_link"))
+    r = walk(plant, OptimalStabilityController(), init, 3, record_signals=True)
+    assert r.fell and fall_kind(r) in FALL_KINDS, r.fall_reason
+    assert "no executable step" not in r.fall_reason
+    assert r.steps[0].degenerate_plan and r.steps[0].degenerate_executed
+    s = r.summary()
+    assert s["degenerate_plans_executed"] >= 1 and s["degenerate_plans_refused"] == 0
+    assert_within_joint_limits(r.signals, plant.robot)

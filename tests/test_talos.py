@@ -152,10 +152,10 @@ def test_talos_walks_without_falling():
 TALOS_DIR = "example-robot-data/robots/talos_data"
 TALOS_PUSH_TOO_HARD = (
     "On Talos's slower gait (catalogue: 0.7 x the Froude-scaled step in 1.3 x the time) the "
-    "optimal controller does not recover the mass-scaled Table 3-2 push x 1.0: it falls in "
-    "step 14, where from q = 1.07 m its own search finds no (T, L) within T_min, V_max and "
-    "L_max (no executable step); without the rotor inertia the same in step 13 (measured on "
-    "this tree)")
+    "optimal controller does not recover the mass-scaled Table 3-2 push x 1.0: from q = 1.07 m "
+    "in step 14 its own search finds no (T, L) within T_min, V_max and L_max, the robot walks "
+    "that plan as its legs can and falls (pelvis low) in the same step; without the rotor "
+    "inertia it falls in step 14 too (measured on this tree)")
 
 
 @pytest.fixture(scope="module")
