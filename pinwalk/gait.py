@@ -578,7 +578,12 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
         info = d.info
         if info.get("degenerate"):
             rec.degenerate_plan = True
-            return False
+            if legs is None:  # a point mass would walk it: refused, a fall
+                return False
+            # legs: the plan is walked as they can (projected onto their limits,
+            # StepFeasibility), and the fall, if it comes, is physical
+            rec.degenerate_executed = True
+            return True
         if info.get("optimal_fallback"):
             rec.optimal_fallback = True
             counts["optimal_fallback_plans"] += 1
@@ -686,14 +691,10 @@ def walk_ticks(plant: Plant, stabilizer: StepStabilizer, init: InitialState, n_s
             if d is not last_d:
                 last_d = d
                 if (d.info or checks_plans) and not executed(d):
-                    if legs is None:  # a point mass would walk it: refused, a fall
-                        fall_reason = (f"no executable step: from (p, q) = ({d.p0:.3g}, "
-                                       f"{d.q0:.3g}) m the stabilizer found no (T, L) within "
-                                       f"T_min(L), V_max and L_max")
-                        break
-                    # legs: the plan is walked as they can (projected onto their limits,
-                    # StepFeasibility), and the fall, if it comes, is physical
-                    rec.degenerate_executed = True
+                    fall_reason = (f"no executable step: from (p, q) = ({d.p0:.3g}, "
+                                   f"{d.q0:.3g}) m the stabilizer found no (T, L) within "
+                                   f"T_min(L), V_max and L_max")
+                    break
             wrench = push_tick(h)
             plant.advance(z_i + plan.dz, z_i, t_i, h, wrench, plan)
             t_i += h
