@@ -524,6 +524,14 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
     rows = LIMIT_CHECK_ROWS
     sig = np.asarray(log["robot_q"])
     n = len(sig)
+    dt = (float(np.median(np.diff(np.asarray(log["t"], dtype=float))))
+          if "t" in log and n > 1 else None)
+    # the speed governor's ticks (below) need, per joint, whether it was away from its stops:
+    # a stop row binds only within v_max dt of the stop, so a joint farther than 2 v_max dt
+    # after the step (excess < -2 v_max dt) was held, if at all, by a speed row
+    governed = "limit_tau" in log
+    free = np.zeros((n, len(ACTUATED_JOINTS)), dtype=bool) if governed else None
+    free_margin = -2.0 * robot.v_max * (dt if dt is not None else 1e-3)
     max_excess = np.full(len(ACTUATED_JOINTS), -np.inf)
     outside = np.zeros(n, dtype=bool)
     q_by_joint = np.zeros(len(ACTUATED_JOINTS), dtype=np.int64)
@@ -534,6 +542,8 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
         outside[a:a + rows] = np.any(out_q, axis=1)
         q_by_joint += out_q.sum(axis=0)
         max_excess = np.maximum(max_excess, np.max(excess, axis=0))
+        if governed:
+            free[a:a + rows] = excess < free_margin
     del sig  # (before the next signal is read)
     sig = np.asarray(log["robot_v"])
     fast = np.zeros(n, dtype=bool)
@@ -557,30 +567,24 @@ def limit_violations(log, robot: Robot, *, pos_tol_rad: float = 1e-3, vel_tol: f
             loaded[a:a + rows, 1] = fz[:, 2] + fz[:, 3] > 0.0
         del cf
         starts = np.nonzero(np.any(loaded[1:] & ~loaded[:-1], axis=1))[0] + 1
-        dt = float(np.median(np.diff(np.asarray(log["t"], dtype=float))))
         width = max(1, int(round(impact_window_s / dt)))
         for k in starts:
             near_impact[k: k + width] = True
         n_impacts = int(len(starts))
     # the speed governor (SimParams.velocity_limits): a limit torque on a joint away from its
-    # stops is the speed rows' braking (a stop row binds only within v_max dt of the stop; a
-    # joint within 2 v_max dt after the step counts as at its stop)
+    # stops (``free``, above) is the speed rows' braking
     gov_ticks = gov_over = 0
     gov_ratio = np.zeros(len(ACTUATED_JOINTS))
-    if "limit_tau" in log:
+    if governed:
         lt = np.asarray(log["limit_tau"])
-        qs = np.asarray(log["robot_q"])
-        dt = (float(np.median(np.diff(np.asarray(log["t"], dtype=float))))
-              if "t" in log and n > 1 else 1e-3)
         for a in range(0, n, rows):
-            q = np.asarray(qs[a:a + rows], dtype=float)[:, robot.actuated_q]
-            free = np.minimum(q - robot.q_min, robot.q_max - q) > 2.0 * robot.v_max * dt
-            r = np.where(free, np.abs(np.asarray(lt[a:a + rows], dtype=float)), 0.0) / robot.tau_max
+            r = np.where(free[a:a + rows], np.abs(np.asarray(lt[a:a + rows], dtype=float)),
+                         0.0) / robot.tau_max
             gov_ticks += int(np.sum(np.any(r > 0.0, axis=1)))
             gov_over += int(np.sum(np.any(r > 1.0, axis=1)))
             if len(r):
                 gov_ratio = np.maximum(gov_ratio, np.max(r, axis=0))
-        del lt, qs
+        del lt
     return {
         "ticks": int(n),
         "governor_ticks": gov_ticks,

@@ -266,7 +266,8 @@ def check_sim_param_items(sim: str, items: Sequence[str] | None) -> None:
         return
     for item in items or ():
         name, _, text = item.partition("=")
-        if name.strip() == "velocity_limits" and text.strip().lower() in ("true", "1", "on"):
+        if (name.strip() == "velocity_limits"
+                and _option_value("--sim-param", SimParams, "velocity_limits", text)):
             raise ParameterError(f"--sim-param {item}: the hard speed rows have no MuJoCo "
                                  f"counterpart (--sim {sim}); allowed: velocity_limits=false, "
                                  "or --sim project")

@@ -189,9 +189,9 @@ def check_walk(res, robot, q_tol_rad: float = 1e-3, v_tol: float = 0.01,
         "v_limit_ticks_by_joint": {j: n for j, n in lim["velocity_ticks_by_joint"].items() if n},
         "q_excess_max_rad": worst(lim["max_position_excess_rad"], 0.0),
         "v_ratio_max": worst(lim["max_velocity_ratio"], 0.0),
-        "governor_ticks": lim.get("governor_ticks", 0),
-        "governor_over_effort_ticks": lim.get("governor_over_effort_ticks", 0),
-        "governor_torque_ratio_max": worst(lim.get("max_governor_torque_ratio", {}), 0.0),
+        "governor_ticks": lim["governor_ticks"],
+        "governor_over_effort_ticks": lim["governor_over_effort_ticks"],
+        "governor_torque_ratio_max": worst(lim["max_governor_torque_ratio"], 0.0),
         "qp_fallbacks": {_STATUS_NAME.get(int(c), "other"): int(n)
                          for c, n in zip(codes, counts, strict=True)},
     }
@@ -310,11 +310,11 @@ def report(rows: list[dict], cfg: CampaignConfig) -> dict:
         "v_limit_ticks_by_joint": add(r["v_limit_ticks_by_joint"] for r in rows),
         "q_excess_max_rad": max((r["q_excess_max_rad"] for r in rows), default=0.0),
         "v_ratio_max": max((r["v_ratio_max"] for r in rows), default=0.0),
-        "governor_ticks": sum(r.get("governor_ticks", 0) for r in rows),
-        "governor_over_effort_ticks": sum(r.get("governor_over_effort_ticks", 0) for r in rows),
+        "governor_ticks": total("governor_ticks"),
+        "governor_over_effort_ticks": total("governor_over_effort_ticks"),
         "cases_with_governor_over_effort": sum(1 for r in rows
-                                               if r.get("governor_over_effort_ticks", 0)),
-        "governor_torque_ratio_max": max((r.get("governor_torque_ratio_max", 0.0) for r in rows),
+                                               if r["governor_over_effort_ticks"]),
+        "governor_torque_ratio_max": max((r["governor_torque_ratio_max"] for r in rows),
                                          default=0.0),
         "limit_ticks_by_outcome": {
             o: {"cases": n,
@@ -323,13 +323,12 @@ def report(rows: list[dict], cfg: CampaignConfig) -> dict:
                 "v_limit_ticks_outside_impacts": sum(
                     r["v_limit_ticks"] - r["v_limit_ticks_near_impact"]
                     for r in rows if r["outcome"] == o),
-                "governor_ticks": sum(r.get("governor_ticks", 0) for r in rows
+                "governor_ticks": sum(r["governor_ticks"] for r in rows
                                       if r["outcome"] == o),
-                "governor_over_effort_ticks": sum(r.get("governor_over_effort_ticks", 0)
+                "governor_over_effort_ticks": sum(r["governor_over_effort_ticks"]
                                                   for r in rows if r["outcome"] == o),
-                "governor_torque_ratio_max": max((r.get("governor_torque_ratio_max", 0.0)
-                                                  for r in rows if r["outcome"] == o),
-                                                 default=0.0)}
+                "governor_torque_ratio_max": max(r["governor_torque_ratio_max"]
+                                                 for r in rows if r["outcome"] == o)}
             for o, n in outcomes.items()},
         "qp_fallbacks_by_status": add(r["qp_fallbacks"] for r in rows),
         "wall_s_per_case": {"mean": float(walk_s.mean()) if rows else None,
