@@ -176,6 +176,18 @@ def _add_sim(p, both: bool = False, params: bool = False) -> None:
                         "solref=0.002,3, substeps=2, cone=pyramidal, impratio=1")
 
 
+def _add_controller_params(p) -> None:
+    """``--wbc-param`` and ``--plant-param``: fields of the robot's whole-body QP and gait
+    execution set over its description's."""
+    p.add_argument("--wbc-param", dest="wbc_param", action="append", metavar="NAME=VALUE",
+                   help="a WbcParams field of the robot's whole-body QP, over the robot "
+                        "description's (repeat): e.g. w_torso=3, w_ang=200, kp_swing=900")
+    p.add_argument("--plant-param", dest="plant_param", action="append", metavar="NAME=VALUE",
+                   help="a RobotPlantParams field of the robot's gait execution, over the "
+                        "robot description's (repeat): e.g. kd_angular=10, ds_s=0.05, "
+                        "landing_lead_s=0.02")
+
+
 def _add_armature(p) -> None:
     """The ``--armature`` / ``--no-armature`` switch: the robot model with (default) or
     without its actuators' rotor inertia."""
@@ -202,6 +214,7 @@ def _add_compare(sub) -> None:
                    help="comma list of stabilizers for the convergence/push comparisons "
                         f"({', '.join(STABILIZERS)}; default s2,s4,optimal)")
     _add_sim(p, both=True, params=True)
+    _add_controller_params(p)
     _add_armature(p)
     p.add_argument("--steps", type=int, default=20, help="steps per walk (default 20)")
     p.add_argument("--perturb-xd", dest="perturb_xd", type=float, default=0.10,
@@ -309,6 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stabilizer", default="s4",
                    help=f"stabilizer: {' | '.join(STABILIZERS)} (default s4)")
     _add_sim(p, params=True)
+    _add_controller_params(p)
     _add_armature(p)
     p.add_argument("--steps", type=int, default=20,
                    help="number of steps, 1..10000 (default 20)")

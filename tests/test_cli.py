@@ -124,6 +124,11 @@ def test_unknown_names_exit_2_with_the_list(args, listed, tmp_path, capsys):
     (["--push", "-1"], "push ratio --push = -1 is outside the allowed range [0, 1000]"),
     (["--steps", "5", "--push", "1", "--push-step", "9"], "beyond the run"),
     (["--steps", "abc"], "invalid int value"),
+    (["--plant", "robot", "--wbc-param", "w_torso=-1"], "w_torso = -1 is outside the allowed"),
+    (["--plant", "robot", "--wbc-param", "nope=1"], "--wbc-param 'nope=1': allowed NAME=VALUE"),
+    (["--plant", "robot", "--plant-param", "gains=1"], "not settable from the command line"),
+    (["--plant", "robot", "--plant-param", "kd_angular=x"], "'x' is not a number"),
+    (["--plant", "swm", "--wbc-param", "w_torso=3"], "--wbc-param needs --plant robot"),
 ])
 def test_invalid_numbers_exit_2_naming_the_range(args, needle, capsys):
     assert _rc(["walk", *args]) == 2
@@ -167,3 +172,28 @@ def test_walk_clock_option(tmp_path, capsys):
                  "--steps", "3", "--viz", "none", "--out", str(out), "--json"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["clock"] == "step" and s["delivered_impulse_Ns"] == [0.0, 0.0, 0.0]
+
+
+def test_controller_parameters_reach_the_robot_and_its_summary(tmp_path):
+    """``--wbc-param`` / ``--plant-param`` set fields of the robot's QP and gait execution over
+    its description's (the others keep the description's), the plant walks with them, and
+    summary.json records the parameters walked."""
+    pytest.importorskip("pinocchio")
+    from pinwalk.multibody.model import load_robot
+    from pinwalk.plants.robot import robot_plant_params, robot_wbc_params
+    from pinwalk.studies.runner import WalkSpec
+
+    spec = WalkSpec(plant="robot", stabilizer="s2", steps=1, wbc_overrides={"w_torso": 3.0},
+                    plant_overrides={"kd_angular": 10.0})
+    plant = spec.build()[0]
+    robot = load_robot("seven_link")
+    assert plant.wbc.params == robot_wbc_params(robot, w_torso=3.0)
+    assert plant.params == robot_plant_params(robot, kd_angular=10.0)
+    talos = load_robot("talos_legs", armature=True)  # a description with its own QP weights
+    assert robot_wbc_params(talos, w_torso=3.0).w_ang == talos.description.wbc["w_ang"]
+    out = tmp_path / "run"
+    assert main(["walk", "--plant", "robot", "--steps", "1", "--wbc-param", "w_torso=3",
+                 "--plant-param", "kd_angular=10", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["wbc_params"]["w_torso"] == 3.0 and s["plant_params"]["kd_angular"] == 10.0
+    assert s["wbc_params"]["w_ang"] == robot_wbc_params(robot).w_ang

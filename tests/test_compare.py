@@ -125,3 +125,25 @@ def test_push_scan_refined_in_its_last_bracket():
     while recovered(round(plain + 0.005, 9)):
         plain = round(plain + 0.005, 9)
     assert best == plain
+
+
+def test_controller_overrides_reach_the_compared_robot():
+    """``--wbc-param`` / ``--plant-param`` of ``pinwalk compare``: every robot walk of the
+    comparison (either simulator) is built with them over the description's; unknown names or
+    values out of range are refused when the configuration is made."""
+    from pinwalk.multibody.model import load_robot
+    from pinwalk.studies.compare import _gait, _robot_plant
+
+    args = build_parser().parse_args(["compare", "--wbc-param", "w_torso=3",
+                                      "--plant-param", "kd_angular=10"])
+    from pinwalk.multibody.mujoco_sim import overrides_from_options
+    from pinwalk.multibody.wbc import WbcParams
+    assert overrides_from_options(WbcParams, args.wbc_param, "--wbc-param") == {"w_torso": 3.0}
+    cfg = CompareConfig(wbc_overrides={"w_torso": 3.0}, plant_overrides={"kd_angular": 10.0})
+    robot = load_robot(cfg.robot, armature=cfg.armature)
+    plant = _robot_plant(robot, _gait(robot)["walker"], cfg, "project")
+    assert plant.wbc.params.w_torso == 3.0 and plant.params.kd_angular == 10.0
+    with pytest.raises(ParameterError, match="--wbc-param 'nope'"):
+        CompareConfig(wbc_overrides={"nope": 1.0})
+    with pytest.raises(ParameterError, match="kd_angular"):
+        CompareConfig(plant_overrides={"kd_angular": -1.0})

@@ -475,6 +475,10 @@ def test_compare_sim_both_reports_each_simulator(tmp_path, capsys):
     assert [la["landings"] for la in w["step_by_step"]["landings"]] == [2, 2]
     fl = w["sensitivity_floor"]
     assert fl["dxd0_mps"] > 0 and fl["compared_steps"] == 3 and fl["mean_abs_dT_s"] >= 0.0
+    # the per-step differences are those whose mean and max the floor reports
+    d = np.array(fl["abs_dL_by_step_m"])
+    assert len(d) == 3 and d.mean() == pytest.approx(fl["mean_abs_dL_m"], rel=1e-12, abs=1e-15)
+    assert d.max() == fl["max_abs_dL_m"]
     assert set(res["simulators"]) == {"project", "mujoco"}
 
 

@@ -93,7 +93,8 @@ __all__ = ["CONES", "INTEGRATORS", "PROJECT_ONLY", "MujocoParams", "MujocoSimula
            "build_mujoco_model", "check_mujoco_sim_params", "check_plant_tick",
            "check_sim_param_items", "check_sim_options",
            "mujoco_available",
-           "params_from_options", "simulator_name", "simulator_summary", "make_simulator",
+           "params_from_options", "overrides_from_options", "simulator_name",
+           "simulator_summary", "make_simulator",
            "SIMULATORS"]
 
 CONES = ("elliptic", "pyramidal")
@@ -718,6 +719,10 @@ def _option_value(option: str, cls, name: str, text: str):
     d = getattr(cls(), name)
     t = text.strip()
     where = f"{option} {name}={text}"
+    if d is not None and not isinstance(d, (bool, int, float, str, tuple)):
+        raise ParameterError(f"{where}: {name} ({type(d).__name__}) is not settable from the "
+                             "command line; allowed: its fields that are numbers, switches, "
+                             "words or tuples of numbers")
     try:
         if isinstance(d, bool):
             if t.lower() not in ("true", "false", "1", "0", "on", "off"):
@@ -742,12 +747,13 @@ def _option_value(option: str, cls, name: str, text: str):
         raise ParameterError(f"{where}: {text!r} is not {kind}") from None
 
 
-def params_from_options(cls, items: Sequence[str] | None, option: str):
-    """A :class:`SimParams` or :class:`MujocoParams` from command-line ``NAME=VALUE`` items
-    (None when there are none); unknown names and bad values are one-line ParameterErrors
-    (the dataclass's own range checks follow)."""
+def overrides_from_options(cls, items: Sequence[str] | None, option: str) -> dict:
+    """``{name: value}`` of the parameter dataclass ``cls`` from command-line ``NAME=VALUE``
+    items (empty when there are none): unknown names, fields that are not a number, switch,
+    word or tuple of numbers, and bad values are one-line ParameterErrors, and so is a value
+    outside its range (checked by building ``cls`` with them)."""
     if not items:
-        return None
+        return {}
     names = [f.name for f in fields(cls)]
     kw = {}
     for item in items:
@@ -757,4 +763,12 @@ def params_from_options(cls, items: Sequence[str] | None, option: str):
             raise ParameterError(f"{option} {item!r}: allowed NAME=VALUE with NAME one of "
                                  f"{', '.join(names)}")
         kw[name] = _option_value(option, cls, name, text)
-    return cls(**kw)
+    cls(**kw)  # the dataclass's own range checks
+    return kw
+
+
+def params_from_options(cls, items: Sequence[str] | None, option: str):
+    """A :class:`SimParams` or :class:`MujocoParams` from command-line ``NAME=VALUE`` items
+    (None when there are none): :func:`overrides_from_options` over the defaults."""
+    kw = overrides_from_options(cls, items, option)
+    return cls(**kw) if kw else None

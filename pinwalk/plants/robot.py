@@ -43,7 +43,8 @@ from pinwalk.multibody.wbc import FootTask, WbcParams, WbcTask, WholeBodyControl
 from pinwalk.params import WalkerParams
 from pinwalk.plants.base import ZERO_WRENCH, InitialState, Measurement, Plant, StepLimits, Wrench
 
-__all__ = ["RobotPlantParams", "RobotPlant", "QP_STATUS_CODES"]
+__all__ = ["RobotPlantParams", "RobotPlant", "QP_STATUS_CODES", "robot_plant_params",
+           "robot_wbc_params"]
 
 _OTHER = {"left": "right", "right": "left"}
 _NAN3 = np.full(3, math.nan)
@@ -108,6 +109,26 @@ class RobotPlantParams:
         check_range("swing_ramp_fraction", self.swing_ramp_fraction, 0.0, 0.5, lo_open=True,
                     hi_open=True)
         check_range("landing_lead_s", self.landing_lead_s, 0.0, 10.0, unit="s")
+        # (angular-momentum *damping*: a negative gain would drive H away from zero)
+        check_range("kd_angular", self.kd_angular, 0.0, 1e4, unit="1/s")
+        check_range("clearance_m", self.clearance_m, 0.0, 0.5, lo_open=True, unit="m")
+        check_range("v_touchdown", self.v_touchdown, -5.0, 0.0, unit="m/s")
+        check_range("start_lift_m", self.start_lift_m, 0.0, 0.5, unit="m")
+
+
+def robot_plant_params(robot, **overrides) -> RobotPlantParams:
+    """The gait-execution parameters of ``robot``: :class:`RobotPlantParams` with its catalogue
+    description's values (``robot.description.plant``; robot-specific defaults come from there,
+    never from the plant), then ``overrides`` (field name -> value)."""
+    return replace(RobotPlantParams(), **{**getattr(getattr(robot, "description", None),
+                                                    "plant", {}), **overrides})
+
+
+def robot_wbc_params(robot, **overrides) -> WbcParams:
+    """The whole-body QP parameters of ``robot``: :class:`WbcParams` with its catalogue
+    description's values (``robot.description.wbc``), then ``overrides``."""
+    return replace(WbcParams(), **{**getattr(getattr(robot, "description", None), "wbc", {}),
+                                   **overrides})
 
 
 class RobotPlant(Plant):
@@ -152,11 +173,9 @@ class RobotPlant(Plant):
         if abs(self.robot.gravity - self.walker.g) > 1e-12:
             raise ParameterError(f"walker g = {self.walker.g} m/s^2 differs from the robot "
                                  f"model's gravity {self.robot.gravity} m/s^2")
-        desc = getattr(self.robot, "description", None)
-        # robot-specific defaults come from its catalogue description, never from here
-        self.params = params or replace(RobotPlantParams(), **getattr(desc, "plant", {}))
+        self.params = params or robot_plant_params(self.robot)
         if wbc is None:
-            wbc = replace(WbcParams(), **getattr(desc, "wbc", {}))
+            wbc = robot_wbc_params(self.robot)
         self.sim = make_simulator(self.robot, sim, dt, self.walker.g, sim_params)
         self.wbc = WholeBodyController(self.robot, wbc, dt_s=dt)
         self._leg_joints, self._leg_reach = self._stance_leg_reach()

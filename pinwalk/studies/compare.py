@@ -50,18 +50,21 @@ from pinwalk.multibody.mujoco_sim import (
     MujocoParams,
     check_sim_options,
     check_sim_param_items,
+    overrides_from_options,
     params_from_options,
     simulator_summary,
 )
 from pinwalk.multibody.simulator import SimParams
+from pinwalk.multibody.wbc import WbcParams
 from pinwalk.output.files import ensure_out_dir, print_json, write_json
 from pinwalk.params import SIMULATORS, PushSpec
 from pinwalk.plants.base import InitialState
-from pinwalk.plants.robot import RobotPlant
+from pinwalk.plants.robot import RobotPlant, RobotPlantParams, robot_plant_params, robot_wbc_params
 from pinwalk.plants.swm import SwmPlant
 from pinwalk.plants.torso import TorsoWalker
 from pinwalk.stabilizers import STABILIZERS, make_stabilizer
 from pinwalk.studies.reproduce import max_push_ratio
+from pinwalk.studies.runner import check_controller_overrides
 from pinwalk.studies.scenarios import cycle_initial_state
 
 __all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking_rms",
@@ -106,6 +109,10 @@ class CompareConfig:
             :class:`~pinwalk.multibody.mujoco_sim.MujocoParams` (sim "mujoco" or "both").
         armature: the robot model with its actuators' reflected rotor inertia
             (``load_robot(..., armature=True)``); default on (False: the rigid-body robot).
+        wbc_overrides, plant_overrides: fields of the robot's
+            :class:`~pinwalk.multibody.wbc.WbcParams` and
+            :class:`~pinwalk.plants.robot.RobotPlantParams` set over its description's
+            (None: the description's; ``--wbc-param``, ``--plant-param``).
     """
 
     stabilizers: tuple[str, ...] = ("s2", "s4", "optimal")
@@ -120,9 +127,12 @@ class CompareConfig:
     sim_params: SimParams | None = None
     mujoco_params: MujocoParams | None = None
     armature: bool = True
+    wbc_overrides: dict | None = None
+    plant_overrides: dict | None = None
 
     def __post_init__(self) -> None:
         check_choice("robot", self.robot, catalogue.robot_names())
+        check_controller_overrides("robot", self.wbc_overrides, self.plant_overrides)
         check_choice("--sim", self.sim, (*SIMULATORS, "both"))
         check_sim_options("robot", self.sim, self.sim_params, self.mujoco_params)
         for s in self.stabilizers:
@@ -235,7 +245,9 @@ def _max_push(make_plant, name: str, cfg: CompareConfig, mass_kg: float,
 def _robot_plant(robot, walker, cfg: CompareConfig, sim: str) -> RobotPlant:
     """The robot plant in simulator ``sim`` with the configuration's simulator parameters."""
     return RobotPlant(robot, walker, sim=(cfg.mujoco_params or sim) if sim == "mujoco" else sim,
-                      sim_params=cfg.sim_params)
+                      sim_params=cfg.sim_params,
+                      wbc=robot_wbc_params(robot, **(cfg.wbc_overrides or {})),
+                      params=robot_plant_params(robot, **(cfg.plant_overrides or {})))
 
 
 def _gait(robot) -> dict:
@@ -310,8 +322,9 @@ def step_by_step(a: WalkResult, b: WalkResult, ds_s: float, robot=None) -> dict:
     """Two walks of the same stabilizer from the same start compared step by step: per step
     T_i [s], L_i [m], the CoM (x, z) [m] and velocity x [m/s] at the step's touchdown, the mean
     ground force (f_x, f_z) [N] in single support (``t_i >= ds_s``); the mean and max |ΔT_i|,
-    |ΔL_i| over the steps both completed, and the RMS of the tick-by-tick ground-force
-    difference in single support (ticks aligned by the time in the step). With ``robot``
+    |ΔL_i| over the steps both completed (and each one's |ΔL_i|), and the RMS of the
+    tick-by-tick ground-force difference in single support (ticks aligned by the time in the
+    step). With ``robot``
     (the walks' :class:`~pinwalk.multibody.model.Robot`) each row also has ``landing``, the
     two walks' :func:`landings` of that step, and the result their means (``landings``)."""
     def touchdown_state(res: WalkResult) -> dict[int, tuple]:
@@ -359,7 +372,10 @@ def step_by_step(a: WalkResult, b: WalkResult, ds_s: float, robot=None) -> dict:
     dT, dL = np.array(dT), np.array(dL)
     e = np.concatenate(df) if df else np.zeros((0, 2))
     extra = {"landings": [_landing_means(la), _landing_means(lb)]} if robot is not None else {}
+    # abs_dL_by_step_m: |ΔL_i| of each compared step, in order (whether a difference stays at
+    # its first size or grows from step to step, a chaotic walk, is what bounds an agreement)
     return {"steps": rows, "compared_steps": len(dT), **extra,
+            "abs_dL_by_step_m": dL.tolist(),
             "mean_abs_dT_s": float(dT.mean()) if len(dT) else math.nan,
             "max_abs_dT_s": float(dT.max()) if len(dT) else math.nan,
             "mean_abs_dL_m": float(dL.mean()) if len(dL) else math.nan,
@@ -373,7 +389,7 @@ def sim_to_sim(cfg: CompareConfig, progress: bool = False) -> dict:
     """``--sim both``: per stabilizer the same unpushed walk from the cycle in the project's
     simulator and in MuJoCo (:func:`step_by_step`, each walk's completion, fall and joint-limit
     counts), the sensitivity floor (the project's walk against its own from a start
-    :data:`SENSITIVITY_DXD_MPS` faster), and with
+    :data:`SENSITIVITY_DXD_MPS` faster; its |ΔL_i| per step in ``abs_dL_by_step_m``), and with
     ``cfg.push`` the push tolerance of each stabilizer in each simulator, scanned at
     :data:`SIM_TO_SIM_RESOLUTION` and its last bracket at :data:`SIM_TO_SIM_REFINE`, and their
     ratio MuJoCo / project (the issue's goal: >= 0.8)."""
@@ -580,7 +596,11 @@ def cmd_compare(args) -> int:
                                                        "--sim-param"),
                         mujoco_params=params_from_options(MujocoParams, args.mujoco_param,
                                                           "--mujoco-param"),
-                        armature=args.armature is not False)
+                        armature=args.armature is not False,
+                        wbc_overrides=overrides_from_options(WbcParams, args.wbc_param,
+                                                             "--wbc-param") or None,
+                        plant_overrides=overrides_from_options(
+                            RobotPlantParams, args.plant_param, "--plant-param") or None)
     out = ensure_out_dir(args.out, args.force)  # after the checks: nothing written on bad input
     res = compare(cfg, progress=not args.json)
     if cfg.sim == "both":

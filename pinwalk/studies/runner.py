@@ -39,7 +39,7 @@ import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -54,11 +54,13 @@ from pinwalk.multibody.mujoco_sim import (
     check_plant_tick,
     check_sim_options,
     check_sim_param_items,
+    overrides_from_options,
     params_from_options,
     simulator_name,
     simulator_summary,
 )
 from pinwalk.multibody.simulator import SimParams
+from pinwalk.multibody.wbc import WbcParams
 from pinwalk.output.files import (
     INCOMPLETE_MARKER,
     claim_run_dir,
@@ -71,7 +73,12 @@ from pinwalk.output.files import (
 from pinwalk.params import SIMULATORS, Cycle, Limits, PushSpec, WalkerParams, check_robot_options
 from pinwalk.plants import PLANTS, make_plant
 from pinwalk.plants.base import InitialState, Plant
-from pinwalk.plants.robot import QP_STATUS_CODES
+from pinwalk.plants.robot import (
+    QP_STATUS_CODES,
+    RobotPlantParams,
+    robot_plant_params,
+    robot_wbc_params,
+)
 from pinwalk.signals import StreamedSignals, thinned, write_npz
 from pinwalk.stabilizers import REPLAN_MODES, STABILIZERS, StepStabilizer, make_stabilizer
 from pinwalk.studies.scenarios import BENCHMARK_XD0, benchmark_initial_state, cycle_initial_state
@@ -141,6 +148,10 @@ class WalkSpec:
             inertia (``load_robot(..., armature=True)``, 0.1 kg m² per leg joint) or without
             it (False: the URDF's rigid bodies); None (default): on for the robot, off (not
             applicable) for the point-mass plants.
+        wbc_overrides, plant_overrides: for ``plant="robot"``, fields of the whole-body QP's
+            :class:`~pinwalk.multibody.wbc.WbcParams` and of the gait execution's
+            :class:`~pinwalk.plants.robot.RobotPlantParams` set over the robot description's
+            (name -> value; None: the description's; ``--wbc-param``, ``--plant-param``).
     """
 
     plant: str = "swm"
@@ -161,6 +172,8 @@ class WalkSpec:
     sim_params: SimParams | None = None
     mujoco_params: MujocoParams | None = None
     armature: bool | None = None
+    wbc_overrides: dict | None = None
+    plant_overrides: dict | None = None
 
     def __post_init__(self) -> None:
         if self.armature is None:  # the robot's default model has the armature
@@ -175,6 +188,7 @@ class WalkSpec:
         if self.sim_params is not None:
             check_plant_tick(self.sim_params, self.dt)
         check_choice("plant", self.plant, PLANTS)
+        check_controller_overrides(self.plant, self.wbc_overrides, self.plant_overrides)
         check_choice("stabilizer", self.stabilizer, STABILIZERS)
         check_choice("--clock", self.clock, CLOCK_CHOICES)
         if self.clock != "printed" and self.plant not in CLOCKED_PLANTS:
@@ -247,6 +261,9 @@ class WalkRun:
         if self.is_robot:
             s["simulator"] = simulator_summary(self.plant.sim)
             s["armature_kgm2"] = [float(a) for a in self.plant.robot.armature]
+            # the controller's parameters as walked (the robot description's, any overrides)
+            s["wbc_params"] = asdict(self.plant.wbc.params)
+            s["plant_params"] = asdict(self.plant.params)
         if self.push is not None and self.spec is not None and self.is_robot:
             s["push_scaled_by_mass"] = {"robot_mass_kg": self.plant.M,
                                         "reference_mass_kg": PUSH_REFERENCE_MASS_KG}
@@ -267,6 +284,24 @@ class WalkRun:
                                  "D_max_m": sl.D_max_m, "V_swing_max_mps": sl.V_swing_max_mps,
                                  "limiting_joint": sl.limiting_joint}
         return s
+
+
+def check_controller_overrides(plant: str, wbc: dict | None, params: dict | None) -> None:
+    """One-line ParameterError unless the whole-body QP and gait-execution overrides are for
+    the robot plant and each is a field of :class:`WbcParams` / :class:`RobotPlantParams`
+    within its range."""
+    for option, cls, kw in (("--wbc-param", WbcParams, wbc),
+                            ("--plant-param", RobotPlantParams, params)):
+        if not kw:
+            continue
+        if plant != "robot":
+            raise ParameterError(f"{option} needs --plant robot (got --plant {plant})")
+        names = [f.name for f in fields(cls)]
+        for name in kw:
+            if name not in names:
+                raise ParameterError(f"{option} {name!r}: allowed NAME one of "
+                                     f"{', '.join(names)}")
+        cls(**kw)  # its own range checks
 
 
 def default_out_dir(plant: str, stabilizer: str, sim: str = "project") -> Path:
@@ -317,6 +352,10 @@ def prepare(spec: WalkSpec, robot=None):
         walker, limits, cycle = walker_for(robot), limits_for(robot), cycle_for(robot)
     if spec.plant == "robot" and robot is not None:
         plant_kw["robot"] = robot
+    if spec.plant == "robot" and spec.wbc_overrides:
+        plant_kw["wbc"] = robot_wbc_params(robot, **spec.wbc_overrides)
+    if spec.plant == "robot" and spec.plant_overrides:
+        plant_kw["params"] = robot_plant_params(robot, **spec.plant_overrides)
     stab = make_stabilizer(spec.stabilizer, cycle=cycle, walker=walker, limits=limits,
                            replan=spec.replan_mode)
     plant = make_plant(spec.plant, walker=walker, dt=spec.dt, **plant_kw)
@@ -893,7 +932,12 @@ def run_walk(args, profile: dict | None = None) -> int:
                                                    "--sim-param"),
                     mujoco_params=params_from_options(
                         MujocoParams, getattr(args, "mujoco_param", None), "--mujoco-param"),
-                    armature=getattr(args, "armature", None))
+                    armature=getattr(args, "armature", None),
+                    wbc_overrides=overrides_from_options(
+                        WbcParams, getattr(args, "wbc_param", None), "--wbc-param") or None,
+                    plant_overrides=overrides_from_options(
+                        RobotPlantParams, getattr(args, "plant_param", None), "--plant-param")
+                    or None)
     spec.validate()  # before touching the disk
     out = _out_dir(args)
     _begin(out)
