@@ -49,6 +49,12 @@ def main(argv=None) -> int:
                     help="robot model with the leg actuators' reflected rotor inertia "
                          "(talos.srdf: 0.1 kg m^2 per joint; default on); --no-armature: "
                          "the rigid-body robot")
+    ap.add_argument("--wbc-param", dest="wbc_param", action="append", metavar="NAME=VALUE",
+                    help="a WbcParams field of the robot's whole-body QP over its "
+                         "description's, in every walk (repeat): e.g. w_torso=3")
+    ap.add_argument("--plant-param", dest="plant_param", action="append", metavar="NAME=VALUE",
+                    help="a RobotPlantParams field of its gait execution (repeat): e.g. "
+                         "kd_angular=10")
     ap.add_argument("--q-tol", dest="q_tol", type=float, default=1e-3,
                     help="a tick counts outside a position limit beyond this [rad] "
                          "(default 1e-3)")
@@ -79,13 +85,20 @@ def main(argv=None) -> int:
                              "numbers, e.g. 2:10") from None
     # lazy: the campaign loads Pinocchio; --help and bad input stay light
     from pinwalk import ClusterSpec, campaign
+    from pinwalk.multibody.mujoco_sim import overrides_from_options
+    from pinwalk.multibody.wbc import WbcParams
+    from pinwalk.plants.robot import RobotPlantParams
 
     stabs = tuple(STABILIZERS) if a.stabilizer.strip() == "all" else tuple(
         s.strip() for s in a.stabilizer.split(",") if s.strip())
     cfg = campaign.CampaignConfig(seed=a.seed, cases=a.cases, stabilizers=stabs,
                          push_ratio_max=a.push_max, push_step_min=lo, push_step_max=hi,
                          push_t_max_s=a.push_t_max, steps=a.steps, robot=a.robot,
-                         armature=a.armature, q_tol_rad=a.q_tol, v_tol=a.v_tol)
+                         armature=a.armature, q_tol_rad=a.q_tol, v_tol=a.v_tol,
+                         wbc_overrides=overrides_from_options(
+                             WbcParams, a.wbc_param, "--wbc-param") or None,
+                         plant_overrides=overrides_from_options(
+                             RobotPlantParams, a.plant_param, "--plant-param") or None)
     cluster = ClusterSpec(workers=a.workers, scheduler=a.scheduler, in_process=a.serial)
     ensure_out_dir(a.out, force=True)  # resuming into a non-empty one is the point
     rep = campaign.run_campaign(cfg, a.out, cluster=cluster, force=a.force,

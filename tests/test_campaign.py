@@ -180,3 +180,40 @@ def test_rerun_command_gives_pinwalk_walk_the_case_exactly():
     assert a.armature in (None, True)                  # the walk's default: with armature
     rigid = CampaignConfig(seed=5, cases=10, armature=False)
     assert build_parser().parse_args(rerun_command(row, rigid).split()[1:]).armature is False
+
+
+def test_controller_overrides_reach_every_walk_header_and_rerun_command(monkeypatch):
+    """``--wbc-param`` / ``--plant-param`` of the campaign: in its header (absent when not
+    given, so stored campaigns resume), in each case's walk, and in the rerun command, which
+    parses back to the same values."""
+    from pinwalk.multibody.mujoco_sim import overrides_from_options
+    from pinwalk.multibody.wbc import WbcParams
+    from pinwalk.plants.robot import RobotPlantParams
+
+    assert "wbc_overrides" not in CampaignConfig().header()
+    cfg = CampaignConfig(seed=5, cases=10, wbc_overrides={"w_torso": 3.0,
+                                                          "a_brake_swing_radps2": (1.5, 2.0, 3.0)},
+                         plant_overrides={"kd_angular": 10.0})
+    assert cfg.header()["plant_overrides"] == {"kd_angular": 10.0}
+    c = cfg.draw(7)
+    row = {"stabilizer": c.stabilizer, "push_ratio": c.push_ratio, "push_step": c.push_step,
+           "push_t_s": c.push_t_s}
+    a = build_parser().parse_args(rerun_command(row, cfg).split()[1:])
+    assert overrides_from_options(WbcParams, a.wbc_param, "--wbc-param") == cfg.wbc_overrides
+    assert overrides_from_options(RobotPlantParams, a.plant_param, "--plant-param") == \
+        cfg.plant_overrides
+    with pytest.raises(ParameterError, match="w_torso"):
+        CampaignConfig(wbc_overrides={"w_torso": -1.0})
+    # each case's walk is built from a WalkSpec that carries them (stopped before it walks)
+    import pinwalk.studies.campaign as campaign_module
+
+    seen = {}
+
+    def built(spec, robot=None):
+        seen["wbc"], seen["plant"] = spec.wbc_overrides, spec.plant_overrides
+        raise StopIteration
+
+    monkeypatch.setattr(campaign_module, "prepare", built)
+    with pytest.raises(StopIteration):
+        campaign_module.campaign_cases(cfg, [0])
+    assert seen == {"wbc": cfg.wbc_overrides, "plant": cfg.plant_overrides}

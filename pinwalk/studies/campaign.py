@@ -48,7 +48,7 @@ from pinwalk.output.files import write_json
 from pinwalk.plants.robot import QP_STATUS_CODES
 from pinwalk.stabilizers import STABILIZERS
 from pinwalk.studies.cluster import ClusterSpec, Engine, Job, worker_cache
-from pinwalk.studies.runner import WalkSpec, prepare
+from pinwalk.studies.runner import WalkSpec, check_controller_overrides, prepare
 from pinwalk.studies.store import append_rows, open_results
 from pinwalk.studies.sweep import NUMERICAL_FAILURE, fall_kind
 
@@ -80,6 +80,9 @@ class CampaignConfig:
         v_tol: ... and above a velocity limit by more than this fraction, [0, 10].
         armature: the robot model with its actuators' reflected rotor inertia
             (``load_robot(..., armature=True)``); default on (False: the rigid-body robot).
+        wbc_overrides, plant_overrides: fields of the robot's whole-body QP (``WbcParams``)
+            and gait execution (``RobotPlantParams``) set over its description's in every
+            walk (None: the description's; ``--wbc-param``, ``--plant-param``).
     """
 
     seed: int = 0
@@ -95,6 +98,8 @@ class CampaignConfig:
     q_tol_rad: float = 1e-3
     v_tol: float = 0.01
     armature: bool = True
+    wbc_overrides: dict | None = None
+    plant_overrides: dict | None = None
 
     def __post_init__(self) -> None:
         for name, lo, hi in (("seed", 0, 2**63 - 1), ("cases", 1, 10**6), ("steps", 2, 10000),
@@ -117,6 +122,7 @@ class CampaignConfig:
         check_range("dt", self.dt, 1e-4, 1e-2, unit="s")
         check_range("q_tol_rad", self.q_tol_rad, 0.0, 1.0, unit="rad")
         check_range("v_tol", self.v_tol, 0.0, 10.0)
+        check_controller_overrides("robot", self.wbc_overrides, self.plant_overrides)
 
     def header(self) -> dict:
         """What determines the rows (not ``cases``: a longer campaign extends a shorter)."""
@@ -124,6 +130,9 @@ class CampaignConfig:
         del d["cases"]
         if not self.armature:  # (headers written before the option existed stay valid)
             del d["armature"]
+        for k in ("wbc_overrides", "plant_overrides"):  # (the same: only when given)
+            if not d[k]:
+                del d[k]
         d["stabilizers"] = list(self.stabilizers)
         d["format"] = FORMAT_VERSION
         return json.loads(json.dumps(d))
@@ -208,7 +217,8 @@ def campaign_cases(cfg: CampaignConfig, indices: list[int]) -> list[dict]:
         c = cfg.draw(i)
         spec = WalkSpec(plant="robot", stabilizer=c.stabilizer, steps=cfg.steps,
                         push_ratio=c.push_ratio, push_step=c.push_step, push_t_s=c.push_t_s,
-                        dt=cfg.dt, robot=cfg.robot, armature=cfg.armature)
+                        dt=cfg.dt, robot=cfg.robot, armature=cfg.armature,
+                        wbc_overrides=cfg.wbc_overrides, plant_overrides=cfg.plant_overrides)
         plant, stab, init, push = prepare(spec, robot=robot)
         t0, c0 = time.perf_counter(), time.process_time()
         res = walk(plant, stab, init, cfg.steps, push, record_signals=True)
@@ -262,7 +272,20 @@ def rerun_command(row: dict, cfg: CampaignConfig) -> str:
     return (f"pinwalk walk --plant robot --robot {cfg.robot} --stabilizer {row['stabilizer']} "
             f"--steps {cfg.steps} --dt {cfg.dt!r} --push {row['push_ratio']!r} "
             f"--push-step {row['push_step']} --push-t {row['push_t_s']!r}"
-            + ("" if cfg.armature else " --no-armature"))
+            + ("" if cfg.armature else " --no-armature")
+            + "".join(f" {option} {name}={_option_text(value)}"
+                      for option, kw in (("--wbc-param", cfg.wbc_overrides),
+                                         ("--plant-param", cfg.plant_overrides))
+                      for name, value in (kw or {}).items()))
+
+
+def _option_text(value) -> str:
+    """``value`` as a ``NAME=VALUE`` option writes it (exact: floats by repr)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (tuple, list)):
+        return ",".join(repr(float(v)) for v in value)
+    return repr(value) if isinstance(value, float) else str(value)
 
 
 #: the campaign's goals (issue 15, item 6), checked by :func:`report`
