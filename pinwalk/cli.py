@@ -243,6 +243,7 @@ def _add_sweep(subparsers) -> None:
     p.add_argument("--stabilizer", default="s1,s2,s3,s4",
                    help=f"comma list of {', '.join(STABILIZERS)}, or all (default s1,s2,s3,s4)")
     _add_sim(p)
+    _add_controller_params(p)
     _add_armature(p)
     p.add_argument("--grid", default=str(Grid()),
                    help="IMPULSE_MIN:IMPULSE_MAX:N,T_MIN:T_MAX:M — impulses [N s] (signed, "

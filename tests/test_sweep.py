@@ -274,3 +274,34 @@ def test_walk_engine_counts_fallback_and_degenerate_plans(tmp_path):
     assert s["optimal_fallbacks"] is not None and s["degenerate_plans_refused"] is not None
     rows = [json.loads(x) for x in (tmp_path / "swm__optimal.jsonl").read_text().splitlines()[1:]]
     assert all({"optimal_fallbacks", "degenerate_plans"} <= set(r) for r in rows)
+
+
+def test_controller_overrides_of_a_robot_sweep(monkeypatch):
+    """``sweep --wbc-param / --plant-param``: the robot's walks are built with them over its
+    description's, the results are stored apart from the default ones (their own tag, the
+    overrides in the header; a default sweep's header and tag are those of before), and a
+    point-mass sweep refuses them."""
+    pytest.importorskip("pinocchio")
+    import pinwalk.studies.sweep as sweep_module
+
+    base = SweepConfig(plant="robot", stabilizer="s2", n_steps=3, push_step=1)
+    cfg = SweepConfig(plant="robot", stabilizer="s2", n_steps=3, push_step=1,
+                      wbc_overrides={"w_torso": 3.0}, plant_overrides={"kd_angular": 10.0})
+    assert base.tag == "robot-armature" and "wbc_overrides" not in base.header()
+    assert cfg.tag.startswith("robot-armature-params") and cfg.tag != base.tag
+    assert cfg.header()["wbc_overrides"] == {"w_torso": 3.0}
+    seen = {}
+
+    def walked(plant, *args, **kwargs):
+        seen["w_torso"], seen["kd_angular"] = plant.wbc.params.w_torso, plant.params.kd_angular
+        raise StopIteration
+
+    monkeypatch.setattr(sweep_module, "walk", walked)
+    with pytest.raises(StopIteration):
+        sweep_module.walk_cases(cfg, [(0, 10.0, 0.1)])
+    assert seen == {"w_torso": 3.0, "kd_angular": 10.0}
+    with pytest.raises(ParameterError, match="needs --plant robot"):
+        SweepConfig(plant="torso", wbc_overrides={"w_torso": 3.0})
+    args = build_parser().parse_args(["sweep", "--plant", "robot", "--wbc-param", "w_torso=3"])
+    assert sweep_module._controller_overrides(args) == {"wbc_overrides": {"w_torso": 3.0},
+                                                        "plant_overrides": None}

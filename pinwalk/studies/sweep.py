@@ -39,6 +39,7 @@ and ``summary.json`` (max tolerated impulse forward/backward, cases per second).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -177,6 +178,10 @@ class SweepConfig:
         armature: the robot model with its actuators' reflected rotor inertia
             (``load_robot(..., armature=True)``; None, the default: on for the robot, off for
             the point-mass plants; False: the rigid-body robot); stored apart (:attr:`tag`).
+        wbc_overrides, plant_overrides: for the robot, fields of its whole-body QP
+            (``WbcParams``) and gait execution (``RobotPlantParams``) set over its
+            description's (None: the description's; ``--wbc-param``, ``--plant-param``);
+            stored apart (:attr:`tag`).
     """
 
     plant: str = "swm"
@@ -193,9 +198,16 @@ class SweepConfig:
     engine: str = "auto"
     sim: str = "project"
     armature: bool | None = None
+    wbc_overrides: dict | None = None
+    plant_overrides: dict | None = None
 
     def __post_init__(self) -> None:
         check_choice("plant", self.plant, PLANTS)
+        if self.wbc_overrides or self.plant_overrides:
+            # lazy: the runner loads Pinocchio; a point-mass sweep never needs it
+            from pinwalk.studies.runner import check_controller_overrides
+
+            check_controller_overrides(self.plant, self.wbc_overrides, self.plant_overrides)
         if self.armature is None:  # the robot's default model has the armature
             object.__setattr__(self, "armature", self.plant == "robot")
         check_choice("--sim", self.sim, SIMULATORS)
@@ -257,7 +269,12 @@ class SweepConfig:
         """The plant's name in file names and the summary (``robot-mujoco`` in MuJoCo,
         ``robot-armature`` / ``robot-mujoco-armature`` with the armature)."""
         tag = self.plant if self.sim == "project" else f"{self.plant}-{self.sim}"
-        return f"{tag}-armature" if self.armature else tag
+        tag = f"{tag}-armature" if self.armature else tag
+        if self.wbc_overrides or self.plant_overrides:  # its own file per set of overrides
+            key = json.dumps([self.wbc_overrides or {}, self.plant_overrides or {}],
+                             sort_keys=True)
+            tag += "-params" + hashlib.sha1(key.encode()).hexdigest()[:8]
+        return tag
 
     def make_plant(self, **kwargs):
         if self.sim != "project":
@@ -276,6 +293,9 @@ class SweepConfig:
             del d["sim"]
         if not self.armature:
             del d["armature"]
+        for k in ("wbc_overrides", "plant_overrides"):  # (the same: only when given)
+            if not d[k]:
+                del d[k]
         d["grid"] = asdict(self.grid)
         d["engine"] = self.resolved_engine
         d["init_state"] = asdict(self.initial_state())
@@ -562,6 +582,11 @@ def walk_cases(cfg: SweepConfig, cases: list[tuple[int, float, float]]) -> list[
     kw = {"robot": worker_cache(("robot", "seven_link", cfg.armature),
                                 lambda: _robot_model(cfg.armature))} \
         if cfg.plant == "robot" else {}
+    if kw and (cfg.wbc_overrides or cfg.plant_overrides):
+        from pinwalk.plants.robot import robot_plant_params, robot_wbc_params  # lazy: Pinocchio
+
+        kw["wbc"] = robot_wbc_params(kw["robot"], **(cfg.wbc_overrides or {}))
+        kw["params"] = robot_plant_params(kw["robot"], **(cfg.plant_overrides or {}))
     out = []
     for i, J, t0 in cases:
         res = walk(cfg.make_plant(**kw), cfg.make_stabilizer(), init, cfg.n_steps,
@@ -1029,17 +1054,33 @@ def _parse_stabilizers(text: str) -> list[str]:
 CLI_ENGINES = ("auto", "vector", "dask", "serial")
 
 
+def _controller_overrides(args) -> dict:
+    """``--wbc-param`` / ``--plant-param`` as SweepConfig keywords (none when not given, so a
+    point-mass sweep never loads the robot's modules)."""
+    if not (getattr(args, "wbc_param", None) or getattr(args, "plant_param", None)):
+        return {}
+    from pinwalk.multibody.mujoco_sim import overrides_from_options  # lazy: Pinocchio
+    from pinwalk.multibody.wbc import WbcParams  # lazy: Pinocchio, ProxSuite
+    from pinwalk.plants.robot import RobotPlantParams  # lazy: Pinocchio
+
+    return {"wbc_overrides": overrides_from_options(WbcParams, args.wbc_param, "--wbc-param")
+            or None,
+            "plant_overrides": overrides_from_options(RobotPlantParams, args.plant_param,
+                                                      "--plant-param") or None}
+
+
 def cmd_sweep(args) -> int:
     """``pinwalk sweep``: returns the exit code; bad input raises ParameterError."""
     names = _parse_stabilizers(args.stabilizer)
     grid = Grid.parse(args.grid)
     engine = check_choice("--engine", args.engine, CLI_ENGINES)
     cfg_engine = {"dask": "walk", "serial": "walk"}.get(engine, engine)
+    overrides = _controller_overrides(args)
     for name in names:  # every parameter checked before the output directory is touched
         SweepConfig(plant=args.plant, stabilizer=name, grid=grid, n_steps=args.steps,
                     push_step=args.push_step, duration_s=args.duration, init=args.init,
                     replan=args.replan, engine=cfg_engine, sim=args.sim,
-                    armature=args.armature)
+                    armature=args.armature, **overrides)
     for opt, v, hi in (("--workers", args.workers, 1024), ("--batch", args.batch, 10**6)):
         if v is not None:
             check_int(opt, v, 1, hi)
@@ -1050,7 +1091,7 @@ def cmd_sweep(args) -> int:
                   progress=not args.json or sys.stderr.isatty(), n_steps=args.steps,
                   push_step=args.push_step, duration_s=args.duration, init=args.init,
                   replan=args.replan, engine=cfg_engine, sim=args.sim,
-                  armature=args.armature)
+                  armature=args.armature, **overrides)
     if args.json:
         print_json(table)
         return 0
