@@ -85,9 +85,6 @@ def main(argv=None) -> int:
                              "numbers, e.g. 2:10") from None
     # lazy: the campaign loads Pinocchio; --help and bad input stay light
     from pinwalk import ClusterSpec, campaign
-    from pinwalk.multibody.mujoco_sim import overrides_from_options
-    from pinwalk.multibody.wbc import WbcParams
-    from pinwalk.plants.robot import RobotPlantParams
 
     stabs = tuple(STABILIZERS) if a.stabilizer.strip() == "all" else tuple(
         s.strip() for s in a.stabilizer.split(",") if s.strip())
@@ -95,10 +92,7 @@ def main(argv=None) -> int:
                          push_ratio_max=a.push_max, push_step_min=lo, push_step_max=hi,
                          push_t_max_s=a.push_t_max, steps=a.steps, robot=a.robot,
                          armature=a.armature, q_tol_rad=a.q_tol, v_tol=a.v_tol,
-                         wbc_overrides=overrides_from_options(
-                             WbcParams, a.wbc_param, "--wbc-param") or None,
-                         plant_overrides=overrides_from_options(
-                             RobotPlantParams, a.plant_param, "--plant-param") or None)
+                         **campaign.controller_overrides(a.wbc_param, a.plant_param))
     cluster = ClusterSpec(workers=a.workers, scheduler=a.scheduler, in_process=a.serial)
     ensure_out_dir(a.out, force=True)  # resuming into a non-empty one is the point
     rep = campaign.run_campaign(cfg, a.out, cluster=cluster, force=a.force,

@@ -48,12 +48,18 @@ from pinwalk.output.files import write_json
 from pinwalk.plants.robot import QP_STATUS_CODES
 from pinwalk.stabilizers import STABILIZERS
 from pinwalk.studies.cluster import ClusterSpec, Engine, Job, worker_cache
-from pinwalk.studies.runner import WalkSpec, check_controller_overrides, prepare
+from pinwalk.studies.runner import (
+    WalkSpec,
+    check_controller_overrides,
+    controller_overrides,
+    prepare,
+)
 from pinwalk.studies.store import append_rows, open_results
 from pinwalk.studies.sweep import NUMERICAL_FAILURE, fall_kind
 
 __all__ = ["CampaignConfig", "CaseDraw", "campaign_cases", "check_walk", "fall_kind",
-           "rerun_command", "run_campaign", "report", "GOALS", "PHYSICAL_FALLS", "FORMAT_VERSION"]
+           "rerun_command", "run_campaign", "controller_overrides", "report", "GOALS",
+           "PHYSICAL_FALLS", "FORMAT_VERSION"]
 
 #: 3: the speed governor's work (the hard speed rows, on by default); 2: limit ticks near
 #: touchdown impacts; falls named as the simulator's

@@ -50,21 +50,19 @@ from pinwalk.multibody.mujoco_sim import (
     MujocoParams,
     check_sim_options,
     check_sim_param_items,
-    overrides_from_options,
     params_from_options,
     simulator_summary,
 )
 from pinwalk.multibody.simulator import SimParams
-from pinwalk.multibody.wbc import WbcParams
 from pinwalk.output.files import ensure_out_dir, print_json, write_json
 from pinwalk.params import SIMULATORS, PushSpec
 from pinwalk.plants.base import InitialState
-from pinwalk.plants.robot import RobotPlant, RobotPlantParams, robot_plant_params, robot_wbc_params
+from pinwalk.plants.robot import RobotPlant, robot_plant_params, robot_wbc_params
 from pinwalk.plants.swm import SwmPlant
 from pinwalk.plants.torso import TorsoWalker
 from pinwalk.stabilizers import STABILIZERS, make_stabilizer
 from pinwalk.studies.reproduce import max_push_ratio
-from pinwalk.studies.runner import check_controller_overrides
+from pinwalk.studies.runner import check_controller_overrides, controller_overrides
 from pinwalk.studies.scenarios import cycle_initial_state
 
 __all__ = ["CompareConfig", "compare", "step_to_step_errors", "momentum_tracking_rms",
@@ -597,10 +595,7 @@ def cmd_compare(args) -> int:
                         mujoco_params=params_from_options(MujocoParams, args.mujoco_param,
                                                           "--mujoco-param"),
                         armature=args.armature is not False,
-                        wbc_overrides=overrides_from_options(WbcParams, args.wbc_param,
-                                                             "--wbc-param") or None,
-                        plant_overrides=overrides_from_options(
-                            RobotPlantParams, args.plant_param, "--plant-param") or None)
+                        **controller_overrides(args.wbc_param, args.plant_param))
     out = ensure_out_dir(args.out, args.force)  # after the checks: nothing written on bad input
     res = compare(cfg, progress=not args.json)
     if cfg.sim == "both":

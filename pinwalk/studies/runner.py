@@ -286,6 +286,17 @@ class WalkRun:
         return s
 
 
+def controller_overrides(wbc_items, plant_items) -> dict:
+    """Command-line ``--wbc-param`` / ``--plant-param`` ``NAME=VALUE`` items as the keywords
+    ``wbc_overrides`` / ``plant_overrides`` (None where none are given) of :class:`WalkSpec`,
+    ``CompareConfig``, ``CampaignConfig`` and ``SweepConfig``; bad items are one-line
+    ParameterErrors."""
+    return {"wbc_overrides": overrides_from_options(WbcParams, wbc_items, "--wbc-param")
+            or None,
+            "plant_overrides": overrides_from_options(RobotPlantParams, plant_items,
+                                                      "--plant-param") or None}
+
+
 def check_controller_overrides(plant: str, wbc: dict | None, params: dict | None) -> None:
     """One-line ParameterError unless the whole-body QP and gait-execution overrides are for
     the robot plant and each is a field of :class:`WbcParams` / :class:`RobotPlantParams`
@@ -933,11 +944,8 @@ def run_walk(args, profile: dict | None = None) -> int:
                     mujoco_params=params_from_options(
                         MujocoParams, getattr(args, "mujoco_param", None), "--mujoco-param"),
                     armature=getattr(args, "armature", None),
-                    wbc_overrides=overrides_from_options(
-                        WbcParams, getattr(args, "wbc_param", None), "--wbc-param") or None,
-                    plant_overrides=overrides_from_options(
-                        RobotPlantParams, getattr(args, "plant_param", None), "--plant-param")
-                    or None)
+                    **controller_overrides(getattr(args, "wbc_param", None),
+                                           getattr(args, "plant_param", None)))
     spec.validate()  # before touching the disk
     out = _out_dir(args)
     _begin(out)

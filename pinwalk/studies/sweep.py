@@ -1059,14 +1059,9 @@ def _controller_overrides(args) -> dict:
     point-mass sweep never loads the robot's modules)."""
     if not (getattr(args, "wbc_param", None) or getattr(args, "plant_param", None)):
         return {}
-    from pinwalk.multibody.mujoco_sim import overrides_from_options  # lazy: Pinocchio
-    from pinwalk.multibody.wbc import WbcParams  # lazy: Pinocchio, ProxSuite
-    from pinwalk.plants.robot import RobotPlantParams  # lazy: Pinocchio
+    from pinwalk.studies.runner import controller_overrides  # lazy: Pinocchio
 
-    return {"wbc_overrides": overrides_from_options(WbcParams, args.wbc_param, "--wbc-param")
-            or None,
-            "plant_overrides": overrides_from_options(RobotPlantParams, args.plant_param,
-                                                      "--plant-param") or None}
+    return controller_overrides(args.wbc_param, args.plant_param)
 
 
 def cmd_sweep(args) -> int:
