@@ -17,6 +17,7 @@ impulse (measured 4e-14 of it).
 """
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -28,6 +29,25 @@ from pinwalk.multibody.simulator import Push, SimParams, Simulator
 
 needs_kernel = pytest.mark.skipif(sim_mod._sim_kernel is None,
                                   reason="the C extension pinwalk.multibody._sim_kernel is not built")
+
+
+#: compiled steps whose forces, limit torques and CoP came from the kernel (``derived()``)
+DERIVED_CHECKED = [0]
+
+
+def _check_derived(res) -> None:
+    """A compiled step's forces, net limit torques and CoP, as its kernel wrote them, are the
+    StepResult properties' own formulas on its impulses, to the bit (the same operations in
+    the same order); a step the kernel did not finish (the Gauss-Seidel fallback) has none."""
+    if res._derived is None:
+        return
+    got = (res.forces.copy(), res.limit_torques.copy(), res.cop_x)
+    ref = dataclasses.replace(res)  # the same fields, the derived values recomputed
+    assert ref._derived is None
+    assert np.array_equal(ref.forces, got[0]) and np.array_equal(ref.limit_torques, got[1])
+    assert (ref.cop_x == got[2]) or (np.isnan(ref.cop_x) and np.isnan(got[2]))
+    assert not res.forces.flags.writeable and not res.limit_torques.flags.writeable
+    DERIVED_CHECKED[0] += 1
 
 
 def _lockstep(robot, params, q0, v0, steps, pushes=()):
@@ -62,6 +82,7 @@ def _lockstep(robot, params, q0, v0, steps, pushes=()):
         scale_l = max(scale, np.max(b.limit_impulses))
         assert np.max(np.abs(a.limit_impulses - b.limit_impulses)) <= 1e-12 * scale_l
         assert (a.fall_kind, a.numerical_failure) == (b.fall_kind, b.numerical_failure)
+        _check_derived(a)
         paths.add(a.solver)
         has_lim = bool(b.limit_impulses.any())
         n_lim += has_lim
@@ -74,7 +95,9 @@ def test_compiled_step_equals_numpy_step_on_a_robot_walk(recorded_walk):
     w = recorded_walk
     # mode solves (and, since the controller honours the joint limits, a touchdown that needs
     # the Gauss-Seidel fallback): every step of either kind compared
+    n0 = DERIVED_CHECKED[0]
     assert "mode" in _lockstep(w.robot, w.sim_params, w.q0, w.v0, w.sim_inputs)[0]
+    assert DERIVED_CHECKED[0] - n0 >= len(w.sim_inputs) // 2  # (the kernel finished them)
 
 
 def _posture_inputs(robot, sim, n, kp, kd, f_ext=lambda k: None):

@@ -677,21 +677,43 @@ static PyObject *torque(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
     Py_RETURN_NONE;
 }
 
-/* step_bound(ctx, q, v, gen, q_new, v_new, lam, P) -> as step() */
+/* What a step's result derives from its impulses (StepResult.forces, .limit_torques, .cop_x in
+   pinwalk/multibody/simulator.py), in the same floating-point operations in the same order:
+   der[0:8] = lam[0:8] / dt (the (4, 2) contact forces), der[8:14] = (lower - upper) / dt per
+   joint (its net limit torque), der[14] the CoP on z = 0 from the forces and the step-start
+   point positions P (4, 3) (NaN without load). */
+static void derived(const double *lam, const double *P, double dt, double *der)
+{
+    for (int i = 0; i < 2 * NPT; i++) der[i] = lam[i] / dt;
+    for (int j = 0; j < NLMAX; j++)
+        der[2 * NPT + j] = (lam[2 * NPT + 2 * j] - lam[2 * NPT + 2 * j + 1]) / dt;
+    double fz = 0.0, num = 0.0;
+    for (int k = 0; k < NPT; k++) fz += der[2 * k + 1];
+    if (!(fz > 0.0)) {
+        der[2 * NPT + NLMAX] = NAN;
+        return;
+    }
+    for (int k = 0; k < NPT; k++)
+        num += P[3 * k] * der[2 * k + 1] - P[3 * k + 2] * der[2 * k];
+    der[2 * NPT + NLMAX] = num / fz;
+}
+
+/* step_bound(ctx, q, v, gen, q_new, v_new, lam, P[, der]) -> as step(); der (15,): derived()
+   of the step, written unless the mode solve failed (status 2: the caller finishes the step) */
 static PyObject *step_bound(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
 {
     (void)self;
-    static const char *out_names[] = {"q_new", "v_new", "lam", "P"};
-    if (nargs != 8) {
+    static const char *out_names[] = {"q_new", "v_new", "lam", "P", "der"};
+    if (nargs != 8 && nargs != 9) {
         PyErr_Format(PyExc_TypeError, "_sim_kernel.step_bound(ctx, q, v, gen, q_new, v_new, lam, "
-                     "P) takes 8 arguments, got %zd", nargs);
+                     "P[, der]) takes 8 or 9 arguments, got %zd", nargs);
         return NULL;
     }
     bound_t *b = get_bound(args[0]);
     if (!b) return NULL;
     const long long *meta = (const long long *)b->buf[B_META].buf;
     const Py_ssize_t nv = meta[M_NV];
-    Py_buffer bq, bv, bgen, bout[4];
+    Py_buffer bq, bv, bgen, bout[5];
     mat in[5], gen;
     int nout = 0, has_q = 0, has_v = 0, has_gen = 0, code = -1, act = 0, nsolve = 0;
     int suspect = 0, lim_act = 0;
@@ -704,14 +726,18 @@ static PyObject *step_bound(PyObject *self, PyObject *const *args, Py_ssize_t na
         if (get_mat(args[3], &bgen, &gen, nv, 0, "gen") != 0) goto rel;
         has_gen = 1;
     }
-    const Py_ssize_t out_n[4] = {nv, nv, 2 * NPT + NLR, 3 * NPT};
-    for (; nout < 4; nout++)
+    const Py_ssize_t out_n[5] = {nv, nv, 2 * NPT + NLR, 3 * NPT, 2 * NPT + NLMAX + 1};
+    const int n_out = (nargs == 9 && args[8] != Py_None) ? 5 : 4;
+    for (; nout < n_out; nout++)
         if (get_buf(args[4 + nout], &bout[nout], 1, "d", out_n[nout], out_names[nout]) != 0)
             goto rel;
     code = step_impl((double *)b->buf[B_WS].buf, meta, in, has_gen ? &gen : NULL, b->pos,
                      (long long *)b->buf[B_MODES].buf, (double *)bout[0].buf,
                      (double *)bout[1].buf, (double *)bout[2].buf, (double *)bout[3].buf, &act,
                      &lim_act, &nsolve, &suspect);
+    if (code >= 0 && code != 2 && n_out == 5)
+        derived((double *)bout[2].buf, (double *)bout[3].buf,
+                ((const double *)b->buf[B_WS].buf + meta[M_OPAR])[P_DT], (double *)bout[4].buf);
 rel:
     for (int i = 0; i < nout; i++) PyBuffer_Release(&bout[i]);
     if (has_gen) PyBuffer_Release(&bgen);
@@ -733,7 +759,9 @@ static PyMethodDef methods[] = {
      "torque(ctx, tau, v, tau_out): the applied torques (Simulator._applied_torque) into"
      " tau_out and tau_full."},
     {"step_bound", (PyCFunction)(void (*)(void))step_bound, METH_FASTCALL,
-     "step_bound(ctx, q, v, gen, q_new, v_new, lam, P) -> as step(), the rest from ctx."},
+     "step_bound(ctx, q, v, gen, q_new, v_new, lam, P[, der]) -> as step(), the rest from ctx;"
+     " der (15,): the step's contact forces, net limit torques and CoP (written unless status"
+     " 2)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -459,21 +459,34 @@ class StepResult:
     limit_impulses: np.ndarray
     fall_kind: str | None = None
     _forces: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
+    _limit_torques: np.ndarray | None = field(default=None, init=False, repr=False,
+                                              compare=False)
+    #: (15,) forces, limit torques and CoP as the compiled step computed them (its kernel's
+    #: ``derived()``: the same operations as the properties below), or None
+    _derived: np.ndarray | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def forces(self) -> np.ndarray:
         """(4, 2) contact forces (f_x, f_z) [N] = impulses / dt (computed once, read-only)."""
         f = self._forces
         if f is None:
-            f = self._forces = self.impulses / self.dt_s
+            der = self._derived
+            f = self._forces = (self.impulses / self.dt_s if der is None
+                                else der[:8].reshape(4, 2))
             f.flags.writeable = False
         return f
 
     @property
     def limit_torques(self) -> np.ndarray:
-        """(6,) net joint-limit torque on each joint [N m] (mean over the step; + toward +q)."""
-        li = self.limit_impulses
-        return (li[:, 0] - li[:, 1]) / self.dt_s
+        """(6,) net joint-limit torque on each joint [N m] (mean over the step; + toward +q;
+        computed once, read-only)."""
+        lt = self._limit_torques
+        if lt is None:
+            der, li = self._derived, self.limit_impulses
+            lt = self._limit_torques = ((li[:, 0] - li[:, 1]) / self.dt_s if der is None
+                                        else der[8:14])
+            lt.flags.writeable = False
+        return lt
 
     @property
     def numerical_failure(self) -> bool:
@@ -505,7 +518,11 @@ class StepResult:
 
     @property
     def cop_x(self) -> float:
-        """CoP on the ground z = 0 [m]: ``sum(x_i f_zi - z_i f_xi) / sum(f_zi)``; NaN if no load."""
+        """CoP on the ground z = 0 [m]: ``sum(x_i f_zi - z_i f_xi) / sum(f_zi)``; NaN if no load.
+        (A compiled step computes it in its kernel, ``derived()`` in ``_sim_kernel.c``: the same
+        operations in the same order.)"""
+        if self._derived is not None:
+            return float(self._derived[14])
         # the four points unrolled (the zip over nested lists cost ~3 µs a tick, logged
         # every tick); the same operations in the same order as the loop it replaces
         # (num = 0.0, then num += x_i f_zi - z_i f_xi for i = 0..3; likewise Σ f_zi)
@@ -821,9 +838,10 @@ class Simulator:
             self._set_caps(q, tau)
         # --- steps 2-5 of the module docstring
         if ctx is not None:  # a_free, Minv, J: read by the kernel from d.ddq, d.Minv, d.J
-            act, lam, P, phi, solver, iters = self._step_compiled(ctx, q, v, Minv, gen)
+            act, lam, P, phi, solver, iters, der = self._step_compiled(ctx, q, v, Minv, gen)
         else:
             act, lam, P, phi, solver, iters = self._step_numpy(q, v, a_free, Minv, gen)
+            der = None
         self.t += dt
         self.step_count += 1
         lim = lam[4:]  # lam (10, 2): 4 contact points (x, z), then 6 joints (lower, upper)
@@ -831,8 +849,10 @@ class Simulator:
         if fall is not None:
             self.fallen = True
             self.fall_kind, self.fall_reason = fall
-        return StepResult(self.t, dt, self.fallen, self.fall_reason, lam[:4], P, act, tau,
-                          solver, iters, lim, self.fall_kind)
+        res = StepResult(self.t, dt, self.fallen, self.fall_reason, lam[:4], P, act, tau,
+                         solver, iters, lim, self.fall_kind)
+        res._derived = der
+        return res
 
     def _applied_torque(self, tau: np.ndarray) -> np.ndarray:
         """The (6,) torques the actuators apply in this step for the command ``tau`` (also the
@@ -981,9 +1001,10 @@ class Simulator:
         nv = self._nv
         q_new, v_new, P = np.empty(nv), np.empty(nv), np.empty((4, 3))
         lam = np.empty((_NROW // 2, 2))  # (the kernel's 20 impulses, the shape of the result)
+        der = np.empty(15)  # forces, limit torques, CoP (StepResult's derived properties)
         try:
             bits, lbits, status, iters, suspect = _sim_kernel.step_bound(
-                ctx, q, v, gen, q_new, v_new, lam, P)
+                ctx, q, v, gen, q_new, v_new, lam, P, der)
         except TypeError as e:
             raise ParameterError(f"{e}: Simulator.q and .v must be float64 numpy arrays of "
                                  f"shape ({nv},)") from None
@@ -1004,8 +1025,9 @@ class Simulator:
                 self._ws_cl.tolist(), pending=(W, b, MJt, utol), iters=iters)
             q_new = q + self.params.dt_s * v_new
             suspect = True
+            der = None  # (lam is the Python solver's now)
         self.q, self.v = q_new, v_new
-        return act, lam, P, (self._ws_phi.tolist() if suspect else None), solver, iters
+        return act, lam, P, (self._ws_phi.tolist() if suspect else None), solver, iters, der
 
     def _solve_step(self, act: Sequence[bool], lim: Sequence[int], Jc: np.ndarray,
                     Minv: np.ndarray, v_free: np.ndarray, u_free: np.ndarray,
