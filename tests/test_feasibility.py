@@ -135,6 +135,40 @@ def test_stance_reach_interpolates_and_never_exceeds_the_straight_leg():
         StepLimits(0.4, 2.0, stance_reach=((1.0, 0.3), (0.5, 0.35)))
 
 
+def test_scalar_reach_is_the_interpolated_reach():
+    """D1_max_scalar (the per-tick check's plain-float interpolation) is D1_max_m: at the
+    nodes exactly, between them to the rounding of one interpolation (1e-15 m on 0.4 m),
+    beyond the ends the end values, NaN for NaN, and D_max_m without a table."""
+    xs = np.r_[np.linspace(-4.0, 4.0, 1601), [s for s, _ in LEGS.stance_reach]]
+    ref = LEGS.D1_max_m(xs)
+    got = np.array([LEGS.D1_max_scalar(float(x)) for x in xs])
+    assert np.max(np.abs(got - ref)) <= 1e-15
+    for s_mps, d_m in LEGS.stance_reach:
+        assert LEGS.D1_max_scalar(s_mps) == min(d_m, LEGS.D_max_m)
+    assert math.isnan(LEGS.D1_max_scalar(math.nan))
+    assert StepLimits(0.4, 2.0).D1_max_scalar(5.0) == 0.4
+
+
+@settings(max_examples=300, deadline=None)
+@given(states, st.tuples(st.floats(-0.9, 0.9), st.floats(0.0, 1.5)))
+def test_violations_agree_with_the_array_predicates(s, plan):
+    """The per-tick check (scalar math) names a broken reach or swing-speed bound exactly where
+    the array predicates the projections use (interval, time_ok) fail, away from the round-off
+    band of REL_TOL at a boundary."""
+    p0, q0, L_prev = s
+    L, T = plan
+    names = set(F.violations(L, T, p0, q0, L_prev))
+    lo, hi = (float(v) for v in F.interval(T, p0, q0, L_prev))
+    t_ok = bool(F.time_ok(T, p0, q0, L_prev))
+    margin = 1e-6
+    if lo + margin < L < hi - margin and t_ok:
+        assert not names & {"L_max", "T_min", "D2", "V_swing"}, names
+    if L < lo - margin or L > hi + margin:
+        assert names & {"L_max", "T_min", "D2", "V_swing"}, (L, lo, hi)
+    if not t_ok and T > LIM.T_0 + margin:
+        assert "D1" in names
+
+
 @pytest.mark.parametrize("plant", ["swm", "cwm", "torso"])
 @pytest.mark.parametrize("name", ["s2", "s4", "optimal"])
 def test_point_masses_execute_every_plan_as_decided(plant, name, monkeypatch):

@@ -230,3 +230,26 @@ def test_ch3_per_step_quantities_match_flow(p0, q0, L, T, L_prev):
     T0 = 0.05
     assert _close(swing_speed(p0, q0, L_prev, L, T, W, T0),
                   (L_prev + L - (xT - x0)) / (T - T0), scale=sc / (T - T0))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(0.0, 2.0), st.floats(-0.8, 0.8),
+       st.floats(0.06, 1.5))
+def test_scalar_paths_equal_the_array_formulas(p, q, t, L, T):
+    """Float arguments take the scalar (math) path of (2-21) and (3-40)/(3-41) and return
+    floats; they are the array formulas' values to an ulp (the same operations; NumPy's exp
+    may be its own SIMD one), and overflow still gives NumPy's inf."""
+    pe, qe = estimated_initial(p, q, t, W)
+    pa, qa = estimated_initial(np.array(p), np.array(q), np.array(t), W)
+    assert type(pe) is float and type(qe) is float
+    assert pe == pytest.approx(float(pa), rel=4e-16, abs=1e-300)
+    assert qe == pytest.approx(float(qa), rel=4e-16, abs=1e-300)
+    v = swing_speed(p, q, 0.5, L, T, W, 0.05)
+    va = swing_speed(np.array(p), q, 0.5, L, np.array(T), W, 0.05)
+    assert type(v) is float
+    # an ulp of each exponential term, over T - T_0 (the sum may cancel)
+    tol = 4 * 2.2e-16 * (abs(p) + abs(q) * math.exp(W * T) + 1.0) / (T - 0.05)
+    assert abs(v - float(va)) <= tol
+    with np.errstate(over="ignore"):
+        assert math.isinf(estimated_initial(1.0, 1.0, 1e3, W)[0])
+        assert math.isinf(abs(swing_speed(1.0, 1.0, 0.0, 0.0, 1e3, W, 0.05)))

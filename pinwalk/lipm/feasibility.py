@@ -95,6 +95,26 @@ class StepLimits:
         out = np.minimum(np.interp(np.abs(xd_mps), s, d), self.D_max_m)
         return float(out) if np.ndim(out) == 0 else out
 
+    def D1_max_scalar(self, xd_mps: float) -> float:
+        """:meth:`D1_max_m` of one speed in plain floats (the per-tick check of
+        :meth:`StepFeasibility.violations`): the same linear interpolation, to rounding."""
+        if not self.stance_reach:
+            return self.D_max_m
+        x, table = abs(xd_mps), self.stance_reach
+        if not x == x:  # NaN
+            return math.nan
+        if x <= table[0][0]:
+            d = table[0][1]
+        elif x >= table[-1][0]:
+            d = table[-1][1]
+        else:
+            k = 1
+            while table[k][0] <= x:
+                k += 1
+            (s0, d0), (s1, d1) = table[k - 1], table[k]
+            d = d0 + (d1 - d0) / (s1 - s0) * (x - s0)
+        return min(d, self.D_max_m)
+
 
 class StepFeasibility:
     """The feasible (L, T) of one step for a plant's :class:`StepLimits` and a stabilizer's
@@ -155,13 +175,22 @@ class StepFeasibility:
         lim, legs, e = self.limits, self.legs, REL_TOL
         if not (math.isfinite(L) and math.isfinite(T)):
             return list(CONSTRAINTS)
-        tau, D1, dx, xd = (float(v) for v in self._at(T, p0, q0, L_prev))
+        w = self.omega
+        wT = w * float(T)
+        if abs(wT) < 700.0:  # (the plan of every tick: scalar math, no NumPy calls)
+            E = math.exp(wT)
+            D1 = 0.5 * (p0 / E + q0 * E)
+            dx = 0.5 * (p0 * math.expm1(-wT) + q0 * math.expm1(wT))
+            xd = 0.5 * w * (q0 * E - p0 / E)
+            tau = float(T) - lim.T_0
+        else:  # (exp overflows: the array path's inf / nan)
+            tau, D1, dx, xd = (float(v) for v in self._at(T, p0, q0, L_prev))
         out = []
         if abs(L) > lim.L_max * (1 + e):
             out.append("L_max")
         if not tau > 0.0 or abs(L) > lim.V_max * tau * (1 + e) + 1e-15:
             out.append("T_min")
-        if not abs(D1) <= legs.D1_max_m(xd) * (1 + e):
+        if not abs(D1) <= legs.D1_max_scalar(xd) * (1 + e):
             out.append("D1")
         if not abs(L - D1) <= legs.D_max_m * (1 + e):
             out.append("D2")

@@ -10,6 +10,9 @@ a phase-plane grid) goes through one call.
 
 from __future__ import annotations
 
+import contextlib
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -28,6 +31,15 @@ __all__ = [
 
 def _a(x: ArrayLike) -> np.ndarray:
     return np.asarray(x, dtype=float)
+
+
+def _floats(*xs) -> bool:
+    """All arguments plain Python floats: the per-tick calls (the stabilizer's plan, the walking
+    loop's checks) then take the scalar path of a formula — the same operations in ``math``,
+    returning floats, without NumPy's per-call cost of a few microseconds. ``math.exp`` /
+    ``expm1`` equal NumPy's to the bit where NumPy calls the C library (as with its AVX2
+    build), to an ulp where it has SIMD versions of its own (AVX-512)."""
+    return all(type(x) is float for x in xs)
 
 
 def flow(p0: ArrayLike, q0: ArrayLike, t: ArrayLike, omega: float,
@@ -72,8 +84,12 @@ def estimated_initial(p_t: ArrayLike, q_t: ArrayLike, t_i: ArrayLike,
                       omega: float) -> tuple[np.ndarray, np.ndarray]:
     """Estimated initial conditions of the current step, thesis (2-21).
 
-    ``p^E_{i,0}(t_i) = p(t_i) e^{ωt_i}``, ``q^E_{i,0}(t_i) = q(t_i) e^{−ωt_i}``.
+    ``p^E_{i,0}(t_i) = p(t_i) e^{ωt_i}``, ``q^E_{i,0}(t_i) = q(t_i) e^{−ωt_i}``. (Floats for
+    float arguments.)
     """
+    if _floats(p_t, q_t, t_i):
+        with contextlib.suppress(OverflowError):  # (overflow: NumPy's inf below)
+            return p_t * math.exp(omega * t_i), q_t * math.exp(-omega * t_i)
     t_i = _a(t_i)
     return _a(p_t) * np.exp(omega * t_i), _a(q_t) * np.exp(-omega * t_i)
 
@@ -121,8 +137,12 @@ def swing_speed(p0: ArrayLike, q0: ArrayLike, L_prev: ArrayLike, L: ArrayLike, T
 
     The swing foot travels ``L_{i−1} + L_i`` while the body moves ``x_T − x_0`` in ``T_i − T_0``:
     ``V̄ = [L_{i−1} + L_i − (x_T − x_0)]/(T_i − T_0)`` with
-    ``x_T − x_0 = (p₀e^{−ωT} + q₀e^{ωT} − p₀ − q₀)/2``.
+    ``x_T − x_0 = (p₀e^{−ωT} + q₀e^{ωT} − p₀ − q₀)/2``. (A float for float arguments.)
     """
+    if _floats(p0, q0, L_prev, L, T) and T != T_0:
+        with contextlib.suppress(OverflowError):  # (overflow: NumPy's inf below)
+            dx = 0.5 * (p0 * math.expm1(-omega * T) + q0 * math.expm1(omega * T))
+            return (L_prev + L - dx) / (T - T_0)
     T = _a(T)
     p0, q0 = _a(p0), _a(q0)
     dx = 0.5 * (p0 * np.expm1(-omega * T) + q0 * np.expm1(omega * T))

@@ -54,6 +54,13 @@ def peak_speed_factor(profile: str, ramp_fraction: float) -> float:
 def quintic(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float,
             T: float) -> np.ndarray:
     """Coefficients c (6,) of p(t) = Σ c_k t^k meeting (p, v, a) at t = 0 and t = T."""
+    return np.array(_quintic(p0, v0, a0, p1, v1, a1, T))
+
+
+def _quintic(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float,
+             T: float) -> list[float]:
+    """:func:`quintic`'s coefficients as a list of floats (the re-plan of every tick evaluates
+    them with float arithmetic, :func:`_eval`)."""
     T2, T3 = T * T, T * T * T
     c0, c1, c2 = p0, v0, 0.5 * a0
     dp = p1 - (c0 + c1 * T + c2 * T2)
@@ -62,7 +69,7 @@ def quintic(p0: float, v0: float, a0: float, p1: float, v1: float, a1: float,
     c3 = (10 * dp - 4 * dv * T + 0.5 * da * T2) / T3
     c4 = (-15 * dp + 7 * dv * T - da * T2) / (T3 * T)
     c5 = (6 * dp - 3 * dv * T + 0.5 * da * T2) / (T3 * T2)
-    return np.array([c0, c1, c2, c3, c4, c5])
+    return [c0, c1, c2, c3, c4, c5]
 
 
 def _eval(c: list[float], t: float) -> tuple[float, float, float]:
@@ -112,17 +119,17 @@ class SwingTrajectory:
         T = max(t_land - t_now, self.min_segment_s)
         self._t0 = t_now
         self._sx = self._x_segments(t_now, T, x_land)
-        self._cp = quintic(*self._pitch, 0.0, 0.0, 0.0, T).tolist()
+        self._cp = _quintic(*self._pitch, 0.0, 0.0, 0.0, T)
         t_apex = self.t_lift + 0.5 * (t_land - self.t_lift)
         if t_now < t_apex - self.min_segment_s:
-            self._cz_up = quintic(*self._z, self.clearance_m, 0.0, 0.0, t_apex - t_now).tolist()
+            self._cz_up = _quintic(*self._z, self.clearance_m, 0.0, 0.0, t_apex - t_now)
             self._t_apex = t_apex
         else:
             self._cz_up = None
             self._t_apex = t_now
         zs = _eval(self._cz_up, t_apex - t_now) if self._cz_up is not None else self._z
-        self._cz_down = quintic(*zs, 0.0, self.v_touchdown, 0.0,
-                                max(t_land - self._t_apex, self.min_segment_s)).tolist()
+        self._cz_down = _quintic(*zs, 0.0, self.v_touchdown, 0.0,
+                                 max(t_land - self._t_apex, self.min_segment_s))
 
     def _x_segments(self, t_now: float, T: float, x_land: float) -> list:
         """The horizontal reference from the current state to (x_land, 0, 0) in ``T``: a list
@@ -131,7 +138,7 @@ class SwingTrajectory:
         t_sw = self.t_land - self.t_lift
         t_dec = T - self.ramp_fraction * t_sw  # the deceleration ramp's start, from now
         if self.profile == "quintic" or t_dec < 2.0 * self.min_segment_s:
-            return [(0.0, quintic(x0, v0, a0, x_land, 0.0, 0.0, T).tolist())]
+            return [(0.0, _quintic(x0, v0, a0, x_land, 0.0, 0.0, T))]
         # the acceleration ramp ends at α of the swing (a replan past it: a ramp of at least
         # α/2 of the swing, within the time left before the deceleration)
         t_acc = self.t_lift + self.ramp_fraction * t_sw - t_now
@@ -141,9 +148,9 @@ class SwingTrajectory:
         vc = (x_land - x0 - 0.5 * ta * v0 - a0 * ta * ta / 12.0) / (0.5 * ta + tb + 0.5 * tc)
         xa = x0 + 0.5 * ta * (v0 + vc) + a0 * ta * ta / 12.0
         xb = xa + vc * tb
-        return [(0.0, quintic(x0, v0, a0, xa, vc, 0.0, ta).tolist()),
+        return [(0.0, _quintic(x0, v0, a0, xa, vc, 0.0, ta)),
                 (ta, [xa, vc, 0.0, 0.0, 0.0, 0.0]),
-                (t_dec, quintic(xb, vc, 0.0, x_land, 0.0, 0.0, tc).tolist())]
+                (t_dec, _quintic(xb, vc, 0.0, x_land, 0.0, 0.0, tc))]
 
     def _eval_x(self, tl: float) -> tuple[float, float, float]:
         """The horizontal reference (p, v, a) at ``tl`` after the last plan."""
