@@ -38,3 +38,22 @@ def test_compare_models_writes_figure_and_table(tmp_path):
     rows = json.loads((tmp_path / "c" / "compare.json").read_text())
     assert [row["i"] for row in rows] == [1, 2, 3, 4]
     assert rows[0]["cwm"]["dp"] == pytest.approx(0.0, abs=1e-9)  # same start
+
+
+def test_bench_instructions_documents_itself_and_refuses_bad_input():
+    r = _run("bench_instructions", "--help")
+    assert r.returncode == 0, r.stderr
+    assert "usage:" in r.stdout and "--walk" in r.stdout and "callgrind" in r.stdout
+    r = _run("bench_instructions", "--steps", "1")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "[2, 40]" in r.stderr
+
+
+def test_bench_instructions_walks_count_the_same_ticks_with_and_without_signals():
+    """The walk the benchmark runs under valgrind (its ``--child`` mode): logging the signals
+    does not change the walk, so both S2 walks take the same ticks (2 steps of ~0.4 s at
+    1 kHz, with the double support: 800 or so)."""
+    a, b = (_run("bench_instructions", "--child", w, "2") for w in ("s2", "s2-nosignals"))
+    assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
+    ticks = int(a.stdout.split()[-1])
+    assert ticks == int(b.stdout.split()[-1])
+    assert 600 <= ticks <= 1000
