@@ -136,17 +136,18 @@ def test_stance_reach_interpolates_and_never_exceeds_the_straight_leg():
 
 
 def test_scalar_reach_is_the_interpolated_reach():
-    """D1_max_scalar (the per-tick check's plain-float interpolation) is D1_max_m: at the
-    nodes exactly, between them to the rounding of one interpolation (1e-15 m on 0.4 m),
-    beyond the ends the end values, NaN for NaN, and D_max_m without a table."""
+    """D1_max_m of a float (the per-tick check's plain-float interpolation) is its value for
+    an array (NumPy's interp): at the nodes exactly, between them to the rounding of one
+    interpolation (1e-15 m on 0.4 m), beyond the ends the end values, NaN for NaN, and
+    D_max_m without a table."""
     xs = np.r_[np.linspace(-4.0, 4.0, 1601), [s for s, _ in LEGS.stance_reach]]
     ref = LEGS.D1_max_m(xs)
-    got = np.array([LEGS.D1_max_scalar(float(x)) for x in xs])
+    got = np.array([LEGS.D1_max_m(float(x)) for x in xs])
     assert np.max(np.abs(got - ref)) <= 1e-15
     for s_mps, d_m in LEGS.stance_reach:
-        assert LEGS.D1_max_scalar(s_mps) == min(d_m, LEGS.D_max_m)
-    assert math.isnan(LEGS.D1_max_scalar(math.nan))
-    assert StepLimits(0.4, 2.0).D1_max_scalar(5.0) == 0.4
+        assert LEGS.D1_max_m(float(s_mps)) == min(d_m, LEGS.D_max_m)
+    assert math.isnan(LEGS.D1_max_m(math.nan))
+    assert StepLimits(0.4, 2.0).D1_max_m(5.0) == 0.4
 
 
 @settings(max_examples=300, deadline=None)
@@ -154,12 +155,12 @@ def test_scalar_reach_is_the_interpolated_reach():
 def test_violations_agree_with_the_array_predicates(s, plan):
     """The per-tick check (scalar math) names a broken reach or swing-speed bound exactly where
     the array predicates the projections use (interval, time_ok) fail, away from the round-off
-    band of REL_TOL at a boundary."""
+    band of REL_TOL at a boundary. (The predicates get T as an array: their NumPy path.)"""
     p0, q0, L_prev = s
     L, T = plan
     names = set(F.violations(L, T, p0, q0, L_prev))
-    lo, hi = (float(v) for v in F.interval(T, p0, q0, L_prev))
-    t_ok = bool(F.time_ok(T, p0, q0, L_prev))
+    lo, hi = (float(v[0]) for v in F.interval(np.array([T]), p0, q0, L_prev))
+    t_ok = bool(F.time_ok(np.array([T]), p0, q0, L_prev)[0])
     margin = 1e-6
     if lo + margin < L < hi - margin and t_ok:
         assert not names & {"L_max", "T_min", "D2", "V_swing"}, names

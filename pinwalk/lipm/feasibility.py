@@ -88,18 +88,19 @@ class StepLimits:
                                  "increasing")
 
     def D1_max_m(self, xd_mps):
-        """The stance leg's reach at touchdown [m] at CoM speed ``xd_mps`` (float or array)."""
+        """The stance leg's reach at touchdown [m] at CoM speed ``xd_mps`` (float or array).
+        A float takes plain-float arithmetic (the per-tick check of every re-plan): NumPy's
+        ``interp`` formula, slope (d1 - d0)/(s1 - s0) times (x - s0) plus d0, so the same
+        number."""
         if not self.stance_reach:
             return np.full(np.shape(xd_mps), self.D_max_m) if np.ndim(xd_mps) else self.D_max_m
+        if type(xd_mps) is float:
+            return self._D1_max_float(xd_mps)
         s, d = zip(*self.stance_reach, strict=True)
         out = np.minimum(np.interp(np.abs(xd_mps), s, d), self.D_max_m)
         return float(out) if np.ndim(out) == 0 else out
 
-    def D1_max_scalar(self, xd_mps: float) -> float:
-        """:meth:`D1_max_m` of one speed in plain floats (the per-tick check of
-        :meth:`StepFeasibility.violations`): the same linear interpolation, to rounding."""
-        if not self.stance_reach:
-            return self.D_max_m
+    def _D1_max_float(self, xd_mps: float) -> float:
         x, table = abs(xd_mps), self.stance_reach
         if not x == x:  # NaN
             return math.nan
@@ -112,7 +113,7 @@ class StepLimits:
             while table[k][0] <= x:
                 k += 1
             (s0, d0), (s1, d1) = table[k - 1], table[k]
-            d = d0 + (d1 - d0) / (s1 - s0) * (x - s0)
+            d = (d1 - d0) / (s1 - s0) * (x - s0) + d0
         return min(d, self.D_max_m)
 
 
@@ -139,6 +140,13 @@ class StepFeasibility:
     def _at(self, T, p0: float, q0: float, L_prev: float):
         """(τ = T − T_0, D_1, Δx, ẋ_T) at the step times T (float or array), (3-38)–(3-41)."""
         w = self.omega
+        # one time (the check of every re-plan): plain floats, the same operations; an array,
+        # or an exponent that overflows (NumPy's inf / nan), below
+        if type(T) is float and abs(w * T) < 700.0:
+            E = math.exp(w * T)
+            return (T - self.limits.T_0, 0.5 * (p0 / E + q0 * E),
+                    0.5 * (p0 * math.expm1(-w * T) + q0 * math.expm1(w * T)),
+                    0.5 * w * (q0 * E - p0 / E))
         T = np.asarray(T, dtype=float)
         with np.errstate(over="ignore", invalid="ignore"):
             E = np.exp(w * T)
@@ -175,22 +183,13 @@ class StepFeasibility:
         lim, legs, e = self.limits, self.legs, REL_TOL
         if not (math.isfinite(L) and math.isfinite(T)):
             return list(CONSTRAINTS)
-        w = self.omega
-        wT = w * float(T)
-        if abs(wT) < 700.0:  # (the plan of every tick: scalar math, no NumPy calls)
-            E = math.exp(wT)
-            D1 = 0.5 * (p0 / E + q0 * E)
-            dx = 0.5 * (p0 * math.expm1(-wT) + q0 * math.expm1(wT))
-            xd = 0.5 * w * (q0 * E - p0 / E)
-            tau = float(T) - lim.T_0
-        else:  # (exp overflows: the array path's inf / nan)
-            tau, D1, dx, xd = (float(v) for v in self._at(T, p0, q0, L_prev))
+        tau, D1, dx, xd = (float(v) for v in self._at(float(T), p0, q0, L_prev))
         out = []
         if abs(L) > lim.L_max * (1 + e):
             out.append("L_max")
         if not tau > 0.0 or abs(L) > lim.V_max * tau * (1 + e) + 1e-15:
             out.append("T_min")
-        if not abs(D1) <= legs.D1_max_scalar(xd) * (1 + e):
+        if not abs(D1) <= legs.D1_max_m(xd) * (1 + e):
             out.append("D1")
         if not abs(L - D1) <= legs.D_max_m * (1 + e):
             out.append("D2")
